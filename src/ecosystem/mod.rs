@@ -1,0 +1,1 @@
+//! Ecosystem simulation after Deussen et al. 1998.

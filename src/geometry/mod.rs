@@ -1,0 +1,5 @@
+//! Geometry: indexed triangle meshes, PLY and OBJ files, analytic primitives.
+
+pub mod mesh;
+
+pub use mesh::{Mesh, MeshStats};

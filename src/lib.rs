@@ -1,0 +1,9 @@
+//! Sylva: a ray tracer for very large plant ecosystems.
+//!
+//! The pipeline, one module per stage (see `DESIGN.md` in the shared folder):
+//! `scene` (file format) -> `lsystem` (plants) -> `ecosystem` (placement)
+//! -> `lod` -> `accel` (BVH) -> `render` (integrators) -> `output` (images).
+
+pub mod ecosystem;
+pub mod geometry;
+pub mod lsystem;

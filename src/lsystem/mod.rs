@@ -1,0 +1,1 @@
+//! L-systems in the notation of *The Algorithmic Beauty of Plants*.
