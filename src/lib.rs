@@ -7,3 +7,4 @@
 pub mod ecosystem;
 pub mod geometry;
 pub mod lsystem;
+pub mod render;

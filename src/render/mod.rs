@@ -1,0 +1,3 @@
+//! Rendering: cameras, materials, lights and sky, integrators, film.
+
+pub mod sampling;
