@@ -7,4 +7,5 @@
 pub mod ecosystem;
 pub mod geometry;
 pub mod lsystem;
+pub mod output;
 pub mod render;

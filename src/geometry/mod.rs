@@ -1,6 +1,7 @@
 //! Geometry: indexed triangle meshes, PLY and OBJ files, analytic primitives.
 
 pub mod mesh;
+pub mod ply;
 pub mod primitives;
 
 pub use mesh::{Mesh, MeshStats};

@@ -1,0 +1,126 @@
+//! Linear OpenEXR output: the beauty image as R, G, B (32-bit float) plus
+//! AOV layers `albedo.{R,G,B}`, `normal.{X,Y,Z}` (world-space shading
+//! normal) and `depth.Z` (distance along the camera ray; infinity where
+//! nothing was hit).
+
+use super::{OutputError, write_atomic_with};
+use exr::prelude::*;
+use glam::Vec3;
+use std::path::Path;
+
+/// The images the film produces, all row-major, `width * height` long.
+pub struct ExrLayers<'a> {
+    pub width: usize,
+    pub height: usize,
+    pub color: &'a [Vec3],
+    pub albedo: Option<&'a [Vec3]>,
+    pub normal: Option<&'a [Vec3]>,
+    pub depth: Option<&'a [f32]>,
+}
+
+fn vec3_channels(prefix: &str, names: [&str; 3], data: &[Vec3]) -> Vec<AnyChannel<FlatSamples>> {
+    (0..3)
+        .map(|c| {
+            let samples: Vec<f32> = data.iter().map(|v| v[c]).collect();
+            let name = if prefix.is_empty() {
+                names[c].to_string()
+            } else {
+                format!("{prefix}.{}", names[c])
+            };
+            AnyChannel::new(name.as_str(), FlatSamples::F32(samples))
+        })
+        .collect()
+}
+
+/// Writes the layers to one multi-channel EXR file, atomically.
+pub fn write_exr(path: &Path, layers: &ExrLayers) -> std::result::Result<(), OutputError> {
+    let mut channels = vec3_channels("", ["R", "G", "B"], layers.color);
+    if let Some(a) = layers.albedo {
+        channels.extend(vec3_channels("albedo", ["R", "G", "B"], a));
+    }
+    if let Some(n) = layers.normal {
+        channels.extend(vec3_channels("normal", ["X", "Y", "Z"], n));
+    }
+    if let Some(d) = layers.depth {
+        channels.push(AnyChannel::new("depth.Z", FlatSamples::F32(d.to_vec())));
+    }
+    let channels = AnyChannels::sort(channels.into_iter().collect());
+    let layer = Layer::new(
+        (layers.width, layers.height),
+        LayerAttributes::named("sylva"),
+        Encoding::SMALL_LOSSLESS,
+        channels,
+    );
+    let image = Image::from_layer(layer);
+    let mut encode_error = None;
+    write_atomic_with(path, |w| {
+        image.write().to_buffered(w).map_err(|e| {
+            let msg = e.to_string();
+            encode_error = Some(msg.clone());
+            std::io::Error::other(msg)
+        })
+    })
+    .map_err(|source| match encode_error.take() {
+        Some(message) => OutputError::Encode {
+            path: path.to_path_buf(),
+            message,
+        },
+        None => OutputError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+    })
+}
+
+/// Reads the R, G, B channels of the first layer of an EXR file (used by
+/// tests and by image comparisons).
+pub fn read_exr_rgb(path: &Path) -> std::result::Result<(usize, usize, Vec<Vec3>), String> {
+    let image = read_first_rgba_layer_from_file(
+        path,
+        |res, _| {
+            (
+                res.width(),
+                res.height(),
+                vec![Vec3::ZERO; res.width() * res.height()],
+            )
+        },
+        |(w, _, px): &mut (usize, usize, Vec<Vec3>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            px[pos.y() * *w + pos.x()] = Vec3::new(r, g, b);
+        },
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))?;
+    let (w, h, px) = image.layer_data.channel_data.pixels;
+    Ok((w, h, px))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exr_round_trip_is_lossless() {
+        let dir = std::env::temp_dir().join(format!("sylva-exr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("t.exr");
+        let color: Vec<Vec3> = (0..6)
+            .map(|i| Vec3::new(i as f32 * 0.5, 100.0, 1e-3))
+            .collect();
+        let depth = vec![1.0f32; 6];
+        write_exr(
+            &p,
+            &ExrLayers {
+                width: 3,
+                height: 2,
+                color: &color,
+                albedo: Some(&color),
+                normal: Some(&color),
+                depth: Some(&depth),
+            },
+        )
+        .unwrap();
+        let (w, h, px) = read_exr_rgb(&p).unwrap();
+        assert_eq!((w, h), (3, 2));
+        assert_eq!(px, color);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
