@@ -1,6 +1,7 @@
 //! Geometry: indexed triangle meshes, PLY and OBJ files, analytic primitives.
 
 pub mod mesh;
+pub mod obj;
 pub mod ply;
 pub mod primitives;
 
