@@ -1,3 +1,6 @@
 //! Rendering: cameras, materials, lights and sky, integrators, film.
 
+pub mod camera;
+pub mod filter;
+pub mod sampler;
 pub mod sampling;
