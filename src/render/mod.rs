@@ -2,5 +2,6 @@
 
 pub mod camera;
 pub mod filter;
+pub mod light;
 pub mod sampler;
 pub mod sampling;
