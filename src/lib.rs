@@ -4,6 +4,7 @@
 //! `scene` (file format) -> `lsystem` (plants) -> `ecosystem` (placement)
 //! -> `lod` -> `accel` (BVH) -> `render` (integrators) -> `output` (images).
 
+pub mod accel;
 pub mod ecosystem;
 pub mod geometry;
 pub mod lsystem;

@@ -1,0 +1,80 @@
+//! Acceleration structures: a two-level BVH over instanced meshes plus a
+//! flat list of analytic primitives.
+//!
+//! * [`Blas`]: one per mesh (per prototype and LOD), built once and shared.
+//! * [`Instance`]: 52 bytes, the instance-from-world 3x4 map and a BLAS index.
+//! * [`Scene`]: the TLAS over instance world bounds, the BLAS list and the
+//!   analytic primitives; [`Scene::intersect`] (closest hit) and
+//!   [`Scene::occluded`] (any hit, for shadow rays).
+//!
+//! Rays are transformed into instance space per candidate instance and never
+//! normalised, so a hit distance in instance space is the world distance in
+//! units of the world direction.
+//!
+//! ```
+//! use glam::{Affine3A, Vec3, Vec3A};
+//! use sylva::accel::{Blas, Instance, Ray, Scene};
+//! let blas = Blas::build(&[Vec3::ZERO, Vec3::X, Vec3::Y], &[[0, 1, 2]]);
+//! let inst = Instance::new(&Affine3A::from_translation(Vec3::new(0.0, 0.0, -5.0)), 0).unwrap();
+//! let scene = Scene::build(vec![blas], vec![inst], vec![]);
+//! let hit = scene.intersect(&Ray::new(Vec3A::new(0.25, 0.25, 0.0), -Vec3A::Z, 0.0, f32::INFINITY));
+//! assert!(hit.is_hit() && (hit.t - 5.0).abs() < 1e-5 && hit.prim == 0 && hit.instance == 0);
+//! ```
+
+mod blas;
+mod instance;
+mod scene;
+
+pub use blas::Blas;
+pub use instance::Instance;
+pub use obvhs::{aabb::Aabb, ray::Ray};
+pub use scene::{MemoryReport, Scene};
+
+/// A closest-hit record, lean: shading is computed once, after traversal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub struct Hit {
+    /// Ray parameter in units of the ray direction (not normalised).
+    pub t: f32,
+    /// Barycentric of corner 1 (`p = (1-u-v) p0 + u p1 + v p2`), or the
+    /// analytic primitive's surface parameter.
+    pub u: f32,
+    /// Barycentric of corner 2, or the analytic surface parameter.
+    pub v: f32,
+    /// Instance index, or [`Hit::ANALYTIC`].
+    pub instance: u32,
+    /// Original triangle index in the mesh given to [`Blas::build`], or the
+    /// analytic primitive's index; `u32::MAX` on a miss.
+    pub prim: u32,
+}
+
+impl Hit {
+    /// `instance` of a hit on an analytic primitive.
+    pub const ANALYTIC: u32 = u32::MAX;
+
+    /// No hit yet; `t` is the ray's `tmax`.
+    #[inline]
+    pub fn none(tmax: f32) -> Hit {
+        Hit {
+            t: tmax,
+            u: 0.0,
+            v: 0.0,
+            instance: u32::MAX,
+            prim: u32::MAX,
+        }
+    }
+
+    #[inline]
+    pub fn is_hit(&self) -> bool {
+        self.prim != u32::MAX
+    }
+}
+
+/// Errors building acceleration-structure inputs.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum AccelError {
+    #[error("instance transform has NaN or infinite entries")]
+    NonFinite,
+    #[error("instance transform is singular (determinant {det:e})")]
+    Singular { det: f64 },
+}
