@@ -1,3 +1,5 @@
 //! Rendering: cameras, materials, lights and sky, integrators, film.
 
+pub mod material;
+pub mod microfacet;
 pub mod sampling;
