@@ -3,5 +3,7 @@
 pub mod camera;
 pub mod filter;
 pub mod light;
+pub mod material;
+pub mod microfacet;
 pub mod sampler;
 pub mod sampling;
