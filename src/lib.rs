@@ -10,3 +10,4 @@ pub mod geometry;
 pub mod lsystem;
 pub mod output;
 pub mod render;
+pub mod scene;

@@ -7,17 +7,28 @@ mod cli;
 
 /// Sylva renders very large plant ecosystems with a path tracer or a
 /// Whitted ray tracer.
+///
+/// Start with `sylva render ecosystems/default.toml -o out.png`.
 #[derive(Parser)]
-#[command(name = "sylva", version, about, long_about = None)]
+#[command(name = "sylva", version, about, long_about)]
 struct Args {
     #[command(subcommand)]
     command: Command,
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Render a scene or ecosystem file to PNG (and EXR).
+    Render(cli::render::RenderArgs),
+}
 
-fn main() -> anyhow::Result<()> {
+fn main() {
     let args = Args::parse();
-    match args.command {}
+    let result = match args.command {
+        Command::Render(a) => cli::render::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
 }

@@ -1,0 +1,147 @@
+//! `sylva render`: a scene file to a PNG (and optionally a linear EXR).
+
+use super::{human_bytes, peak_rss_bytes, progress_bar, with_threads};
+use anyhow::Context;
+use std::path::PathBuf;
+use std::time::Instant;
+use sylva::render::{FilmSettings, filter::Filter};
+
+/// Render an ecosystem or scene file to an image.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// The scene or ecosystem file (TOML).
+    pub file: PathBuf,
+    /// Output PNG (tone-mapped sRGB).
+    #[arg(short, long, default_value = "out.png")]
+    pub output: PathBuf,
+    /// Also write a linear EXR with albedo, normal and depth layers.
+    #[arg(long)]
+    pub exr: Option<PathBuf>,
+    /// Samples per pixel (overrides the file).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Worker threads (default: all cores). The image does not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Random seed (overrides the file).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Image width (overrides the file).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height (overrides the file).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Print nothing but errors.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+pub fn run(args: RenderArgs) -> anyhow::Result<()> {
+    let start = Instant::now();
+    check_writable(&args.output)?;
+    if let Some(exr) = &args.exr {
+        check_writable(exr)?;
+    }
+    let scene = sylva::scene::load(&args.file)?;
+    let overrides = sylva::scene::Overrides {
+        spp: args.spp,
+        seed: args.seed,
+        width: args.width,
+        height: args.height,
+    };
+    let r = scene.file.render.get_ref();
+    let settings = FilmSettings {
+        width: args.width.unwrap_or(r.width),
+        height: args.height.unwrap_or(r.height),
+        spp: args.spp.unwrap_or(r.spp),
+        seed: args.seed.unwrap_or(r.seed),
+        filter: Filter::by_name(&r.filter).unwrap_or_default(),
+    };
+    anyhow::ensure!(settings.spp >= 1, "--spp must be at least 1");
+    let (integrator, max_depth, exposure) = (r.integrator, r.max_depth, r.exposure);
+    let quiet = args.quiet;
+    let (film, world_stats, build_time, render_time) =
+        with_threads(args.threads, || -> anyhow::Result<_> {
+            let t0 = Instant::now();
+            let (world, report) = sylva::scene::build(&scene, &overrides)?;
+            let build_time = t0.elapsed();
+            if !quiet {
+                for w in &report.warnings {
+                    eprintln!("warning: {w}");
+                }
+            }
+            let bar = progress_bar(0, "render");
+            if quiet {
+                bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+            }
+            let progress = |done: u64, total: u64| {
+                bar.set_length(total);
+                bar.set_position(done);
+            };
+            let t1 = Instant::now();
+            let film =
+                sylva::render::render_world(&world, integrator, max_depth, &settings, &progress);
+            bar.finish_and_clear();
+            Ok((film, world.accel.memory(), build_time, t1.elapsed()))
+        })??;
+    sylva::output::png::write_png(&args.output, film.width, film.height, &film.color, exposure)?;
+    if let Some(exr) = &args.exr {
+        sylva::output::exr::write_exr(
+            exr,
+            &sylva::output::exr::ExrLayers {
+                width: film.width as usize,
+                height: film.height as usize,
+                color: &film.color,
+                albedo: Some(&film.albedo),
+                normal: Some(&film.normal),
+                depth: Some(&film.depth),
+            },
+        )?;
+    }
+    if !quiet {
+        let secs = render_time.as_secs_f64();
+        eprintln!(
+            "{}x{} at {} spp, {:?} integrator: build {:.2} s, render {:.2} s, total {:.2} s",
+            film.width,
+            film.height,
+            settings.spp,
+            integrator,
+            build_time.as_secs_f64(),
+            secs,
+            start.elapsed().as_secs_f64()
+        );
+        eprintln!(
+            "rays traced {} ({:.2} Mrays/s), samples/s {:.3} M; instances {}, unique triangles {}, accel memory {}, peak RSS {}",
+            film.rays,
+            film.rays as f64 / secs / 1e6,
+            (film.width as f64 * film.height as f64 * settings.spp as f64) / secs / 1e6,
+            world_stats.instances,
+            world_stats.unique_triangles,
+            human_bytes(world_stats.total_bytes() as u64),
+            peak_rss_bytes()
+                .map(human_bytes)
+                .unwrap_or_else(|| "n/a".into())
+        );
+        eprintln!("wrote {}", args.output.display());
+    }
+    Ok(())
+}
+
+/// Fails early, before any rendering, when an output cannot be created.
+pub fn check_writable(path: &std::path::Path) -> anyhow::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let probe = dir.join(format!(".sylva-write-test-{}", std::process::id()));
+    std::fs::write(&probe, b"").with_context(|| {
+        format!(
+            "cannot write the output {}: folder {} is not writable",
+            path.display(),
+            dir.display()
+        )
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}

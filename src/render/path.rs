@@ -1,0 +1,201 @@
+//! Unidirectional path tracing with next-event estimation and multiple
+//! importance sampling (Veach's power heuristic) over the sun, the sky and
+//! area lights; Russian roulette after three bounces; any-hit shadow rays.
+
+use super::integrator::{Integrator, SampleResult};
+use super::light::Light;
+use super::sampler::Sampler;
+use super::sampling::{Frame, power_heuristic};
+use super::world::{World, shadow_ray, spawn_ray};
+use crate::accel::Ray;
+use glam::Vec3;
+
+/// The path tracer.
+#[derive(Clone, Copy, Debug)]
+pub struct PathTracer {
+    /// Maximum number of path vertices (bounces) after the camera.
+    pub max_depth: u32,
+    /// Depth from which Russian roulette may end paths.
+    pub rr_depth: u32,
+}
+
+impl PathTracer {
+    pub fn new(max_depth: u32) -> Self {
+        PathTracer {
+            max_depth,
+            rr_depth: 3,
+        }
+    }
+
+    /// Direct light at a surface from one light chosen by power.
+    #[allow(clippy::too_many_arguments)]
+    fn next_event(
+        &self,
+        world: &World,
+        s: &super::world::Surface,
+        frame: &Frame,
+        wo_local: Vec3,
+        material: &super::material::Material,
+        sampler: &mut Sampler,
+        rays: &mut u32,
+    ) -> Vec3 {
+        if world.lights.is_empty() {
+            return Vec3::ZERO;
+        }
+        let (li, p_choose) = world.light_distribution.sample_discrete(sampler.next_f32());
+        let u = sampler.next_2d();
+        if p_choose == 0.0 {
+            return Vec3::ZERO;
+        }
+        let light = &world.lights[li];
+        let (wi, distance, radiance, pdf, delta) = match light {
+            Light::Sky => {
+                let Some(sky) = world.sky.as_ref() else {
+                    return Vec3::ZERO;
+                };
+                let (wi, radiance, pdf) = sky.sample(u);
+                (wi, f32::INFINITY, radiance, pdf, false)
+            }
+            _ => match light.sample(s.p, u) {
+                Some(ls) => (ls.wi, ls.distance, ls.radiance, ls.pdf, ls.delta),
+                None => return Vec3::ZERO,
+            },
+        };
+        if pdf <= 0.0 || radiance == Vec3::ZERO {
+            return Vec3::ZERO;
+        }
+        let wi_local = frame.to_local(wi);
+        let f = material.eval(wo_local, wi_local);
+        if f == Vec3::ZERO {
+            return Vec3::ZERO;
+        }
+        *rays += 1;
+        if world.occluded(&shadow_ray(s, wi, distance)) {
+            return Vec3::ZERO;
+        }
+        let light_pdf = pdf * p_choose;
+        let weight = if delta {
+            1.0
+        } else {
+            power_heuristic(light_pdf, material.pdf(wo_local, wi_local))
+        };
+        f * radiance * (weight / light_pdf)
+    }
+
+    /// Probability (solid angle, including the choice of light) that next
+    /// event estimation at `p` samples the direction `wi` that escaped.
+    fn environment_pdf(world: &World, p: Vec3, wi: Vec3) -> f32 {
+        let mut pdf = 0.0;
+        if let (Some(i), Some(sky)) = (world.sky_light, world.sky.as_ref()) {
+            pdf += world.light_distribution.discrete_pdf(i) * sky.pdf(wi);
+        }
+        if let Some(i) = world.sun {
+            pdf += world.light_distribution.discrete_pdf(i)
+                * world.lights[i].pdf(p, wi, f32::INFINITY);
+        }
+        pdf
+    }
+}
+
+impl Integrator for PathTracer {
+    fn li(&self, world: &World, mut ray: Ray, sampler: &mut Sampler) -> SampleResult {
+        let mut out = SampleResult {
+            depth: f32::INFINITY,
+            ..Default::default()
+        };
+        let mut radiance = Vec3::ZERO;
+        let mut beta = Vec3::ONE;
+        let mut specular = true; // the camera ray counts as specular: no MIS
+        let mut prev_pdf = 0.0f32;
+        let mut prev_p = Vec3::from(ray.origin);
+        let mut depth = 0;
+        loop {
+            out.rays += 1;
+            let hit = world.intersect(&ray);
+            let dir = Vec3::from(ray.direction);
+            // --- Escaped: sky and sun ---
+            if !hit.is_hit() {
+                let le = world.environment(dir, true);
+                if le != Vec3::ZERO {
+                    let w = if specular {
+                        1.0
+                    } else {
+                        power_heuristic(prev_pdf, Self::environment_pdf(world, prev_p, dir))
+                    };
+                    radiance += beta * le * w;
+                }
+                break;
+            }
+            let s = world.surface(&ray, &hit);
+            let material = &world.materials[s.material as usize];
+            let frame = Frame::from_z(s.ns);
+            let wo_local = frame.to_local(-dir);
+            if depth == 0 {
+                out.albedo = material.albedo();
+                out.normal = s.ns;
+                out.depth = hit.t;
+            }
+            // --- Emission, weighted against light sampling ---
+            if material.is_emissive() {
+                let le = material.emitted(wo_local);
+                if le != Vec3::ZERO {
+                    let w = if specular {
+                        1.0
+                    } else {
+                        match world.emitters.get(&(hit.instance, hit.prim)) {
+                            Some(&li) => {
+                                let light_pdf = world.light_distribution.discrete_pdf(li as usize)
+                                    * world.lights[li as usize].pdf(prev_p, dir, hit.t);
+                                power_heuristic(prev_pdf, light_pdf)
+                            }
+                            None => 1.0,
+                        }
+                    };
+                    radiance += beta * le * w;
+                }
+            }
+            if depth >= self.max_depth {
+                break;
+            }
+            // --- Next-event estimation ---
+            if !material.is_specular() {
+                radiance += beta
+                    * self.next_event(
+                        world,
+                        &s,
+                        &frame,
+                        wo_local,
+                        material,
+                        sampler,
+                        &mut out.rays,
+                    );
+            }
+            // --- Continue the path ---
+            let u_lobe = sampler.next_f32();
+            let u = sampler.next_2d();
+            let Some(bs) = material.sample(wo_local, u_lobe, u) else {
+                break;
+            };
+            if bs.weight == Vec3::ZERO || !bs.weight.is_finite() {
+                break;
+            }
+            beta *= bs.weight;
+            specular = bs.delta;
+            prev_pdf = bs.pdf;
+            prev_p = s.p;
+            let wi = frame.to_world(bs.wi).normalize();
+            ray = spawn_ray(&s, wi, f32::INFINITY);
+            depth += 1;
+            // --- Russian roulette ---
+            if depth >= self.rr_depth {
+                let q = (1.0 - beta.max_element()).max(0.05);
+                if sampler.next_f32() < q {
+                    break;
+                }
+                beta /= 1.0 - q;
+            }
+        }
+        out.radiance = radiance;
+        out
+    }
+}

@@ -1,0 +1,227 @@
+//! The render-time world: the acceleration structure, the shading data of
+//! every prototype (mesh attributes and slot-to-material tables), the
+//! materials, the lights and the camera. Built by `scene::build` and
+//! read-only while rendering.
+
+use super::camera::Camera;
+use super::light::Light;
+use super::material::Material;
+use super::sampling::Distribution1D;
+use super::sky::Sky;
+use crate::accel::{self, Hit, Ray};
+use crate::geometry::{Analytic, Mesh};
+use glam::{Vec2, Vec3, Vec3A};
+use std::collections::HashMap;
+
+/// Shading data for one BLAS: the mesh it was built from (normals, UVs,
+/// material slots) and the material index of each slot.
+#[derive(Clone, Debug, Default)]
+pub struct ShadingMesh {
+    pub mesh: Mesh,
+    pub slot_materials: Vec<u32>,
+}
+
+impl ShadingMesh {
+    pub fn material_of(&self, prim: usize) -> u32 {
+        let slot = self.mesh.slot(prim) as usize;
+        self.slot_materials[slot.min(self.slot_materials.len() - 1)]
+    }
+}
+
+/// The integrator's view of a surface point, built once per hit.
+#[derive(Clone, Copy, Debug)]
+pub struct Surface {
+    pub p: Vec3,
+    /// Unit geometric normal (winding order / outward for analytic shapes).
+    pub ng: Vec3,
+    /// Unit shading normal; `ng` is flipped to its side when a mesh has
+    /// vertex normals.
+    pub ns: Vec3,
+    pub uv: Vec2,
+    pub material: u32,
+}
+
+/// Everything the integrators read.
+pub struct World {
+    pub accel: accel::Scene,
+    pub shading: Vec<ShadingMesh>,
+    pub analytic_materials: Vec<u32>,
+    pub materials: Vec<Material>,
+    pub lights: Vec<Light>,
+    pub light_distribution: Distribution1D,
+    /// (instance or `Hit::ANALYTIC`, primitive) of an emitter to its light.
+    pub emitters: HashMap<(u32, u32), u32>,
+    pub sky: Option<Sky>,
+    /// Index of the sun in `lights`.
+    pub sun: Option<usize>,
+    /// Index of the sky in `lights`.
+    pub sky_light: Option<usize>,
+    pub camera: Camera,
+}
+
+impl World {
+    /// Assembles the light list's sampling distribution.
+    pub fn finish_lights(&mut self) {
+        let b = self.accel.bounds();
+        let radius = if b.valid() {
+            (0.5 * (b.max - b.min).length()).max(1e-3)
+        } else {
+            1.0
+        };
+        let sky_avg = self.sky.as_ref().map(|s| s.average()).unwrap_or(Vec3::ZERO);
+        let powers: Vec<f32> = self
+            .lights
+            .iter()
+            .map(|l| l.power(radius, sky_avg).max(0.0))
+            .collect();
+        self.light_distribution = Distribution1D::new(&powers);
+        self.sun = self
+            .lights
+            .iter()
+            .position(|l| matches!(l, Light::Sun { .. }));
+        self.sky_light = self.lights.iter().position(|l| matches!(l, Light::Sky));
+    }
+
+    #[inline]
+    pub fn intersect(&self, ray: &Ray) -> Hit {
+        self.accel.intersect(ray)
+    }
+
+    #[inline]
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        self.accel.occluded(ray)
+    }
+
+    /// Shading geometry of a hit.
+    pub fn surface(&self, ray: &Ray, hit: &Hit) -> Surface {
+        if hit.instance == Hit::ANALYTIC {
+            let shape = &self.accel.analytic()[hit.prim as usize];
+            let mut p = Vec3::from(ray.origin + ray.direction * hit.t);
+            if let Analytic::Sphere { center, radius } = *shape {
+                // Reproject onto the sphere: removes the error of o + t d.
+                p = center + (p - center).normalize_or_zero() * radius;
+            }
+            let n = shape.normal(p);
+            return Surface {
+                p,
+                ng: n,
+                ns: n,
+                uv: Vec2::new(hit.u, hit.v),
+                material: self.analytic_materials[hit.prim as usize],
+            };
+        }
+        let inst = &self.accel.instances()[hit.instance as usize];
+        let sm = &self.shading[inst.blas() as usize];
+        let m = &sm.mesh;
+        let prim = hit.prim as usize;
+        let [i0, i1, i2] = m.triangles[prim].map(|i| i as usize);
+        let (b1, b2) = (hit.u, hit.v);
+        let b0 = 1.0 - b1 - b2;
+        let (p0, p1, p2) = (m.positions[i0], m.positions[i1], m.positions[i2]);
+        let p_obj = p0 * b0 + p1 * b1 + p2 * b2;
+        let world_from_instance = inst.world_from_instance();
+        let p = Vec3::from(world_from_instance.transform_point3a(Vec3A::from(p_obj)));
+        let mut ng = inst.normal_to_world((p1 - p0).cross(p2 - p0));
+        let mut ns = ng;
+        if m.has_normals() {
+            let n = m.normals[i0] * b0 + m.normals[i1] * b1 + m.normals[i2] * b2;
+            if n.length_squared() > 1e-12 {
+                // Vertex normals say which side is outside (as in pbrt):
+                // the geometric normal follows them, not the winding.
+                ns = inst.normal_to_world(n);
+                if ns.dot(ng) < 0.0 {
+                    ng = -ng;
+                }
+            }
+        }
+        let uv = if m.has_uvs() {
+            m.uvs[i0] * b0 + m.uvs[i1] * b1 + m.uvs[i2] * b2
+        } else {
+            Vec2::new(b1, b2)
+        };
+        Surface {
+            p,
+            ng,
+            ns,
+            uv,
+            material: sm.material_of(prim),
+        }
+    }
+
+    /// Radiance arriving along an escaping ray direction `w` (unit): the
+    /// sky plus, if `with_sun`, the sun's disc.
+    pub fn environment(&self, w: Vec3, with_sun: bool) -> Vec3 {
+        let mut l = self
+            .sky
+            .as_ref()
+            .map(|s| s.radiance(w))
+            .unwrap_or(Vec3::ZERO);
+        if with_sun && let Some(i) = self.sun {
+            l += self.lights[i].sun_radiance(w);
+        }
+        l
+    }
+}
+
+/// Offsets a ray origin off a surface along the geometric normal `n`
+/// (pointing to the side the new ray leaves on), by a few float ULPs of
+/// the position (Wächter and Binder, *Ray Tracing Gems* ch. 6), so that
+/// the spawned ray does not hit the surface it starts on whatever the
+/// scene's scale.
+#[inline]
+pub fn offset_origin(p: Vec3, n: Vec3) -> Vec3 {
+    const ORIGIN: f32 = 1.0 / 32.0;
+    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
+    const INT_SCALE: f32 = 256.0;
+    let off = |p: f32, n: f32| -> f32 {
+        let of_i = (INT_SCALE * n) as i32;
+        let bits = p.to_bits() as i32;
+        let moved = f32::from_bits((if p < 0.0 { bits - of_i } else { bits + of_i }) as u32);
+        if p.abs() < ORIGIN {
+            p + FLOAT_SCALE * n
+        } else {
+            moved
+        }
+    };
+    Vec3::new(off(p.x, n.x), off(p.y, n.y), off(p.z, n.z))
+}
+
+/// A ray leaving surface point `s` in direction `wi` (unit), up to `tmax`.
+#[inline]
+pub fn spawn_ray(s: &Surface, wi: Vec3, tmax: f32) -> Ray {
+    let n = if wi.dot(s.ng) >= 0.0 { s.ng } else { -s.ng };
+    Ray::new(
+        Vec3A::from(offset_origin(s.p, n)),
+        Vec3A::from(wi),
+        0.0,
+        tmax,
+    )
+}
+
+/// A shadow ray from `s` toward a point at `distance` along `wi`, stopping
+/// short of the light's own surface.
+#[inline]
+pub fn shadow_ray(s: &Surface, wi: Vec3, distance: f32) -> Ray {
+    let tmax = if distance.is_finite() {
+        distance * (1.0 - 1e-4)
+    } else {
+        f32::INFINITY
+    };
+    spawn_ray(s, wi, tmax)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn offset_moves_off_the_surface_at_every_scale() {
+        for scale in [1e-3f32, 1.0, 1e3, 1e5] {
+            let p = Vec3::new(0.3, 0.0, -0.7) * scale + Vec3::new(0.0, scale, 0.0);
+            let n = Vec3::Y;
+            let o = offset_origin(p, n);
+            assert!(o.y > p.y, "{scale}");
+            assert!((o.y - p.y) < scale * 1e-3 + 1e-3);
+        }
+    }
+}

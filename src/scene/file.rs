@@ -1,0 +1,220 @@
+//! The serde structs of the scene file, one per table. Every table rejects
+//! unknown fields; tables whose mistakes are found after parsing are kept
+//! `Spanned` so that errors can point at their line.
+
+use crate::render::IntegratorKind;
+use crate::render::material::MaterialDesc;
+use crate::render::sky::SkyDesc;
+use serde::Deserialize;
+use toml::Spanned;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    pub render: Spanned<RenderDesc>,
+    pub camera: Spanned<CameraDesc>,
+    #[serde(default)]
+    pub sun: Option<Spanned<SunDesc>>,
+    #[serde(default)]
+    pub sky: Option<Spanned<SkyDesc>>,
+    #[serde(default, rename = "material")]
+    pub materials: Vec<Spanned<MaterialDesc>>,
+    #[serde(default, rename = "mesh")]
+    pub meshes: Vec<MeshDesc>,
+    #[serde(default, rename = "sphere")]
+    pub spheres: Vec<SphereDesc>,
+    #[serde(default, rename = "box")]
+    pub boxes: Vec<BoxDesc>,
+    #[serde(default, rename = "quad")]
+    pub quads: Vec<QuadDesc>,
+    #[serde(default)]
+    pub ground: Option<GroundDesc>,
+    #[serde(default, rename = "point_light")]
+    pub point_lights: Vec<PointLightDesc>,
+}
+
+fn default_spp() -> u32 {
+    16
+}
+fn default_depth() -> u32 {
+    6
+}
+fn one() -> f32 {
+    1.0
+}
+fn default_filter() -> String {
+    "gaussian".into()
+}
+fn default_integrator() -> IntegratorKind {
+    IntegratorKind::Path
+}
+
+/// `[render]`: image size, samples, seed, integrator.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderDesc {
+    pub width: u32,
+    pub height: u32,
+    #[serde(default = "default_spp")]
+    pub spp: u32,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "default_integrator")]
+    pub integrator: IntegratorKind,
+    #[serde(default = "default_depth")]
+    pub max_depth: u32,
+    #[serde(default = "one")]
+    pub exposure: f32,
+    #[serde(default = "default_filter")]
+    pub filter: String,
+}
+
+fn up() -> [f32; 3] {
+    [0.0, 1.0, 0.0]
+}
+
+/// `[camera]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraDesc {
+    pub position: [f32; 3],
+    pub look_at: [f32; 3],
+    #[serde(default = "up")]
+    pub up: [f32; 3],
+    /// Vertical field of view in degrees.
+    pub fov: f32,
+    /// Lens radius in metres; 0 is a pinhole.
+    #[serde(default)]
+    pub aperture: f32,
+    /// Distance to the plane in focus; default: the look-at distance.
+    #[serde(default)]
+    pub focus_distance: Option<f32>,
+}
+
+fn white() -> [f32; 3] {
+    [1.0, 1.0, 1.0]
+}
+fn sun_diameter() -> f32 {
+    0.53
+}
+
+/// `[sun]`: a distant disc light.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SunDesc {
+    /// Toward the sun (need not be unit length).
+    pub direction: [f32; 3],
+    /// Irradiance at normal incidence, W/m^2.
+    pub irradiance: f32,
+    /// Degrees; the real sun is 0.53.
+    #[serde(default = "sun_diameter")]
+    pub angular_diameter: f32,
+    #[serde(default = "white")]
+    pub color: [f32; 3],
+}
+
+/// A scale: one number or one per axis.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(untagged)]
+pub enum Scale {
+    Uniform(f32),
+    Axes([f32; 3]),
+}
+
+/// Object-to-world placement: translate * rotate (x, then y, then z,
+/// degrees) * scale, or an explicit row-major 3x4 `matrix`.
+#[derive(Clone, Debug, Default)]
+pub struct TransformDesc {
+    pub translate: Option<[f32; 3]>,
+    pub rotate: Option<[f32; 3]>,
+    pub scale: Option<Scale>,
+    pub matrix: Option<[f32; 12]>,
+}
+
+/// `[[mesh]]`: a PLY or OBJ file placed once.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshDesc {
+    pub file: Spanned<std::path::PathBuf>,
+    #[serde(default)]
+    pub material: Option<Spanned<String>>,
+    #[serde(default)]
+    pub materials: Option<Vec<Spanned<String>>>,
+    #[serde(default)]
+    pub translate: Option<[f32; 3]>,
+    #[serde(default)]
+    pub rotate: Option<[f32; 3]>,
+    #[serde(default)]
+    pub scale: Option<Scale>,
+    #[serde(default)]
+    pub matrix: Option<[f32; 12]>,
+}
+
+impl MeshDesc {
+    pub fn file_span(&self) -> std::ops::Range<usize> {
+        self.file.span()
+    }
+
+    pub fn transform(&self) -> TransformDesc {
+        TransformDesc {
+            translate: self.translate,
+            rotate: self.rotate,
+            scale: self.scale,
+            matrix: self.matrix,
+        }
+    }
+}
+
+/// `[[sphere]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereDesc {
+    pub center: [f32; 3],
+    pub radius: f32,
+    pub material: Spanned<String>,
+}
+
+/// `[[box]]`: axis-aligned.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxDesc {
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+    pub material: Spanned<String>,
+}
+
+/// `[[quad]]`: the parallelogram origin + s edge_u + t edge_v, facing
+/// edge_u x edge_v.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QuadDesc {
+    pub origin: [f32; 3],
+    pub edge_u: [f32; 3],
+    pub edge_v: [f32; 3],
+    pub material: Spanned<String>,
+}
+
+fn ground_size() -> f32 {
+    1000.0
+}
+
+/// `[ground]`: a square at `height`, `size` metres across, centred on the
+/// origin, facing up.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundDesc {
+    #[serde(default)]
+    pub height: f32,
+    #[serde(default = "ground_size")]
+    pub size: f32,
+    pub material: Spanned<String>,
+}
+
+/// `[[point_light]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointLightDesc {
+    pub position: [f32; 3],
+    /// W/sr per channel.
+    pub intensity: [f32; 3],
+}

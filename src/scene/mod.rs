@@ -1,0 +1,565 @@
+//! The ecosystem / scene file (TOML) and its assembly into a render
+//! [`World`].
+//!
+//! Three steps, as pbrt-v4 separates parsing from rendering: serde structs
+//! ([`SceneFile`], every table `deny_unknown_fields`) -> validation with the
+//! file, line and field of each mistake -> [`build`] into the world.
+//! Relative paths resolve against the file's folder.
+//!
+//! ```toml
+//! [render]
+//! width = 640
+//! height = 360
+//! spp = 16
+//! seed = 7
+//! integrator = "path"      # or "whitted"
+//! max_depth = 6
+//! exposure = 1.0           # PNG exposure multiplier
+//! filter = "gaussian"      # or "tent", "box"
+//!
+//! [camera]
+//! position = [0.0, 1.5, 6.0]
+//! look_at = [0.0, 0.7, 0.0]
+//! fov = 40.0
+//!
+//! [sun]
+//! direction = [0.5, 0.8, 0.3]
+//! irradiance = 1000.0
+//! angular_diameter = 0.53
+//!
+//! [sky]
+//! type = "preetham"
+//! turbidity = 3.0
+//!
+//! [[material]]
+//! name = "clay"
+//! type = "diffuse"
+//! color = [0.8, 0.5, 0.3]
+//!
+//! [[mesh]]
+//! file = "meshes/teapot.obj"     # PLY (ascii or binary) or OBJ
+//! material = "clay"              # or materials = ["a", "b"] by slot
+//! translate = [0.0, 0.0, 0.0]
+//! rotate = [0.0, 30.0, 0.0]      # degrees about x, then y, then z
+//! scale = 1.0                    # or [sx, sy, sz]
+//!
+//! [[sphere]]
+//! center = [1.0, 0.5, 0.0]
+//! radius = 0.5
+//! material = "clay"
+//!
+//! [[box]]
+//! min = [-1.0, 0.0, -1.0]
+//! max = [-0.5, 0.5, -0.5]
+//! material = "clay"
+//!
+//! [[quad]]                          # a parallelogram; emissive = area light
+//! origin = [0.0, 3.0, 0.0]
+//! edge_u = [1.0, 0.0, 0.0]
+//! edge_v = [0.0, 0.0, 1.0]
+//! material = "lamp"
+//!
+//! [ground]                          # a square ground plane at y = height
+//! height = 0.0
+//! size = 100.0
+//! material = "clay"
+//!
+//! [[point_light]]
+//! position = [0.0, 4.0, 0.0]
+//! intensity = [20.0, 20.0, 20.0]    # W/sr
+//! ```
+
+pub mod file;
+
+pub use file::*;
+
+use crate::accel::{self, Blas, Instance};
+use crate::geometry::{self, Analytic, Mesh};
+use crate::render::camera::Camera;
+use crate::render::light::Light;
+use crate::render::material::Material;
+use crate::render::sampling::Distribution1D;
+use crate::render::world::{ShadingMesh, World};
+use glam::{Affine3A, Vec3};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// Errors loading or validating a scene, each naming the file and, where
+/// there is one, the line, column and field.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}:{line}:{column}: {message}", path.display())]
+    At {
+        path: PathBuf,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("{}: {message}", path.display())]
+    Invalid { path: PathBuf, message: String },
+    #[error(transparent)]
+    Mesh(#[from] geometry::ply::MeshError),
+}
+
+/// A parsed scene file with its location, for messages and relative paths.
+pub struct LoadedScene {
+    pub path: PathBuf,
+    pub text: String,
+    pub file: SceneFile,
+}
+
+impl LoadedScene {
+    pub fn base_dir(&self) -> &Path {
+        self.path.parent().unwrap_or(Path::new("."))
+    }
+
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir().join(p)
+        }
+    }
+
+    /// An error at a byte span of the file.
+    pub fn error_at(&self, span: std::ops::Range<usize>, message: impl Into<String>) -> SceneError {
+        let (line, column) = line_col(&self.text, span.start);
+        SceneError::At {
+            path: self.path.clone(),
+            line,
+            column,
+            message: message.into(),
+        }
+    }
+}
+
+/// 1-based line and column of byte `offset` in `text`.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// Reads and parses a scene file (no validation beyond the types).
+pub fn load(path: &Path) -> Result<LoadedScene, SceneError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse(path, text)
+}
+
+/// Parses scene text; `path` names it in messages and anchors relative paths.
+pub fn parse(path: &Path, text: String) -> Result<LoadedScene, SceneError> {
+    let file: SceneFile = toml::from_str(&text).map_err(|e| {
+        let (line, column) = e.span().map_or((0, 0), |s| line_col(&text, s.start));
+        SceneError::At {
+            path: path.to_path_buf(),
+            line,
+            column,
+            message: e.message().trim().to_string(),
+        }
+    })?;
+    Ok(LoadedScene {
+        path: path.to_path_buf(),
+        text,
+        file,
+    })
+}
+
+/// What building found that the user should hear about.
+#[derive(Clone, Debug, Default)]
+pub struct BuildReport {
+    pub warnings: Vec<String>,
+}
+
+/// Options from the command line that override the file.
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    pub spp: Option<u32>,
+    pub seed: Option<u64>,
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+}
+
+/// Assembles the render world from a loaded scene.
+pub fn build(
+    scene: &LoadedScene,
+    overrides: &Overrides,
+) -> Result<(World, BuildReport), SceneError> {
+    let f = &scene.file;
+    let mut report = BuildReport::default();
+    let (width, height) = (
+        overrides.width.unwrap_or(f.render.get_ref().width),
+        overrides.height.unwrap_or(f.render.get_ref().height),
+    );
+    validate_render(scene)?;
+
+    // --- Materials ---
+    let mut materials: Vec<Material> = Vec::new();
+    let mut by_name: HashMap<String, u32> = HashMap::new();
+    for m in &f.materials {
+        let built = m
+            .get_ref()
+            .build()
+            .map_err(|e| scene.error_at(m.span(), e.to_string()))?;
+        if by_name
+            .insert(m.get_ref().name.clone(), materials.len() as u32)
+            .is_some()
+        {
+            return Err(scene.error_at(
+                m.span(),
+                format!("material \"{}\" is defined twice", m.get_ref().name),
+            ));
+        }
+        materials.push(built);
+    }
+    let lookup = |name: &toml::Spanned<String>| -> Result<u32, SceneError> {
+        by_name.get(name.get_ref()).copied().ok_or_else(|| {
+            let mut known: Vec<&str> = by_name.keys().map(|s| s.as_str()).collect();
+            known.sort();
+            scene.error_at(
+                name.span(),
+                format!(
+                    "unknown material \"{}\" (defined: {})",
+                    name.get_ref(),
+                    known.join(", ")
+                ),
+            )
+        })
+    };
+
+    // --- Meshes: one BLAS and one instance each ---
+    let mut shading: Vec<ShadingMesh> = Vec::new();
+    let mut blases: Vec<Blas> = Vec::new();
+    let mut instances: Vec<Instance> = Vec::new();
+    for desc in &f.meshes {
+        let path = scene.resolve(desc.file.get_ref());
+        let (mesh, slot_names, degenerate) = load_mesh(&path)?;
+        if degenerate > 0 {
+            report.warnings.push(format!(
+                "{}: skipped {degenerate} zero-area triangles",
+                path.display()
+            ));
+        }
+        if mesh.triangles.is_empty() {
+            report.warnings.push(format!(
+                "{}: mesh has no triangles; skipped",
+                path.display()
+            ));
+            continue;
+        }
+        let slot_materials = mesh_materials(scene, desc, &slot_names, &lookup)?;
+        let transform = desc
+            .transform()
+            .world_from_object()
+            .map_err(|m| scene.error_at(desc.file_span(), m))?;
+        let blas_index = blases.len() as u32;
+        let instance = Instance::new(&transform, blas_index)
+            .map_err(|e| scene.error_at(desc.file_span(), format!("transform: {e}")))?;
+        blases.push(Blas::build(&mesh.positions, &mesh.triangles));
+        shading.push(ShadingMesh {
+            mesh,
+            slot_materials,
+        });
+        instances.push(instance);
+    }
+
+    // --- Analytic shapes ---
+    let mut analytic: Vec<Analytic> = Vec::new();
+    let mut analytic_materials: Vec<u32> = Vec::new();
+    let mut push_shape =
+        |shape: Analytic, material: &toml::Spanned<String>| -> Result<(), SceneError> {
+            shape
+                .validate()
+                .map_err(|m| scene.error_at(material.span(), m))?;
+            analytic_materials.push(lookup(material)?);
+            analytic.push(shape);
+            Ok(())
+        };
+    for s in &f.spheres {
+        push_shape(
+            Analytic::Sphere {
+                center: s.center.into(),
+                radius: s.radius,
+            },
+            &s.material,
+        )?;
+    }
+    for b in &f.boxes {
+        push_shape(
+            Analytic::Box {
+                min: b.min.into(),
+                max: b.max.into(),
+            },
+            &b.material,
+        )?;
+    }
+    for q in &f.quads {
+        push_shape(
+            Analytic::Quad {
+                origin: q.origin.into(),
+                edge_u: q.edge_u.into(),
+                edge_v: q.edge_v.into(),
+            },
+            &q.material,
+        )?;
+    }
+    if let Some(g) = &f.ground {
+        let h = g.size * 0.5;
+        push_shape(
+            Analytic::Quad {
+                origin: Vec3::new(-h, g.height, -h),
+                edge_u: Vec3::new(0.0, 0.0, g.size),
+                edge_v: Vec3::new(g.size, 0.0, 0.0),
+            },
+            &g.material,
+        )?;
+    }
+
+    // --- Lights ---
+    let mut lights: Vec<Light> = Vec::new();
+    let mut emitters: HashMap<(u32, u32), u32> = HashMap::new();
+    if let Some(sun_s) = &f.sun {
+        let sun = sun_s.get_ref();
+        let dir = Vec3::from(sun.direction);
+        if !dir.is_finite() || dir.length_squared() == 0.0 {
+            return Err(scene.error_at(
+                sun_s.span(),
+                "sun: field \"direction\" must be a non-zero vector",
+            ));
+        }
+        if !(sun.irradiance >= 0.0) || !(0.0..=20.0).contains(&sun.angular_diameter) {
+            return Err(scene.error_at(
+                sun_s.span(),
+                "sun: \"irradiance\" must be >= 0 and \"angular_diameter\" within [0, 20] degrees",
+            ));
+        }
+        lights.push(Light::sun(
+            dir,
+            Vec3::from(sun.color) * sun.irradiance,
+            sun.angular_diameter,
+        ));
+    }
+    let sun_dir = f
+        .sun
+        .as_ref()
+        .map(|s| Vec3::from(s.get_ref().direction).normalize())
+        .unwrap_or(Vec3::Y);
+    let sky = match &f.sky {
+        Some(desc) => {
+            let sky = desc
+                .get_ref()
+                .build(sun_dir, scene.base_dir())
+                .map_err(|e| scene.error_at(desc.span(), format!("sky: {e}")))?;
+            lights.push(Light::Sky);
+            Some(sky)
+        }
+        None => None,
+    };
+    for p in &f.point_lights {
+        lights.push(Light::Point {
+            position: p.position.into(),
+            intensity: p.intensity.into(),
+        });
+    }
+    for (i, inst) in instances.iter().enumerate() {
+        let sm = &shading[inst.blas() as usize];
+        let world_from = inst.world_from_instance();
+        for t in 0..sm.mesh.triangles.len() {
+            let mat = &materials[sm.material_of(t) as usize];
+            if let Material::Emissive(_) = mat {
+                let corners = sm.mesh.corners(t).map(|p| world_from.transform_point3(p));
+                let le = mat.emitted(Vec3::Z);
+                let two_sided = mat.emitted(Vec3::NEG_Z) != Vec3::ZERO;
+                emitters.insert((i as u32, t as u32), lights.len() as u32);
+                lights.push(Light::triangle(corners, le, two_sided));
+            }
+        }
+    }
+    for (i, shape) in analytic.iter().enumerate() {
+        let mat = &materials[analytic_materials[i] as usize];
+        if !mat.is_emissive() {
+            continue;
+        }
+        let le = mat.emitted(Vec3::Z);
+        let two_sided = mat.emitted(Vec3::NEG_Z) != Vec3::ZERO;
+        let light = match *shape {
+            Analytic::Sphere { center, radius } => Light::Sphere {
+                center,
+                radius,
+                radiance: le,
+            },
+            Analytic::Quad {
+                origin,
+                edge_u,
+                edge_v,
+            } => Light::Quad {
+                origin,
+                edge_u,
+                edge_v,
+                normal: edge_u.cross(edge_v).normalize(),
+                area: shape.area(),
+                radiance: le,
+                two_sided,
+            },
+            Analytic::Box { .. } => {
+                report
+                    .warnings
+                    .push(format!("box {i} is emissive but boxes are not sampled as lights; it glows only when hit"));
+                continue;
+            }
+        };
+        emitters.insert((accel::Hit::ANALYTIC, i as u32), lights.len() as u32);
+        lights.push(light);
+    }
+
+    // --- Camera ---
+    let c = f.camera.get_ref();
+    let position = Vec3::from(c.position);
+    let look_at = Vec3::from(c.look_at);
+    let up = Vec3::from(c.up);
+    if (look_at - position).length_squared() == 0.0
+        || (look_at - position).cross(up).length_squared() == 0.0
+    {
+        return Err(scene.error_at(
+            f.camera.span(),
+            "camera: \"look_at\" must differ from \"position\" and not lie along \"up\"",
+        ));
+    }
+    if !(c.fov > 0.0 && c.fov < 180.0) {
+        return Err(scene.error_at(
+            f.camera.span(),
+            "camera: \"fov\" must be in (0, 180) degrees",
+        ));
+    }
+    let focus = c.focus_distance.unwrap_or((look_at - position).length());
+    let camera = Camera::new(
+        position,
+        look_at,
+        up,
+        c.fov,
+        width,
+        height,
+        c.aperture.max(0.0),
+        focus,
+    );
+
+    let accel = accel::Scene::build(blases, instances, analytic);
+    let mut world = World {
+        accel,
+        shading,
+        analytic_materials,
+        materials,
+        lights,
+        light_distribution: Distribution1D::new(&[]),
+        emitters,
+        sky,
+        sun: None,
+        sky_light: None,
+        camera,
+    };
+    world.finish_lights();
+    Ok((world, report))
+}
+
+fn validate_render(scene: &LoadedScene) -> Result<(), SceneError> {
+    let r = scene.file.render.get_ref();
+    let at = |m: &str| scene.error_at(scene.file.render.span(), m.to_string());
+    if r.width == 0 || r.height == 0 || r.width > 65536 || r.height > 65536 {
+        return Err(at("render: \"width\" and \"height\" must be in 1..=65536"));
+    }
+    if r.spp == 0 {
+        return Err(at("render: \"spp\" must be at least 1"));
+    }
+    if r.max_depth > 1024 {
+        return Err(at("render: \"max_depth\" must be at most 1024"));
+    }
+    if !(r.exposure > 0.0 && r.exposure.is_finite()) {
+        return Err(at("render: \"exposure\" must be a positive number"));
+    }
+    if crate::render::filter::Filter::by_name(&r.filter).is_none() {
+        return Err(at(
+            "render: \"filter\" must be \"gaussian\", \"tent\" or \"box\"",
+        ));
+    }
+    Ok(())
+}
+
+/// Loads a PLY or OBJ mesh by extension; returns the mesh, OBJ's `usemtl`
+/// names by slot, and the count of dropped zero-area triangles.
+pub fn load_mesh(path: &Path) -> Result<(Mesh, Vec<String>, usize), SceneError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("ply") => {
+            let (m, r) = geometry::ply::read_ply(path)?;
+            Ok((m, Vec::new(), r.degenerate))
+        }
+        Some("obj") => {
+            let (m, r, names) = geometry::obj::read_obj(path)?;
+            Ok((m, names, r.degenerate))
+        }
+        _ => Err(SceneError::Invalid {
+            path: path.to_path_buf(),
+            message: "unknown mesh format (expected .ply or .obj)".into(),
+        }),
+    }
+}
+
+/// The material of each slot of a mesh: one `material` for all, a
+/// `materials` list by slot, or OBJ `usemtl` names matched to materials.
+fn mesh_materials(
+    scene: &LoadedScene,
+    desc: &MeshDesc,
+    slot_names: &[String],
+    lookup: &dyn Fn(&toml::Spanned<String>) -> Result<u32, SceneError>,
+) -> Result<Vec<u32>, SceneError> {
+    match (&desc.material, &desc.materials) {
+        (Some(m), None) => Ok(vec![lookup(m)?]),
+        (None, Some(list)) if !list.is_empty() => list.iter().map(lookup).collect(),
+        (None, None) if !slot_names.is_empty() => slot_names
+            .iter()
+            .map(|n| lookup(&toml::Spanned::new(desc.file_span(), n.clone())))
+            .collect(),
+        _ => Err(scene.error_at(
+            desc.file_span(),
+            "mesh: give exactly one of \"material\" or a non-empty \"materials\" list",
+        )),
+    }
+}
+
+/// The transform fields shared by meshes and instance declarations.
+impl TransformDesc {
+    pub fn world_from_object(&self) -> Result<Affine3A, String> {
+        if let Some(m) = &self.matrix {
+            if self.translate.is_some() || self.rotate.is_some() || self.scale.is_some() {
+                return Err("give either \"matrix\" or translate/rotate/scale, not both".into());
+            }
+            let r = |i: usize| Vec3::new(m[i * 4], m[i * 4 + 1], m[i * 4 + 2]);
+            let cols = glam::Mat3::from_cols(r(0), r(1), r(2)).transpose();
+            return Ok(Affine3A::from_mat3_translation(
+                cols,
+                Vec3::new(m[3], m[7], m[11]),
+            ));
+        }
+        let t = Vec3::from(self.translate.unwrap_or([0.0; 3]));
+        let [rx, ry, rz] = self.rotate.unwrap_or([0.0; 3]).map(f32::to_radians);
+        let rot = glam::Quat::from_euler(glam::EulerRot::ZYX, rz, ry, rx);
+        let s = match self.scale {
+            None => Vec3::ONE,
+            Some(Scale::Uniform(s)) => Vec3::splat(s),
+            Some(Scale::Axes(a)) => Vec3::from(a),
+        };
+        Ok(Affine3A::from_scale_rotation_translation(s, rot, t))
+    }
+}
