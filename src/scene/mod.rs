@@ -147,6 +147,31 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// Names the table and key at byte `offset`, as "[table] field `key`: ",
+/// from the nearest table header above and the key on that line.
+pub fn field_at(text: &str, offset: usize) -> String {
+    let offset = offset.min(text.len());
+    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("");
+    let header = text[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.split('#').next().unwrap_or(l).trim().to_string());
+    let key = line
+        .split_once('=')
+        .map(|(k, _)| k.trim())
+        .filter(|k| !k.is_empty() && !k.starts_with('['));
+    match (header, key) {
+        (Some(h), Some(k)) => format!("{h} field `{k}`: "),
+        (None, Some(k)) => format!("field `{k}`: "),
+        (Some(_), None) if line.trim_start().starts_with('[') => String::new(),
+        (Some(h), None) => format!("{h}: "),
+        (None, None) => String::new(),
+    }
+}
+
 /// Reads and parses a scene file (no validation beyond the types).
 pub fn load(path: &Path) -> Result<LoadedScene, SceneError> {
     let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
@@ -160,11 +185,15 @@ pub fn load(path: &Path) -> Result<LoadedScene, SceneError> {
 pub fn parse(path: &Path, text: String) -> Result<LoadedScene, SceneError> {
     let file: SceneFile = toml::from_str(&text).map_err(|e| {
         let (line, column) = e.span().map_or((0, 0), |s| line_col(&text, s.start));
+        let place = e
+            .span()
+            .map(|s| field_at(&text, s.start))
+            .unwrap_or_default();
         SceneError::At {
             path: path.to_path_buf(),
             line,
             column,
-            message: e.message().trim().to_string(),
+            message: format!("{place}{}", e.message().trim()),
         }
     })?;
     Ok(LoadedScene {
