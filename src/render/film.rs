@@ -52,7 +52,7 @@ pub fn render<I: Integrator>(
     let tiles: Vec<(u32, u32)> = (0..tiles_y)
         .flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty)))
         .collect();
-    let rendered: Vec<(u32, u32, Vec<(Vec3, Vec3, Vec3, f32)>, u64)> = tiles
+    let rendered: Vec<(u32, u32, Vec<PixelValue>, u64)> = tiles
         .par_iter()
         .map(|&(tx, ty)| {
             let (x0, y0) = (tx * TILE, ty * TILE);
@@ -98,14 +98,17 @@ pub fn render<I: Integrator>(
     film
 }
 
-/// All samples of one pixel: (radiance, albedo, normal, depth), rays.
+/// One finished pixel: radiance, albedo, normal, depth.
+type PixelValue = (Vec3, Vec3, Vec3, f32);
+
+/// All samples of one pixel, and the rays they traced.
 fn render_pixel<I: Integrator>(
     world: &World,
     integrator: &I,
     settings: &FilmSettings,
     x: u32,
     y: u32,
-) -> ((Vec3, Vec3, Vec3, f32), u64) {
+) -> (PixelValue, u64) {
     let pixel = y as u64 * settings.width as u64 + x as u64;
     let spp = settings.spp.max(1);
     let (mut c, mut a, mut n) = (Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);

@@ -97,9 +97,7 @@ pub fn uniform_triangle(u: Vec2) -> Vec2 {
 /// Veach's power heuristic with beta = 2.
 pub fn power_heuristic(pdf_a: f32, pdf_b: f32) -> f32 {
     let (a, b) = (pdf_a * pdf_a, pdf_b * pdf_b);
-    if a == 0.0 {
-        0.0
-    } else if b.is_infinite() {
+    if a == 0.0 || b.is_infinite() {
         0.0
     } else {
         a / (a + b)

@@ -365,7 +365,10 @@ pub fn build(
                 "sun: field \"direction\" must be a non-zero vector",
             ));
         }
-        if !(sun.irradiance >= 0.0) || !(0.0..=20.0).contains(&sun.angular_diameter) {
+        if sun.irradiance.is_nan()
+            || sun.irradiance < 0.0
+            || !(0.0..=20.0).contains(&sun.angular_diameter)
+        {
             return Err(scene.error_at(
                 sun_s.span(),
                 "sun: \"irradiance\" must be >= 0 and \"angular_diameter\" within [0, 20] degrees",
