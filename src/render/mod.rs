@@ -6,3 +6,4 @@ pub mod material;
 pub mod microfacet;
 pub mod sampler;
 pub mod sampling;
+pub mod sky;
