@@ -15,12 +15,15 @@
 //!   luminance distribution for Y, x and y, driven by the turbidity and the
 //!   sun direction, converted xyY -> XYZ -> linear sRGB. The sun disk itself
 //!   is not part of the sky (it is the separate sun light). With turbidity 3
-//!   and the sun 45 degrees up, the sky gives a horizontal plane roughly
-//!   150-250 W/m^2 against the sun's 1000 W/m^2, in line with measured
-//!   diffuse/direct ratios of clear days. The model is fit for the sun above
-//!   the horizon; a lower sun is clamped to the horizon. Below the horizon
-//!   the sky returns a dim constant: the radiance of a Lambertian ground of
-//!   albedo [`GROUND_ALBEDO`] lit by the sky alone.
+//!   and the sun 45 degrees up, the sky gives a horizontal plane about
+//!   290 W/m^2 (zenith radiance ~ (46, 74, 144)), against the sun's
+//!   1000 W/m^2: a diffuse/direct ratio of 0.29, at the bright end of clear
+//!   days (measured 0.1-0.3; Preetham's fit is known to run bright). Use
+//!   `strength` to dim it; turbidity 8 doubles the diffuse light. The model
+//!   is fit for the sun above the horizon; a lower sun is clamped to the
+//!   horizon. Below the horizon the sky returns a dim constant: the
+//!   radiance of a Lambertian ground of albedo [`GROUND_ALBEDO`] lit by the
+//!   sky alone (about 20 W/(m^2 sr) in the example above).
 //! * **envmap**: a latitude-longitude (equirectangular) linear EXR. Pixel
 //!   column u in [0, 1) is the azimuth, row v in [0, 1) the polar angle from
 //!   +y (v = 0 is the zenith); the image centre looks toward -z, u = 0.75
