@@ -882,4 +882,9 @@ fn unknown_toml_field_is_rejected_with_its_line() {
     assert!(msg.contains("line 4"), "{msg}");
     let span = e.span().unwrap();
     assert_eq!(&text[span.clone()], "colour");
+    // Integer components are accepted as colours.
+    let ok: File =
+        toml::from_str("[[material]]\nname = \"a\"\ntype = \"diffuse\"\ncolor = [1, 0, 0]\n")
+            .unwrap();
+    assert_eq!(ok.material[0].build().unwrap(), Material::diffuse(Vec3::X));
 }
