@@ -4,8 +4,10 @@
 //! `scene` (file format) -> `lsystem` (plants) -> `ecosystem` (placement)
 //! -> `lod` -> `accel` (BVH) -> `render` (integrators) -> `output` (images).
 
+pub mod accel;
 pub mod ecosystem;
 pub mod geometry;
 pub mod lsystem;
 pub mod output;
 pub mod render;
+pub mod scene;

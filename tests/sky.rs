@@ -72,7 +72,7 @@ fn envmap(
     strength: Option<f32>,
 ) -> Result<Sky, SkyError> {
     SkyDesc {
-        kind: "envmap".into(),
+        kind: Some("envmap".into()),
         file: Some(file.into()),
         rotation,
         strength,
@@ -122,7 +122,7 @@ fn check_sampling(sky: &Sky, label: &str) {
 #[test]
 fn constant_sky_is_uniform() {
     let sky = SkyDesc {
-        kind: "constant".into(),
+        kind: Some("constant".into()),
         color: Some([0.5, 0.6, 0.8]),
         strength: Some(2.0),
         ..SkyDesc::default()
@@ -307,13 +307,13 @@ fn envmap_errors_name_the_file() {
 fn sky_desc_errors_name_the_field() {
     let build = |d: SkyDesc| d.build(sun(30.0, 0.0), Path::new(".")).unwrap_err();
     let e = build(SkyDesc {
-        kind: "constant".into(),
+        kind: Some("constant".into()),
         turbidity: Some(3.0),
         ..SkyDesc::default()
     });
     assert_eq!(
         e.to_string(),
-        "sky: field \"turbidity\" is not used by type \"constant\""
+        "field \"turbidity\" is not used by type \"constant\""
     );
     let e = build(SkyDesc {
         turbidity: Some(20.0),
@@ -321,17 +321,17 @@ fn sky_desc_errors_name_the_field() {
     });
     assert_eq!(e.field(), "turbidity");
     let e = build(SkyDesc {
-        kind: "hosek".into(),
+        kind: Some("hosek".into()),
         ..SkyDesc::default()
     });
     assert!(matches!(e, SkyError::UnknownType { .. }));
     let e = build(SkyDesc {
-        kind: "envmap".into(),
+        kind: Some("envmap".into()),
         ..SkyDesc::default()
     });
     assert_eq!(e.field(), "file");
     let e = build(SkyDesc {
-        kind: "constant".into(),
+        kind: Some("constant".into()),
         color: Some([1.0, -1.0, 0.0]),
         ..SkyDesc::default()
     });
@@ -350,11 +350,20 @@ fn sky_table_parses_from_toml() {
         sky: SkyDesc,
     }
     let f: File = toml::from_str("[sky]\nturbidity = 4.0\n").unwrap();
-    assert_eq!(f.sky.kind, "preetham");
+    assert_eq!(f.sky.kind(), "preetham");
     assert!(matches!(
         f.sky.build(Vec3::Y, Path::new(".")).unwrap(),
         Sky::Preetham(_)
     ));
+    // The type is inferred from the fields when omitted.
+    let f: File = toml::from_str("[sky]\ncolor = [0.2, 0.3, 0.4]\n").unwrap();
+    assert_eq!(f.sky.kind(), "constant");
+    assert!(matches!(
+        f.sky.build(Vec3::Y, Path::new(".")).unwrap(),
+        Sky::Constant(_)
+    ));
+    let f: File = toml::from_str("[sky]\nfile = \"a.exr\"\n").unwrap();
+    assert_eq!(f.sky.kind(), "envmap");
     let e = toml::from_str::<File>("[sky]\ntype = \"constant\"\ncolour = [1, 1, 1]\n")
         .err()
         .unwrap();

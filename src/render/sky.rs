@@ -37,7 +37,9 @@
 //!
 //! ```toml
 //! [sky]
-//! type = "preetham"        # preetham | constant | envmap, default preetham
+//! type = "preetham"        # preetham | constant | envmap; when omitted:
+//!                          # envmap if `file` is given, constant if `color`
+//!                          # is, else preetham
 //! turbidity = 3.0          # preetham: 1.7 (very clear) .. 10 (hazy), default 3
 //! strength = 1.0           # all: radiance multiplier, default 1
 //!
@@ -417,16 +419,14 @@ impl Sky {
 // ---------------------------------------------------------------------------
 // Scene description
 
-fn default_kind() -> String {
-    "preetham".to_string()
-}
-
 /// The `[sky]` table (see the module docs).
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SkyDesc {
-    #[serde(rename = "type", default = "default_kind")]
-    pub kind: String,
+    /// `None`: "envmap" if `file` is given, "constant" if `color` is, else
+    /// "preetham".
+    #[serde(rename = "type")]
+    pub kind: Option<String>,
     pub turbidity: Option<f32>,
     pub color: Option<[f32; 3]>,
     pub strength: Option<f32>,
@@ -434,32 +434,19 @@ pub struct SkyDesc {
     pub rotation: Option<f32>,
 }
 
-impl Default for SkyDesc {
-    /// A Preetham sky of turbidity 3.
-    fn default() -> Self {
-        SkyDesc {
-            kind: default_kind(),
-            turbidity: None,
-            color: None,
-            strength: None,
-            file: None,
-            rotation: None,
-        }
-    }
-}
-
-/// Why a [`SkyDesc`] does not build.
+/// Why a [`SkyDesc`] does not build. Messages carry no "sky:" prefix: the
+/// scene loader adds the table name and line.
 #[derive(Debug, thiserror::Error)]
 pub enum SkyError {
-    #[error("sky: unknown type \"{kind}\" (expected preetham, constant or envmap)")]
+    #[error("unknown type \"{kind}\" (expected preetham, constant or envmap)")]
     UnknownType { kind: String },
-    #[error("sky: field \"{field}\" is not used by type \"{kind}\"")]
+    #[error("field \"{field}\" is not used by type \"{kind}\"")]
     UnusedField { field: &'static str, kind: String },
-    #[error("sky: field \"{field}\" {reason}")]
+    #[error("field \"{field}\" {reason}")]
     InvalidField { field: &'static str, reason: String },
-    #[error("sky: environment map \"{}\" not found", path.display())]
+    #[error("environment map \"{}\" not found", path.display())]
     MissingFile { path: PathBuf },
-    #[error("sky: cannot read environment map \"{}\": {message}", path.display())]
+    #[error("cannot read environment map \"{}\": {message}", path.display())]
     Exr { path: PathBuf, message: String },
 }
 
@@ -481,13 +468,23 @@ const SKY_TYPES: [(&str, &[&str]); 3] = [
 ];
 
 impl SkyDesc {
+    /// The sky type, explicit or inferred from the fields given.
+    pub fn kind(&self) -> &str {
+        match &self.kind {
+            Some(k) => k,
+            None if self.file.is_some() => "envmap",
+            None if self.color.is_some() => "constant",
+            None => "preetham",
+        }
+    }
+
     /// Builds the sky. `sun_direction` points from the scene toward the sun
     /// (world, y-up; need not be normalised); relative `file`s resolve
     /// against `base_dir`.
     pub fn build(&self, sun_direction: Vec3, base_dir: &Path) -> Result<Sky, SkyError> {
-        let Some((kind, allowed)) = SKY_TYPES.iter().find(|(t, _)| *t == self.kind) else {
+        let Some((kind, allowed)) = SKY_TYPES.iter().find(|(t, _)| *t == self.kind()) else {
             return Err(SkyError::UnknownType {
-                kind: self.kind.clone(),
+                kind: self.kind().to_string(),
             });
         };
         let set = [
