@@ -15,9 +15,17 @@ struct Args {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Print the string an L-system grammar derives.
+    Derive(cli::lsys::DeriveArgs),
+    /// Grow an L-system grammar into a PLY mesh.
+    Grow(cli::lsys::GrowArgs),
+}
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    match args.command {}
+    match args.command {
+        Command::Derive(a) => cli::lsys::derive(a),
+        Command::Grow(a) => cli::lsys::grow(a),
+    }
 }

@@ -1,1 +1,2 @@
 //! Command-line front end: argument parsing and progress only.
+pub mod lsys;
