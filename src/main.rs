@@ -20,12 +20,18 @@ struct Args {
 enum Command {
     /// Render a scene or ecosystem file to PNG (and EXR).
     Render(cli::render::RenderArgs),
+    /// Print the string an L-system grammar derives.
+    Derive(cli::lsys::DeriveArgs),
+    /// Grow an L-system grammar into a PLY mesh.
+    Grow(cli::lsys::GrowArgs),
 }
 
 fn main() {
     let args = Args::parse();
     let result = match args.command {
         Command::Render(a) => cli::render::run(a),
+        Command::Derive(a) => cli::lsys::derive(a),
+        Command::Grow(a) => cli::lsys::grow(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,5 +1,6 @@
 //! Command-line front end: argument parsing and progress only.
 
+pub mod lsys;
 pub mod render;
 
 use indicatif::{ProgressBar, ProgressStyle};
