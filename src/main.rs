@@ -15,9 +15,14 @@ struct Args {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Grow an ecosystem file's plants and write them as an instance file.
+    Simulate(cli::simulate::SimulateArgs),
+}
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    match args.command {}
+    match args.command {
+        Command::Simulate(a) => cli::simulate::run(a),
+    }
 }

@@ -1,1 +1,3 @@
 //! Command-line front end: argument parsing and progress only.
+
+pub mod simulate;

@@ -1,1 +1,595 @@
-//! Ecosystem simulation after Deussen et al. 1998.
+//! Ecosystems: a terrain, species with ecological parameters, and the plants
+//! they grow into.
+//!
+//! Three ways to populate a terrain (`[simulation] mode`):
+//! * `"simulate"`: the competition model of Deussen et al. 1998 (the vlab
+//!   `ecosystem` model, after Lane and Prusinkiewicz): plants are circles that
+//!   grow, seed, age and die; overlapping circles compete; see [`simulate`].
+//! * `"poisson"`: Poisson-disk placement per species with `min_distance`,
+//!   thinned by density maps and the preference curves; see [`placement`].
+//! * `"clustered"`: a Thomas (Gaussian) or Matern (disk) cluster process.
+//!
+//! The ecosystem file is the scene file: this module reads `[terrain]`,
+//! `[[species]]` and `[simulation]` and ignores the other tables (`[render]`,
+//! `[camera]`, ...), which belong to the scene loader.
+//!
+//! ```toml
+//! [terrain]
+//! size = [200.0, 200.0]
+//! [terrain.noise]
+//! frequency = 0.01
+//! height = 20.0
+//!
+//! [[species]]
+//! name = "birch"
+//! grammar = "plants/birch.lsys"   # read by the L-system stage, ignored here
+//! variants = 3
+//! [species.ecology]
+//! max_radius = 3.0
+//! max_height = 15.0
+//! growth_rate = 0.25
+//! lifespan = 80.0
+//! seeds_per_year = 4.0
+//!
+//! [simulation]
+//! mode = "simulate"         # "simulate" (default), "poisson" or "clustered"
+//! steps = 150               # years
+//! seed = 1
+//! initial_plants = 2000     # per species (or initial_density, plants per m^2 per species)
+//! max_plants = 1000000      # cap on living plants; seedlings beyond it are not sown
+//! density_map = "map.png"   # optional greyscale map scaling direct placement of every species
+//! poisson_passes = 10       # dart-throwing passes per cell in "poisson" mode
+//! [simulation.cluster]      # for mode = "clustered"
+//! kernel = "thomas"         # "thomas" (Gaussian offsets) or "matern" (uniform in a disk)
+//! parents_per_hectare = 4.0
+//! plants_per_cluster = 12.0 # mean (Poisson)
+//! radius = 6.0              # m: sigma (thomas) or disk radius (matern); default the species' dispersal
+//! ```
+//!
+//! The result is a list of [`Plant`]s (position on the terrain surface, yaw,
+//! tilt, scale from age) and per-step [`stats::Stats`]; [`to_instances`]
+//! turns plants into an instance file with prototypes named `species:variant`.
+
+pub mod grid;
+pub mod noise;
+pub mod placement;
+pub mod simulate;
+pub mod species;
+pub mod stats;
+pub mod terrain;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use glam::{Affine3A, Mat3A, Vec3, Vec3A};
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::instance_file::{InstanceFileError, InstanceList, InstanceRecord};
+
+pub use simulate::simulate;
+pub use species::{GrowthCurve, SpeciesEcology, Trapezoid};
+pub use stats::Stats;
+pub use terrain::{GreyMap, Terrain, TerrainDesc};
+
+/// A validation failure: the dotted path of the field and what is wrong.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct ValidationError {
+    pub field: String,
+    pub message: String,
+}
+
+impl ValidationError {
+    pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+fn file_prefix(file: &Option<PathBuf>) -> String {
+    file.as_ref()
+        .map(|f| format!("{}: ", f.display()))
+        .unwrap_or_default()
+}
+
+/// Errors of the ecosystem stage.
+#[derive(Debug, thiserror::Error)]
+pub enum EcosystemError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// TOML syntax or shape; the message carries line and column.
+    #[error("{}: {message}", path.display())]
+    Parse { path: PathBuf, message: String },
+    #[error("{}{error}", file_prefix(file))]
+    Invalid {
+        file: Option<PathBuf>,
+        error: ValidationError,
+    },
+    #[error("heightmap {}: {reason}", path.display())]
+    Heightmap { path: PathBuf, reason: String },
+    #[error("image {}: {reason}", path.display())]
+    Image { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Instances(#[from] InstanceFileError),
+}
+
+impl From<ValidationError> for EcosystemError {
+    fn from(error: ValidationError) -> Self {
+        Self::Invalid { file: None, error }
+    }
+}
+
+/// Something worth telling the user that does not stop the run.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Warning {
+    /// No sample of the terrain suits the species' preferences.
+    NoHabitat { species: String },
+    /// The living-plant cap was reached (first step it happened).
+    CapReached { step: u32, max_plants: u64 },
+}
+
+impl fmt::Display for Warning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Warning::NoHabitat { species } => write!(
+                f,
+                "species '{species}': no place on the terrain suits its altitude, slope and \
+                 moisture preferences; it will not grow"
+            ),
+            Warning::CapReached { step, max_plants } => write!(
+                f,
+                "step {step}: the cap of {max_plants} plants was reached; fewer seedlings are sown"
+            ),
+        }
+    }
+}
+
+/// How the terrain is populated.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    #[default]
+    Simulate,
+    Poisson,
+    Clustered,
+}
+
+/// Offsets of a cluster process.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ClusterKernel {
+    /// Gaussian offsets with standard deviation `radius`.
+    #[default]
+    Thomas,
+    /// Uniform offsets in a disk of `radius`.
+    Matern,
+}
+
+/// `[simulation.cluster]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ClusterDesc {
+    #[serde(default)]
+    pub kernel: ClusterKernel,
+    /// Cluster centres per hectare (10 000 m^2), per species.
+    pub parents_per_hectare: f32,
+    /// Mean plants per cluster.
+    pub plants_per_cluster: f32,
+    /// Cluster radius (m); default the species' dispersal.
+    #[serde(default)]
+    pub radius: Option<f32>,
+}
+
+fn default_steps() -> u32 {
+    100
+}
+fn default_max_plants() -> u64 {
+    1_000_000
+}
+fn default_passes() -> u32 {
+    10
+}
+
+/// The `[simulation]` table (see the module docs).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationDesc {
+    #[serde(default)]
+    pub mode: Mode,
+    /// Years simulated.
+    #[serde(default = "default_steps")]
+    pub steps: u32,
+    #[serde(default)]
+    pub seed: u64,
+    /// Initial seedlings per species (default 1000 unless `initial_density` is given).
+    #[serde(default)]
+    pub initial_plants: Option<u64>,
+    /// Initial seedlings per m^2 per species.
+    #[serde(default)]
+    pub initial_density: Option<f32>,
+    /// Cap on living plants.
+    #[serde(default = "default_max_plants")]
+    pub max_plants: u64,
+    /// Greyscale map scaling direct placement for every species.
+    #[serde(default)]
+    pub density_map: Option<PathBuf>,
+    /// Dart-throwing passes per grid cell in Poisson-disk placement.
+    #[serde(default = "default_passes")]
+    pub poisson_passes: u32,
+    #[serde(default)]
+    pub cluster: Option<ClusterDesc>,
+}
+
+impl Default for SimulationDesc {
+    fn default() -> Self {
+        Self {
+            mode: Mode::Simulate,
+            steps: default_steps(),
+            seed: 0,
+            initial_plants: None,
+            initial_density: None,
+            max_plants: default_max_plants(),
+            density_map: None,
+            poisson_passes: default_passes(),
+            cluster: None,
+        }
+    }
+}
+
+/// Largest number of plants any mode produces (indices are u32).
+pub const PLANT_LIMIT: u64 = 1 << 31;
+
+impl SimulationDesc {
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        if self.initial_plants.is_some() && self.initial_density.is_some() {
+            return Err(ValidationError::new(
+                "simulation.initial_density",
+                "give initial_plants or initial_density, not both",
+            ));
+        }
+        if let Some(d) = self.initial_density {
+            species::non_negative("simulation.initial_density", d)?;
+        }
+        if self.steps > 100_000 {
+            return Err(ValidationError::new(
+                "simulation.steps",
+                format!("{} years is more than 100000", self.steps),
+            ));
+        }
+        if self.max_plants == 0 || self.max_plants > PLANT_LIMIT {
+            return Err(ValidationError::new(
+                "simulation.max_plants",
+                format!("must be in [1, {PLANT_LIMIT}], got {}", self.max_plants),
+            ));
+        }
+        if self.poisson_passes == 0 || self.poisson_passes > 1000 {
+            return Err(ValidationError::new(
+                "simulation.poisson_passes",
+                format!("must be in [1, 1000], got {}", self.poisson_passes),
+            ));
+        }
+        if let Some(c) = &self.cluster {
+            species::non_negative("simulation.cluster.parents_per_hectare", c.parents_per_hectare)?;
+            species::non_negative("simulation.cluster.plants_per_cluster", c.plants_per_cluster)?;
+            if let Some(r) = c.radius {
+                species::non_negative("simulation.cluster.radius", r)?;
+            }
+        }
+        if self.mode == Mode::Clustered && self.cluster.is_none() {
+            return Err(ValidationError::new(
+                "simulation.cluster",
+                "mode = \"clustered\" needs a [simulation.cluster] table",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One `[[species]]` entry. Keys used by other stages are accepted so the
+/// file keeps one shape.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SpeciesDesc {
+    pub name: String,
+    pub ecology: SpeciesEcology,
+    #[serde(default)]
+    pub grammar: Option<PathBuf>,
+    #[serde(default)]
+    pub variants: Option<u32>,
+    #[serde(default)]
+    pub mesh: Option<PathBuf>,
+    #[serde(default)]
+    pub materials: Option<toml::Table>,
+}
+
+/// The parts of an ecosystem file this stage reads. Other top-level tables
+/// are ignored (no `deny_unknown_fields` here on purpose).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+pub struct EcosystemFile {
+    pub terrain: TerrainDesc,
+    #[serde(default)]
+    pub species: Vec<SpeciesDesc>,
+    #[serde(default)]
+    pub simulation: SimulationDesc,
+    /// Folder relative paths resolve against.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+/// A species ready to simulate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Species {
+    pub name: String,
+    pub ecology: SpeciesEcology,
+    /// Number of prototypes to draw from (>= 1).
+    pub variants: u16,
+    /// Loaded `ecology.density_map`.
+    pub density: Option<GreyMap>,
+}
+
+impl Species {
+    pub fn new(name: impl Into<String>, ecology: SpeciesEcology) -> Self {
+        let variants = ecology.variants.unwrap_or(1).max(1);
+        Self {
+            name: name.into(),
+            ecology,
+            variants,
+            density: None,
+        }
+    }
+}
+
+/// A loaded, validated ecosystem.
+#[derive(Clone, Debug)]
+pub struct Ecosystem {
+    pub terrain: Terrain,
+    pub species: Vec<Species>,
+    pub simulation: SimulationDesc,
+    /// Loaded `simulation.density_map`.
+    pub density: Option<GreyMap>,
+}
+
+impl EcosystemFile {
+    /// Reads and validates an ecosystem file.
+    pub fn load(path: &Path) -> Result<Self, EcosystemError> {
+        let text = std::fs::read_to_string(path).map_err(|source| EcosystemError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let base = path.parent().unwrap_or(Path::new(".")).to_owned();
+        Self::parse(&text, path, &base)
+    }
+
+    /// Parses `text`; `path` names the file in errors.
+    pub fn parse(text: &str, path: &Path, base_dir: &Path) -> Result<Self, EcosystemError> {
+        let mut f: Self = toml::from_str(text).map_err(|e| EcosystemError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        f.base_dir = base_dir.to_owned();
+        f.validate().map_err(|error| EcosystemError::Invalid {
+            file: Some(path.to_owned()),
+            error,
+        })?;
+        Ok(f)
+    }
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        self.terrain.validate()?;
+        self.simulation.validate()?;
+        if self.species.len() > u16::MAX as usize {
+            return Err(ValidationError::new("species", "more than 65535 species"));
+        }
+        for (i, s) in self.species.iter().enumerate() {
+            let field = format!("species[{i}]");
+            if s.name.is_empty() || s.name.contains(|c: char| c.is_whitespace() || c == ':') {
+                return Err(ValidationError::new(
+                    format!("{field}.name"),
+                    format!("'{}' must be non-empty without spaces or ':'", s.name),
+                ));
+            }
+            if self.species[..i].iter().any(|o| o.name == s.name) {
+                return Err(ValidationError::new(
+                    format!("{field}.name"),
+                    format!("'{}' is used by an earlier species", s.name),
+                ));
+            }
+            s.ecology.validate(&format!("{field}.ecology"))?;
+            match (s.variants, s.ecology.variants) {
+                (Some(0), _) => {
+                    return Err(ValidationError::new(format!("{field}.variants"), "must be at least 1"));
+                }
+                (Some(a), Some(b)) if a != b as u32 => {
+                    return Err(ValidationError::new(
+                        format!("{field}.ecology.variants"),
+                        format!("{b} differs from the species' variants = {a}"),
+                    ));
+                }
+                (Some(a), _) if a > u16::MAX as u32 => {
+                    return Err(ValidationError::new(format!("{field}.variants"), "more than 65535"));
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// Loads the terrain and maps.
+    pub fn build(&self) -> Result<Ecosystem, EcosystemError> {
+        let terrain = Terrain::from_desc(&self.terrain, &self.base_dir)?;
+        let mut species = Vec::with_capacity(self.species.len());
+        for s in &self.species {
+            let mut sp = Species::new(s.name.clone(), s.ecology.clone());
+            sp.variants = s
+                .ecology
+                .variants
+                .or(s.variants.map(|v| v as u16))
+                .unwrap_or(1)
+                .max(1);
+            if let Some(p) = &s.ecology.density_map {
+                sp.density = Some(GreyMap::load(&self.base_dir.join(p))?);
+            }
+            species.push(sp);
+        }
+        let density = match &self.simulation.density_map {
+            Some(p) => Some(GreyMap::load(&self.base_dir.join(p))?),
+            None => None,
+        };
+        Ok(Ecosystem {
+            terrain,
+            species,
+            simulation: self.simulation.clone(),
+            density,
+        })
+    }
+}
+
+/// Progress of a run: `done` out of `total` units (years or species).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Progress {
+    pub done: u64,
+    pub total: u64,
+    /// Living plants so far.
+    pub plants: u64,
+}
+
+/// What a run produces.
+#[derive(Clone, Debug, Default)]
+pub struct SimResult {
+    pub plants: Vec<Plant>,
+    /// Per-step statistics (empty for direct placement).
+    pub stats: Stats,
+    pub warnings: Vec<Warning>,
+}
+
+impl Ecosystem {
+    /// Populates the terrain as `[simulation] mode` asks.
+    pub fn run(&self, progress: impl FnMut(Progress)) -> Result<SimResult, EcosystemError> {
+        match self.simulation.mode {
+            Mode::Simulate => simulate(&self.terrain, &self.species, &self.simulation, progress),
+            Mode::Poisson => placement::poisson(
+                &self.terrain,
+                &self.species,
+                &self.simulation,
+                self.density.as_ref(),
+                progress,
+            ),
+            Mode::Clustered => placement::clustered(
+                &self.terrain,
+                &self.species,
+                &self.simulation,
+                self.density.as_ref(),
+                progress,
+            ),
+        }
+    }
+
+    /// The instance list of `plants`, prototypes named `species:variant`.
+    pub fn instances(&self, plants: &[Plant]) -> InstanceList {
+        to_instances(plants, &self.species)
+    }
+}
+
+/// A placed plant. 32 bytes, `Copy`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
+pub struct Plant {
+    /// Index into the species list.
+    pub species: u16,
+    /// Prototype variant, `< variants` of the species.
+    pub variant: u16,
+    /// On the terrain surface.
+    pub position: Vec3,
+    /// Rotation about y (radians).
+    pub yaw: f32,
+    /// Lean about the plant's own x axis (radians).
+    pub tilt: f32,
+    /// Uniform scale: radius / max radius of the species.
+    pub scale: f32,
+    /// Years.
+    pub age: f32,
+}
+
+const _: () = assert!(std::mem::size_of::<Plant>() == 32);
+
+impl Plant {
+    /// `translate(position) * rotate_y(yaw) * rotate_x(tilt) * scale`.
+    pub fn world_from_object(&self) -> Affine3A {
+        let m = Mat3A::from_rotation_y(self.yaw)
+            * Mat3A::from_rotation_x(self.tilt)
+            * Mat3A::from_diagonal(Vec3::splat(self.scale));
+        Affine3A::from_mat3_translation(m.into(), self.position)
+    }
+}
+
+/// Row-major 3x4 `[m00 m01 m02 m03 m10 ...]` of an affine transform.
+pub fn affine_rows(a: &Affine3A) -> [f32; 12] {
+    let (c, t): (Mat3A, Vec3A) = (a.matrix3, a.translation);
+    [
+        c.x_axis.x, c.y_axis.x, c.z_axis.x, t.x, //
+        c.x_axis.y, c.y_axis.y, c.z_axis.y, t.y, //
+        c.x_axis.z, c.y_axis.z, c.z_axis.z, t.z,
+    ]
+}
+
+/// Plants to an instance list: one prototype `name:variant` per variant of
+/// every species, in species order.
+pub fn to_instances(plants: &[Plant], species: &[Species]) -> InstanceList {
+    let mut prototypes = Vec::new();
+    let mut first = Vec::with_capacity(species.len());
+    for s in species {
+        first.push(prototypes.len() as u32);
+        for v in 0..s.variants {
+            prototypes.push(format!("{}:{v}", s.name));
+        }
+    }
+    let records = plants
+        .iter()
+        .map(|p| InstanceRecord {
+            prototype: first[p.species as usize]
+                + (p.variant as u32).min(species[p.species as usize].variants as u32 - 1),
+            world_from_object: affine_rows(&p.world_from_object()),
+        })
+        .collect();
+    InstanceList {
+        prototypes,
+        records,
+    }
+}
+
+// --- keyed randomness -------------------------------------------------------
+
+/// SplitMix64 finaliser: a bijective mix of 64 bits.
+#[inline]
+pub(crate) fn mix64(mut x: u64) -> u64 {
+    x ^= x >> 30;
+    x = x.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x ^= x >> 27;
+    x = x.wrapping_mul(0x94d0_49bb_133f_11eb);
+    x ^ (x >> 31)
+}
+
+/// A key from a seed and indices; different index tuples give independent keys.
+#[inline]
+pub(crate) fn key(seed: u64, a: u64, b: u64, c: u64) -> u64 {
+    mix64(mix64(mix64(mix64(seed ^ 0x243f_6a88_85a3_08d3) ^ a) ^ b) ^ c)
+}
+
+/// A PCG stream for a key.
+#[inline]
+pub(crate) fn rng(k: u64) -> rand_pcg::Pcg32 {
+    rand_pcg::Pcg32::seed_from_u64(k)
+}
+
+/// A uniform f32 in [0, 1) from the top bits of a hash.
+#[inline]
+pub(crate) fn unit(h: u64) -> f32 {
+    (h >> 40) as f32 * (1.0 / 16_777_216.0)
+}

@@ -1,0 +1,91 @@
+//! `sylva simulate FILE [--steps N] [--seed S] -o plants.inst [--stats stats.csv] [--plot stats.png]`
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use sylva::ecosystem::{EcosystemFile, Mode};
+use sylva::geometry::instance_file;
+
+/// Arguments of `sylva simulate`.
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// The ecosystem file (TOML).
+    pub file: PathBuf,
+    /// Years to simulate (overrides `[simulation] steps`).
+    #[arg(long)]
+    pub steps: Option<u32>,
+    /// Random seed (overrides `[simulation] seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output instance file: binary for `.instb`, text otherwise.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Per-step counts and mean radii per species as CSV.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// Plot of population and mean radius over time as PNG.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
+    let mut file = EcosystemFile::load(&args.file)?;
+    if let Some(s) = args.steps {
+        file.simulation.steps = s;
+    }
+    if let Some(s) = args.seed {
+        file.simulation.seed = s;
+    }
+    file.simulation.validate()?;
+    let eco = file.build()?;
+    let unit = if eco.simulation.mode == Mode::Simulate { "years" } else { "species" };
+    let total = match eco.simulation.mode {
+        Mode::Simulate => eco.simulation.steps as u64,
+        _ => eco.species.len() as u64,
+    };
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {unit} {{msg}}"
+        ))
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    let start = Instant::now();
+    let result = eco.run(|p| {
+        bar.set_position(p.done);
+        bar.set_message(format!("{} plants", p.plants));
+    })?;
+    bar.finish_and_clear();
+    for w in &result.warnings {
+        eprintln!("warning: {w}");
+    }
+    let list = eco.instances(&result.plants);
+    instance_file::write(&args.output, &list)?;
+    eprintln!(
+        "{} plants in {:.2} s -> {}",
+        result.plants.len(),
+        start.elapsed().as_secs_f64(),
+        args.output.display()
+    );
+    if let Some(row) = result.stats.len().checked_sub(1) {
+        for (s, name) in result.stats.species.iter().enumerate() {
+            eprintln!(
+                "  {name}: {} plants, mean radius {:.3} m",
+                result.stats.count(row, s),
+                result.stats.radius(row, s)
+            );
+        }
+    }
+    if let Some(p) = &args.stats {
+        result.stats.write_csv(p).with_context(|| "writing the statistics")?;
+    }
+    if let Some(p) = &args.plot {
+        result.stats.write_plot(p, 960, 720).with_context(|| "writing the plot")?;
+    }
+    Ok(())
+}

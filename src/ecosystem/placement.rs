@@ -1,0 +1,382 @@
+//! Direct placement: Poisson-disk and clustered point processes, thinned by
+//! density maps and the species' preference curves.
+//!
+//! **Poisson disk** (`mode = "poisson"`): each species gets a Poisson-disk
+//! set with its own `min_distance` over the whole terrain, independently of
+//! the other species (grass grows under trees). The set is built by
+//! grid-based dart throwing (after Dunbar and Humphreys 2006, with the
+//! phase-parallel scheme of Wei 2008): a grid of cells `d / sqrt(2)` wide
+//! holds at most one point each; in each pass every empty cell throws one
+//! dart, uniform in the cell, kept if no point lies within `d` (only the
+//! 5x5 neighbourhood can). Cells are grouped in tiles of 16x16 and tiles in
+//! four colours like a 2x2 checkerboard: tiles of one colour are at least a
+//! tile apart, so they fill in parallel without ever reading a cell another
+//! thread writes, and each tile runs all its passes before the next colour
+//! starts. A dart's position is a hash of (seed, species, cell, pass), so
+//! the set is identical for any number of threads.
+//!
+//! The set is then thinned: a point survives with probability
+//! `density_map * species.density_map * suitability`, which keeps the
+//! minimum distance and makes the density proportional to that product.
+//! Plants get a random age in `[0.25, 1] x lifespan` and the size their
+//! growth curve gives at that age and site.
+//!
+//! **Clustered** (`mode = "clustered"`): cluster centres form a Poisson
+//! process (`parents_per_hectare`) over the terrain grown by the cluster
+//! reach (so edges are not thinner); each has a Poisson number of plants
+//! (mean `plants_per_cluster`) offset by a Gaussian of standard deviation
+//! `radius` (Thomas process) or uniformly in a disk of `radius` (Matern
+//! cluster process), then thinned as above.
+
+use std::f32::consts::SQRT_2;
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+
+use glam::Vec2;
+use rand::{Rng, RngExt};
+use rayon::prelude::*;
+
+use super::simulate::{SimPlant, check_inputs, finish, suitability};
+use super::{
+    ClusterKernel, EcosystemError, GreyMap, Plant, Progress, SimResult, SimulationDesc, Species,
+    Stats, Terrain, ValidationError, Warning, key, mix64, rng, unit,
+};
+
+const TILE: usize = 16;
+const EMPTY: u64 = u64::MAX;
+/// Points per d^2 of a saturated dart-throwing set (packing about 0.55).
+const SATURATION: f64 = 0.7;
+/// Largest grid a species may allocate (8 bytes a cell).
+const MAX_CELLS: u64 = 1 << 31;
+
+const STREAM_DART: u64 = 11;
+const STREAM_THIN: u64 = 12;
+const STREAM_CLUSTER: u64 = 13;
+
+#[inline]
+fn pack(p: Vec2) -> u64 {
+    ((p.x.to_bits() as u64) << 32) | p.y.to_bits() as u64
+}
+
+#[inline]
+fn unpack(v: u64) -> Vec2 {
+    Vec2::new(f32::from_bits((v >> 32) as u32), f32::from_bits(v as u32))
+}
+
+/// A Poisson-disk set with minimum distance `d` over `[lo, hi]`
+/// (see the module docs), in row-major cell order.
+pub fn poisson_disk(lo: Vec2, hi: Vec2, d: f32, seed: u64, passes: u32) -> Vec<Vec2> {
+    let ext = hi - lo;
+    if !(d > 0.0 && ext.x > 0.0 && ext.y > 0.0) {
+        return Vec::new();
+    }
+    let c = d / SQRT_2;
+    let nx = ((ext.x / c).ceil() as usize).max(1);
+    let nz = ((ext.y / c).ceil() as usize).max(1);
+    let cells: Vec<AtomicU64> = (0..nx * nz)
+        .into_par_iter()
+        .map(|_| AtomicU64::new(EMPTY))
+        .collect();
+    let (tx, tz) = (nx.div_ceil(TILE), nz.div_ceil(TILE));
+    let d2 = d * d;
+    for colour in 0..4 {
+        let (ax, az) = (colour & 1, colour >> 1);
+        let tiles: Vec<(usize, usize)> = (0..tz)
+            .filter(|t| t % 2 == az)
+            .flat_map(|j| (0..tx).filter(|t| t % 2 == ax).map(move |i| (i, j)))
+            .collect();
+        tiles.par_iter().for_each(|&(ti, tj)| {
+            let (x0, x1) = (ti * TILE, ((ti + 1) * TILE).min(nx));
+            let (z0, z1) = (tj * TILE, ((tj + 1) * TILE).min(nz));
+            for pass in 0..passes {
+                for cz in z0..z1 {
+                    for cx in x0..x1 {
+                        let idx = cz * nx + cx;
+                        if cells[idx].load(Relaxed) != EMPTY {
+                            continue;
+                        }
+                        let h = key(seed, STREAM_DART, idx as u64, pass as u64);
+                        let p = lo
+                            + c * Vec2::new(cx as f32 + unit(h), cz as f32 + unit(h << 24));
+                        if p.x > hi.x || p.y > hi.y {
+                            continue;
+                        }
+                        if free(&cells, nx, nz, cx, cz, p, d2) {
+                            cells[idx].store(pack(p), Relaxed);
+                        }
+                    }
+                }
+            }
+        });
+    }
+    cells
+        .par_chunks(nx)
+        .flat_map_iter(|row| {
+            row.iter()
+                .map(|v| v.load(Relaxed))
+                .filter(|&v| v != EMPTY)
+                .map(unpack)
+        })
+        .collect()
+}
+
+/// No stored point within `sqrt(d2)` of `p` (cell `(cx, cz)`).
+#[inline]
+fn free(cells: &[AtomicU64], nx: usize, nz: usize, cx: usize, cz: usize, p: Vec2, d2: f32) -> bool {
+    let (cx, cz) = (cx as isize, cz as isize);
+    for dz in -2..=2isize {
+        let z = cz + dz;
+        if z < 0 || z >= nz as isize {
+            continue;
+        }
+        for dx in -2..=2isize {
+            let x = cx + dx;
+            // Corner cells are at least d away.
+            if x < 0 || x >= nx as isize || (dx.abs() == 2 && dz.abs() == 2) {
+                continue;
+            }
+            let v = cells[z as usize * nx + x as usize].load(Relaxed);
+            if v != EMPTY && unpack(v).distance_squared(p) < d2 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// Probability of keeping a point: maps times suitability.
+#[inline]
+fn keep_probability(terrain: &Terrain, sp: &Species, global: Option<&GreyMap>, p: Vec2) -> f32 {
+    let (u, v) = terrain.uv(p.x, p.y);
+    let m = global.map_or(1.0, |g| g.sample(u, v)) * sp.density.as_ref().map_or(1.0, |g| g.sample(u, v));
+    if m <= 0.0 {
+        return 0.0;
+    }
+    m * suitability(terrain, sp, p.x, p.y)
+}
+
+/// Mean keep probability over a 64x64 lattice: to estimate counts up front.
+fn mean_keep(terrain: &Terrain, sp: &Species, global: Option<&GreyMap>) -> f64 {
+    let lo = terrain.min_corner();
+    let mut sum = 0.0;
+    for j in 0..64 {
+        for i in 0..64 {
+            let p = lo + terrain.size * Vec2::new((i as f32 + 0.5) / 64.0, (j as f32 + 0.5) / 64.0);
+            sum += keep_probability(terrain, sp, global, p) as f64;
+        }
+    }
+    sum / 4096.0
+}
+
+/// A plant of species `s` at `p` with a random age; `None` if thinned away.
+#[inline]
+fn place(terrain: &Terrain, species: &[Species], s: usize, global: Option<&GreyMap>, p: Vec2, h: u64) -> Option<Plant> {
+    let sp = &species[s];
+    if !terrain.contains(p.x, p.y) {
+        return None;
+    }
+    let keep = keep_probability(terrain, sp, global, p);
+    if !(keep > 0.0 && unit(h) < keep) {
+        return None;
+    }
+    let e = &sp.ecology;
+    let fitness = suitability(terrain, sp, p.x, p.y);
+    let h2 = mix64(h);
+    let age = e.lifespan * (0.25 + 0.75 * unit(h2));
+    let r = e.grow(e.seedling_radius(), age, fitness);
+    let sim = SimPlant {
+        x: p.x,
+        z: p.y,
+        r,
+        age,
+        fitness,
+        lifespan: e.lifespan,
+        tag: (mix64(h2) >> 32) as u32,
+        species: s as u16,
+        _pad: 0,
+    };
+    Some(finish(terrain, sp, &sim))
+}
+
+fn too_many(name: &str, estimate: f64, max: u64) -> EcosystemError {
+    ValidationError::new(
+        "simulation.max_plants",
+        format!(
+            "species '{name}' would place about {estimate:.0} plants, more than max_plants = {max}; \
+             raise max_plants or the species' min_distance"
+        ),
+    )
+    .into()
+}
+
+/// Poisson-disk placement of every species (see the module docs).
+pub fn poisson(
+    terrain: &Terrain,
+    species: &[Species],
+    sim: &SimulationDesc,
+    global: Option<&GreyMap>,
+    mut progress: impl FnMut(Progress),
+) -> Result<SimResult, EcosystemError> {
+    let mut warnings = check_inputs(terrain, species, sim)?;
+    let lo = terrain.min_corner();
+    let hi = lo + terrain.size;
+    let area = (terrain.size.x * terrain.size.y) as f64;
+    let mut plants = Vec::new();
+    for (s, sp) in species.iter().enumerate() {
+        let d = sp.ecology.min_distance();
+        let cells = area / (d as f64 * d as f64 / 2.0);
+        let estimate = SATURATION * area / (d as f64 * d as f64) * mean_keep(terrain, sp, global);
+        if cells > MAX_CELLS as f64 || plants.len() as f64 + estimate > sim.max_plants as f64 * 1.05 {
+            return Err(too_many(&sp.name, estimate.max(cells * 0.35), sim.max_plants));
+        }
+        if !warnings.contains(&Warning::NoHabitat {
+            species: sp.name.clone(),
+        }) {
+            let seed = mix64(sim.seed ^ ((s as u64) << 48));
+            let points = poisson_disk(lo, hi, d, seed, sim.poisson_passes);
+            let placed: Vec<Plant> = points
+                .par_iter()
+                .enumerate()
+                .with_min_len(4096)
+                .filter_map(|(k, &p)| {
+                    place(terrain, species, s, global, p, key(sim.seed, STREAM_THIN, s as u64, k as u64))
+                })
+                .collect();
+            drop(points);
+            plants.extend_from_slice(&placed);
+        }
+        progress(Progress {
+            done: s as u64 + 1,
+            total: species.len() as u64,
+            plants: plants.len() as u64,
+        });
+    }
+    cap(&mut plants, sim, &mut warnings);
+    Ok(SimResult {
+        plants,
+        stats: Stats::new(species.iter().map(|s| s.name.clone()).collect()),
+        warnings,
+    })
+}
+
+fn cap(plants: &mut Vec<Plant>, sim: &SimulationDesc, warnings: &mut Vec<Warning>) {
+    if plants.len() as u64 > sim.max_plants {
+        plants.truncate(sim.max_plants as usize);
+        warnings.push(Warning::CapReached {
+            step: 0,
+            max_plants: sim.max_plants,
+        });
+    }
+}
+
+/// A Poisson-distributed count with mean `lambda` (Knuth below 30, a
+/// rounded normal above).
+fn poisson_count(g: &mut impl Rng, lambda: f64) -> u64 {
+    if lambda <= 0.0 {
+        0
+    } else if lambda < 30.0 {
+        let l = (-lambda).exp();
+        let mut k = 0;
+        let mut p = 1.0;
+        loop {
+            p *= g.random::<f64>();
+            if p <= l {
+                return k;
+            }
+            k += 1;
+        }
+    } else {
+        let n = (-2.0 * (1.0 - g.random::<f64>()).ln()).sqrt()
+            * (std::f64::consts::TAU * g.random::<f64>()).cos();
+        (lambda + lambda.sqrt() * n).round().max(0.0) as u64
+    }
+}
+
+/// Clustered placement (Thomas or Matern cluster process).
+pub fn clustered(
+    terrain: &Terrain,
+    species: &[Species],
+    sim: &SimulationDesc,
+    global: Option<&GreyMap>,
+    mut progress: impl FnMut(Progress),
+) -> Result<SimResult, EcosystemError> {
+    let mut warnings = check_inputs(terrain, species, sim)?;
+    let Some(cl) = &sim.cluster else {
+        return Err(ValidationError::new(
+            "simulation.cluster",
+            "clustered placement needs a [simulation.cluster] table",
+        )
+        .into());
+    };
+    let mut plants = Vec::new();
+    for (s, sp) in species.iter().enumerate() {
+        let radius = cl.radius.unwrap_or_else(|| sp.ecology.dispersal());
+        let reach = match cl.kernel {
+            ClusterKernel::Thomas => 3.0 * radius,
+            ClusterKernel::Matern => radius,
+        };
+        let lo = terrain.min_corner() - Vec2::splat(reach);
+        let ext = terrain.size + Vec2::splat(2.0 * reach);
+        let lambda = cl.parents_per_hectare as f64 * (ext.x as f64 * ext.y as f64) / 1.0e4;
+        let estimate = lambda * cl.plants_per_cluster as f64 * mean_keep(terrain, sp, global)
+            * (terrain.size.x * terrain.size.y) as f64
+            / (ext.x as f64 * ext.y as f64);
+        if !estimate.is_finite() || plants.len() as f64 + estimate > sim.max_plants as f64 * 1.05 {
+            return Err(too_many(&sp.name, estimate, sim.max_plants));
+        }
+        if !warnings.contains(&Warning::NoHabitat {
+            species: sp.name.clone(),
+        }) {
+            let mut g = rng(key(sim.seed, STREAM_CLUSTER, s as u64, u64::MAX));
+            let parents = poisson_count(&mut g, lambda);
+            let placed: Vec<Plant> = (0..parents as usize)
+                .into_par_iter()
+                .with_min_len(64)
+                .flat_map_iter(|k| {
+                    let mut g = rng(key(sim.seed, STREAM_CLUSTER, s as u64, k as u64));
+                    let c = lo + ext * Vec2::new(g.random(), g.random());
+                    let m = poisson_count(&mut g, cl.plants_per_cluster as f64);
+                    let mut out = Vec::new();
+                    for _ in 0..m {
+                        let (u1, u2): (f32, f32) = (g.random(), g.random());
+                        let h = g.next_u64();
+                        let dist = match cl.kernel {
+                            ClusterKernel::Thomas => radius * (-2.0 * (1.0 - u1).ln()).sqrt(),
+                            ClusterKernel::Matern => radius * u1.sqrt(),
+                        };
+                        let p = c + Vec2::from_angle(u2 * std::f32::consts::TAU) * dist;
+                        out.extend(place(terrain, species, s, global, p, h));
+                    }
+                    out
+                })
+                .collect();
+            plants.extend_from_slice(&placed);
+        }
+        progress(Progress {
+            done: s as u64 + 1,
+            total: species.len() as u64,
+            plants: plants.len() as u64,
+        });
+    }
+    cap(&mut plants, sim, &mut warnings);
+    Ok(SimResult {
+        plants,
+        stats: Stats::new(species.iter().map(|s| s.name.clone()).collect()),
+        warnings,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn poisson_count_mean() {
+        let mut g = rng(5);
+        for lambda in [0.5, 4.0, 80.0] {
+            let n = 20_000;
+            let sum: u64 = (0..n).map(|_| poisson_count(&mut g, lambda)).sum();
+            let mean = sum as f64 / n as f64;
+            assert!((mean - lambda).abs() < 0.05 * lambda + 0.05, "{lambda}: {mean}");
+        }
+    }
+}

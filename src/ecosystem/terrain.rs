@@ -1,0 +1,561 @@
+//! The terrain: a heightfield and the maps species respond to.
+//!
+//! The `[terrain]` table of an ecosystem file. The terrain spans
+//! `x in [-size[0]/2, size[0]/2]`, `z in [-size[1]/2, size[1]/2]` (metres, y up).
+//! Its height comes from seeded fractal noise, from a 16-bit greyscale PNG, or
+//! is flat when neither is given.
+//!
+//! ```toml
+//! [terrain]
+//! size = [400.0, 400.0]     # x and z extent (m)
+//! resolution = 257          # height samples per side (noise; a heightmap is resampled to it when given)
+//! material = "soil"         # material of the terrain mesh
+//! moisture_map = "wet.png"  # optional greyscale map (white = wet) instead of flow accumulation
+//!
+//! [terrain.noise]           # either this ...
+//! seed = 7
+//! kind = "fbm"              # "fbm" or "ridged"
+//! octaves = 6
+//! lacunarity = 2.0          # frequency factor between octaves
+//! gain = 0.5                # amplitude factor between octaves
+//! frequency = 0.005         # cycles per metre of the first octave
+//! height = 40.0             # m: the noise's [0, 1] maps to [0, height]
+//!
+//! # [terrain.heightmap]     # ... or this
+//! # path = "height.png"     # 16-bit greyscale PNG; row 0 is z = -size[1]/2
+//! # height = 120.0          # m for white (65535)
+//! ```
+//!
+//! Images map over the whole extent: pixel column to x, row to z.
+//!
+//! Derived maps, sampled on the height grid and read bilinearly:
+//! * altitude: the height (m);
+//! * slope: the angle (degrees) between the surface normal and up;
+//! * moisture: D8 flow accumulation (each sample drains to its steepest lower
+//!   neighbour), as `ln(accumulation) / ln(max accumulation)` in [0, 1], so
+//!   valleys are wet and crests dry; 0.5 everywhere on a terrain with no
+//!   drainage at all (flat); or the painted `moisture_map`.
+
+use std::path::{Path, PathBuf};
+
+use glam::{Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::noise::{Fractal, NoiseKind};
+use super::species::{non_negative, positive};
+use super::{EcosystemError, ValidationError};
+use crate::geometry::Mesh;
+
+fn default_resolution() -> usize {
+    257
+}
+fn default_material() -> String {
+    "terrain".to_owned()
+}
+fn default_octaves() -> u32 {
+    6
+}
+fn default_lacunarity() -> f32 {
+    2.0
+}
+fn default_gain() -> f32 {
+    0.5
+}
+
+/// Procedural height: `[terrain.noise]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseDesc {
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default)]
+    pub kind: NoiseKind,
+    #[serde(default = "default_octaves")]
+    pub octaves: u32,
+    #[serde(default = "default_lacunarity")]
+    pub lacunarity: f32,
+    #[serde(default = "default_gain")]
+    pub gain: f32,
+    /// Cycles per metre of the first octave.
+    pub frequency: f32,
+    /// Height (m) of the noise's maximum.
+    pub height: f32,
+}
+
+/// A heightmap image: `[terrain.heightmap]`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HeightmapDesc {
+    /// 16-bit greyscale PNG.
+    pub path: PathBuf,
+    /// Height (m) of white.
+    pub height: f32,
+}
+
+/// The `[terrain]` table.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainDesc {
+    /// x and z extent (m).
+    pub size: [f32; 2],
+    /// Height samples per side.
+    #[serde(default = "default_resolution")]
+    pub resolution: usize,
+    /// Material name of the terrain mesh.
+    #[serde(default = "default_material")]
+    pub material: String,
+    #[serde(default)]
+    pub noise: Option<NoiseDesc>,
+    #[serde(default)]
+    pub heightmap: Option<HeightmapDesc>,
+    /// Painted moisture (greyscale, white wet) replacing flow accumulation.
+    #[serde(default)]
+    pub moisture_map: Option<PathBuf>,
+}
+
+impl TerrainDesc {
+    /// A flat terrain of the given extent.
+    pub fn flat(size: [f32; 2], resolution: usize) -> Self {
+        Self {
+            size,
+            resolution,
+            material: default_material(),
+            noise: None,
+            heightmap: None,
+            moisture_map: None,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        for (i, s) in self.size.iter().enumerate() {
+            if !(s.is_finite() && *s > 0.0) {
+                return Err(ValidationError::new(
+                    format!("terrain.size[{i}]"),
+                    format!("the terrain must have a positive area, got size {:?}", self.size),
+                ));
+            }
+        }
+        if self.resolution < 2 || self.resolution > 16_385 {
+            return Err(ValidationError::new(
+                "terrain.resolution",
+                format!("must be in [2, 16385] samples per side, got {}", self.resolution),
+            ));
+        }
+        if self.noise.is_some() && self.heightmap.is_some() {
+            return Err(ValidationError::new(
+                "terrain",
+                "give either [terrain.noise] or [terrain.heightmap], not both",
+            ));
+        }
+        if let Some(n) = &self.noise {
+            if n.octaves == 0 || n.octaves > 16 {
+                return Err(ValidationError::new(
+                    "terrain.noise.octaves",
+                    format!("must be in [1, 16], got {}", n.octaves),
+                ));
+            }
+            positive("terrain.noise.lacunarity", n.lacunarity)?;
+            non_negative("terrain.noise.gain", n.gain)?;
+            positive("terrain.noise.frequency", n.frequency)?;
+            non_negative("terrain.noise.height", n.height)?;
+        }
+        if let Some(h) = &self.heightmap {
+            non_negative("terrain.heightmap.height", h.height)?;
+        }
+        Ok(())
+    }
+}
+
+/// A greyscale image read as values in [0, 1] over the terrain extent.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GreyMap {
+    pub width: usize,
+    pub height: usize,
+    pub values: Vec<f32>,
+}
+
+impl GreyMap {
+    /// Loads any greyscale or colour PNG (colour is converted to luma).
+    pub fn load(path: &Path) -> Result<Self, EcosystemError> {
+        let img = open_image(path)?;
+        let luma = img.to_luma32f();
+        Ok(Self {
+            width: luma.width() as usize,
+            height: luma.height() as usize,
+            values: luma.into_raw(),
+        })
+    }
+
+    /// Bilinear value at normalised coordinates `(u, v)` in [0, 1]^2.
+    #[inline]
+    pub fn sample(&self, u: f32, v: f32) -> f32 {
+        bilinear(&self.values, self.width, self.height, u, v)
+    }
+}
+
+fn open_image(path: &Path) -> Result<image::DynamicImage, EcosystemError> {
+    if !path.exists() {
+        return Err(EcosystemError::Image {
+            path: path.to_owned(),
+            reason: "file not found".into(),
+        });
+    }
+    image::open(path).map_err(|e| EcosystemError::Image {
+        path: path.to_owned(),
+        reason: e.to_string(),
+    })
+}
+
+/// Bilinear lookup in a `w x h` row-major grid at normalised `(u, v)`.
+#[inline]
+fn bilinear(values: &[f32], w: usize, h: usize, u: f32, v: f32) -> f32 {
+    let fx = (u.clamp(0.0, 1.0) * (w - 1) as f32).min((w - 1) as f32);
+    let fz = (v.clamp(0.0, 1.0) * (h - 1) as f32).min((h - 1) as f32);
+    let (x0, z0) = (fx as usize, fz as usize);
+    let (x1, z1) = ((x0 + 1).min(w - 1), (z0 + 1).min(h - 1));
+    let (tx, tz) = (fx - x0 as f32, fz - z0 as f32);
+    let a = values[z0 * w + x0] + tx * (values[z0 * w + x1] - values[z0 * w + x0]);
+    let b = values[z1 * w + x0] + tx * (values[z1 * w + x1] - values[z1 * w + x0]);
+    a + tz * (b - a)
+}
+
+/// A heightfield with its derived maps, all `n x n` samples row-major (z rows).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Terrain {
+    /// x and z extent (m); the terrain is centred on the origin.
+    pub size: Vec2,
+    /// Samples per side.
+    pub n: usize,
+    pub heights: Vec<f32>,
+    /// Slope in degrees per sample.
+    pub slope: Vec<f32>,
+    /// Moisture in [0, 1] per sample.
+    pub moisture: Vec<f32>,
+    pub material: String,
+}
+
+impl Terrain {
+    /// Builds the terrain; relative paths resolve against `base_dir`.
+    pub fn from_desc(desc: &TerrainDesc, base_dir: &Path) -> Result<Self, EcosystemError> {
+        desc.validate()?;
+        let n = desc.resolution;
+        let size = Vec2::from(desc.size);
+        let heights = if let Some(noise) = &desc.noise {
+            let f = Fractal {
+                kind: noise.kind,
+                seed: noise.seed,
+                octaves: noise.octaves,
+                lacunarity: noise.lacunarity,
+                gain: noise.gain,
+                frequency: noise.frequency,
+            };
+            let mut h = vec![0.0; n * n];
+            use rayon::prelude::*;
+            h.par_chunks_mut(n).enumerate().for_each(|(j, row)| {
+                for (i, v) in row.iter_mut().enumerate() {
+                    let p = sample_pos(size, n, i, j);
+                    *v = noise.height * f.eval(p.x, p.y);
+                }
+            });
+            h
+        } else if let Some(hm) = &desc.heightmap {
+            let path = base_dir.join(&hm.path);
+            let map = load_heightmap(&path)?;
+            let mut h = vec![0.0; n * n];
+            for j in 0..n {
+                for i in 0..n {
+                    let (u, v) = (i as f32 / (n - 1) as f32, j as f32 / (n - 1) as f32);
+                    h[j * n + i] = hm.height * map.sample(u, v);
+                }
+            }
+            h
+        } else {
+            vec![0.0; n * n]
+        };
+        let mut t = Self::from_heights(size, n, heights)?;
+        t.material = desc.material.clone();
+        if let Some(m) = &desc.moisture_map {
+            let map = GreyMap::load(&base_dir.join(m))?;
+            for j in 0..n {
+                for i in 0..n {
+                    let (u, v) = (i as f32 / (n - 1) as f32, j as f32 / (n - 1) as f32);
+                    t.moisture[j * n + i] = map.sample(u, v);
+                }
+            }
+        }
+        Ok(t)
+    }
+
+    /// A terrain from `n x n` heights (row-major, rows along z), deriving
+    /// slope and moisture (flow accumulation).
+    pub fn from_heights(size: Vec2, n: usize, heights: Vec<f32>) -> Result<Self, EcosystemError> {
+        if !(size.x.is_finite() && size.y.is_finite() && size.x > 0.0 && size.y > 0.0) {
+            return Err(ValidationError::new(
+                "terrain.size",
+                format!("the terrain must have a positive area, got {size}"),
+            )
+            .into());
+        }
+        if n < 2 || heights.len() != n * n {
+            return Err(ValidationError::new(
+                "terrain.resolution",
+                format!("need n >= 2 and n*n heights, got n = {n} and {} heights", heights.len()),
+            )
+            .into());
+        }
+        if let Some(i) = heights.iter().position(|h| !h.is_finite()) {
+            return Err(ValidationError::new(
+                "terrain.heights",
+                format!("sample {i} is not finite"),
+            )
+            .into());
+        }
+        let mut t = Self {
+            size,
+            n,
+            slope: vec![0.0; n * n],
+            moisture: vec![0.0; n * n],
+            heights,
+            material: default_material(),
+        };
+        t.slope = t.slope_map();
+        t.moisture = t.flow_moisture();
+        Ok(t)
+    }
+
+    /// Spacing of the samples along x and z.
+    pub fn spacing(&self) -> Vec2 {
+        self.size / (self.n - 1) as f32
+    }
+
+    /// The lower corner `(x, z)` of the extent.
+    pub fn min_corner(&self) -> Vec2 {
+        -0.5 * self.size
+    }
+
+    /// Whether `(x, z)` lies on the terrain.
+    #[inline]
+    pub fn contains(&self, x: f32, z: f32) -> bool {
+        let h = 0.5 * self.size;
+        x >= -h.x && x <= h.x && z >= -h.y && z <= h.y
+    }
+
+    /// Normalised map coordinates of `(x, z)`.
+    #[inline]
+    pub fn uv(&self, x: f32, z: f32) -> (f32, f32) {
+        (x / self.size.x + 0.5, z / self.size.y + 0.5)
+    }
+
+    #[inline]
+    fn lookup(&self, map: &[f32], x: f32, z: f32) -> f32 {
+        let (u, v) = self.uv(x, z);
+        bilinear(map, self.n, self.n, u, v)
+    }
+
+    /// Bilinear height at `(x, z)` (clamped to the extent).
+    #[inline]
+    pub fn height(&self, x: f32, z: f32) -> f32 {
+        self.lookup(&self.heights, x, z)
+    }
+    /// Bilinear slope (degrees) at `(x, z)`.
+    #[inline]
+    pub fn slope_at(&self, x: f32, z: f32) -> f32 {
+        self.lookup(&self.slope, x, z)
+    }
+    /// Bilinear moisture at `(x, z)`.
+    #[inline]
+    pub fn moisture_at(&self, x: f32, z: f32) -> f32 {
+        self.lookup(&self.moisture, x, z)
+    }
+
+    /// Unit surface normal at `(x, z)` from central differences of `height`.
+    pub fn normal(&self, x: f32, z: f32) -> Vec3 {
+        let d = self.spacing();
+        let dhdx = (self.height(x + 0.5 * d.x, z) - self.height(x - 0.5 * d.x, z)) / d.x;
+        let dhdz = (self.height(x, z + 0.5 * d.y) - self.height(x, z - 0.5 * d.y)) / d.y;
+        Vec3::new(-dhdx, 1.0, -dhdz).normalize()
+    }
+
+    fn grid_gradient(&self, i: usize, j: usize) -> Vec2 {
+        let n = self.n;
+        let d = self.spacing();
+        let h = |i: usize, j: usize| self.heights[j * n + i];
+        let (i0, i1) = (i.saturating_sub(1), (i + 1).min(n - 1));
+        let (j0, j1) = (j.saturating_sub(1), (j + 1).min(n - 1));
+        Vec2::new(
+            (h(i1, j) - h(i0, j)) / ((i1 - i0) as f32 * d.x),
+            (h(i, j1) - h(i, j0)) / ((j1 - j0) as f32 * d.y),
+        )
+    }
+
+    fn slope_map(&self) -> Vec<f32> {
+        let n = self.n;
+        (0..n * n)
+            .map(|k| self.grid_gradient(k % n, k / n).length().atan().to_degrees())
+            .collect()
+    }
+
+    /// D8 flow accumulation, normalised logarithmically to [0, 1].
+    fn flow_moisture(&self) -> Vec<f32> {
+        let n = self.n;
+        let d = self.spacing();
+        let mut order: Vec<u32> = (0..(n * n) as u32).collect();
+        // Highest first; ties by index keep it deterministic.
+        order.sort_unstable_by(|&a, &b| {
+            self.heights[b as usize]
+                .total_cmp(&self.heights[a as usize])
+                .then(a.cmp(&b))
+        });
+        let mut acc = vec![1.0f32; n * n];
+        for &k in &order {
+            let k = k as usize;
+            let (i, j) = ((k % n) as isize, (k / n) as isize);
+            let h = self.heights[k];
+            let mut best = None;
+            let mut best_drop = 0.0f32;
+            for dj in -1..=1isize {
+                for di in -1..=1isize {
+                    let (ni, nj) = (i + di, j + dj);
+                    if (di == 0 && dj == 0) || ni < 0 || nj < 0 || ni >= n as isize || nj >= n as isize {
+                        continue;
+                    }
+                    let m = nj as usize * n + ni as usize;
+                    let dist = ((di as f32 * d.x).powi(2) + (dj as f32 * d.y).powi(2)).sqrt();
+                    let drop = (h - self.heights[m]) / dist;
+                    if drop > best_drop {
+                        best_drop = drop;
+                        best = Some(m);
+                    }
+                }
+            }
+            if let Some(m) = best {
+                acc[m] += acc[k];
+            }
+        }
+        let max = acc.iter().copied().fold(1.0f32, f32::max);
+        if max <= 1.0 {
+            return vec![0.5; n * n];
+        }
+        let l = max.ln();
+        acc.iter().map(|a| a.ln() / l).collect()
+    }
+
+    /// A triangle mesh of `resolution x resolution` vertices with normals,
+    /// UVs over [0, 1]^2 and counter-clockwise triangles seen from above.
+    pub fn mesh(&self, resolution: usize) -> Mesh {
+        let r = resolution.max(2);
+        let mut m = Mesh::new();
+        m.positions.reserve(r * r);
+        for j in 0..r {
+            for i in 0..r {
+                let p = sample_pos(self.size, r, i, j);
+                m.positions.push(Vec3::new(p.x, self.height(p.x, p.y), p.y));
+                m.normals.push(self.normal(p.x, p.y));
+                m.uvs.push(Vec2::new(
+                    i as f32 / (r - 1) as f32,
+                    j as f32 / (r - 1) as f32,
+                ));
+            }
+        }
+        for j in 0..r - 1 {
+            for i in 0..r - 1 {
+                let a = (j * r + i) as u32;
+                let (b, c) = (a + 1, a + r as u32);
+                let d = c + 1;
+                m.triangles.push([a, c, b]);
+                m.triangles.push([b, c, d]);
+            }
+        }
+        m
+    }
+}
+
+/// World `(x, z)` of sample `(i, j)` of an `n x n` grid over `size`.
+fn sample_pos(size: Vec2, n: usize, i: usize, j: usize) -> Vec2 {
+    Vec2::new(
+        (i as f32 / (n - 1) as f32 - 0.5) * size.x,
+        (j as f32 / (n - 1) as f32 - 0.5) * size.y,
+    )
+}
+
+/// Reads a 16-bit greyscale PNG as heights in [0, 1].
+pub fn load_heightmap(path: &Path) -> Result<GreyMap, EcosystemError> {
+    let img = open_image(path).map_err(|e| match e {
+        EcosystemError::Image { path, reason } => EcosystemError::Heightmap { path, reason },
+        e => e,
+    })?;
+    let Some(luma) = img.as_luma16() else {
+        return Err(EcosystemError::Heightmap {
+            path: path.to_owned(),
+            reason: format!(
+                "is {:?}; a heightmap must be a 16-bit greyscale PNG (8 bits give visible terraces)",
+                img.color()
+            ),
+        });
+    };
+    let (w, h) = (luma.width() as usize, luma.height() as usize);
+    if w < 2 || h < 2 {
+        return Err(EcosystemError::Heightmap {
+            path: path.to_owned(),
+            reason: format!("is {w}x{h}; need at least 2x2 pixels"),
+        });
+    }
+    Ok(GreyMap {
+        width: w,
+        height: h,
+        values: luma.as_raw().iter().map(|&v| v as f32 / 65535.0).collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp(n: usize, slope: f32) -> Terrain {
+        let size = Vec2::new(100.0, 50.0);
+        let h = (0..n * n)
+            .map(|k| sample_pos(size, n, k % n, k / n).x * slope)
+            .collect();
+        Terrain::from_heights(size, n, h).unwrap()
+    }
+
+    #[test]
+    fn plane_height_normal_slope() {
+        let t = ramp(33, 0.5);
+        assert!((t.height(10.3, 4.0) - 5.15).abs() < 1e-4);
+        let n = t.normal(3.0, -2.0);
+        let expect = Vec3::new(-0.5, 1.0, 0.0).normalize();
+        assert!((n - expect).length() < 1e-4, "{n}");
+        let deg = 0.5f32.atan().to_degrees();
+        assert!((t.slope_at(1.0, 1.0) - deg).abs() < 1e-3);
+    }
+
+    #[test]
+    fn flow_runs_downhill() {
+        // A V-shaped valley along z = 0: moisture peaks in the valley floor.
+        let n = 41;
+        let size = Vec2::new(40.0, 40.0);
+        let h = (0..n * n)
+            .map(|k| {
+                let p = sample_pos(size, n, k % n, k / n);
+                p.y.abs() + 0.1 * p.x
+            })
+            .collect();
+        let t = Terrain::from_heights(size, n, h).unwrap();
+        assert!(t.moisture_at(-19.0, 0.0) > 0.9);
+        assert!(t.moisture_at(0.0, 15.0) < 0.3);
+    }
+
+    #[test]
+    fn mesh_faces_up() {
+        let t = ramp(9, 0.2);
+        let m = t.mesh(5);
+        assert_eq!(m.positions.len(), 25);
+        assert_eq!(m.triangles.len(), 32);
+        for tri in 0..m.triangles.len() {
+            let [a, b, c] = m.corners(tri);
+            assert!((b - a).cross(c - a).y > 0.0);
+        }
+        assert!((m.area() - 100.0 * 50.0 * (1.0f64 + 0.04).sqrt()).abs() < 1e-1);
+    }
+}
