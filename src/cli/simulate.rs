@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use sylva::ecosystem::{EcosystemFile, Mode};
+use sylva::ecosystem::{EcosystemFile, Mode, stats};
 use sylva::geometry::instance_file;
 
 /// Arguments of `sylva simulate`.
@@ -30,6 +30,12 @@ pub struct SimulateArgs {
     /// Plot of population and mean radius over time as PNG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Top-down map of the plants (discs coloured by species) as PNG.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Width in pixels of the map.
+    #[arg(long, default_value_t = 1024)]
+    pub map_width: u32,
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
@@ -42,7 +48,11 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     }
     file.simulation.validate()?;
     let eco = file.build()?;
-    let unit = if eco.simulation.mode == Mode::Simulate { "years" } else { "species" };
+    let unit = if eco.simulation.mode == Mode::Simulate {
+        "years"
+    } else {
+        "species"
+    };
     let total = match eco.simulation.mode {
         Mode::Simulate => eco.simulation.steps as u64,
         _ => eco.species.len() as u64,
@@ -82,10 +92,21 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         }
     }
     if let Some(p) = &args.stats {
-        result.stats.write_csv(p).with_context(|| "writing the statistics")?;
+        result
+            .stats
+            .write_csv(p)
+            .with_context(|| "writing the statistics")?;
     }
     if let Some(p) = &args.plot {
-        result.stats.write_plot(p, 960, 720).with_context(|| "writing the plot")?;
+        result
+            .stats
+            .write_plot(p, 960, 720)
+            .with_context(|| "writing the plot")?;
+    }
+    if let Some(p) = &args.map {
+        stats::plot_map(&result.plants, &eco.species, &eco.terrain, args.map_width)
+            .save(p)
+            .with_context(|| format!("writing the map {}", p.display()))?;
     }
     Ok(())
 }

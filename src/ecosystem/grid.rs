@@ -4,10 +4,12 @@
 //! grid: cells sized for trees hold hundreds of grass plants, cells sized for
 //! grass make a tree scan hundreds of cells. So a circle of radius `r` goes
 //! to level `L`, the first whose cell size `c0 * 2^L` is at least `2r`, and
-//! a query for a circle at level `L` visits levels `L, L+1, ..` only, each in
-//! at most 3x3 cells (a level's cells are at least as wide as its largest
-//! circle, and the query circle is no larger). A pair at different levels
-//! is thus seen once, from the smaller circle; a pair at the same level twice.
+//! a query for a circle at level `L` visits levels `0..=L` only: a pair at
+//! different levels is seen once, from the larger circle; a pair at the
+//! same level twice. Querying downwards (a tree scans the rows of small
+//! cells under its crown) visits about as many items as really overlap;
+//! querying upwards would make each of a million grass plants scan the
+//! few, wide cells of the tree level, mostly in vain.
 //!
 //! Items are reordered by (level, cell row-major), a stable counting sort,
 //! so each cell is a contiguous range, each level's items are spatially
@@ -24,6 +26,7 @@ use rayon::prelude::*;
 #[derive(Clone, Debug, Default)]
 pub struct Level {
     pub cell: f32,
+    inv_cell: f32,
     pub nx: u32,
     pub nz: u32,
     /// Index of this level's first cell in `cell_start`.
@@ -81,7 +84,7 @@ impl MultiGrid {
 
     #[inline]
     fn cell_coord(&self, lvl: &Level, v: f32, o: f32, n: u32) -> u32 {
-        (((v - o) / lvl.cell).max(0.0) as u32).min(n - 1)
+        (((v - o) * lvl.inv_cell).max(0.0) as u32).min(n - 1)
     }
 
     /// Sorts `items` by (level, cell); `circle` gives `(x, z, r)`.
@@ -113,6 +116,7 @@ impl MultiGrid {
             let nz = ((self.extent.y / cell).ceil() as u32).max(1);
             self.levels[l] = Level {
                 cell,
+                inv_cell: 1.0 / cell,
                 nx,
                 nz,
                 first_cell,
@@ -124,13 +128,15 @@ impl MultiGrid {
         }
         // Cell keys.
         let this = &*self;
-        keys.par_iter_mut().zip(items.par_iter()).for_each(|(k, it)| {
-            let (x, z, _) = circle(it);
-            let lvl = &this.levels[*k as usize];
-            let cx = this.cell_coord(lvl, x, this.origin.x, lvl.nx);
-            let cz = this.cell_coord(lvl, z, this.origin.y, lvl.nz);
-            *k = (lvl.first_cell + (cz * lvl.nx + cx) as usize) as u32;
-        });
+        keys.par_iter_mut()
+            .zip(items.par_iter())
+            .for_each(|(k, it)| {
+                let (x, z, _) = circle(it);
+                let lvl = &this.levels[*k as usize];
+                let cx = this.cell_coord(lvl, x, this.origin.x, lvl.nx);
+                let cz = this.cell_coord(lvl, z, this.origin.y, lvl.nz);
+                *k = (lvl.first_cell + (cz * lvl.nx + cx) as usize) as u32;
+            });
         // Stable counting sort.
         self.cell_start.clear();
         self.cell_start.resize(first_cell + 1, 0);
@@ -156,12 +162,18 @@ impl MultiGrid {
         self.keys = keys;
     }
 
-    /// Calls `f(j)` for every stored item that may overlap the circle
-    /// `(x, z, r)`, in levels `from..`. Items may repeat only if the circle
-    /// is larger than the level cells (never for `from = level_of(r)`).
+    /// Calls `f(j)` once for every stored item in `levels` whose cell
+    /// may hold a circle overlapping `(x, z, r)`.
     #[inline]
-    pub fn for_each_near(&self, from: usize, x: f32, z: f32, r: f32, mut f: impl FnMut(usize)) {
-        for lvl in &self.levels[from..] {
+    pub fn for_each_near(
+        &self,
+        levels: std::ops::RangeInclusive<usize>,
+        x: f32,
+        z: f32,
+        r: f32,
+        mut f: impl FnMut(usize),
+    ) {
+        for lvl in &self.levels[levels] {
             if lvl.items.is_empty() {
                 continue;
             }
@@ -208,7 +220,7 @@ mod tests {
         };
         let mut seen = std::collections::HashSet::new();
         for (i, &c) in items.iter().enumerate() {
-            g.for_each_near(g.level_of(c.2), c.0, c.1, c.2, |j| {
+            g.for_each_near(0..=g.level_of(c.2), c.0, c.1, c.2, |j| {
                 if j != i && overlap(c, items[j]) {
                     seen.insert((i.min(j), i.max(j)));
                 }

@@ -276,8 +276,14 @@ impl SimulationDesc {
             ));
         }
         if let Some(c) = &self.cluster {
-            species::non_negative("simulation.cluster.parents_per_hectare", c.parents_per_hectare)?;
-            species::non_negative("simulation.cluster.plants_per_cluster", c.plants_per_cluster)?;
+            species::non_negative(
+                "simulation.cluster.parents_per_hectare",
+                c.parents_per_hectare,
+            )?;
+            species::non_negative(
+                "simulation.cluster.plants_per_cluster",
+                c.plants_per_cluster,
+            )?;
             if let Some(r) = c.radius {
                 species::non_negative("simulation.cluster.radius", r)?;
             }
@@ -404,7 +410,10 @@ impl EcosystemFile {
             s.ecology.validate(&format!("{field}.ecology"))?;
             match (s.variants, s.ecology.variants) {
                 (Some(0), _) => {
-                    return Err(ValidationError::new(format!("{field}.variants"), "must be at least 1"));
+                    return Err(ValidationError::new(
+                        format!("{field}.variants"),
+                        "must be at least 1",
+                    ));
                 }
                 (Some(a), Some(b)) if a != b as u32 => {
                     return Err(ValidationError::new(
@@ -413,7 +422,10 @@ impl EcosystemFile {
                     ));
                 }
                 (Some(a), _) if a > u16::MAX as u32 => {
-                    return Err(ValidationError::new(format!("{field}.variants"), "more than 65535"));
+                    return Err(ValidationError::new(
+                        format!("{field}.variants"),
+                        "more than 65535",
+                    ));
                 }
                 _ => {}
             }

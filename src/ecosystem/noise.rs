@@ -93,7 +93,11 @@ impl Fractal {
             amp *= self.gain;
             freq *= self.lacunarity;
         }
-        if norm > 0.0 { (sum / norm).clamp(0.0, 1.0) } else { 0.0 }
+        if norm > 0.0 {
+            (sum / norm).clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
     }
 }
 

@@ -95,8 +95,7 @@ pub fn poisson_disk(lo: Vec2, hi: Vec2, d: f32, seed: u64, passes: u32) -> Vec<V
                             continue;
                         }
                         let h = key(seed, STREAM_DART, idx as u64, pass as u64);
-                        let p = lo
-                            + c * Vec2::new(cx as f32 + unit(h), cz as f32 + unit(h << 24));
+                        let p = lo + c * Vec2::new(cx as f32 + unit(h), cz as f32 + unit(h << 24));
                         if p.x > hi.x || p.y > hi.y {
                             continue;
                         }
@@ -147,7 +146,8 @@ fn free(cells: &[AtomicU64], nx: usize, nz: usize, cx: usize, cz: usize, p: Vec2
 #[inline]
 fn keep_probability(terrain: &Terrain, sp: &Species, global: Option<&GreyMap>, p: Vec2) -> f32 {
     let (u, v) = terrain.uv(p.x, p.y);
-    let m = global.map_or(1.0, |g| g.sample(u, v)) * sp.density.as_ref().map_or(1.0, |g| g.sample(u, v));
+    let m = global.map_or(1.0, |g| g.sample(u, v))
+        * sp.density.as_ref().map_or(1.0, |g| g.sample(u, v));
     if m <= 0.0 {
         return 0.0;
     }
@@ -169,7 +169,14 @@ fn mean_keep(terrain: &Terrain, sp: &Species, global: Option<&GreyMap>) -> f64 {
 
 /// A plant of species `s` at `p` with a random age; `None` if thinned away.
 #[inline]
-fn place(terrain: &Terrain, species: &[Species], s: usize, global: Option<&GreyMap>, p: Vec2, h: u64) -> Option<Plant> {
+fn place(
+    terrain: &Terrain,
+    species: &[Species],
+    s: usize,
+    global: Option<&GreyMap>,
+    p: Vec2,
+    h: u64,
+) -> Option<Plant> {
     let sp = &species[s];
     if !terrain.contains(p.x, p.y) {
         return None;
@@ -225,8 +232,13 @@ pub fn poisson(
         let d = sp.ecology.min_distance();
         let cells = area / (d as f64 * d as f64 / 2.0);
         let estimate = SATURATION * area / (d as f64 * d as f64) * mean_keep(terrain, sp, global);
-        if cells > MAX_CELLS as f64 || plants.len() as f64 + estimate > sim.max_plants as f64 * 1.05 {
-            return Err(too_many(&sp.name, estimate.max(cells * 0.35), sim.max_plants));
+        if cells > MAX_CELLS as f64 || plants.len() as f64 + estimate > sim.max_plants as f64 * 1.05
+        {
+            return Err(too_many(
+                &sp.name,
+                estimate.max(cells * 0.35),
+                sim.max_plants,
+            ));
         }
         if !warnings.contains(&Warning::NoHabitat {
             species: sp.name.clone(),
@@ -238,7 +250,14 @@ pub fn poisson(
                 .enumerate()
                 .with_min_len(4096)
                 .filter_map(|(k, &p)| {
-                    place(terrain, species, s, global, p, key(sim.seed, STREAM_THIN, s as u64, k as u64))
+                    place(
+                        terrain,
+                        species,
+                        s,
+                        global,
+                        p,
+                        key(sim.seed, STREAM_THIN, s as u64, k as u64),
+                    )
                 })
                 .collect();
             drop(points);
@@ -317,7 +336,9 @@ pub fn clustered(
         let lo = terrain.min_corner() - Vec2::splat(reach);
         let ext = terrain.size + Vec2::splat(2.0 * reach);
         let lambda = cl.parents_per_hectare as f64 * (ext.x as f64 * ext.y as f64) / 1.0e4;
-        let estimate = lambda * cl.plants_per_cluster as f64 * mean_keep(terrain, sp, global)
+        let estimate = lambda
+            * cl.plants_per_cluster as f64
+            * mean_keep(terrain, sp, global)
             * (terrain.size.x * terrain.size.y) as f64
             / (ext.x as f64 * ext.y as f64);
         if !estimate.is_finite() || plants.len() as f64 + estimate > sim.max_plants as f64 * 1.05 {
@@ -376,7 +397,10 @@ mod tests {
             let n = 20_000;
             let sum: u64 = (0..n).map(|_| poisson_count(&mut g, lambda)).sum();
             let mean = sum as f64 / n as f64;
-            assert!((mean - lambda).abs() < 0.05 * lambda + 0.05, "{lambda}: {mean}");
+            assert!(
+                (mean - lambda).abs() < 0.05 * lambda + 0.05,
+                "{lambda}: {mean}"
+            );
         }
     }
 }

@@ -88,8 +88,11 @@ const _: () = assert!(std::mem::size_of::<SimPlant>() == 32);
 /// Suitability of `(x, z)` for a species.
 #[inline]
 pub(crate) fn suitability(terrain: &Terrain, sp: &Species, x: f32, z: f32) -> f32 {
-    sp.ecology
-        .suitability(terrain.height(x, z), terrain.slope_at(x, z), terrain.moisture_at(x, z))
+    sp.ecology.suitability(
+        terrain.height(x, z),
+        terrain.slope_at(x, z),
+        terrain.moisture_at(x, z),
+    )
 }
 
 /// Checks every species and the simulation table; warns about species no
@@ -107,9 +110,11 @@ pub(crate) fn check_inputs(
     for (i, s) in species.iter().enumerate() {
         s.ecology.validate(&format!("species[{i}].ecology"))?;
         if s.variants == 0 {
-            return Err(
-                super::ValidationError::new(format!("species[{i}].variants"), "must be at least 1").into(),
-            );
+            return Err(super::ValidationError::new(
+                format!("species[{i}].variants"),
+                "must be at least 1",
+            )
+            .into());
         }
         if !has_habitat(terrain, s) {
             warnings.push(Warning::NoHabitat {
@@ -258,6 +263,7 @@ pub fn simulate(
     let mut grid = MultiGrid::new(origin, terrain.size, 2.0 * min_r0, max_r);
     let mut scratch = Vec::new();
     let mut flags: Vec<AtomicU8> = Vec::new();
+    let mut discs: Vec<[f32; 4]> = Vec::new();
     let mut seed_counts: Vec<u32> = Vec::new();
     record(&mut stats, 0, &plants, species.len());
     let mut cap_warned = false;
@@ -269,42 +275,56 @@ pub fn simulate(
         flags.truncate(n);
         flags.par_iter().for_each(|f| f.store(0, Relaxed));
         flags.resize_with(n, || AtomicU8::new(0));
+        // The query reads 16-byte discs (x, z, r, vigour); the full plant
+        // only for overlapping pairs.
+        plants
+            .par_iter()
+            .map(|p| {
+                [
+                    p.x,
+                    p.z,
+                    p.r,
+                    p.r * params[p.species as usize].h_per_r * p.fitness,
+                ]
+            })
+            .collect_into_vec(&mut discs);
         {
             let plants = &plants;
+            let discs = &discs;
             let flags = &flags;
             let grid = &grid;
             let params = &params;
             for (li, lvl) in grid.levels().iter().enumerate() {
-                let end = lvl.items.end;
-                lvl.items.clone().into_par_iter().with_min_len(256).for_each(|i| {
-                    let p = plants[i];
-                    let hi = p.r * params[p.species as usize].h_per_r;
-                    let vi = hi * p.fitness;
-                    let mut own = 0u8;
-                    grid.for_each_near(li, p.x, p.z, p.r, |j| {
-                        if j == i {
-                            return;
-                        }
-                        let q = &plants[j];
-                        let (dx, dz) = (q.x - p.x, q.z - p.z);
-                        let reach = p.r + q.r;
-                        if dx * dx + dz * dz >= reach * reach {
-                            return;
-                        }
-                        let hj = q.r * params[q.species as usize].h_per_r;
-                        let vj = hj * q.fitness;
-                        if beats(q, j, vj, &p, i, vi) {
-                            own |= if hj >= OVERTOP * hi { SHADED } else { CROWDED };
-                        } else if j >= end {
-                            // A larger-level neighbour never queries us: judge it here.
-                            let e = if hi >= OVERTOP * hj { SHADED } else { CROWDED };
-                            flags[j].fetch_or(e, Relaxed);
+                let start = lvl.items.start;
+                lvl.items
+                    .clone()
+                    .into_par_iter()
+                    .with_min_len(256)
+                    .for_each(|i| {
+                        let [x, z, r, vi] = discs[i];
+                        let mut own = 0u8;
+                        grid.for_each_near(0..=li, x, z, r, |j| {
+                            let [qx, qz, qr, vj] = discs[j];
+                            let (dx, dz) = (qx - x, qz - z);
+                            let reach = r + qr;
+                            if dx * dx + dz * dz >= reach * reach || j == i {
+                                return;
+                            }
+                            let (p, q) = (&plants[i], &plants[j]);
+                            let hi = r * params[p.species as usize].h_per_r;
+                            let hj = qr * params[q.species as usize].h_per_r;
+                            if beats(q, j, vj, p, i, vi) {
+                                own |= if hj >= OVERTOP * hi { SHADED } else { CROWDED };
+                            } else if j < start {
+                                // A smaller-level neighbour never queries us: judge it here.
+                                let e = if hi >= OVERTOP * hj { SHADED } else { CROWDED };
+                                flags[j].fetch_or(e, Relaxed);
+                            }
+                        });
+                        if own != 0 {
+                            flags[i].fetch_or(own, Relaxed);
                         }
                     });
-                    if own != 0 {
-                        flags[i].fetch_or(own, Relaxed);
-                    }
-                });
             }
         }
 
@@ -359,7 +379,11 @@ pub fn simulate(
                 });
                 cap_warned = true;
             }
-            let keep = if total == 0 { 0.0 } else { (room as f64 / total as f64).min(1.0) as f32 };
+            let keep = if total == 0 {
+                0.0
+            } else {
+                (room as f64 / total as f64).min(1.0) as f32
+            };
             if keep > 0.0 {
                 let chunks: Vec<Vec<SimPlant>> = plants
                     .par_chunks(CHUNK)
@@ -372,7 +396,9 @@ pub fn simulate(
                                 continue;
                             }
                             let i = c * CHUNK + k;
-                            sow(terrain, species, &params, p, count, keep, seed, step, i, &mut out);
+                            sow(
+                                terrain, species, &params, p, count, keep, seed, step, i, &mut out,
+                            );
                         }
                         out
                     })
@@ -481,14 +507,18 @@ fn sow(
 fn record(stats: &mut Stats, step: u32, plants: &[SimPlant], n_species: usize) {
     let mut count = vec![0u64; n_species];
     let mut sum = vec![0.0f64; n_species];
+    let mut sum3 = vec![0.0f64; n_species];
     for p in plants.iter().filter(|p| p.r > 0.0) {
         count[p.species as usize] += 1;
         sum[p.species as usize] += p.r as f64;
+        sum3[p.species as usize] += (p.r as f64).powi(3);
     }
-    let mean = count
-        .iter()
-        .zip(&sum)
-        .map(|(&c, &s)| if c > 0 { (s / c as f64) as f32 } else { 0.0 })
-        .collect::<Vec<_>>();
-    stats.push(step, &count, &mean);
+    let mean = |sum: &[f64]| {
+        count
+            .iter()
+            .zip(sum)
+            .map(|(&c, &s)| if c > 0 { (s / c as f64) as f32 } else { 0.0 })
+            .collect::<Vec<_>>()
+    };
+    stats.push(step, &count, &mean(&sum), &mean(&sum3));
 }

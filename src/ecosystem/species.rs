@@ -87,7 +87,10 @@ impl Trapezoid {
         if !(a <= b && b <= c && c <= d) {
             return Err(ValidationError::new(
                 field,
-                format!("must be non-decreasing [min, opt_lo, opt_hi, max], got {:?}", self.0),
+                format!(
+                    "must be non-decreasing [min, opt_lo, opt_hi, max], got {:?}",
+                    self.0
+                ),
             ));
         }
         Ok(())
@@ -261,7 +264,10 @@ impl SpeciesEcology {
         if self.seeds_per_year > 1.0e4 {
             return Err(ValidationError::new(
                 f("seeds_per_year"),
-                format!("{} is more than 10000 seedlings a year", self.seeds_per_year),
+                format!(
+                    "{} is more than 10000 seedlings a year",
+                    self.seeds_per_year
+                ),
             ));
         }
         if let Some(d) = self.dispersal {
@@ -299,7 +305,10 @@ pub(crate) fn positive(field: &str, v: f32) -> Result<(), ValidationError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(ValidationError::new(field, format!("must be positive, got {v}")))
+        Err(ValidationError::new(
+            field,
+            format!("must be positive, got {v}"),
+        ))
     }
 }
 
@@ -307,7 +316,10 @@ pub(crate) fn non_negative(field: &str, v: f32) -> Result<(), ValidationError> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(ValidationError::new(field, format!("must not be negative, got {v}")))
+        Err(ValidationError::new(
+            field,
+            format!("must not be negative, got {v}"),
+        ))
     }
 }
 
@@ -342,7 +354,11 @@ mod tests {
     #[test]
     fn growth_curves_match_their_odes() {
         // Integrate each ODE with tiny Euler steps and compare with the closed form.
-        for curve in [GrowthCurve::Logistic, GrowthCurve::Richards, GrowthCurve::Linear] {
+        for curve in [
+            GrowthCurve::Logistic,
+            GrowthCurve::Richards,
+            GrowthCurve::Linear,
+        ] {
             let mut e = SpeciesEcology::new(2.0, 10.0, 0.3, 100.0);
             e.growth_curve = curve;
             e.growth_shape = 0.5;

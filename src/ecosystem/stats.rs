@@ -1,12 +1,12 @@
 //! Per-step statistics of a simulation: plant count and mean radius per
 //! species, written as CSV and drawn as a PNG plot.
 //!
-//! CSV (one row per step, step 0 the initial seedlings):
+//! CSV (one row per step, step 0 the initial seedlings; mass is `r^3`):
 //!
 //! ```text
-//! step,oak_count,oak_mean_radius,grass_count,grass_mean_radius
-//! 0,1000,0.3,1000,0.01
-//! 1,987,0.33,1712,0.018
+//! step,oak_count,oak_mean_radius,oak_mean_mass,grass_count,grass_mean_radius,grass_mean_mass
+//! 0,1000,0.3,0.027,1000,0.01,0.000001
+//! 1,987,0.33,0.036,1712,0.018,0.000006
 //! ```
 //!
 //! The plot has two panels over the years, population on top and mean
@@ -19,7 +19,7 @@ use std::path::Path;
 
 use image::{Rgb, RgbImage};
 
-use super::EcosystemError;
+use super::{EcosystemError, Plant, Species, Terrain};
 
 /// Counts and mean radii per step and species.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -30,6 +30,8 @@ pub struct Stats {
     pub counts: Vec<u64>,
     /// Row-major like `counts`; 0 where a species has no plants.
     pub mean_radius: Vec<f32>,
+    /// Mean of `radius^3` (a mass proxy), row-major like `counts`.
+    pub mean_mass: Vec<f32>,
 }
 
 impl Stats {
@@ -40,11 +42,12 @@ impl Stats {
         }
     }
 
-    pub fn push(&mut self, step: u32, counts: &[u64], mean_radius: &[f32]) {
+    pub fn push(&mut self, step: u32, counts: &[u64], mean_radius: &[f32], mean_mass: &[f32]) {
         debug_assert_eq!(counts.len(), self.species.len());
         self.steps.push(step);
         self.counts.extend_from_slice(counts);
         self.mean_radius.extend_from_slice(mean_radius);
+        self.mean_mass.extend_from_slice(mean_mass);
     }
 
     /// Number of rows.
@@ -64,6 +67,10 @@ impl Stats {
         self.mean_radius[row * self.species.len() + species]
     }
 
+    pub fn mass(&self, row: usize, species: usize) -> f32 {
+        self.mean_mass[row * self.species.len() + species]
+    }
+
     /// Total plants of a row.
     pub fn total(&self, row: usize) -> u64 {
         let n = self.species.len();
@@ -73,13 +80,19 @@ impl Stats {
     pub fn to_csv(&self) -> String {
         let mut s = String::from("step");
         for name in &self.species {
-            let _ = write!(s, ",{name}_count,{name}_mean_radius");
+            let _ = write!(s, ",{name}_count,{name}_mean_radius,{name}_mean_mass");
         }
         s.push('\n');
         for row in 0..self.len() {
             let _ = write!(s, "{}", self.steps[row]);
             for sp in 0..self.species.len() {
-                let _ = write!(s, ",{},{}", self.count(row, sp), self.radius(row, sp));
+                let _ = write!(
+                    s,
+                    ",{},{},{}",
+                    self.count(row, sp),
+                    self.radius(row, sp),
+                    self.mass(row, sp)
+                );
             }
             s.push('\n');
         }
@@ -105,7 +118,7 @@ impl Stats {
         let left = 80;
         let right = width - 20;
         let panels = [
-            ("PLANTS", 20, true),
+            ("PLANTS (LOG SCALE)", 20, true),
             ("MEAN RADIUS (M)", 40 + panel_h, false),
         ];
         for (title, top, counts) in panels {
@@ -121,21 +134,45 @@ impl Stats {
                 .flat_map(|r| (0..n).map(move |s| (r, s)))
                 .map(|(r, s)| value(r, s))
                 .fold(0.0f32, f32::max);
-            let tick = nice_step(vmax.max(1e-6) / 4.0);
-            let ymax = (vmax / tick).ceil().max(1.0) * tick;
+            // Counts on a log axis (species differ by orders of magnitude),
+            // radii on a linear one.
+            let (ymin, ymax, ticks): (f32, f32, Vec<f32>) = if counts {
+                let top = vmax.max(1.0).log10().ceil().max(1.0);
+                (0.0, top, (0..=top as i32).map(|e| e as f32).collect())
+            } else {
+                let tick = nice_step(vmax.max(1e-6) / 4.0);
+                let top = (vmax / tick).ceil().max(1.0) * tick;
+                let k = (top / tick).round() as i32;
+                (0.0, top, (0..=k).map(|i| i as f32 * tick).collect())
+            };
+            let axis = |v: f32| {
+                if counts {
+                    if v >= 1.0 { v.log10() } else { -0.15 }
+                } else {
+                    v
+                }
+            };
             let to_px = |step: f32, v: f32| {
                 let x = left as f32 + step / last * (right - left) as f32;
-                let y = bottom as f32 - v / ymax * (bottom - top) as f32;
-                (x, y)
+                let y = bottom as f32 - (axis(v) - ymin) / (ymax - ymin) * (bottom - top) as f32;
+                (x, y.min(bottom as f32 + 4.0))
             };
             // Grid lines and y ticks.
-            let mut v = 0.0;
-            while v <= ymax * 1.0001 {
-                let (_, y) = to_px(0.0, v);
+            for &t in &ticks {
+                let y = bottom as f32 - (t - ymin) / (ymax - ymin) * (bottom - top) as f32;
                 hline(&mut img, left, right, y as u32, Rgb([225, 225, 225]));
-                let label = fmt_value(v, tick);
-                text(&mut img, left - 6 - text_width(&label), y as u32 - 5, &label, Rgb([60, 60, 60]));
-                v += tick;
+                let label = if counts {
+                    fmt_value(10f32.powf(t), 10f32.powf(t).max(1.0))
+                } else {
+                    fmt_value(t, ticks.get(1).copied().unwrap_or(1.0))
+                };
+                text(
+                    &mut img,
+                    left.saturating_sub(6 + text_width(&label)),
+                    (y as u32).saturating_sub(5),
+                    &label,
+                    Rgb([60, 60, 60]),
+                );
             }
             let xt = nice_step(last / 6.0);
             let mut s = 0.0;
@@ -143,15 +180,33 @@ impl Stats {
                 let (x, _) = to_px(s, 0.0);
                 vline(&mut img, x as u32, bottom, bottom + 4, Rgb([0, 0, 0]));
                 let label = fmt_value(s, xt);
-                text(&mut img, x as u32 - text_width(&label) / 2, bottom + 8, &label, Rgb([60, 60, 60]));
+                text(
+                    &mut img,
+                    (x as u32).saturating_sub(text_width(&label) / 2),
+                    bottom + 8,
+                    &label,
+                    Rgb([60, 60, 60]),
+                );
                 s += xt;
             }
             // Axes.
             hline(&mut img, left, right, bottom, Rgb([0, 0, 0]));
             vline(&mut img, left, top, bottom, Rgb([0, 0, 0]));
-            text(&mut img, left + 6, top.saturating_sub(14).max(2), title, Rgb([0, 0, 0]));
+            text(
+                &mut img,
+                left + 6,
+                top.saturating_sub(14).max(2),
+                title,
+                Rgb([0, 0, 0]),
+            );
             if !counts {
-                text(&mut img, right - text_width("YEAR"), bottom + 22, "YEAR", Rgb([0, 0, 0]));
+                text(
+                    &mut img,
+                    right - text_width("YEAR"),
+                    bottom + 22,
+                    "YEAR",
+                    Rgb([0, 0, 0]),
+                );
             }
             // Lines.
             for sp in 0..n {
@@ -190,6 +245,82 @@ impl Stats {
     }
 }
 
+/// A top-down map of the plants: each a disc of its crown radius in its
+/// species' colour (the plot's palette), tall species drawn over short
+/// ones, over the terrain shaded by height. `width` pixels across x.
+pub fn plot_map(plants: &[Plant], species: &[Species], terrain: &Terrain, width: u32) -> RgbImage {
+    let width = width.clamp(16, 16384);
+    let px_per_m = width as f32 / terrain.size.x;
+    let height = ((terrain.size.y * px_per_m).round() as u32).clamp(16, 16384);
+    let lo = terrain.min_corner();
+    let (hmin, hmax) = terrain
+        .heights
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &h| (a.min(h), b.max(h)));
+    let mut img = RgbImage::from_fn(width, height, |x, y| {
+        let wx = lo.x + (x as f32 + 0.5) / px_per_m;
+        let wz = lo.y + (y as f32 + 0.5) / px_per_m;
+        let t = if hmax > hmin {
+            (terrain.height(wx, wz) - hmin) / (hmax - hmin)
+        } else {
+            0.5
+        };
+        let shade = terrain
+            .normal(wx, wz)
+            .dot(glam::Vec3::new(-0.5, 0.8, -0.3).normalize())
+            .max(0.0);
+        let v = (140.0 + 60.0 * t) * (0.6 + 0.4 * shade);
+        Rgb([v as u8, (v * 0.97) as u8, (v * 0.85) as u8])
+    });
+    let tallest = species
+        .iter()
+        .map(|s| s.ecology.max_height)
+        .fold(0.0f32, f32::max);
+    let mut order: Vec<usize> = (0..species.len()).collect();
+    order.sort_by(|&a, &b| {
+        species[a]
+            .ecology
+            .max_height
+            .total_cmp(&species[b].ecology.max_height)
+    });
+    for &s in &order {
+        let c = palette(s);
+        let dark = Rgb([c.0[0] / 2, c.0[1] / 2, c.0[2] / 2]);
+        // The tallest species is see-through, so the understory shows.
+        let alpha = if species[s].ecology.max_height >= tallest && species.len() > 1 {
+            0.55
+        } else {
+            1.0
+        };
+        for p in plants.iter().filter(|p| p.species as usize == s) {
+            let r = (p.scale * species[s].ecology.max_radius * px_per_m).max(0.7);
+            let cx = (p.position.x - lo.x) * px_per_m;
+            let cz = (p.position.z - lo.y) * px_per_m;
+            let (x0, x1) = ((cx - r).floor() as i64, (cx + r).ceil() as i64);
+            let (z0, z1) = ((cz - r).floor() as i64, (cz + r).ceil() as i64);
+            for y in z0..=z1 {
+                for x in x0..=x1 {
+                    let d2 = (x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cz).powi(2);
+                    if d2 <= r * r {
+                        let edge = r > 3.0 && d2 > (r - 1.0).powi(2);
+                        if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height()
+                        {
+                            let under = *img.get_pixel(x as u32, y as u32);
+                            let top = if edge { dark } else { c };
+                            let a = if edge { 1.0 } else { alpha };
+                            let mix = |k: usize| {
+                                (a * top.0[k] as f32 + (1.0 - a) * under.0[k] as f32) as u8
+                            };
+                            img.put_pixel(x as u32, y as u32, Rgb([mix(0), mix(1), mix(2)]));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    img
+}
+
 fn palette(i: usize) -> Rgb<u8> {
     const P: [[u8; 3]; 8] = [
         [31, 119, 180],
@@ -220,7 +351,9 @@ fn nice_step(raw: f32) -> f32 {
 }
 
 fn fmt_value(v: f32, tick: f32) -> String {
-    if v >= 10_000.0 && tick >= 1000.0 {
+    if v >= 1.0e6 && tick >= 1.0e5 {
+        format!("{}M", v / 1.0e6)
+    } else if v >= 10_000.0 && tick >= 1000.0 {
         format!("{}K", (v / 1000.0).round())
     } else if tick >= 1.0 {
         format!("{}", v.round())
@@ -347,11 +480,12 @@ mod tests {
     #[test]
     fn csv_and_plot() {
         let mut s = Stats::new(vec!["oak".into(), "grass".into()]);
-        s.push(0, &[10, 100], &[0.1, 0.01]);
-        s.push(1, &[9, 150], &[0.5, 0.02]);
+        s.push(0, &[10, 100], &[0.1, 0.01], &[0.001, 0.5]);
+        s.push(1, &[9, 150], &[0.5, 0.02], &[0.125, 0.25]);
         assert_eq!(
             s.to_csv(),
-            "step,oak_count,oak_mean_radius,grass_count,grass_mean_radius\n0,10,0.1,100,0.01\n1,9,0.5,150,0.02\n"
+            "step,oak_count,oak_mean_radius,oak_mean_mass,grass_count,grass_mean_radius,grass_mean_mass\n\
+             0,10,0.1,0.001,100,0.01,0.5\n1,9,0.5,0.125,150,0.02,0.25\n"
         );
         assert_eq!(s.total(1), 159);
         let img = s.plot(640, 480);

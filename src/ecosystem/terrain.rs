@@ -131,14 +131,20 @@ impl TerrainDesc {
             if !(s.is_finite() && *s > 0.0) {
                 return Err(ValidationError::new(
                     format!("terrain.size[{i}]"),
-                    format!("the terrain must have a positive area, got size {:?}", self.size),
+                    format!(
+                        "the terrain must have a positive area, got size {:?}",
+                        self.size
+                    ),
                 ));
             }
         }
         if self.resolution < 2 || self.resolution > 16_385 {
             return Err(ValidationError::new(
                 "terrain.resolution",
-                format!("must be in [2, 16385] samples per side, got {}", self.resolution),
+                format!(
+                    "must be in [2, 16385] samples per side, got {}",
+                    self.resolution
+                ),
             ));
         }
         if self.noise.is_some() && self.heightmap.is_some() {
@@ -299,7 +305,10 @@ impl Terrain {
         if n < 2 || heights.len() != n * n {
             return Err(ValidationError::new(
                 "terrain.resolution",
-                format!("need n >= 2 and n*n heights, got n = {n} and {} heights", heights.len()),
+                format!(
+                    "need n >= 2 and n*n heights, got n = {n} and {} heights",
+                    heights.len()
+                ),
             )
             .into());
         }
@@ -391,7 +400,12 @@ impl Terrain {
     fn slope_map(&self) -> Vec<f32> {
         let n = self.n;
         (0..n * n)
-            .map(|k| self.grid_gradient(k % n, k / n).length().atan().to_degrees())
+            .map(|k| {
+                self.grid_gradient(k % n, k / n)
+                    .length()
+                    .atan()
+                    .to_degrees()
+            })
             .collect()
     }
 
@@ -416,7 +430,12 @@ impl Terrain {
             for dj in -1..=1isize {
                 for di in -1..=1isize {
                     let (ni, nj) = (i + di, j + dj);
-                    if (di == 0 && dj == 0) || ni < 0 || nj < 0 || ni >= n as isize || nj >= n as isize {
+                    if (di == 0 && dj == 0)
+                        || ni < 0
+                        || nj < 0
+                        || ni >= n as isize
+                        || nj >= n as isize
+                    {
                         continue;
                     }
                     let m = nj as usize * n + ni as usize;

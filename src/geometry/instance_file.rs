@@ -94,7 +94,7 @@ fn check_transform(m: &[f32; 12]) -> Option<String> {
         + a(0, 2) * (a(1, 0) * a(2, 1) - a(1, 1) * a(2, 0));
     let col = |c: usize| (a(0, c).powi(2) + a(1, c).powi(2) + a(2, c).powi(2)).sqrt();
     let scale = col(0) * col(1) * col(2);
-    if !(det.abs() > 1e-6 * scale) || scale == 0.0 {
+    if det.abs() <= 1e-6 * scale {
         return Some(format!("the transform is singular (determinant {det:e})"));
     }
     None
@@ -140,7 +140,10 @@ fn read_text(path: &Path, r: impl BufRead) -> Result<InstanceList, InstanceFileE
         for (k, f) in fields.enumerate() {
             if k < 12 {
                 m[k] = f.parse().map_err(|_| {
-                    err(line_no, format!("m{}{} = '{f}' is not a number", k / 4, k % 4))
+                    err(
+                        line_no,
+                        format!("m{}{} = '{f}' is not a number", k / 4, k % 4),
+                    )
                 })?;
             }
             count += 1;
@@ -148,7 +151,10 @@ fn read_text(path: &Path, r: impl BufRead) -> Result<InstanceList, InstanceFileE
         if count != 12 {
             return Err(err(
                 line_no,
-                format!("expected a prototype and 12 matrix entries, found {} columns", count + 1),
+                format!(
+                    "expected a prototype and 12 matrix entries, found {} columns",
+                    count + 1
+                ),
             ));
         }
         if let Some(why) = check_transform(&m) {
@@ -193,20 +199,26 @@ fn read_binary(path: &Path, mut r: impl Read, len: u64) -> Result<InstanceList, 
     read_exact(&mut b4, "version")?;
     let version = u32::from_le_bytes(b4);
     if version != VERSION {
-        return Err(header(format!("version {version} is not supported (expected {VERSION})")));
+        return Err(header(format!(
+            "version {version} is not supported (expected {VERSION})"
+        )));
     }
     read_exact(&mut b4, "prototype count")?;
     let np = u32::from_le_bytes(b4) as u64;
     // Each name takes at least its 4-byte length.
     if np * 4 > len {
-        return Err(header(format!("claims {np} prototypes, more than the file can hold")));
+        return Err(header(format!(
+            "claims {np} prototypes, more than the file can hold"
+        )));
     }
     let mut prototypes = Vec::with_capacity(np as usize);
     for i in 0..np {
         read_exact(&mut b4, "prototype names")?;
         let n = u32::from_le_bytes(b4) as u64;
         if n > len {
-            return Err(header(format!("prototype {i}: name length {n} exceeds the file")));
+            return Err(header(format!(
+                "prototype {i}: name length {n} exceeds the file"
+            )));
         }
         let mut name = vec![0u8; n as usize];
         read_exact(&mut name, "prototype names")?;
@@ -226,17 +238,20 @@ fn read_binary(path: &Path, mut r: impl Read, len: u64) -> Result<InstanceList, 
         return Err(InstanceFileError::Record {
             path: path.to_owned(),
             record: whole,
-            message: format!("truncated: the header announces {count} records, the file holds {whole}"),
+            message: format!(
+                "truncated: the header announces {count} records, the file holds {whole}"
+            ),
         });
     }
     let mut records = Vec::with_capacity(count as usize);
     let mut buf = [0u8; RECORD_BYTES as usize];
     for i in 0..count {
-        r.read_exact(&mut buf).map_err(|e| InstanceFileError::Record {
-            path: path.to_owned(),
-            record: i,
-            message: e.to_string(),
-        })?;
+        r.read_exact(&mut buf)
+            .map_err(|e| InstanceFileError::Record {
+                path: path.to_owned(),
+                record: i,
+                message: e.to_string(),
+            })?;
         let prototype = u32::from_le_bytes(buf[0..4].try_into().unwrap());
         if prototype as u64 >= np {
             return Err(InstanceFileError::Record {
@@ -275,7 +290,9 @@ pub fn write(path: &Path, list: &InstanceList) -> Result<(), InstanceFileError> 
         message,
     };
     if let Some(n) = list.prototypes.iter().find(|n| !valid_name(n)) {
-        return Err(invalid(format!("prototype name '{n}' is empty or has spaces or '#'")));
+        return Err(invalid(format!(
+            "prototype name '{n}' is empty or has spaces or '#'"
+        )));
     }
     if let Some((i, r)) = list
         .records
@@ -290,7 +307,10 @@ pub fn write(path: &Path, list: &InstanceList) -> Result<(), InstanceFileError> 
         )));
     }
     let binary = path.extension().is_some_and(|e| e == "instb");
-    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{file_name}.{}.tmp", std::process::id()));
     let io = |source| InstanceFileError::Io {
         path: path.to_owned(),
@@ -316,7 +336,10 @@ pub fn write(path: &Path, list: &InstanceList) -> Result<(), InstanceFileError> 
                 w.write_all(&buf)?;
             }
         } else {
-            writeln!(w, "# sylva instances: prototype m00 m01 m02 m03 m10 m11 m12 m13 m20 m21 m22 m23")?;
+            writeln!(
+                w,
+                "# sylva instances: prototype m00 m01 m02 m03 m10 m11 m12 m13 m20 m21 m22 m23"
+            )?;
             for r in &list.records {
                 w.write_all(list.prototypes[r.prototype as usize].as_bytes())?;
                 for v in &r.world_from_object {

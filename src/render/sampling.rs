@@ -166,7 +166,11 @@ impl Distribution1D {
         // Largest i with cdf[i] <= u.
         let i = self.cdf.partition_point(|&c| c <= u).clamp(1, n) - 1;
         let width = self.cdf[i + 1] - self.cdf[i];
-        let du = if width > 0.0 { (u - self.cdf[i]) / width } else { 0.0 };
+        let du = if width > 0.0 {
+            (u - self.cdf[i]) / width
+        } else {
+            0.0
+        };
         let pdf = self.pdf_bucket(i);
         (((i as f32 + du) / n as f32).min(1.0 - f32::EPSILON), pdf, i)
     }
@@ -237,7 +241,12 @@ mod tests {
 
     #[test]
     fn frame_is_orthonormal() {
-        for z in [Vec3::Z, -Vec3::Z, Vec3::new(0.3, -0.4, 0.866).normalize(), Vec3::X] {
+        for z in [
+            Vec3::Z,
+            -Vec3::Z,
+            Vec3::new(0.3, -0.4, 0.866).normalize(),
+            Vec3::X,
+        ] {
             let f = Frame::from_z(z);
             assert!(f.x.dot(f.y).abs() < 1e-5 && f.x.dot(f.z).abs() < 1e-5);
             assert!((f.x.length() - 1.0).abs() < 1e-5 && (f.y.length() - 1.0).abs() < 1e-5);
