@@ -24,6 +24,8 @@ enum Command {
     Derive(cli::lsys::DeriveArgs),
     /// Grow an L-system grammar into a PLY mesh.
     Grow(cli::lsys::GrowArgs),
+    /// Grow an ecosystem file's plants and write them as an instance file.
+    Simulate(cli::simulate::SimulateArgs),
 }
 
 fn main() {
@@ -32,6 +34,7 @@ fn main() {
         Command::Render(a) => cli::render::run(a),
         Command::Derive(a) => cli::lsys::derive(a),
         Command::Grow(a) => cli::lsys::grow(a),
+        Command::Simulate(a) => cli::simulate::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

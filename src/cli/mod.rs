@@ -2,6 +2,7 @@
 
 pub mod lsys;
 pub mod render;
+pub mod simulate;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
