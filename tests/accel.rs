@@ -3,6 +3,7 @@
 use glam::{Affine3A, DVec3, Quat, Vec3, Vec3A};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
+use sylva::accel::reference::{RefBlas, RefScene};
 use sylva::accel::{AccelError, Blas, Hit, Instance, Ray, Scene};
 use sylva::geometry::primitives::Analytic;
 
@@ -227,6 +228,8 @@ fn two_level_matches_flattened_single_level() {
         transforms.push(m);
     }
     let scene = Scene::build(blas, instances.clone(), vec![]);
+    let ref_blas = meshes.iter().map(|(p, t)| RefBlas::build(p, t)).collect();
+    let reference = RefScene::build(ref_blas, instances.clone(), vec![]);
 
     // Flattened: every instance's triangles in world space, one BLAS.
     let mut fpos = Vec::new();
@@ -250,6 +253,8 @@ fn two_level_matches_flattened_single_level() {
         let ray = random_ray(&mut rng, 6.0);
         let a = scene.intersect(&ray);
         let b = flat.intersect(&ray);
+        let r = reference.intersect(&ray);
+        assert_eq!(r.is_hit(), a.is_hit(), "obvhs reference {r:?} vs {a:?}");
         let ours = a.is_hit().then(|| (a.t, index_of(a.instance, a.prim)));
         edge += check(&ray, &world, ours) as usize;
         if a.is_hit() {
@@ -335,6 +340,14 @@ fn any_hit_agrees_with_closest_hit() {
         let h = scene.intersect(&ray);
         let o = scene.occluded(&ray);
         assert_eq!(o, h.is_hit(), "occluded {o} vs closest {h:?} for {ray:?}");
+        // The portable path answers the same as the SIMD one.
+        assert_eq!(scene.occluded_scalar(&ray), o);
+        let s = scene.intersect_scalar(&ray);
+        assert_eq!((s.instance, s.prim), (h.instance, h.prim));
+        assert!(
+            (s.t - h.t).abs() <= 1e-5 * h.t.abs().max(1.0),
+            "{s:?} vs {h:?}"
+        );
         if o { occ += 1 } else { free += 1 }
     }
     assert!(occ > 500 && free > 500, "occluded {occ}, free {free}");

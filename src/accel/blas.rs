@@ -1,105 +1,91 @@
-//! Bottom-level BVH over one mesh's triangles.
+//! Bottom-level BVH over one mesh's triangles: obvhs PLOC build, then the
+//! 8-wide quantised layout of `wide.rs` with leaves of up to two blocks of
+//! four triangles (`Tri4`, precomputed edges in SoA).
 
 use std::time::Duration;
 
-use glam::{Vec3, Vec3A};
-use obvhs::{
-    BvhBuildParams, aabb::Aabb, cwbvh::CwBvh, cwbvh::builder::build_cwbvh, ray::Ray, ray::RayHit,
-};
+use glam::Vec3;
+use obvhs::{BvhBuildParams, aabb::Aabb, bvh2::builder::build_bvh2};
 
-/// A triangle with precomputed edges, corners in the mesh's order.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Tri {
-    pub v0: Vec3A,
-    pub e1: Vec3A,
-    pub e2: Vec3A,
-}
-
-impl Tri {
-    pub fn new(p0: Vec3, p1: Vec3, p2: Vec3) -> Tri {
-        Tri {
-            v0: p0.into(),
-            e1: (p1 - p0).into(),
-            e2: (p2 - p0).into(),
-        }
-    }
-
-    /// Möller–Trumbore, two-sided: `(t, u, v)` with `t` in `[tmin, tmax]`.
-    #[inline]
-    pub fn intersect(&self, ray: &Ray) -> Option<(f32, f32, f32)> {
-        let p = ray.direction.cross(self.e2);
-        let det = self.e1.dot(p);
-        if det == 0.0 {
-            return None;
-        }
-        let inv = 1.0 / det;
-        let s = ray.origin - self.v0;
-        let u = s.dot(p) * inv;
-        let q = s.cross(self.e1);
-        let v = ray.direction.dot(q) * inv;
-        let t = self.e2.dot(q) * inv;
-        // Written so that NaN fails every test.
-        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t >= ray.tmin && t <= ray.tmax {
-            Some((t, u, v))
-        } else {
-            None
-        }
-    }
-}
+use super::traverse::Tri4;
+use super::wide::{self, Wide};
 
 /// Bottom-level BVH over one mesh. Triangles with an index out of range or a
 /// non-finite corner are left out (they can never be hit); zero-area
-/// triangles are kept and never hit.
+/// triangles are stored and never hit.
 pub struct Blas {
-    bvh: CwBvh,
-    /// Triangles in BVH slot order.
-    tris: Vec<Tri>,
-    /// Original triangle index per slot.
-    ids: Vec<u32>,
+    pub(crate) wide: Wide,
+    pub(crate) tris: Vec<Tri4>,
     bounds: Aabb,
     triangle_count: usize,
 }
 
+/// Triangles per leaf at most (two `Tri4` blocks).
+const MAX_LEAF_TRIS: u32 = 8;
+
 impl Blas {
     pub fn build(positions: &[Vec3], triangles: &[[u32; 3]]) -> Blas {
-        let mut tris = Vec::with_capacity(triangles.len());
+        Self::build_with(positions, triangles, Self::default_params())
+    }
+
+    /// The build preset [`Blas::build`] uses.
+    pub fn default_params() -> BvhBuildParams {
+        BvhBuildParams {
+            max_prims_per_leaf: MAX_LEAF_TRIS,
+            ..BvhBuildParams::medium_build()
+        }
+    }
+
+    /// Builds with an explicit obvhs preset (`max_prims_per_leaf` is clamped
+    /// to 8; spatial pre-splits are not used: leaves store whole triangles).
+    pub fn build_with(positions: &[Vec3], triangles: &[[u32; 3]], params: BvhBuildParams) -> Blas {
+        let mut corners = Vec::with_capacity(triangles.len());
         let mut ids = Vec::with_capacity(triangles.len());
         let mut boxes = Vec::with_capacity(triangles.len());
         for (i, t) in triangles.iter().enumerate() {
-            let Some(c) = corners(positions, t) else {
+            let Some(c) = triangle_corners(positions, t) else {
                 continue;
             };
             let mut b = Aabb::from_point(c[0].into());
             b.extend(c[1].into());
             b.extend(c[2].into());
-            tris.push(Tri::new(c[0], c[1], c[2]));
+            corners.push(c);
             ids.push(i as u32);
             boxes.push(b);
         }
         let bounds = boxes.iter().fold(Aabb::INVALID, |a, b| a.union(b));
-        let bvh = if boxes.is_empty() {
-            CwBvh::default()
+        let mut tris: Vec<Tri4> = Vec::with_capacity(boxes.len() / 3 + 1);
+        let wide = if boxes.is_empty() {
+            Wide::default()
         } else {
-            build_cwbvh(
-                &boxes,
-                BvhBuildParams::medium_build(),
-                &mut Duration::default(),
-            )
+            let params = BvhBuildParams {
+                pre_split: false,
+                max_prims_per_leaf: params.max_prims_per_leaf.clamp(1, MAX_LEAF_TRIS),
+                ..params
+            };
+            let bvh = build_bvh2(&boxes, params, &mut Duration::default());
+            wide::widen(&bvh, |prims| {
+                let first = tris.len() as u32;
+                for chunk in prims.chunks(4) {
+                    let mut b = Tri4::default();
+                    for (lane, &p) in chunk.iter().enumerate() {
+                        let [p0, p1, p2] = corners[p as usize];
+                        let (e1, e2) = (p1 - p0, p2 - p0);
+                        for a in 0..3 {
+                            b.v0[a][lane] = p0[a];
+                            b.e1[a][lane] = e1[a];
+                            b.e2[a][lane] = e2[a];
+                        }
+                        b.id[lane] = ids[p as usize];
+                    }
+                    tris.push(b);
+                }
+                wide::leaf_ref(first, tris.len() as u32 - first)
+            })
         };
-        let tris: Vec<Tri> = bvh
-            .primitive_indices
-            .iter()
-            .map(|&i| tris[i as usize])
-            .collect();
-        let ids: Vec<u32> = bvh
-            .primitive_indices
-            .iter()
-            .map(|&i| ids[i as usize])
-            .collect();
         Blas {
-            bvh,
+            wide,
             tris,
-            ids,
             bounds,
             triangle_count: triangles.len(),
         }
@@ -115,61 +101,27 @@ impl Blas {
         self.triangle_count
     }
 
-    /// Bytes held: nodes plus triangle data.
+    /// Bytes held: nodes plus triangle blocks.
     pub fn memory_bytes(&self) -> usize {
         self.node_bytes() + self.triangle_bytes()
     }
 
-    pub(crate) fn node_bytes(&self) -> usize {
-        self.bvh.nodes.len() * std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>()
+    pub fn node_bytes(&self) -> usize {
+        self.wide.nodes.len() * std::mem::size_of::<wide::Node>()
     }
 
-    pub(crate) fn triangle_bytes(&self) -> usize {
-        self.tris.len() * std::mem::size_of::<Tri>() + self.ids.len() * 4
+    pub fn triangle_bytes(&self) -> usize {
+        self.tris.len() * std::mem::size_of::<Tri4>()
     }
 
     pub(crate) fn is_empty(&self) -> bool {
-        self.tris.is_empty()
-    }
-
-    /// Closest hit in instance space: `(t, u, v, original prim)`.
-    #[inline]
-    pub(crate) fn intersect(&self, ray: &Ray) -> Option<(f32, f32, f32, u32)> {
-        if self.tris.is_empty() {
-            return None;
-        }
-        let mut rh = RayHit::none();
-        let mut best = None;
-        self.bvh.ray_traverse(*ray, &mut rh, |r, slot| {
-            match self.tris[slot].intersect(r) {
-                Some((t, u, v)) if t < r.tmax => {
-                    best = Some((t, u, v, self.ids[slot]));
-                    t
-                }
-                _ => f32::INFINITY,
-            }
-        });
-        best
-    }
-
-    /// Any hit in instance space.
-    #[inline]
-    pub(crate) fn occluded(&self, ray: &Ray) -> bool {
-        if self.tris.is_empty() {
-            return false;
-        }
-        !self
-            .bvh
-            .ray_traverse_miss(*ray, |r, slot| match self.tris[slot].intersect(r) {
-                Some((t, _, _)) => t,
-                None => f32::INFINITY,
-            })
+        self.wide.nodes.is_empty()
     }
 }
 
 /// The three corners of a triangle, or None if an index is out of range or a
 /// corner is not finite.
-pub(crate) fn corners(positions: &[Vec3], t: &[u32; 3]) -> Option<[Vec3; 3]> {
+pub(crate) fn triangle_corners(positions: &[Vec3], t: &[u32; 3]) -> Option<[Vec3; 3]> {
     let c = [
         *positions.get(t[0] as usize)?,
         *positions.get(t[1] as usize)?,

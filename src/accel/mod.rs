@@ -23,7 +23,10 @@
 
 mod blas;
 mod instance;
+pub mod reference;
 mod scene;
+mod traverse;
+mod wide;
 
 pub use blas::Blas;
 pub use instance::Instance;

@@ -1,16 +1,27 @@
 //! The whole world: a TLAS over instance world bounds, the BLAS list and the
 //! analytic primitives.
+//!
+//! The TLAS has the same 8-wide quantised layout as a BLAS; a leaf is a
+//! range of `tlas_ids` (instance indices, up to [`TLAS_LEAF_INSTANCES`] per
+//! leaf, chosen by obvhs's SAH collapse). Entering an instance costs a ray
+//! transform; its BLAS root node then tests the instance's own box in
+//! instance space (tighter than its world AABB), so a leaf of several
+//! instances still rejects each one by its own bounds.
 
+use std::mem::MaybeUninit;
 use std::time::Duration;
 
 use glam::Vec3A;
-use obvhs::{
-    BvhBuildParams, aabb::Aabb, bvh2::Bvh2, bvh2::builder::build_bvh2, ray::Ray, ray::RayHit,
-};
+use obvhs::{BvhBuildParams, aabb::Aabb, bvh2::builder::build_bvh2, ray::Ray};
 use rayon::prelude::*;
 
+use super::traverse::{Entry, Isa, RayK, Scalar, walk};
+use super::wide::{self, INLINE_STACK, Wide, leaf_range};
 use super::{Blas, Hit, Instance};
 use crate::geometry::primitives::Analytic;
+
+/// Instances per TLAS leaf at most.
+pub const TLAS_LEAF_INSTANCES: u32 = 4;
 
 /// Bytes and counts of a built [`Scene`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -21,9 +32,9 @@ pub struct MemoryReport {
     pub tlas_bytes: usize,
     /// BLAS nodes, summed over BLAS.
     pub blas_node_bytes: usize,
-    /// BLAS triangle data (positions / edges and triangle ids).
+    /// BLAS triangle data (corner, edges and triangle ids in blocks of 4).
     pub blas_triangle_bytes: usize,
-    /// Analytic primitives.
+    /// Analytic primitives and their boxes.
     pub analytic_bytes: usize,
     pub instances: usize,
     /// Triangles over all BLAS, each counted once.
@@ -57,84 +68,155 @@ pub struct Scene {
     instances: Vec<Instance>,
     analytic: Vec<Analytic>,
     analytic_boxes: Vec<Aabb>,
-    tlas: Bvh2,
-    /// World box per TLAS primitive slot.
-    tlas_boxes: Vec<Aabb>,
-    /// Instance index per TLAS primitive slot.
+    tlas: Wide,
+    /// Instance index per TLAS leaf slot.
     tlas_ids: Vec<u32>,
+    /// Largest stack any BLAS needs.
+    blas_stack: usize,
     bounds: Aabb,
     skipped: usize,
+    avx2: bool,
 }
 
 impl Scene {
     pub fn build(blas: Vec<Blas>, instances: Vec<Instance>, analytic: Vec<Analytic>) -> Scene {
-        let boxes: Vec<Option<Aabb>> = instances
+        Self::build_with(blas, instances, analytic, Self::default_tlas_params())
+    }
+
+    /// The TLAS preset [`Scene::build`] uses.
+    pub fn default_tlas_params() -> BvhBuildParams {
+        BvhBuildParams {
+            max_prims_per_leaf: TLAS_LEAF_INSTANCES,
+            ..BvhBuildParams::fast_build()
+        }
+    }
+
+    /// Builds with an explicit obvhs preset for the TLAS
+    /// (`max_prims_per_leaf` is clamped to 1..=8).
+    pub fn build_with(
+        blas: Vec<Blas>,
+        instances: Vec<Instance>,
+        analytic: Vec<Analytic>,
+        params: BvhBuildParams,
+    ) -> Scene {
+        // World boxes in parallel; instances that can never be hit are left out.
+        let boxes: Vec<Aabb> = instances
             .par_iter()
-            .map(|inst| {
-                let b = blas.get(inst.blas() as usize)?;
-                if b.is_empty() {
-                    return None;
-                }
-                Some(world_box(inst, &b.bounds()))
+            .map(|inst| match blas.get(inst.blas() as usize) {
+                Some(b) if !b.is_empty() => world_box(inst, &b.bounds()),
+                _ => Aabb::INVALID,
             })
             .collect();
-        let skipped = boxes.iter().filter(|b| b.is_none()).count();
-        let (ids, aabbs): (Vec<u32>, Vec<Aabb>) = boxes
-            .iter()
-            .enumerate()
-            .filter_map(|(i, b)| b.map(|b| (i as u32, b)))
-            .unzip();
-        let tlas = if aabbs.is_empty() {
-            Bvh2::default()
+        let ids: Vec<u32> = (0..instances.len() as u32)
+            .filter(|&i| boxes[i as usize].min.x <= boxes[i as usize].max.x)
+            .collect();
+        let skipped = instances.len() - ids.len();
+        let aabbs: Vec<Aabb> = if skipped == 0 {
+            boxes
         } else {
-            build_bvh2(
-                &aabbs,
-                BvhBuildParams::medium_build(),
-                &mut Duration::default(),
-            )
+            ids.iter().map(|&i| boxes[i as usize]).collect()
         };
-        let tlas_boxes = tlas
-            .primitive_indices
-            .iter()
-            .map(|&i| aabbs[i as usize])
-            .collect();
-        let tlas_ids = tlas
-            .primitive_indices
-            .iter()
-            .map(|&i| ids[i as usize])
-            .collect();
+        let mut tlas_ids = Vec::with_capacity(ids.len());
+        let tlas = if aabbs.is_empty() {
+            Wide::default()
+        } else {
+            let params = BvhBuildParams {
+                pre_split: false,
+                max_prims_per_leaf: params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS),
+                ..params
+            };
+            let bvh = build_bvh2(&aabbs, params, &mut Duration::default());
+            wide::widen(&bvh, |prims| {
+                let first = tlas_ids.len() as u32;
+                tlas_ids.extend(prims.iter().map(|&p| ids[p as usize]));
+                wide::leaf_ref(first, prims.len() as u32)
+            })
+        };
+        assert!(
+            tlas_ids.len() <= wide::MAX_FIRST as usize,
+            "more than 2^28 instances"
+        );
         let analytic_boxes: Vec<Aabb> = analytic.iter().map(|a| a.aabb()).collect();
         let bounds = aabbs
             .iter()
             .chain(analytic_boxes.iter())
             .fold(Aabb::INVALID, |a, b| a.union(b));
+        let blas_stack = blas.iter().map(|b| b.wide.stack_needed).max().unwrap_or(0);
         Scene {
             blas,
             instances,
             analytic,
             analytic_boxes,
             tlas,
-            tlas_boxes,
             tlas_ids,
+            blas_stack,
             bounds,
             skipped,
+            avx2: detect_avx2(),
         }
     }
 
     /// Closest hit in `[ray.tmin, ray.tmax]`; on a miss `!is_hit()` and
-    /// `t == ray.tmax`.
+    /// `t == ray.tmax`. `t` is in units of `ray.direction` (not normalised).
     pub fn intersect(&self, ray: &Ray) -> Hit {
+        let hit = self.intersect_analytic(ray);
+        if self.tlas.nodes.is_empty() {
+            return hit;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 and FMA were detected at build.
+            return unsafe { self.intersect_avx2(ray, hit) };
+        }
+        self.intersect_with::<Scalar>(ray, hit)
+    }
+
+    /// Whether anything is hit in `[ray.tmin, ray.tmax]`; stops at the first hit.
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        if self.occluded_analytic(ray) {
+            return true;
+        }
+        if self.tlas.nodes.is_empty() {
+            return false;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 and FMA were detected at build.
+            return unsafe { self.occluded_avx2(ray) };
+        }
+        self.occluded_with::<Scalar>(ray)
+    }
+
+    /// The portable path, whatever the CPU (tests compare it with the SIMD one).
+    pub fn intersect_scalar(&self, ray: &Ray) -> Hit {
+        let hit = self.intersect_analytic(ray);
+        if self.tlas.nodes.is_empty() {
+            return hit;
+        }
+        self.intersect_with::<Scalar>(ray, hit)
+    }
+
+    /// Whether anything is hit, portable path.
+    pub fn occluded_scalar(&self, ray: &Ray) -> bool {
+        if self.occluded_analytic(ray) {
+            return true;
+        }
+        !self.tlas.nodes.is_empty() && self.occluded_with::<Scalar>(ray)
+    }
+
+    /// Closest analytic hit (a flat list: scenes hold few of them).
+    fn intersect_analytic(&self, ray: &Ray) -> Hit {
         let mut hit = Hit::none(ray.tmax);
-        let mut r = *ray;
         for (i, a) in self.analytic.iter().enumerate() {
-            if self.analytic_boxes[i].intersect_ray(&r) > r.tmax {
+            if self.analytic_boxes[i].intersect_ray(ray) > hit.t {
                 continue;
             }
+            let mut r = *ray;
+            r.tmax = hit.t;
             if let Some((t, uv)) = a.intersect(&r)
                 && t >= r.tmin
-                && t < r.tmax
+                && t <= r.tmax
             {
-                r.tmax = t;
                 hit = Hit {
                     t,
                     u: uv.x,
@@ -144,61 +226,126 @@ impl Scene {
                 };
             }
         }
-        if self.tlas_ids.is_empty() {
-            return hit;
-        }
-        let mut rh = RayHit::none();
-        self.tlas.ray_traverse(r, &mut rh, |r, slot| {
-            if self.tlas_boxes[slot].intersect_ray(r) >= r.tmax {
-                return f32::INFINITY;
-            }
-            let id = self.tlas_ids[slot];
-            let inst = &self.instances[id as usize];
-            let lr = local_ray(inst, r);
-            match self.blas[inst.blas() as usize].intersect(&lr) {
-                Some((t, u, v, prim)) if t < r.tmax => {
-                    hit = Hit {
-                        t,
-                        u,
-                        v,
-                        instance: id,
-                        prim,
-                    };
-                    t
-                }
-                _ => f32::INFINITY,
-            }
-        });
         hit
     }
 
-    /// Whether anything is hit in `[ray.tmin, ray.tmax)`; stops at the first hit.
-    pub fn occluded(&self, ray: &Ray) -> bool {
-        for (i, a) in self.analytic.iter().enumerate() {
-            if self.analytic_boxes[i].intersect_ray(ray) > ray.tmax {
-                continue;
-            }
-            if let Some((t, _)) = a.intersect(ray)
-                && t >= ray.tmin
-                && t < ray.tmax
-            {
-                return true;
-            }
+    fn occluded_analytic(&self, ray: &Ray) -> bool {
+        self.analytic
+            .iter()
+            .zip(&self.analytic_boxes)
+            .any(|(a, b)| {
+                b.intersect_ray(ray) <= ray.tmax
+                    && a.intersect(ray)
+                        .is_some_and(|(t, _)| t >= ray.tmin && t <= ray.tmax)
+            })
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn intersect_avx2(&self, ray: &Ray, hit: Hit) -> Hit {
+        self.intersect_with::<super::traverse::Avx2>(ray, hit)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn occluded_avx2(&self, ray: &Ray) -> bool {
+        self.occluded_with::<super::traverse::Avx2>(ray)
+    }
+
+    #[inline(always)]
+    fn intersect_with<I: Isa>(&self, ray: &Ray, mut hit: Hit) -> Hit {
+        let mut tbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
+        let mut bbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
+        let (mut theap, mut bheap) = (Vec::new(), Vec::new());
+        let tstack = stack(&mut tbuf, &mut theap, self.tlas.stack_needed);
+        let bstack = stack(&mut bbuf, &mut bheap, self.blas_stack);
+        let mut r = RayK::new(ray.origin, ray.direction, ray.tmin, hit.t);
+        // SAFETY: I is available (caller), stacks hold stack_needed entries.
+        unsafe {
+            walk::<I, false>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
+                let (first, count) = leaf_range(leaf);
+                for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
+                    let inst = &self.instances[id as usize];
+                    let blas = &self.blas[inst.blas() as usize];
+                    let mut lr = RayK::new(
+                        inst.point_to_instance(Vec3A::from_array(r.o)),
+                        inst.vector_to_instance(Vec3A::from_array(r.d)),
+                        r.tmin,
+                        r.tmax,
+                    );
+                    let mut best = None;
+                    walk::<I, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
+                        let (first, count) = leaf_range(leaf);
+                        for b in &blas.tris[first as usize..(first + count) as usize] {
+                            let (mut mask, t, u, v) = I::tri4(b, lr);
+                            while mask != 0 {
+                                let k = mask.trailing_zeros() as usize;
+                                mask &= mask - 1;
+                                if t[k] <= lr.tmax {
+                                    lr.tmax = t[k];
+                                    best = Some((t[k], u[k], v[k], b.id[k]));
+                                }
+                            }
+                        }
+                        false
+                    });
+                    if let Some((t, u, v, prim)) = best {
+                        r.tmax = t;
+                        hit = Hit {
+                            t,
+                            u,
+                            v,
+                            instance: id,
+                            prim,
+                        };
+                    }
+                }
+                false
+            });
         }
-        if self.tlas_ids.is_empty() {
-            return false;
+        hit
+    }
+
+    #[inline(always)]
+    fn occluded_with<I: Isa>(&self, ray: &Ray) -> bool {
+        let mut tbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
+        let mut bbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
+        let (mut theap, mut bheap) = (Vec::new(), Vec::new());
+        let tstack = stack(&mut tbuf, &mut theap, self.tlas.stack_needed);
+        let bstack = stack(&mut bbuf, &mut bheap, self.blas_stack);
+        let mut r = RayK::new(ray.origin, ray.direction, ray.tmin, ray.tmax);
+        let mut found = false;
+        // SAFETY: as in intersect_with.
+        unsafe {
+            walk::<I, true>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
+                let (first, count) = leaf_range(leaf);
+                for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
+                    let inst = &self.instances[id as usize];
+                    let blas = &self.blas[inst.blas() as usize];
+                    let mut lr = RayK::new(
+                        inst.point_to_instance(Vec3A::from_array(r.o)),
+                        inst.vector_to_instance(Vec3A::from_array(r.d)),
+                        r.tmin,
+                        r.tmax,
+                    );
+                    walk::<I, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
+                        let (first, count) = leaf_range(leaf);
+                        for b in &blas.tris[first as usize..(first + count) as usize] {
+                            if I::tri4(b, lr).0 != 0 {
+                                found = true;
+                                return true;
+                            }
+                        }
+                        false
+                    });
+                    if found {
+                        return true;
+                    }
+                }
+                false
+            });
         }
-        !self.tlas.ray_traverse_miss(*ray, |r, slot| {
-            if self.tlas_boxes[slot].intersect_ray(r) >= r.tmax {
-                return f32::INFINITY;
-            }
-            let inst = &self.instances[self.tlas_ids[slot] as usize];
-            if self.blas[inst.blas() as usize].occluded(&local_ray(inst, r)) {
-                r.tmin
-            } else {
-                f32::INFINITY
-            }
-        })
+        found
     }
 
     pub fn instances(&self) -> &[Instance] {
@@ -227,6 +374,11 @@ impl Scene {
         self.bounds
     }
 
+    /// Whether traversal uses the AVX2 + FMA path on this CPU.
+    pub fn uses_avx2(&self) -> bool {
+        self.avx2
+    }
+
     pub fn memory(&self) -> MemoryReport {
         let mut effective = 0u64;
         for inst in &self.instances {
@@ -236,9 +388,8 @@ impl Scene {
         }
         MemoryReport {
             instance_bytes: self.instances.len() * std::mem::size_of::<Instance>(),
-            tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<obvhs::bvh2::node::Bvh2Node>()
-                + self.tlas_ids.len() * 4
-                + self.tlas_boxes.len() * std::mem::size_of::<Aabb>(),
+            tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<wide::Node>()
+                + self.tlas_ids.len() * 4,
             blas_node_bytes: self.blas.iter().map(|b| b.node_bytes()).sum(),
             blas_triangle_bytes: self.blas.iter().map(|b| b.triangle_bytes()).sum(),
             analytic_bytes: self.analytic.len()
@@ -247,6 +398,33 @@ impl Scene {
             unique_triangles: self.blas.iter().map(|b| b.triangle_count() as u64).sum(),
             effective_triangles: effective,
         }
+    }
+}
+
+/// The inline buffer when it is deep enough, else a heap stack (only for
+/// pathologically deep trees; never per ray on ordinary scenes).
+#[inline(always)]
+fn stack<'a>(
+    inline: &'a mut [MaybeUninit<Entry>],
+    heap: &'a mut Vec<MaybeUninit<Entry>>,
+    needed: usize,
+) -> &'a mut [MaybeUninit<Entry>] {
+    if needed <= inline.len() {
+        inline
+    } else {
+        heap.resize(needed, MaybeUninit::uninit());
+        heap
+    }
+}
+
+fn detect_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 

@@ -1,0 +1,257 @@
+//! The wide BVH layout both levels are traversed in.
+//!
+//! obvhs builds a binary BVH (PLOC, reinsertion, SAH leaf collapse); we then
+//! collapse it into 8-wide nodes (repeatedly opening the child with the
+//! largest surface area) and quantise each node's child boxes to 8 bits per
+//! plane against the node's own box, with a power-of-two step per axis.
+//! One node is 96 bytes, 32-byte aligned, so it always spans two cache lines:
+//!
+//! | bytes | field |
+//! |---|---|
+//! | 0..12 | `origin`: the node box's minimum corner (f32 x3) |
+//! | 12..15 | `exp`: per-axis step `2^exp` (i8 x3) |
+//! | 15 | `valid`: bit k set when child slot k is used |
+//! | 16..64 | `q[plane][child]`: planes lo_x hi_x lo_y hi_y lo_z hi_z (u8 x8 each) |
+//! | 64..96 | `child[k]`: a [`ChildRef`] |
+//!
+//! Quantised boxes are conservative: `origin + q_lo*2^exp <= min` and
+//! `origin + q_hi*2^exp >= max` hold in f32.
+//!
+//! A child reference is a `u32`: bit 31 clear is an inner node index; bit
+//! 31 set is a leaf with bits 28..31 = count-1 (1..=8) and bits 0..28 = the
+//! first item (a triangle block in a BLAS, a slot of the instance-index array
+//! in the TLAS).
+
+use obvhs::{aabb::Aabb, bvh2::Bvh2};
+
+pub(crate) const WIDTH: usize = 8;
+pub(crate) const LEAF_BIT: u32 = 1 << 31;
+pub(crate) const MAX_LEAF_ITEMS: u32 = 8;
+pub(crate) const MAX_FIRST: u32 = (1 << 28) - 1;
+/// Traversal stack entries kept on the machine stack; deeper trees use a
+/// heap stack sized from their depth.
+pub(crate) const INLINE_STACK: usize = 256;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(32))]
+pub(crate) struct Node {
+    pub origin: [f32; 3],
+    pub exp: [i8; 3],
+    pub valid: u8,
+    pub q: [[u8; WIDTH]; 6],
+    pub child: [u32; WIDTH],
+}
+
+const _: () = assert!(std::mem::size_of::<Node>() == 96);
+
+#[inline(always)]
+pub(crate) fn is_leaf(r: u32) -> bool {
+    r & LEAF_BIT != 0
+}
+
+#[inline(always)]
+pub(crate) fn leaf_range(r: u32) -> (u32, u32) {
+    (r & MAX_FIRST, ((r >> 28) & 7) + 1)
+}
+
+#[inline(always)]
+pub(crate) fn leaf_ref(first: u32, count: u32) -> u32 {
+    debug_assert!((1..=MAX_LEAF_ITEMS).contains(&count) && first <= MAX_FIRST);
+    LEAF_BIT | ((count - 1) << 28) | first
+}
+
+#[inline(always)]
+pub(crate) fn exp2i(e: i8) -> f32 {
+    f32::from_bits(((e as i32 + 127) as u32) << 23)
+}
+
+/// A wide tree: its nodes (root at 0, none when empty) and the stack depth
+/// traversal needs.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Wide {
+    pub nodes: Vec<Node>,
+    /// Traversal stack entries needed: at most 7 pending per inner level.
+    pub stack_needed: usize,
+}
+
+impl Node {
+    fn empty() -> Node {
+        let mut q = [[0u8; WIDTH]; 6];
+        for (p, plane) in q.iter_mut().enumerate() {
+            // inverted box: lo = 255, hi = 0
+            *plane = [if p % 2 == 0 { 255 } else { 0 }; WIDTH];
+        }
+        Node {
+            origin: [0.0; 3],
+            exp: [0; 3],
+            valid: 0,
+            q,
+            child: [u32::MAX; WIDTH],
+        }
+    }
+
+    /// Fills the node from its children's boxes and references.
+    fn quantise(children: &[(Aabb, u32)]) -> Node {
+        let mut n = Node::empty();
+        let bounds = children.iter().fold(Aabb::INVALID, |a, (b, _)| a.union(b));
+        for axis in 0..3 {
+            let lo = bounds.min[axis];
+            let hi = bounds.max[axis];
+            let extent = (hi - lo).max(0.0);
+            let mut e: i32 = if extent > 0.0 {
+                ((extent as f64 / 255.0).log2().ceil() as i32).clamp(-126, 127)
+            } else {
+                -126
+            };
+            // Make sure the top of the range covers the box in f32.
+            while e < 127 && lo + 255.0 * exp2i(e as i8) < hi {
+                e += 1;
+            }
+            n.origin[axis] = lo;
+            n.exp[axis] = e as i8;
+            let s = exp2i(e as i8);
+            for (k, (b, _)) in children.iter().enumerate() {
+                let mut ql = (((b.min[axis] - lo) as f64) / s as f64)
+                    .floor()
+                    .clamp(0.0, 255.0) as u32;
+                let mut qh = (((b.max[axis] - lo) as f64) / s as f64)
+                    .ceil()
+                    .clamp(0.0, 255.0) as u32;
+                // Conservative in f32 as traversal evaluates it.
+                while ql > 0 && lo + ql as f32 * s > b.min[axis] {
+                    ql -= 1;
+                }
+                while qh < 255 && lo + qh as f32 * s < b.max[axis] {
+                    qh += 1;
+                }
+                n.q[2 * axis][k] = ql as u8;
+                n.q[2 * axis + 1][k] = qh as u8;
+            }
+        }
+        for (k, (_, r)) in children.iter().enumerate() {
+            n.child[k] = *r;
+            n.valid |= 1 << k;
+        }
+        n
+    }
+
+    /// Dequantised box of child `k` (tests and bounds).
+    #[cfg_attr(not(test), allow(dead_code))]
+    pub fn child_box(&self, k: usize) -> Aabb {
+        let mut b = Aabb::INVALID;
+        for axis in 0..3 {
+            let s = exp2i(self.exp[axis]);
+            b.min[axis] = self.origin[axis] + self.q[2 * axis][k] as f32 * s;
+            b.max[axis] = self.origin[axis] + self.q[2 * axis + 1][k] as f32 * s;
+        }
+        b
+    }
+}
+
+/// Collapses a binary obvhs tree into the wide layout. `emit_leaf` gets a
+/// Bvh2 leaf's primitive-index range and returns the leaf's child reference
+/// (it stores the leaf's items wherever they live).
+pub(crate) fn widen(bvh: &Bvh2, mut emit_leaf: impl FnMut(&[u32]) -> u32) -> Wide {
+    if bvh.nodes.is_empty() {
+        return Wide::default();
+    }
+    let mut nodes: Vec<Node> = Vec::with_capacity(bvh.nodes.len() / 4 + 1);
+    nodes.push(Node::empty());
+    // Breadth-first: (bvh2 node, wide slot, depth). Children of one wide
+    // node end up next to each other.
+    let mut queue = std::collections::VecDeque::new();
+    queue.push_back((0u32, 0usize, 0usize));
+    let mut max_depth = 0;
+    let mut kids: Vec<u32> = Vec::with_capacity(WIDTH);
+    let mut refs: Vec<(Aabb, u32)> = Vec::with_capacity(WIDTH);
+    while let Some((b, slot, depth)) = queue.pop_front() {
+        max_depth = max_depth.max(depth);
+        kids.clear();
+        let root = &bvh.nodes[b as usize];
+        if root.is_leaf() {
+            kids.push(b);
+        } else {
+            kids.push(root.first_index);
+            kids.push(root.first_index + 1);
+        }
+        // Open the largest inner child until the node is full.
+        while kids.len() < WIDTH {
+            let best = kids
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| !bvh.nodes[**c as usize].is_leaf())
+                .max_by(|a, b| {
+                    let ha = bvh.nodes[*a.1 as usize].aabb().half_area();
+                    let hb = bvh.nodes[*b.1 as usize].aabb().half_area();
+                    ha.total_cmp(&hb)
+                })
+                .map(|(i, _)| i);
+            let Some(i) = best else { break };
+            let c = bvh.nodes[kids[i] as usize].first_index;
+            kids[i] = c;
+            kids.push(c + 1);
+        }
+        refs.clear();
+        for &c in &kids {
+            let n = &bvh.nodes[c as usize];
+            let r = if n.is_leaf() {
+                let first = n.first_index as usize;
+                emit_leaf(&bvh.primitive_indices[first..first + n.prim_count as usize])
+            } else {
+                let idx = nodes.len();
+                nodes.push(Node::empty());
+                queue.push_back((c, idx, depth + 1));
+                idx as u32
+            };
+            refs.push((*n.aabb(), r));
+        }
+        nodes[slot] = Node::quantise(&refs);
+    }
+    Wide {
+        nodes,
+        stack_needed: (WIDTH - 1) * (max_depth + 1),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3A;
+
+    #[test]
+    fn quantised_boxes_are_conservative() {
+        // Boxes far from the origin, tiny and flat ones among them.
+        let mut kids = Vec::new();
+        for k in 0..8 {
+            let f = k as f32;
+            let min = Vec3A::new(1000.0 + f * 0.37, -5.0 + f * 1e-3, 250.0);
+            let max = min + Vec3A::new(0.1 * f, 1e-4, 0.0);
+            kids.push((Aabb::new(min, max), k));
+        }
+        let n = Node::quantise(&kids);
+        assert_eq!(n.valid, 0xff);
+        for (k, (b, r)) in kids.iter().enumerate() {
+            let q = n.child_box(k);
+            assert!(
+                q.min.cmple(b.min).all() && q.max.cmpge(b.max).all(),
+                "{k}: {q:?} vs {b:?}"
+            );
+            // and not much larger than needed: 2 steps of the node's extent / 255 at most
+            let slack = (q.max - q.min) - (b.max - b.min);
+            assert!(slack.x <= 2.0 * 2.0 * (2.59 + 0.7) / 255.0, "{slack}");
+            assert_eq!(n.child[k], *r);
+        }
+        let partial = Node::quantise(&kids[..3]);
+        assert_eq!(partial.valid, 0b111);
+    }
+
+    #[test]
+    fn leaf_refs_round_trip() {
+        for (f, c) in [(0, 1), (MAX_FIRST, 8), (12345, 3)] {
+            let r = leaf_ref(f, c);
+            assert!(is_leaf(r));
+            assert_eq!(leaf_range(r), (f, c));
+        }
+        assert!(!is_leaf(7));
+    }
+}
