@@ -13,6 +13,7 @@ use super::wide::{self, Wide};
 /// Bottom-level BVH over one mesh. Triangles with an index out of range or a
 /// non-finite corner are left out (they can never be hit); zero-area
 /// triangles are stored and never hit.
+#[derive(Clone)]
 pub struct Blas {
     pub(crate) wide: Wide,
     pub(crate) tris: Vec<Tri4>,
@@ -64,7 +65,7 @@ impl Blas {
                 ..params
             };
             let bvh = build_bvh2(&boxes, params, &mut Duration::default());
-            wide::widen(&bvh, |prims| {
+            wide::widen(&bvh, false, |prims| {
                 let first = tris.len() as u32;
                 for chunk in prims.chunks(4) {
                     let mut b = Tri4::default();
@@ -114,8 +115,16 @@ impl Blas {
         self.tris.len() * std::mem::size_of::<Tri4>()
     }
 
-    pub(crate) fn is_empty(&self) -> bool {
-        self.wide.nodes.is_empty()
+    /// The root node's child boxes (at most 8, conservative): their world
+    /// boxes under a rotation are much tighter than the rotated whole box.
+    pub fn root_child_boxes(&self) -> Vec<Aabb> {
+        let Some(root) = self.wide.nodes.first() else {
+            return Vec::new();
+        };
+        (0..wide::WIDTH)
+            .filter(|&k| root.valid & (1 << k) != 0)
+            .map(|k| root.child_box(k))
+            .collect()
     }
 }
 

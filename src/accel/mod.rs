@@ -22,6 +22,7 @@
 //! ```
 
 mod blas;
+pub mod forest;
 mod instance;
 pub mod reference;
 mod scene;
@@ -31,7 +32,7 @@ mod wide;
 pub use blas::Blas;
 pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
-pub use scene::{MemoryReport, Scene};
+pub use scene::{MemoryReport, Scene, TlasOptions};
 
 /// A closest-hit record, lean: shading is computed once, after traversal.
 #[derive(Clone, Copy, Debug, PartialEq)]

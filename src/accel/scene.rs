@@ -23,6 +23,29 @@ use crate::geometry::primitives::Analytic;
 /// Instances per TLAS leaf at most.
 pub const TLAS_LEAF_INSTANCES: u32 = 4;
 
+/// How the TLAS is built.
+#[derive(Clone, Copy, Debug)]
+pub struct TlasOptions {
+    /// obvhs preset; `max_prims_per_leaf` (instances per leaf) is clamped to 1..=8.
+    pub build: BvhBuildParams,
+    /// Merge binary nodes bottom-up to fill wide nodes (fewer bytes, a few
+    /// more nodes visited per ray) instead of opening the largest child
+    /// top-down.
+    pub fill_nodes_first: bool,
+}
+
+impl Default for TlasOptions {
+    fn default() -> Self {
+        TlasOptions {
+            build: BvhBuildParams {
+                max_prims_per_leaf: TLAS_LEAF_INSTANCES,
+                ..BvhBuildParams::fast_build()
+            },
+            fill_nodes_first: false,
+        }
+    }
+}
+
 /// Bytes and counts of a built [`Scene`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct MemoryReport {
@@ -83,27 +106,30 @@ impl Scene {
         Self::build_with(blas, instances, analytic, Self::default_tlas_params())
     }
 
-    /// The TLAS preset [`Scene::build`] uses.
-    pub fn default_tlas_params() -> BvhBuildParams {
-        BvhBuildParams {
-            max_prims_per_leaf: TLAS_LEAF_INSTANCES,
-            ..BvhBuildParams::fast_build()
-        }
+    /// The TLAS options [`Scene::build`] uses.
+    pub fn default_tlas_params() -> TlasOptions {
+        TlasOptions::default()
     }
 
-    /// Builds with an explicit obvhs preset for the TLAS
-    /// (`max_prims_per_leaf` is clamped to 1..=8).
+    /// Builds with explicit TLAS options.
     pub fn build_with(
         blas: Vec<Blas>,
         instances: Vec<Instance>,
         analytic: Vec<Analytic>,
-        params: BvhBuildParams,
+        options: TlasOptions,
     ) -> Scene {
-        // World boxes in parallel; instances that can never be hit are left out.
+        let (params, self_fill) = (options.build, options.fill_nodes_first);
+        // World boxes in parallel, from the BLAS root's child boxes (tight
+        // under rotation); instances that can never be hit are left out.
+        let hulls: Vec<Vec<Aabb>> = blas.iter().map(|b| b.root_child_boxes()).collect();
         let boxes: Vec<Aabb> = instances
             .par_iter()
-            .map(|inst| match blas.get(inst.blas() as usize) {
-                Some(b) if !b.is_empty() => world_box(inst, &b.bounds()),
+            .map(|inst| match hulls.get(inst.blas() as usize) {
+                Some(h) if !h.is_empty() => {
+                    let m = inst.world_from_instance();
+                    h.iter()
+                        .fold(Aabb::INVALID, |acc, b| acc.union(&transform_box(&m, b)))
+                }
                 _ => Aabb::INVALID,
             })
             .collect();
@@ -126,7 +152,7 @@ impl Scene {
                 ..params
             };
             let bvh = build_bvh2(&aabbs, params, &mut Duration::default());
-            wide::widen(&bvh, |prims| {
+            wide::widen(&bvh, self_fill, |prims| {
                 let first = tlas_ids.len() as u32;
                 tlas_ids.extend(prims.iter().map(|&p| ids[p as usize]));
                 wide::leaf_ref(first, prims.len() as u32)
@@ -268,8 +294,8 @@ impl Scene {
                     let inst = &self.instances[id as usize];
                     let blas = &self.blas[inst.blas() as usize];
                     let mut lr = RayK::new(
-                        inst.point_to_instance(Vec3A::from_array(r.o)),
-                        inst.vector_to_instance(Vec3A::from_array(r.d)),
+                        inst.point_to_instance(r.o),
+                        inst.vector_to_instance(r.d),
                         r.tmin,
                         r.tmax,
                     );
@@ -323,8 +349,8 @@ impl Scene {
                     let inst = &self.instances[id as usize];
                     let blas = &self.blas[inst.blas() as usize];
                     let mut lr = RayK::new(
-                        inst.point_to_instance(Vec3A::from_array(r.o)),
-                        inst.vector_to_instance(Vec3A::from_array(r.d)),
+                        inst.point_to_instance(r.o),
+                        inst.vector_to_instance(r.d),
                         r.tmin,
                         r.tmax,
                     );
@@ -441,7 +467,12 @@ pub(crate) fn local_ray(inst: &Instance, r: &Ray) -> Ray {
 
 /// World AABB of an instance-space box: its 8 corners through world_from_instance.
 pub(crate) fn world_box(inst: &Instance, b: &Aabb) -> Aabb {
-    let m = inst.world_from_instance();
+    transform_box(&inst.world_from_instance(), b)
+}
+
+/// AABB of a box's 8 corners through `m` (Arvo's method would round differently;
+/// corners keep it exact up to one rounding per coordinate).
+fn transform_box(m: &glam::Affine3A, b: &Aabb) -> Aabb {
     let mut out = Aabb::INVALID;
     for c in 0..8 {
         let p = Vec3A::new(

@@ -36,42 +36,29 @@ const _: () = assert!(std::mem::size_of::<Tri4>() == 160);
 /// A ray prepared for box tests.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct RayK {
-    pub o: [f32; 3],
-    pub d: [f32; 3],
-    pub inv: [f32; 3],
+    pub o: Vec3A,
+    pub d: Vec3A,
+    pub inv: Vec3A,
     /// Plane index (2*axis + 0 for lo, +1 for hi) of the near plane per axis.
     pub near: [usize; 3],
     pub tmin: f32,
     pub tmax: f32,
 }
 
-#[inline(always)]
-fn safe_inverse(x: f32) -> f32 {
-    // Same rule as obvhs: finite, signed, so 0 * inv never makes NaN.
-    if x.abs() <= f32::EPSILON {
-        if x.is_sign_negative() {
-            -1.0 / f32::EPSILON
-        } else {
-            1.0 / f32::EPSILON
-        }
-    } else {
-        1.0 / x
-    }
-}
-
 impl RayK {
     #[inline(always)]
     pub fn new(o: Vec3A, d: Vec3A, tmin: f32, tmax: f32) -> RayK {
-        let inv = [safe_inverse(d.x), safe_inverse(d.y), safe_inverse(d.z)];
+        // Same rule as obvhs's safe_inverse: finite and signed, so 0 * inv
+        // never makes NaN. glam does it in one SIMD register.
+        let small = d.abs().cmple(Vec3A::splat(f32::EPSILON));
+        let big = Vec3A::splat(1.0 / f32::EPSILON).copysign(d);
+        let inv = Vec3A::select(small, big, d.recip());
+        let neg = inv.is_negative_bitmask() as usize;
         RayK {
-            o: o.to_array(),
-            d: d.to_array(),
+            o,
+            d,
             inv,
-            near: [
-                (inv[0] < 0.0) as usize,
-                2 + (inv[1] < 0.0) as usize,
-                4 + (inv[2] < 0.0) as usize,
-            ],
+            near: [neg & 1, 2 + ((neg >> 1) & 1), 4 + ((neg >> 2) & 1)],
             tmin,
             tmax,
         }
@@ -90,13 +77,14 @@ pub(crate) struct Entry {
 const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
 
 /// How 8 quantised child boxes and 4 triangles are tested.
-#[allow(clippy::needless_range_loop)]
 pub(crate) trait Isa {
-    /// Bit k set when the ray enters child k within [tmin, tmax]; its entry distance.
+    /// Bit k set when the ray enters child k within [tmin, tmax], and a
+    /// sort key per child: the entry distance (clamped to >= 0) as bits with
+    /// the low 3 bits replaced by k. Keys order as distances do.
     ///
     /// # Safety
     /// The instruction set must be available.
-    unsafe fn node(n: &Node, r: &RayK) -> (u32, [f32; 8]);
+    unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]);
     /// Lane k set when triangle k is hit within [tmin, tmax]; t, u, v per lane.
     ///
     /// # Safety
@@ -110,14 +98,14 @@ pub(crate) struct Scalar;
 #[allow(clippy::needless_range_loop)] // lanes indexed in step across arrays
 impl Isa for Scalar {
     #[inline(always)]
-    unsafe fn node(n: &Node, r: &RayK) -> (u32, [f32; 8]) {
+    unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
         let mut a = [0.0f32; 3];
         let mut b = [0.0f32; 3];
         for axis in 0..3 {
             a[axis] = super::wide::exp2i(n.exp[axis]) * r.inv[axis];
             b[axis] = (n.origin[axis] - r.o[axis]) * r.inv[axis];
         }
-        let mut dist = [0.0f32; 8];
+        let mut keys = [0u32; 8];
         let mut mask = 0u32;
         for k in 0..8 {
             let mut tn = r.tmin;
@@ -129,17 +117,17 @@ impl Isa for Scalar {
                 tf = tf.min(far);
             }
             tf = (tf * ROBUST).min(r.tmax);
-            dist[k] = tn;
+            keys[k] = (tn.max(0.0).to_bits() & !7) | k as u32;
             mask |= ((tn <= tf) as u32) << k;
         }
-        (mask & n.valid as u32, dist)
+        (mask & n.valid as u32, keys)
     }
 
     #[inline(always)]
     unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
         let (mut t, mut u, mut v) = ([0.0f32; 4], [0.0f32; 4], [0.0f32; 4]);
         let mut mask = 0;
-        let [dx, dy, dz] = r.d;
+        let [dx, dy, dz] = r.d.to_array();
         for k in 0..4 {
             let (e1x, e1y, e1z) = (b.e1[0][k], b.e1[1][k], b.e1[2][k]);
             let (e2x, e2y, e2z) = (b.e2[0][k], b.e2[1][k], b.e2[2][k]);
@@ -147,9 +135,9 @@ impl Isa for Scalar {
             let py = dz * e2x - dx * e2z;
             let pz = dx * e2y - dy * e2x;
             let det = e1x * px + e1y * py + e1z * pz;
-            let sx = r.o[0] - b.v0[0][k];
-            let sy = r.o[1] - b.v0[1][k];
-            let sz = r.o[2] - b.v0[2][k];
+            let sx = r.o.x - b.v0[0][k];
+            let sy = r.o.y - b.v0[1][k];
+            let sz = r.o.z - b.v0[2][k];
             let uu = sx * px + sy * py + sz * pz;
             let qx = sy * e1z - sz * e1y;
             let qy = sz * e1x - sx * e1z;
@@ -189,7 +177,7 @@ mod avx2 {
     use std::arch::x86_64::*;
 
     use super::{Isa, ROBUST, RayK, Tri4};
-    use crate::accel::wide::{Node, exp2i};
+    use crate::accel::wide::Node;
 
     /// AVX2 + FMA: 8 child boxes in one 256-bit register per plane, 4
     /// triangles in 128-bit lanes.
@@ -197,34 +185,59 @@ mod avx2 {
 
     impl Isa for Avx2 {
         #[inline(always)]
-        unsafe fn node(n: &Node, r: &RayK) -> (u32, [f32; 8]) {
+        unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
             unsafe {
+                // Header: origin in lanes 0..3, exponents and valid bits in lane 3.
+                let hdr = _mm_loadu_ps(n.origin.as_ptr());
+                let e = _mm_cvtepi8_epi32(_mm_srli_si128::<12>(_mm_castps_si128(hdr)));
+                let scale =
+                    _mm_castsi128_ps(_mm_slli_epi32::<23>(_mm_add_epi32(e, _mm_set1_epi32(127))));
+                let inv: __m128 = r.inv.into();
+                let o: __m128 = r.o.into();
+                // origin + q*s - o, times inv  ==  q*(s*inv) + (origin-o)*inv
+                let a4 = _mm_mul_ps(scale, inv);
+                let b4 = _mm_mul_ps(_mm_sub_ps(hdr, o), inv);
+                let ax = _mm256_broadcastss_ps(a4);
+                let ay = _mm256_broadcastss_ps(_mm_movehdup_ps(a4));
+                let az = _mm256_broadcastss_ps(_mm_movehl_ps(a4, a4));
+                let bx = _mm256_broadcastss_ps(b4);
+                let by = _mm256_broadcastss_ps(_mm_movehdup_ps(b4));
+                let bz = _mm256_broadcastss_ps(_mm_movehl_ps(b4, b4));
                 let base = n.q.as_ptr() as *const u8;
                 let plane = |p: usize| {
                     _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(
                         base.add(p * 8) as *const __m128i
                     )))
                 };
-                let mut tn = _mm256_set1_ps(r.tmin);
-                let mut tf = _mm256_set1_ps(f32::INFINITY);
-                for axis in 0..3 {
-                    // origin + q*s - o, times inv  ==  q*(s*inv) + (origin-o)*inv
-                    let a = _mm256_set1_ps(exp2i(n.exp[axis]) * r.inv[axis]);
-                    let b = _mm256_set1_ps((n.origin[axis] - r.o[axis]) * r.inv[axis]);
-                    let near = _mm256_fmadd_ps(plane(r.near[axis]), a, b);
-                    let far = _mm256_fmadd_ps(plane(r.near[axis] ^ 1), a, b);
-                    tn = _mm256_max_ps(tn, near);
-                    tf = _mm256_min_ps(tf, far);
-                }
-                tf = _mm256_min_ps(
-                    _mm256_mul_ps(tf, _mm256_set1_ps(ROBUST)),
+                let nx = _mm256_fmadd_ps(plane(r.near[0]), ax, bx);
+                let ny = _mm256_fmadd_ps(plane(r.near[1]), ay, by);
+                let nz = _mm256_fmadd_ps(plane(r.near[2]), az, bz);
+                let fx = _mm256_fmadd_ps(plane(r.near[0] ^ 1), ax, bx);
+                let fy = _mm256_fmadd_ps(plane(r.near[1] ^ 1), ay, by);
+                let fz = _mm256_fmadd_ps(plane(r.near[2] ^ 1), az, bz);
+                let tn = _mm256_max_ps(
+                    _mm256_max_ps(nx, ny),
+                    _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
+                );
+                let tf = _mm256_min_ps(
+                    _mm256_mul_ps(
+                        _mm256_min_ps(_mm256_min_ps(fx, fy), fz),
+                        _mm256_set1_ps(ROBUST),
+                    ),
                     _mm256_set1_ps(r.tmax),
                 );
                 let hit = _mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf);
                 let mask = _mm256_movemask_ps(hit) as u32 & n.valid as u32;
-                let mut dist = [0.0f32; 8];
-                _mm256_storeu_ps(dist.as_mut_ptr(), tn);
-                (mask, dist)
+                let key = _mm256_or_si256(
+                    _mm256_and_si256(
+                        _mm256_castps_si256(_mm256_max_ps(tn, _mm256_setzero_ps())),
+                        _mm256_set1_epi32(!7),
+                    ),
+                    _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+                );
+                let mut keys = [0u32; 8];
+                _mm256_storeu_si256(keys.as_mut_ptr() as *mut __m256i, key);
+                (mask, keys)
             }
         }
 
@@ -232,18 +245,18 @@ mod avx2 {
         unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
             unsafe {
                 let ld = |a: &[f32; 4]| _mm_load_ps(a.as_ptr());
-                let dx = _mm_set1_ps(r.d[0]);
-                let dy = _mm_set1_ps(r.d[1]);
-                let dz = _mm_set1_ps(r.d[2]);
+                let dx = _mm_set1_ps(r.d.x);
+                let dy = _mm_set1_ps(r.d.y);
+                let dz = _mm_set1_ps(r.d.z);
                 let (e1x, e1y, e1z) = (ld(&b.e1[0]), ld(&b.e1[1]), ld(&b.e1[2]));
                 let (e2x, e2y, e2z) = (ld(&b.e2[0]), ld(&b.e2[1]), ld(&b.e2[2]));
                 let px = _mm_fmsub_ps(dy, e2z, _mm_mul_ps(dz, e2y));
                 let py = _mm_fmsub_ps(dz, e2x, _mm_mul_ps(dx, e2z));
                 let pz = _mm_fmsub_ps(dx, e2y, _mm_mul_ps(dy, e2x));
                 let det = _mm_fmadd_ps(e1x, px, _mm_fmadd_ps(e1y, py, _mm_mul_ps(e1z, pz)));
-                let sx = _mm_sub_ps(_mm_set1_ps(r.o[0]), ld(&b.v0[0]));
-                let sy = _mm_sub_ps(_mm_set1_ps(r.o[1]), ld(&b.v0[1]));
-                let sz = _mm_sub_ps(_mm_set1_ps(r.o[2]), ld(&b.v0[2]));
+                let sx = _mm_sub_ps(_mm_set1_ps(r.o.x), ld(&b.v0[0]));
+                let sy = _mm_sub_ps(_mm_set1_ps(r.o.y), ld(&b.v0[1]));
+                let sz = _mm_sub_ps(_mm_set1_ps(r.o.z), ld(&b.v0[2]));
                 let uu = _mm_fmadd_ps(sx, px, _mm_fmadd_ps(sy, py, _mm_mul_ps(sz, pz)));
                 let qx = _mm_fmsub_ps(sy, e1z, _mm_mul_ps(sz, e1y));
                 let qy = _mm_fmsub_ps(sz, e1x, _mm_mul_ps(sx, e1z));
@@ -301,38 +314,53 @@ pub(crate) unsafe fn walk<I: Isa, const ANY: bool>(
     loop {
         if !is_leaf(cur) {
             let node = &nodes[cur as usize];
-            let (mask, dist) = unsafe { I::node(node, ray) };
+            let (mask, keys) = unsafe { I::node(node, ray) };
             if mask != 0 {
-                if mask & (mask - 1) == 0 {
-                    cur = node.child[mask.trailing_zeros() as usize];
+                let first = mask.trailing_zeros() as usize;
+                let rest = mask & (mask - 1);
+                if rest == 0 {
+                    cur = node.child[first];
                     continue;
                 }
-                // Sort hit children by entry distance: positive floats order
-                // as their bits; the low 3 bits carry the slot.
-                let mut keys = [0u32; 8];
+                let second = rest.trailing_zeros() as usize;
+                if rest & (rest - 1) == 0 {
+                    // Two children, the common case: visit the nearer.
+                    let (near, far) = if keys[second] < keys[first] {
+                        (second, first)
+                    } else {
+                        (first, second)
+                    };
+                    stack[sp].write(Entry {
+                        r: node.child[far],
+                        t: f32::from_bits(keys[far] & !7),
+                    });
+                    sp += 1;
+                    cur = node.child[near];
+                    continue;
+                }
+                // More: insertion-sort the keys, push farthest first.
+                let mut sorted = [0u32; 8];
                 let mut n = 0;
                 let mut m = mask;
                 while m != 0 {
-                    let k = m.trailing_zeros();
+                    let key = keys[m.trailing_zeros() as usize];
                     m &= m - 1;
-                    let key = (dist[k as usize].max(0.0).to_bits() & !7) | k;
                     let mut j = n;
-                    while j > 0 && keys[j - 1] > key {
-                        keys[j] = keys[j - 1];
+                    while j > 0 && sorted[j - 1] > key {
+                        sorted[j] = sorted[j - 1];
                         j -= 1;
                     }
-                    keys[j] = key;
+                    sorted[j] = key;
                     n += 1;
                 }
-                for j in (1..n).rev() {
-                    let k = (keys[j] & 7) as usize;
+                for &key in sorted[1..n].iter().rev() {
                     stack[sp].write(Entry {
-                        r: node.child[k],
-                        t: dist[k],
+                        r: node.child[(key & 7) as usize],
+                        t: f32::from_bits(key & !7),
                     });
                     sp += 1;
                 }
-                cur = node.child[(keys[0] & 7) as usize];
+                cur = node.child[(sorted[0] & 7) as usize];
                 continue;
             }
         } else if leaf(cur, ray) {

@@ -136,7 +136,6 @@ impl Node {
     }
 
     /// Dequantised box of child `k` (tests and bounds).
-    #[cfg_attr(not(test), allow(dead_code))]
     pub fn child_box(&self, k: usize) -> Aabb {
         let mut b = Aabb::INVALID;
         for axis in 0..3 {
@@ -151,18 +150,35 @@ impl Node {
 /// Collapses a binary obvhs tree into the wide layout. `emit_leaf` gets a
 /// Bvh2 leaf's primitive-index range and returns the leaf's child reference
 /// (it stores the leaf's items wherever they live).
-pub(crate) fn widen(bvh: &Bvh2, mut emit_leaf: impl FnMut(&[u32]) -> u32) -> Wide {
+///
+/// With `fill_first`, which binary nodes disappear is decided bottom-up: a binary node takes
+/// over its children's child lists whenever the union still fits in 8
+/// slots (both children if possible, else the one with the larger surface
+/// area), so nodes are as full as the tree allows. Testing 8 boxes costs
+/// the same as testing 2, so every binary node merged away is one box test
+/// and one cache miss less on every ray that reaches it.
+pub(crate) fn widen(
+    bvh: &Bvh2,
+    fill_first: bool,
+    mut emit_leaf: impl FnMut(&[u32]) -> u32,
+) -> Wide {
     if bvh.nodes.is_empty() {
         return Wide::default();
     }
-    let mut nodes: Vec<Node> = Vec::with_capacity(bvh.nodes.len() / 4 + 1);
+    let n = bvh.nodes.len();
+    const MERGED: u8 = 0x80;
+    let slots = if fill_first {
+        merge_bottom_up(bvh)
+    } else {
+        Vec::new()
+    };
+    let mut nodes: Vec<Node> = Vec::with_capacity(n / 6 + 1);
     nodes.push(Node::empty());
-    // Breadth-first: (bvh2 node, wide slot, depth). Children of one wide
-    // node end up next to each other.
     let mut queue = std::collections::VecDeque::new();
     queue.push_back((0u32, 0usize, 0usize));
     let mut max_depth = 0;
     let mut kids: Vec<u32> = Vec::with_capacity(WIDTH);
+    let mut todo: Vec<u32> = Vec::with_capacity(2 * WIDTH);
     let mut refs: Vec<(Aabb, u32)> = Vec::with_capacity(WIDTH);
     while let Some((b, slot, depth)) = queue.pop_front() {
         max_depth = max_depth.max(depth);
@@ -170,27 +186,43 @@ pub(crate) fn widen(bvh: &Bvh2, mut emit_leaf: impl FnMut(&[u32]) -> u32) -> Wid
         let root = &bvh.nodes[b as usize];
         if root.is_leaf() {
             kids.push(b);
+        } else if fill_first {
+            // Gather the children through merged binary nodes.
+            todo.clear();
+            todo.push(root.first_index + 1);
+            todo.push(root.first_index);
+            while let Some(c) = todo.pop() {
+                let cn = &bvh.nodes[c as usize];
+                if slots[c as usize] & MERGED != 0 {
+                    todo.push(cn.first_index + 1);
+                    todo.push(cn.first_index);
+                } else {
+                    kids.push(c);
+                }
+            }
         } else {
+            // Top-down: open the largest inner child until the node is full
+            // (fewer nodes visited per ray than filling first; more nodes).
             kids.push(root.first_index);
             kids.push(root.first_index + 1);
+            while kids.len() < WIDTH {
+                let best = kids
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, c)| !bvh.nodes[**c as usize].is_leaf())
+                    .max_by(|a, b| {
+                        let ha = bvh.nodes[*a.1 as usize].aabb().half_area();
+                        let hb = bvh.nodes[*b.1 as usize].aabb().half_area();
+                        ha.total_cmp(&hb)
+                    })
+                    .map(|(i, _)| i);
+                let Some(i) = best else { break };
+                let c = bvh.nodes[kids[i] as usize].first_index;
+                kids[i] = c;
+                kids.push(c + 1);
+            }
         }
-        // Open the largest inner child until the node is full.
-        while kids.len() < WIDTH {
-            let best = kids
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| !bvh.nodes[**c as usize].is_leaf())
-                .max_by(|a, b| {
-                    let ha = bvh.nodes[*a.1 as usize].aabb().half_area();
-                    let hb = bvh.nodes[*b.1 as usize].aabb().half_area();
-                    ha.total_cmp(&hb)
-                })
-                .map(|(i, _)| i);
-            let Some(i) = best else { break };
-            let c = bvh.nodes[kids[i] as usize].first_index;
-            kids[i] = c;
-            kids.push(c + 1);
-        }
+        debug_assert!(kids.len() <= WIDTH);
         refs.clear();
         for &c in &kids {
             let n = &bvh.nodes[c as usize];
@@ -211,6 +243,58 @@ pub(crate) fn widen(bvh: &Bvh2, mut emit_leaf: impl FnMut(&[u32]) -> u32) -> Wid
         nodes,
         stack_needed: (WIDTH - 1) * (max_depth + 1),
     }
+}
+
+/// Bottom-up merge decisions: per binary node, the wide children it brings
+/// when merged into its parent (bits 0..4) and whether it is merged (bit 7).
+fn merge_bottom_up(bvh: &Bvh2) -> Vec<u8> {
+    let n = bvh.nodes.len();
+    // Breadth-first order from the root: parents before children.
+    let mut order: Vec<u32> = Vec::with_capacity(n);
+    order.push(0);
+    let mut i = 0;
+    while i < order.len() {
+        let node = &bvh.nodes[order[i] as usize];
+        if !node.is_leaf() {
+            order.push(node.first_index);
+            order.push(node.first_index + 1);
+        }
+        i += 1;
+    }
+    // Leaves count 1 and are never merged.
+    const MERGED: u8 = 0x80;
+    let mut slots = vec![1u8; n];
+    for &v in order.iter().rev() {
+        let node = &bvh.nodes[v as usize];
+        if node.is_leaf() {
+            continue;
+        }
+        let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
+        let inner = |c: usize| !bvh.nodes[c].is_leaf();
+        let (ca, cb) = (slots[a] & 0x7f, slots[b] & 0x7f);
+        let w = WIDTH as u8;
+        let (ma, mb) = if inner(a) && inner(b) && ca + cb <= w {
+            (true, true)
+        } else {
+            let area = |c: usize| bvh.nodes[c].aabb().half_area();
+            let a_first = area(a) >= area(b);
+            let fit_a = inner(a) && ca < w;
+            let fit_b = inner(b) && cb < w;
+            match (fit_a, fit_b) {
+                (true, true) if a_first => (true, false),
+                (true, true) => (false, true),
+                (fa, fb) => (fa, fb),
+            }
+        };
+        if ma {
+            slots[a] |= MERGED;
+        }
+        if mb {
+            slots[b] |= MERGED;
+        }
+        slots[v as usize] = (if ma { ca } else { 1 }) + (if mb { cb } else { 1 });
+    }
+    slots
 }
 
 #[cfg(test)]

@@ -1,0 +1,148 @@
+//! Two-level traversal on a forest: 10^5 instances of three tree prototypes
+//! (6.0k / 11.7k / 17.8k triangles) over a 1 km square plus a ground quad,
+//! 1M pinhole rays from eye height, in random and in scanline order, closest
+//! hit, rayon on 2 threads. Compares obvhs's closure traversal (the
+//! baseline of OBVHS.md section 8) with our wide layout, step by step.
+//!
+//! `cargo bench --bench traversal` (criterion prints Melem/s = Mrays/s).
+
+use std::time::Duration;
+
+use criterion::{
+    BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
+};
+use glam::{Affine3A, Vec3};
+use rayon::prelude::*;
+use sylva::accel::reference::{RefBlas, RefScene};
+use sylva::accel::{Blas, Instance, Ray, Scene, forest};
+
+const INSTANCES: usize = 100_000;
+const SIDE: f32 = 1000.0;
+const TRIS: [usize; 3] = [6000, 11_700, 17_800];
+
+struct Forest {
+    meshes: Vec<forest::Mesh>,
+    instances: Vec<Instance>,
+}
+
+fn make_forest(n: usize) -> Forest {
+    let mut meshes: Vec<forest::Mesh> = TRIS
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| forest::tree(i as u64 + 1, t))
+        .collect();
+    meshes.push(forest::ground(SIDE));
+    let mut instances = forest::instances(42, n, SIDE, 3);
+    instances.push(Instance::new(&Affine3A::IDENTITY, 3).unwrap());
+    Forest { meshes, instances }
+}
+
+fn rays() -> (Vec<Ray>, Vec<Ray>) {
+    let eye = Vec3::new(500.0, 1.7, 500.0);
+    let coherent = forest::camera_rays(1000, 1000, eye, eye + Vec3::new(1.0, 0.05, 0.3), 60.0);
+    let random = forest::shuffled(&coherent, 7);
+    (random, coherent)
+}
+
+fn count<F: Fn(&Ray) -> bool + Sync>(rays: &[Ray], f: F) -> usize {
+    rays.par_chunks(1024)
+        .map(|c| c.iter().filter(|r| f(r)).count())
+        .sum()
+}
+
+fn traversal(c: &mut Criterion) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let f = make_forest(INSTANCES);
+    let (random, coherent) = rays();
+    let blas: Vec<Blas> = f
+        .meshes
+        .iter()
+        .map(|m| Blas::build(&m.positions, &m.triangles))
+        .collect();
+    let ref_blas: Vec<RefBlas> = f
+        .meshes
+        .iter()
+        .map(|m| RefBlas::build(&m.positions, &m.triangles))
+        .collect();
+    let reference = RefScene::build(ref_blas, f.instances.clone(), vec![]);
+    let tlas_leaf = |n: u32| {
+        Scene::build_with(
+            blas.clone(),
+            f.instances.clone(),
+            vec![],
+            obvhs::BvhBuildParams {
+                max_prims_per_leaf: n,
+                ..Scene::default_tlas_params()
+            },
+        )
+    };
+    let wide1 = tlas_leaf(1);
+    let wide4 = Scene::build(blas.clone(), f.instances.clone(), vec![]);
+    let m = wide4.memory();
+    eprintln!(
+        "forest: {} instances, {} unique / {} effective triangles, avx2 {}, {:.1} B/instance (record + TLAS), TLAS leaf 1: {:.1} B/instance",
+        m.instances,
+        m.unique_triangles,
+        m.effective_triangles,
+        wide4.uses_avx2(),
+        m.bytes_per_instance(),
+        wide1.memory().bytes_per_instance()
+    );
+    let hits = pool.install(|| count(&coherent, |r| wide4.intersect(r).is_hit()));
+    let ref_hits = pool.install(|| count(&coherent, |r| reference.intersect(r).is_hit()));
+    eprintln!("hits: wide {hits}, obvhs {ref_hits} of {}", coherent.len());
+
+    let mut g = c.benchmark_group("forest_1e5");
+    g.throughput(Throughput::Elements(coherent.len() as u64));
+    g.sampling_mode(SamplingMode::Flat);
+    g.sample_size(10);
+    g.warm_up_time(Duration::from_secs(1));
+    g.measurement_time(Duration::from_secs(6));
+    for (order, rays) in [("random", &random), ("coherent", &coherent)] {
+        let mut run = |name: &str, f: &(dyn Fn(&Ray) -> bool + Sync)| {
+            g.bench_with_input(BenchmarkId::new(name, order), rays, |b, rays| {
+                b.iter(|| pool.install(|| count(rays, f)))
+            });
+        };
+        run("a_obvhs_closures", &|r| reference.intersect(r).is_hit());
+        run("b1_wide_scalar_leaf4", &|r| {
+            wide4.intersect_scalar(r).is_hit()
+        });
+        run("b2_wide_avx2_leaf1", &|r| wide1.intersect(r).is_hit());
+        run("b3_wide_avx2_leaf4", &|r| wide4.intersect(r).is_hit());
+        run("c_wide_avx2_anyhit", &|r| wide4.occluded(r));
+    }
+    g.finish();
+}
+
+fn builds(c: &mut Criterion) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let f = make_forest(INSTANCES);
+    let big = &f.meshes[2];
+    let blas: Vec<Blas> = f
+        .meshes
+        .iter()
+        .map(|m| Blas::build(&m.positions, &m.triangles))
+        .collect();
+    let mut g = c.benchmark_group("build");
+    g.sample_size(10);
+    g.bench_function("blas_17.8k_wide", |b| {
+        b.iter(|| pool.install(|| Blas::build(&big.positions, &big.triangles)))
+    });
+    g.bench_function("blas_17.8k_obvhs_cwbvh", |b| {
+        b.iter(|| pool.install(|| RefBlas::build(&big.positions, &big.triangles)))
+    });
+    g.bench_function("tlas_1e5", |b| {
+        b.iter(|| pool.install(|| Scene::build(blas.clone(), f.instances.clone(), vec![])))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, traversal, builds);
+criterion_main!(benches);

@@ -1,0 +1,45 @@
+//! TLAS build time and bytes per instance for a forest of N instances.
+//!
+//! `cargo run --release --example tlas_scale -- 10000000`
+//! (peak RSS: prefix with `/usr/bin/time -v`).
+
+use std::time::Instant;
+
+use glam::Affine3A;
+use sylva::accel::{Blas, Instance, Scene, forest};
+
+fn main() {
+    let n: usize = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(1_000_000);
+    let t0 = Instant::now();
+    let meshes: Vec<forest::Mesh> = [6000, 11_700, 17_800]
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| forest::tree(i as u64 + 1, t))
+        .collect();
+    let blas: Vec<Blas> = meshes
+        .iter()
+        .map(|m| Blas::build(&m.positions, &m.triangles))
+        .collect();
+    let side = (n as f32 / 0.1).sqrt(); // 0.1 trees per m^2, as 10^5 on 1 km^2
+    let mut instances = forest::instances(42, n, side, 3);
+    instances.push(Instance::new(&Affine3A::IDENTITY, 0).unwrap());
+    let t1 = Instant::now();
+    let scene = Scene::build(blas, instances, vec![]);
+    let build = t1.elapsed();
+    let m = scene.memory();
+    println!(
+        "instances {} | TLAS build {:.3} s on {} threads | record {} B + TLAS {} B = {:.1} B/instance | TLAS alone {:.1} B/instance | effective triangles {:.3e} | setup {:.2} s",
+        m.instances,
+        build.as_secs_f64(),
+        rayon::current_num_threads(),
+        m.instance_bytes,
+        m.tlas_bytes,
+        m.bytes_per_instance(),
+        m.tlas_bytes as f64 / m.instances as f64,
+        m.effective_triangles as f64,
+        (t1 - t0).as_secs_f64(),
+    );
+}

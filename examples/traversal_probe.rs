@@ -1,0 +1,128 @@
+//! Quick traversal figures on the bench forest, robust to a loaded machine:
+//! besides wall-clock Mrays/s it prints Mrays per CPU-second (from
+//! /proc/self/stat), times 2 for "2 threads if they had the cores".
+//!
+//! `cargo run --release --example traversal_probe -- [instances] [configs..]`
+//! configs: ref scalar avx2 any leaf1 leaf2 blas4
+
+use std::time::Instant;
+
+use glam::{Affine3A, Vec3};
+use rayon::prelude::*;
+use sylva::accel::reference::{RefBlas, RefScene};
+use sylva::accel::{Blas, Instance, Ray, Scene, forest};
+
+fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let f: Vec<&str> = s
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
+fn measure(name: &str, rays: &[Ray], order: &str, f: &(dyn Fn(&Ray) -> bool + Sync)) {
+    let (w0, c0) = (Instant::now(), cpu_seconds());
+    let hits: usize = rays
+        .par_chunks(1024)
+        .map(|c| c.iter().filter(|r| f(r)).count())
+        .sum();
+    let (wall, cpu) = (w0.elapsed().as_secs_f64(), cpu_seconds() - c0);
+    let n = rays.len() as f64 / 1e6;
+    println!(
+        "{name:>10} {order:>8}: {:6.3} Mrays/s wall, {:6.3} Mrays/s per 2 CPU-s, {hits} hits",
+        n / wall,
+        2.0 * n / cpu.max(1e-9)
+    );
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let n: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(100_000);
+    let configs: Vec<String> = args.collect();
+    let want = |c: &str| configs.is_empty() || configs.iter().any(|x| x == c);
+    let side = (n as f32 / 0.1).sqrt();
+    let mut meshes: Vec<forest::Mesh> = [6000, 11_700, 17_800]
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| forest::tree(i as u64 + 1, t))
+        .collect();
+    meshes.push(forest::ground(side));
+    let mut instances = forest::instances(42, n, side, 3);
+    instances.push(Instance::new(&Affine3A::IDENTITY, 3).unwrap());
+    let eye = Vec3::new(side / 2.0, 1.7, side / 2.0);
+    let coherent = forest::camera_rays(1000, 1000, eye, eye + Vec3::new(1.0, 0.05, 0.3), 60.0);
+    let random = forest::shuffled(&coherent, 7);
+    let blas: Vec<Blas> = meshes
+        .iter()
+        .map(|m| Blas::build(&m.positions, &m.triangles))
+        .collect();
+    let orders = [("random", &random), ("coherent", &coherent)];
+    if want("ref") {
+        let rb = meshes
+            .iter()
+            .map(|m| RefBlas::build(&m.positions, &m.triangles))
+            .collect();
+        let s = RefScene::build(rb, instances.clone(), vec![]);
+        for (o, r) in orders {
+            measure("obvhs", r, o, &|r| s.intersect(r).is_hit());
+        }
+    }
+    let leaf = |k: u32| {
+        Scene::build_with(blas.clone(), instances.clone(), vec![], {
+            let mut o = Scene::default_tlas_params();
+            o.build.max_prims_per_leaf = k;
+            o
+        })
+    };
+    let s = Scene::build(blas.clone(), instances.clone(), vec![]);
+    let m = s.memory();
+    println!(
+        "{:.1} B/instance, BLAS nodes {} B, tris {} B",
+        m.bytes_per_instance(),
+        m.blas_node_bytes,
+        m.blas_triangle_bytes
+    );
+    for (o, r) in orders {
+        if want("scalar") {
+            measure("scalar", r, o, &|r| s.intersect_scalar(r).is_hit());
+        }
+        if want("avx2") {
+            measure("avx2", r, o, &|r| s.intersect(r).is_hit());
+        }
+        if want("any") {
+            measure("anyhit", r, o, &|r| s.occluded(r));
+        }
+    }
+    for k in [1u32, 2] {
+        if want(&format!("leaf{k}")) {
+            let s = leaf(k);
+            println!("leaf{k}: {:.1} B/instance", s.memory().bytes_per_instance());
+            for (o, r) in orders {
+                measure(&format!("leaf{k}"), r, o, &|r| s.intersect(r).is_hit());
+            }
+        }
+    }
+    if want("blas4") {
+        let b4: Vec<Blas> = meshes
+            .iter()
+            .map(|m| {
+                Blas::build_with(
+                    &m.positions,
+                    &m.triangles,
+                    obvhs::BvhBuildParams {
+                        max_prims_per_leaf: 4,
+                        ..Blas::default_params()
+                    },
+                )
+            })
+            .collect();
+        let s = Scene::build(b4, instances.clone(), vec![]);
+        for (o, r) in orders {
+            measure("blas4", r, o, &|r| s.intersect(r).is_hit());
+        }
+    }
+}
