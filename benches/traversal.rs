@@ -69,15 +69,11 @@ fn traversal(c: &mut Criterion) {
         .collect();
     let reference = RefScene::build(ref_blas, f.instances.clone(), vec![]);
     let tlas_leaf = |n: u32| {
-        Scene::build_with(
-            blas.clone(),
-            f.instances.clone(),
-            vec![],
-            obvhs::BvhBuildParams {
-                max_prims_per_leaf: n,
-                ..Scene::default_tlas_params()
-            },
-        )
+        Scene::build_with(blas.clone(), f.instances.clone(), vec![], {
+            let mut o = Scene::default_tlas_params();
+            o.build.max_prims_per_leaf = n;
+            o
+        })
     };
     let wide1 = tlas_leaf(1);
     let wide4 = Scene::build(blas.clone(), f.instances.clone(), vec![]);
