@@ -20,6 +20,8 @@ struct Args {
 enum Command {
     /// Render a scene or ecosystem file to PNG (and EXR).
     Render(cli::render::RenderArgs),
+    /// Build a scene and print its instance, triangle and memory counts.
+    Info(cli::info::InfoArgs),
     /// Print the string an L-system grammar derives.
     Derive(cli::lsys::DeriveArgs),
     /// Grow an L-system grammar into a PLY mesh.
@@ -32,6 +34,7 @@ fn main() {
     let args = Args::parse();
     let result = match args.command {
         Command::Render(a) => cli::render::run(a),
+        Command::Info(a) => cli::info::run(a),
         Command::Derive(a) => cli::lsys::derive(a),
         Command::Grow(a) => cli::lsys::grow(a),
         Command::Simulate(a) => cli::simulate::run(a),

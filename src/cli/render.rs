@@ -32,6 +32,10 @@ pub struct RenderArgs {
     /// Image height (overrides the file).
     #[arg(long)]
     pub height: Option<u32>,
+    /// Level of detail: `on` picks each instance's level from its projected
+    /// error (`[lod] pixel_error`), `off` renders everything at full detail.
+    #[arg(long, value_parser = ["on", "off"])]
+    pub lod: Option<String>,
     /// Print nothing but errors.
     #[arg(short, long)]
     pub quiet: bool,
@@ -49,6 +53,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         seed: args.seed,
         width: args.width,
         height: args.height,
+        lod: args.lod.as_deref().map(|v| v == "on"),
     };
     let r = scene.file.render.get_ref();
     let settings = FilmSettings {
@@ -64,12 +69,20 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let (film, world_stats, build_time, render_time) =
         with_threads(args.threads, || -> anyhow::Result<_> {
             let t0 = Instant::now();
+            let spinner = indicatif::ProgressBar::new_spinner();
+            if quiet {
+                spinner.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+            }
+            spinner.set_message("building the scene (growing plants, simulating, building BVHs)");
+            spinner.enable_steady_tick(std::time::Duration::from_millis(200));
             let (world, report) = sylva::scene::build(&scene, &overrides)?;
+            spinner.finish_and_clear();
             let build_time = t0.elapsed();
             if !quiet {
                 for w in &report.warnings {
                     eprintln!("warning: {w}");
                 }
+                print_world_summary(&world, &report);
             }
             let bar = progress_bar(0, "render");
             if quiet {
@@ -126,6 +139,31 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         eprintln!("wrote {}", args.output.display());
     }
     Ok(())
+}
+
+/// Counts and memory of a built world, as `sylva info` and `render` print them.
+pub fn print_world_summary(world: &sylva::render::World, report: &sylva::scene::BuildReport) {
+    let m = world.accel.memory();
+    let lod = &report.lod;
+    eprintln!(
+        "instances {}, BLAS {} ({} prototype levels in use), unique triangles {}, effective triangles {} ({} at full detail)",
+        m.instances,
+        world.shading.len(),
+        lod.blas_built,
+        m.unique_triangles,
+        lod.effective_triangles,
+        lod.effective_triangles_full
+    );
+    eprintln!("instances per LOD level: {:?}", lod.instances_per_level);
+    eprintln!(
+        "memory: instance records {}, TLAS {}, BLAS nodes {}, BLAS triangles {}, total {} ({:.1} B per instance for records + TLAS)",
+        human_bytes(m.instance_bytes as u64),
+        human_bytes(m.tlas_bytes as u64),
+        human_bytes(m.blas_node_bytes as u64),
+        human_bytes(m.blas_triangle_bytes as u64),
+        human_bytes(m.total_bytes() as u64),
+        (m.instance_bytes + m.tlas_bytes) as f64 / m.instances.max(1) as f64
+    );
 }
 
 /// Fails early, before any rendering, when an output cannot be created.

@@ -2,6 +2,8 @@
 //! unknown fields; tables whose mistakes are found after parsing are kept
 //! `Spanned` so that errors can point at their line.
 
+use crate::ecosystem::terrain::TerrainDesc;
+use crate::ecosystem::{SimulationDesc, SpeciesDesc};
 use crate::render::IntegratorKind;
 use crate::render::material::MaterialDesc;
 use crate::render::sky::SkyDesc;
@@ -31,6 +33,70 @@ pub struct SceneFile {
     pub ground: Option<GroundDesc>,
     #[serde(default, rename = "point_light")]
     pub point_lights: Vec<PointLightDesc>,
+    /// The ground plants grow on (see [`crate::ecosystem::terrain`]).
+    #[serde(default)]
+    pub terrain: Option<Spanned<TerrainDesc>>,
+    /// Plant species: grammar, variants, ecology, materials.
+    #[serde(default)]
+    pub species: Vec<Spanned<SpeciesDesc>>,
+    /// How plants are placed (simulation or direct placement).
+    #[serde(default)]
+    pub simulation: Option<Spanned<SimulationDesc>>,
+    /// Instance files or inline transforms placing prototypes.
+    #[serde(default, rename = "instances")]
+    pub instance_sets: Vec<InstancesDesc>,
+    #[serde(default)]
+    pub lod: LodDesc,
+}
+
+fn pixel_error() -> f32 {
+    1.0
+}
+fn yes() -> bool {
+    true
+}
+
+/// `[lod]`: per-instance level-of-detail selection.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LodDesc {
+    /// `false` renders every instance at full detail.
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Largest projected geometric error, in pixels.
+    #[serde(default = "pixel_error")]
+    pub pixel_error: f32,
+}
+
+impl Default for LodDesc {
+    fn default() -> Self {
+        LodDesc {
+            enabled: true,
+            pixel_error: 1.0,
+        }
+    }
+}
+
+/// `[[instances]]`: many placements of prototypes, from an instance file
+/// (text or binary, prototypes named in the file) or inline.
+///
+/// ```toml
+/// [[instances]]
+/// file = "forest.instb"
+///
+/// [[instances]]
+/// prototype = "rock"
+/// transforms = [[1, 0, 0, 5,  0, 1, 0, 0,  0, 0, 1, 2]]   # row-major 3x4
+/// ```
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InstancesDesc {
+    #[serde(default)]
+    pub file: Option<Spanned<std::path::PathBuf>>,
+    #[serde(default)]
+    pub prototype: Option<Spanned<String>>,
+    #[serde(default)]
+    pub transforms: Option<Spanned<Vec<[f32; 12]>>>,
 }
 
 fn default_spp() -> u32 {
@@ -136,6 +202,13 @@ pub struct TransformDesc {
 #[serde(deny_unknown_fields)]
 pub struct MeshDesc {
     pub file: Spanned<std::path::PathBuf>,
+    /// Prototype name for `[[instances]]` (default `mesh#N`).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Place the mesh once with its own transform (default true); `false`
+    /// makes it a prototype only.
+    #[serde(default)]
+    pub place: Option<bool>,
     #[serde(default)]
     pub material: Option<Spanned<String>>,
     #[serde(default)]

@@ -70,16 +70,19 @@
 //! ```
 
 pub mod file;
+pub mod plants;
+pub mod prototypes;
 
 pub use file::*;
+pub use prototypes::{Level, LodPolicy, Prototype};
 
-use crate::accel::{self, Blas, Instance};
+use crate::accel::{self, Instance};
 use crate::geometry::{self, Analytic, Mesh};
 use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::Material;
 use crate::render::sampling::Distribution1D;
-use crate::render::world::{ShadingMesh, World};
+use crate::render::world::World;
 use glam::{Affine3A, Vec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -207,6 +210,8 @@ pub fn parse(path: &Path, text: String) -> Result<LoadedScene, SceneError> {
 #[derive(Clone, Debug, Default)]
 pub struct BuildReport {
     pub warnings: Vec<String>,
+    /// Level-of-detail statistics of the placement.
+    pub lod: plants::LodStats,
 }
 
 /// Options from the command line that override the file.
@@ -216,6 +221,8 @@ pub struct Overrides {
     pub seed: Option<u64>,
     pub width: Option<u32>,
     pub height: Option<u32>,
+    /// `Some(false)`: every instance at full detail (`--lod off`).
+    pub lod: Option<bool>,
 }
 
 /// Assembles the render world from a loaded scene.
@@ -265,11 +272,10 @@ pub fn build(
         })
     };
 
-    // --- Meshes: one BLAS and one instance each ---
-    let mut shading: Vec<ShadingMesh> = Vec::new();
-    let mut blases: Vec<Blas> = Vec::new();
+    // --- Prototypes and their placements ---
+    let mut protos: Vec<Prototype> = Vec::new();
     let mut instances: Vec<Instance> = Vec::new();
-    for desc in &f.meshes {
+    for (mi, desc) in f.meshes.iter().enumerate() {
         let path = scene.resolve(desc.file.get_ref());
         let (mesh, slot_names, degenerate) = load_mesh(&path)?;
         if degenerate > 0 {
@@ -286,20 +292,74 @@ pub fn build(
             continue;
         }
         let slot_materials = mesh_materials(scene, desc, &slot_names, &lookup)?;
-        let transform = desc
-            .transform()
-            .world_from_object()
-            .map_err(|m| scene.error_at(desc.file_span(), m))?;
-        let blas_index = blases.len() as u32;
-        let instance = Instance::new(&transform, blas_index)
-            .map_err(|e| scene.error_at(desc.file_span(), format!("transform: {e}")))?;
-        blases.push(Blas::build(&mesh.positions, &mesh.triangles));
-        shading.push(ShadingMesh {
-            mesh,
+        let name = desc.name.clone().unwrap_or_else(|| format!("mesh#{mi}"));
+        if protos.iter().any(|p| p.name == name) {
+            return Err(scene.error_at(
+                desc.file_span(),
+                format!("prototype name \"{name}\" is used twice"),
+            ));
+        }
+        let proto = protos.len() as u32;
+        protos.push(Prototype::new(
+            name,
+            plants::lod_levels_for_mesh(mesh),
             slot_materials,
-        });
-        instances.push(instance);
+        ));
+        if desc.place.unwrap_or(true) {
+            let transform = desc
+                .transform()
+                .world_from_object()
+                .map_err(|m| scene.error_at(desc.file_span(), m))?;
+            instances.push(
+                Instance::new(&transform, proto)
+                    .map_err(|e| scene.error_at(desc.file_span(), format!("transform: {e}")))?,
+            );
+        }
     }
+    plants::add_ecosystem(scene, &lookup, &mut protos, &mut instances, &mut report)?;
+    for set in &f.instance_sets {
+        plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
+    }
+
+    // --- Camera (level-of-detail selection needs it) ---
+    let c = f.camera.get_ref();
+    let position = Vec3::from(c.position);
+    let look_at = Vec3::from(c.look_at);
+    let up = Vec3::from(c.up);
+    if (look_at - position).length_squared() == 0.0
+        || (look_at - position).cross(up).length_squared() == 0.0
+    {
+        return Err(scene.error_at(
+            f.camera.span(),
+            "camera: \"look_at\" must differ from \"position\" and not lie along \"up\"",
+        ));
+    }
+    if !(c.fov > 0.0 && c.fov < 180.0) {
+        return Err(scene.error_at(
+            f.camera.span(),
+            "camera: \"fov\" must be in (0, 180) degrees",
+        ));
+    }
+    let focus = c.focus_distance.unwrap_or((look_at - position).length());
+    let camera = Camera::new(
+        position,
+        look_at,
+        up,
+        c.fov,
+        width,
+        height,
+        c.aperture.max(0.0),
+        focus,
+    );
+
+    // --- Level of detail per instance; BLAS only for the levels in use ---
+    let policy = LodPolicy {
+        enabled: overrides.lod.unwrap_or(f.lod.enabled),
+        pixel_error: f.lod.pixel_error,
+    };
+    let (shading, blases, stats) =
+        plants::select_and_build(&protos, &mut instances, &camera, &policy);
+    report.lod = stats;
 
     // --- Analytic shapes ---
     let mut analytic: Vec<Analytic> = Vec::new();
@@ -402,7 +462,18 @@ pub fn build(
             intensity: p.intensity.into(),
         });
     }
+    let emissive_blas: Vec<bool> = shading
+        .iter()
+        .map(|sm| {
+            sm.slot_materials
+                .iter()
+                .any(|&m| materials[m as usize].is_emissive())
+        })
+        .collect();
     for (i, inst) in instances.iter().enumerate() {
+        if !emissive_blas[inst.blas() as usize] {
+            continue;
+        }
         let sm = &shading[inst.blas() as usize];
         let world_from = inst.world_from_instance();
         for t in 0..sm.mesh.triangles.len() {
@@ -452,37 +523,6 @@ pub fn build(
         emitters.insert((accel::Hit::ANALYTIC, i as u32), lights.len() as u32);
         lights.push(light);
     }
-
-    // --- Camera ---
-    let c = f.camera.get_ref();
-    let position = Vec3::from(c.position);
-    let look_at = Vec3::from(c.look_at);
-    let up = Vec3::from(c.up);
-    if (look_at - position).length_squared() == 0.0
-        || (look_at - position).cross(up).length_squared() == 0.0
-    {
-        return Err(scene.error_at(
-            f.camera.span(),
-            "camera: \"look_at\" must differ from \"position\" and not lie along \"up\"",
-        ));
-    }
-    if !(c.fov > 0.0 && c.fov < 180.0) {
-        return Err(scene.error_at(
-            f.camera.span(),
-            "camera: \"fov\" must be in (0, 180) degrees",
-        ));
-    }
-    let focus = c.focus_distance.unwrap_or((look_at - position).length());
-    let camera = Camera::new(
-        position,
-        look_at,
-        up,
-        c.fov,
-        width,
-        height,
-        c.aperture.max(0.0),
-        focus,
-    );
 
     let accel = accel::Scene::build(blases, instances, analytic);
     let mut world = World {

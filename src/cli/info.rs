@@ -1,0 +1,45 @@
+//! `sylva info`: build a scene and print its counts and memory.
+
+use super::render::print_world_summary;
+use super::{human_bytes, peak_rss_bytes, with_threads};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Build a scene without rendering it and print instance and triangle
+/// counts, memory by category and peak RSS.
+#[derive(clap::Args, Debug)]
+pub struct InfoArgs {
+    /// The scene or ecosystem file (TOML).
+    pub file: PathBuf,
+    /// Level of detail on or off (see `sylva render --help`).
+    #[arg(long, value_parser = ["on", "off"])]
+    pub lod: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+pub fn run(args: InfoArgs) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let scene = sylva::scene::load(&args.file)?;
+    let overrides = sylva::scene::Overrides {
+        lod: args.lod.as_deref().map(|v| v == "on"),
+        ..Default::default()
+    };
+    let (world, report) = with_threads(args.threads, || sylva::scene::build(&scene, &overrides))??;
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
+    println!("{}", args.file.display());
+    print_world_summary(&world, &report);
+    println!(
+        "lights {}, materials {}, build {:.2} s, peak RSS {}",
+        world.lights.len(),
+        world.materials.len(),
+        t0.elapsed().as_secs_f64(),
+        peak_rss_bytes()
+            .map(human_bytes)
+            .unwrap_or_else(|| "n/a".into())
+    );
+    Ok(())
+}

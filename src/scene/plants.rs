@@ -1,0 +1,472 @@
+//! The plant half of scene assembly: species grown into prototypes, the
+//! terrain meshed, plants placed by the ecosystem simulation or read from
+//! instance files, and the per-instance level-of-detail pass that decides
+//! which (prototype, level) pairs get a BLAS.
+//!
+//! ```toml
+//! [terrain]
+//! size = [200.0, 200.0]
+//! resolution = 257
+//! material = "soil"
+//! [terrain.noise]
+//! frequency = 0.008
+//! height = 25.0
+//!
+//! [[species]]
+//! name = "spruce"
+//! grammar = "plants/conifer.lsys"
+//! variants = 3
+//! materials = { bark = "bark", leaf = "needles" }   # slot -> material
+//! [species.ecology]
+//! max_radius = 3.0
+//! max_height = 20.0
+//! # ... see crate::ecosystem::species
+//!
+//! [simulation]
+//! mode = "simulate"        # or "poisson", "clustered"
+//! steps = 150
+//!
+//! [lod]
+//! pixel_error = 1.0
+//! ```
+
+use super::prototypes::{Level, LodPolicy, Prototype, choose_level};
+use super::{BuildReport, InstancesDesc, LoadedScene, SceneError};
+use crate::accel::{Blas, Instance};
+use crate::ecosystem::EcosystemFile;
+use crate::geometry::Mesh;
+use crate::lsystem::LSystem;
+use crate::render::camera::Camera;
+use crate::render::sampler::mix64;
+use crate::render::world::ShadingMesh;
+use glam::{Affine3A, Mat3, Vec3};
+use rayon::prelude::*;
+
+/// What level-of-detail selection did.
+#[derive(Clone, Debug, Default)]
+pub struct LodStats {
+    /// Instances per level index (all prototypes together).
+    pub instances_per_level: Vec<u64>,
+    /// (prototype, level) pairs that got a BLAS.
+    pub blas_built: usize,
+    /// Triangles summed over instances at the chosen levels.
+    pub effective_triangles: u64,
+    /// The same at full detail.
+    pub effective_triangles_full: u64,
+}
+
+/// Material slots of generated plants, in slot order.
+const PLANT_SLOTS: [&str; 3] = ["bark", "leaf", "flower"];
+
+/// Levels of an imported mesh.
+pub fn lod_levels_for_mesh(mesh: Mesh) -> Vec<Level> {
+    vec![Level { mesh, error: 0.0 }]
+}
+
+/// Levels of a generated plant.
+fn lod_levels_for_plant(
+    lsys: &LSystem,
+    string: &crate::lsystem::ModuleString,
+) -> Result<Vec<Level>, String> {
+    let (mesh, _) = lsys
+        .mesh(string, &crate::lsystem::geometry::Detail::full())
+        .map_err(|e| e.to_string())?;
+    Ok(vec![Level { mesh, error: 0.0 }])
+}
+
+/// Scales every level so the finest is `height` tall (its base stays put).
+fn normalise_height(levels: &mut [Level], height: f32) {
+    let Some((lo, hi)) = levels.first().and_then(|l| l.mesh.bounds()) else {
+        return;
+    };
+    let h = hi.y - lo.y;
+    if h <= 0.0 || !h.is_finite() {
+        return;
+    }
+    let s = height / h;
+    for l in levels {
+        for p in &mut l.mesh.positions {
+            *p *= s;
+        }
+        l.error *= s;
+    }
+}
+
+/// Adds the terrain and species prototypes and, if `[simulation]` is
+/// given, the simulated plants.
+pub fn add_ecosystem(
+    scene: &LoadedScene,
+    lookup: &dyn Fn(&toml::Spanned<String>) -> Result<u32, SceneError>,
+    protos: &mut Vec<Prototype>,
+    instances: &mut Vec<Instance>,
+    report: &mut BuildReport,
+) -> Result<(), SceneError> {
+    let f = &scene.file;
+    if f.terrain.is_none() && f.species.is_empty() {
+        if let Some(sim) = &f.simulation {
+            return Err(scene.error_at(
+                sim.span(),
+                "[simulation] needs a [terrain] and at least one [[species]]",
+            ));
+        }
+        return Ok(());
+    }
+    let Some(terrain) = &f.terrain else {
+        return Err(scene.error_at(
+            f.species[0].span(),
+            "[[species]] need a [terrain] to grow on",
+        ));
+    };
+    let eco_file = EcosystemFile {
+        terrain: terrain.get_ref().clone(),
+        species: f.species.iter().map(|s| s.get_ref().clone()).collect(),
+        simulation: f
+            .simulation
+            .as_ref()
+            .map(|s| s.get_ref().clone())
+            .unwrap_or_default(),
+        base_dir: scene.base_dir().to_path_buf(),
+    };
+    // Validation errors name a field path; point at the table it is in.
+    let span_of = |field: &str| -> std::ops::Range<usize> {
+        if let Some(rest) = field.strip_prefix("species[") {
+            let i: usize = rest
+                .split(']')
+                .next()
+                .and_then(|n| n.parse().ok())
+                .unwrap_or(0);
+            if let Some(s) = f.species.get(i) {
+                return s.span();
+            }
+        }
+        if field.starts_with("simulation")
+            && let Some(s) = &f.simulation
+        {
+            return s.span();
+        }
+        terrain.span()
+    };
+    eco_file
+        .validate()
+        .map_err(|e| scene.error_at(span_of(&e.field), e.to_string()))?;
+    let eco = eco_file
+        .build()
+        .map_err(|e| scene.error_at(terrain.span(), e.to_string()))?;
+
+    // --- The terrain: one prototype, placed once ---
+    let tmat = lookup(&toml::Spanned::new(
+        terrain.span(),
+        terrain.get_ref().material.clone(),
+    ))?;
+    let tmesh = eco.terrain.mesh(terrain.get_ref().resolution);
+    let terrain_proto = protos.len() as u32;
+    protos.push(Prototype::new(
+        "terrain".into(),
+        vec![Level {
+            mesh: tmesh,
+            error: 0.0,
+        }],
+        vec![tmat],
+    ));
+    instances
+        .push(Instance::new(&Affine3A::IDENTITY, terrain_proto).expect("identity is invertible"));
+
+    // --- Species variants: grown in parallel, deterministically by seed ---
+    let seed = f.render.get_ref().seed ^ eco_file.simulation.seed.rotate_left(17);
+    let mut first_proto = Vec::with_capacity(f.species.len());
+    let mut jobs: Vec<(usize, u16)> = Vec::new();
+    for (si, sp) in eco.species.iter().enumerate() {
+        first_proto.push(protos.len() as u32 + jobs.len() as u32);
+        for v in 0..sp.variants {
+            jobs.push((si, v));
+        }
+    }
+    let species_slots: Vec<Vec<u32>> = f
+        .species
+        .iter()
+        .map(|d| species_materials(scene, d, lookup))
+        .collect::<Result<_, _>>()?;
+    let grown: Vec<Result<Prototype, SceneError>> = jobs
+        .par_iter()
+        .map(|&(si, v)| {
+            let desc = &f.species[si];
+            let sp = desc.get_ref();
+            let slots = species_slots[si].clone();
+            let levels = match (&sp.grammar, &sp.mesh) {
+                (Some(g), None) => {
+                    let path = scene.resolve(g);
+                    let lsys = LSystem::parse_file(&path)
+                        .map_err(|e| scene.error_at(desc.span(), e.to_string()))?;
+                    let s = mix64(seed ^ mix64(((si as u64) << 16) | v as u64));
+                    let string = lsys.derive(None, s).map_err(|e| {
+                        scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name))
+                    })?;
+                    lod_levels_for_plant(&lsys, &string).map_err(|e| {
+                        scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name))
+                    })?
+                }
+                (None, Some(m)) => {
+                    let (mesh, _, _) = super::load_mesh(&scene.resolve(m))?;
+                    lod_levels_for_mesh(mesh)
+                }
+                _ => {
+                    return Err(scene.error_at(
+                        desc.span(),
+                        format!(
+                            "species \"{}\": give exactly one of \"grammar\" or \"mesh\"",
+                            sp.name
+                        ),
+                    ));
+                }
+            };
+            let mut levels = levels;
+            if levels.first().is_none_or(|l| l.mesh.triangles.is_empty()) {
+                return Err(scene.error_at(
+                    desc.span(),
+                    format!("species \"{}\" grows no geometry", sp.name),
+                ));
+            }
+            normalise_height(&mut levels, sp.ecology.max_height);
+            Ok(Prototype::new(format!("{}:{v}", sp.name), levels, slots))
+        })
+        .collect();
+    for g in grown {
+        protos.push(g?);
+    }
+
+    // --- Plants ---
+    if f.simulation.is_some() {
+        let result = eco
+            .run(|_| {})
+            .map_err(|e| scene.error_at(span_of("simulation"), e.to_string()))?;
+        for w in &result.warnings {
+            report.warnings.push(w.to_string());
+        }
+        instances.reserve(result.plants.len());
+        let mut skipped = 0usize;
+        for p in &result.plants {
+            let proto = first_proto[p.species as usize] + p.variant as u32;
+            match Instance::new(&p.world_from_object(), proto) {
+                Ok(i) => instances.push(i),
+                Err(_) => skipped += 1,
+            }
+        }
+        if skipped > 0 {
+            report.warnings.push(format!(
+                "{skipped} plants with degenerate transforms were skipped"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Material indices of a species' slots: `materials = { bark = "..",
+/// leaf = "..", flower = ".." }`; a missing slot falls back to the
+/// material named like the slot, then to the bark's.
+fn species_materials(
+    scene: &LoadedScene,
+    desc: &toml::Spanned<crate::ecosystem::SpeciesDesc>,
+    lookup: &dyn Fn(&toml::Spanned<String>) -> Result<u32, SceneError>,
+) -> Result<Vec<u32>, SceneError> {
+    let sp = desc.get_ref();
+    let table = sp.materials.clone().unwrap_or_default();
+    for key in table.keys() {
+        if !PLANT_SLOTS.contains(&key.as_str()) {
+            return Err(scene.error_at(
+                desc.span(),
+                format!(
+                    "species \"{}\": materials has unknown slot \"{key}\" (bark, leaf, flower)",
+                    sp.name
+                ),
+            ));
+        }
+    }
+    let mut out = Vec::with_capacity(PLANT_SLOTS.len());
+    for slot in PLANT_SLOTS {
+        let name = match table.get(slot) {
+            Some(toml::Value::String(s)) => s.clone(),
+            Some(_) => {
+                return Err(scene.error_at(
+                    desc.span(),
+                    format!(
+                        "species \"{}\": materials.{slot} must be a material name",
+                        sp.name
+                    ),
+                ));
+            }
+            None => slot.to_string(),
+        };
+        let spanned = toml::Spanned::new(desc.span(), name);
+        match lookup(&spanned) {
+            Ok(m) => out.push(m),
+            Err(e) if slot == "bark" => return Err(e),
+            Err(_) => out.push(out[0]),
+        }
+    }
+    Ok(out)
+}
+
+/// Adds one `[[instances]]` entry.
+pub fn add_instance_set(
+    scene: &LoadedScene,
+    set: &InstancesDesc,
+    protos: &[Prototype],
+    instances: &mut Vec<Instance>,
+    report: &mut BuildReport,
+) -> Result<(), SceneError> {
+    let find = |name: &str, span: std::ops::Range<usize>| -> Result<u32, SceneError> {
+        protos
+            .iter()
+            .position(|p| p.name == name)
+            .map(|i| i as u32)
+            .ok_or_else(|| {
+                let mut names: Vec<&str> =
+                    protos.iter().map(|p| p.name.as_str()).take(12).collect();
+                if protos.len() > 12 {
+                    names.push("...");
+                }
+                scene.error_at(
+                    span,
+                    format!("unknown prototype \"{name}\" (known: {})", names.join(", ")),
+                )
+            })
+    };
+    let rows_to_affine = |m: &[f32; 12]| {
+        let r = |i: usize| Vec3::new(m[i * 4], m[i * 4 + 1], m[i * 4 + 2]);
+        Affine3A::from_mat3_translation(
+            Mat3::from_cols(r(0), r(1), r(2)).transpose(),
+            Vec3::new(m[3], m[7], m[11]),
+        )
+    };
+    match (&set.file, &set.prototype, &set.transforms) {
+        (Some(file), None, None) => {
+            let path = scene.resolve(file.get_ref());
+            let list = crate::geometry::instance_file::read(&path)
+                .map_err(|e| scene.error_at(file.span(), e.to_string()))?;
+            let ids: Vec<u32> = list
+                .prototypes
+                .iter()
+                .map(|n| {
+                    find(n, file.span()).map_err(|e| {
+                        scene.error_at(file.span(), format!("{}: {e}", path.display()))
+                    })
+                })
+                .collect::<Result<_, _>>()?;
+            instances.reserve(list.records.len());
+            let mut skipped = 0usize;
+            let mut first_bad = None;
+            for (k, r) in list.records.iter().enumerate() {
+                match Instance::new(
+                    &rows_to_affine(&r.world_from_object),
+                    ids[r.prototype as usize],
+                ) {
+                    Ok(i) => instances.push(i),
+                    Err(_) => {
+                        skipped += 1;
+                        first_bad.get_or_insert(k);
+                    }
+                }
+            }
+            if let Some(k) = first_bad {
+                report.warnings.push(format!(
+                    "{}: skipped {skipped} instances with degenerate transforms (first: record {k})",
+                    path.display()
+                ));
+            }
+            Ok(())
+        }
+        (None, Some(proto), Some(ts)) => {
+            let id = find(proto.get_ref(), proto.span())?;
+            for (k, m) in ts.get_ref().iter().enumerate() {
+                let inst = Instance::new(&rows_to_affine(m), id).map_err(|e| {
+                    scene.error_at(ts.span(), format!("instances: transform {k}: {e}"))
+                })?;
+                instances.push(inst);
+            }
+            Ok(())
+        }
+        _ => {
+            let span = set
+                .file
+                .as_ref()
+                .map(|f| f.span())
+                .or(set.prototype.as_ref().map(|p| p.span()))
+                .unwrap_or(0..0);
+            Err(scene.error_at(
+                span,
+                "[[instances]] takes either \"file\", or \"prototype\" with \"transforms\"",
+            ))
+        }
+    }
+}
+
+/// Chooses every instance's level, builds one BLAS per (prototype, level)
+/// in use (in parallel), and points each instance at its BLAS. Returns the
+/// shading data and BLAS in the same order.
+pub fn select_and_build(
+    protos: &[Prototype],
+    instances: &mut [Instance],
+    camera: &Camera,
+    policy: &LodPolicy,
+) -> (Vec<ShadingMesh>, Vec<Blas>, LodStats) {
+    // --- Levels per instance (the instance's blas field holds its prototype) ---
+    let levels: Vec<u8> = instances
+        .par_iter()
+        .map(|inst| {
+            let p = &protos[inst.blas() as usize];
+            choose_level(p, &inst.world_from_instance(), camera, policy) as u8
+        })
+        .collect();
+    let mut offsets = Vec::with_capacity(protos.len() + 1);
+    let mut total = 0usize;
+    for p in protos {
+        offsets.push(total);
+        total += p.levels.len();
+    }
+    let mut key_blas = vec![u32::MAX; total];
+    let mut stats = LodStats::default();
+    let max_levels = protos.iter().map(|p| p.levels.len()).max().unwrap_or(1);
+    stats.instances_per_level = vec![0; max_levels];
+    for (inst, &l) in instances.iter().zip(&levels) {
+        let p = inst.blas() as usize;
+        key_blas[offsets[p] + l as usize] = 0;
+        stats.instances_per_level[l as usize] += 1;
+        stats.effective_triangles += protos[p].levels[l as usize].mesh.triangles.len() as u64;
+        stats.effective_triangles_full += protos[p].levels[0].mesh.triangles.len() as u64;
+    }
+    // --- Number the used keys, then build their BLAS in parallel ---
+    let mut used: Vec<(usize, usize)> = Vec::new();
+    for (p, proto) in protos.iter().enumerate() {
+        for l in 0..proto.levels.len() {
+            let k = offsets[p] + l;
+            if key_blas[k] == 0 {
+                key_blas[k] = used.len() as u32;
+                used.push((p, l));
+            }
+        }
+    }
+    stats.blas_built = used.len();
+    let built: Vec<(ShadingMesh, Blas)> = used
+        .par_iter()
+        .map(|&(p, l)| {
+            let proto = &protos[p];
+            let mesh = &proto.levels[l].mesh;
+            (
+                ShadingMesh {
+                    mesh: mesh.clone(),
+                    slot_materials: proto.slot_materials.clone(),
+                },
+                Blas::build(&mesh.positions, &mesh.triangles),
+            )
+        })
+        .collect();
+    instances
+        .par_iter_mut()
+        .zip(levels.par_iter())
+        .for_each(|(inst, &l)| {
+            let b = key_blas[offsets[inst.blas() as usize] + l as usize];
+            *inst = inst.with_blas(b);
+        });
+    let (shading, blas) = built.into_iter().unzip();
+    (shading, blas, stats)
+}

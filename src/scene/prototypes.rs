@@ -1,0 +1,104 @@
+//! Prototypes: the unique geometry instances refer to, each with its chain
+//! of detail levels, and the placement of instances with per-instance
+//! level-of-detail selection.
+//!
+//! A prototype comes from a `[[mesh]]` entry (named by `name`, or
+//! `mesh#N`), from a species variant (`species:variant`, grown from its
+//! grammar, scaled so that its height is the species' `max_height`), or
+//! from the terrain (`terrain`).
+
+use crate::geometry::Mesh;
+use crate::render::camera::Camera;
+use glam::{Affine3A, Vec3};
+
+/// One level of a prototype: a mesh and its object-space geometric error.
+#[derive(Clone, Debug)]
+pub struct Level {
+    pub mesh: Mesh,
+    pub error: f32,
+}
+
+/// Unique geometry, shared by every instance of it.
+#[derive(Clone, Debug)]
+pub struct Prototype {
+    pub name: String,
+    /// Finest first; errors non-decreasing.
+    pub levels: Vec<Level>,
+    /// Material index of each mesh slot.
+    pub slot_materials: Vec<u32>,
+    /// Object-space bounding sphere of the finest level.
+    pub center: Vec3,
+    pub radius: f32,
+}
+
+impl Prototype {
+    pub fn new(name: String, levels: Vec<Level>, slot_materials: Vec<u32>) -> Prototype {
+        let (lo, hi) = levels
+            .first()
+            .and_then(|l| l.mesh.bounds())
+            .unwrap_or((Vec3::ZERO, Vec3::ZERO));
+        let center = 0.5 * (lo + hi);
+        Prototype {
+            name,
+            levels,
+            slot_materials,
+            center,
+            radius: 0.5 * (hi - lo).length(),
+        }
+    }
+
+    pub fn errors(&self) -> Vec<f32> {
+        self.levels.iter().map(|l| l.error).collect()
+    }
+}
+
+/// How levels are chosen.
+#[derive(Clone, Copy, Debug)]
+pub struct LodPolicy {
+    /// `false`: every instance at full detail (`--lod off`).
+    pub enabled: bool,
+    /// Largest projected geometric error allowed, in pixels.
+    pub pixel_error: f32,
+}
+
+impl Default for LodPolicy {
+    fn default() -> Self {
+        LodPolicy {
+            enabled: true,
+            pixel_error: 1.0,
+        }
+    }
+}
+
+/// The level an instance of `proto` placed by `world_from_object` should
+/// use, seen from `camera`: the coarsest whose error, scaled by the
+/// instance's largest axis scale, projects to at most `pixel_error` pixels
+/// at the distance from the camera to the instance's bounding sphere.
+pub fn choose_level(
+    proto: &Prototype,
+    world_from_object: &Affine3A,
+    camera: &Camera,
+    policy: &LodPolicy,
+) -> usize {
+    if !policy.enabled || proto.levels.len() <= 1 {
+        return 0;
+    }
+    let m = world_from_object.matrix3;
+    let scale = m
+        .x_axis
+        .length()
+        .max(m.y_axis.length())
+        .max(m.z_axis.length());
+    let center = world_from_object.transform_point3(proto.center);
+    let distance = ((center - camera.position).length() - proto.radius * scale).max(0.0);
+    let footprint = camera.pixel_footprint(distance);
+    let mut chosen = 0;
+    for (i, l) in proto.levels.iter().enumerate() {
+        if l.error * scale <= policy.pixel_error * footprint {
+            chosen = i;
+        } else {
+            break;
+        }
+    }
+    chosen
+}
