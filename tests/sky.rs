@@ -6,7 +6,9 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg32;
 use std::f64::consts::PI as PI64;
 use std::path::{Path, PathBuf};
-use sylva::render::sky::{GROUND_ALBEDO, Sky, SkyDesc, SkyError, dir_from_uv, uv_from_dir};
+use sylva::render::sky::{
+    GROUND_ALBEDO, NOMINAL_SUN_IRRADIANCE, Sky, SkyDesc, SkyError, dir_from_uv, uv_from_dir,
+};
 
 fn sun(elevation_deg: f32, azimuth_deg: f32) -> Vec3 {
     let (e, a) = (elevation_deg.to_radians(), azimuth_deg.to_radians());
@@ -182,10 +184,12 @@ fn preetham_units_are_plausible_next_to_a_1000_w_sun() {
     // Haze adds diffuse light.
     let hazy = horizontal(&preetham(8.0, sun(45.0, 0.0)));
     assert!(hazy > e45, "T=8 {hazy} vs T=3 {e45}");
-    // The implied ground below the horizon: Lambertian, albedo 0.2, sky-lit.
+    // The implied ground below the horizon: Lambertian, albedo 0.2, lit by
+    // the sky and the nominal sun.
     let sky = preetham(3.0, sun(45.0, 0.0));
     let ground = lum(sky.radiance(-Vec3::Y));
-    let expected = GROUND_ALBEDO as f64 * e45 / PI64;
+    let sun_e = NOMINAL_SUN_IRRADIANCE as f64 * 45f64.to_radians().sin();
+    let expected = GROUND_ALBEDO as f64 * (e45 + sun_e) / PI64;
     assert!(
         (ground - expected).abs() < 0.02 * expected,
         "ground {ground} vs {expected}"

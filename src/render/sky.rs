@@ -21,9 +21,11 @@
 //!   days (measured 0.1-0.3; Preetham's fit is known to run bright). Use
 //!   `strength` to dim it; turbidity 8 doubles the diffuse light. The model
 //!   is fit for the sun above the horizon; a lower sun is clamped to the
-//!   horizon. Below the horizon the sky returns a dim constant: the
-//!   radiance of a Lambertian ground of albedo [`GROUND_ALBEDO`] lit by the
-//!   sky alone (about 20 W/(m^2 sr) in the example above).
+//!   horizon. Below the horizon the sky returns a constant: the radiance of
+//!   a Lambertian ground of albedo [`GROUND_ALBEDO`] lit by the sky and by a
+//!   nominal white sun of [`NOMINAL_SUN_IRRADIANCE`] * `strength` (about
+//!   63 W/(m^2 sr) in the example above, a little darker than the horizon),
+//!   so a scene whose ground plane ends shows no dark band beyond it.
 //! * **envmap**: a latitude-longitude (equirectangular) linear EXR. Pixel
 //!   column u in [0, 1) is the azimuth, row v in [0, 1) the polar angle from
 //!   +y (v = 0 is the zenith); the image centre looks toward -z, u = 0.75
@@ -66,6 +68,10 @@ pub const DAYLIGHT_EFFICACY: f32 = 100.0;
 
 /// Albedo of the implied ground under a Preetham sky.
 pub const GROUND_ALBEDO: f32 = 0.2;
+
+/// Sun irradiance (W/m^2, normal to the sun) assumed when lighting the
+/// implied ground under a Preetham sky, times the sky's `strength`.
+pub const NOMINAL_SUN_IRRADIANCE: f32 = 1000.0;
 
 /// Resolution of the tabulated Preetham sky (azimuth x polar).
 const PREETHAM_TABLE: (usize, usize) = (256, 128);
@@ -243,8 +249,8 @@ impl PreethamSky {
             zenith_over_f0,
             table: SkyTable::new(&[Vec3::ZERO], 1, 1),
         };
-        // Tabulate the upper hemisphere, light the implied ground with it,
-        // then build the sampling grid over the whole sphere.
+        // Tabulate the upper hemisphere, light the implied ground with it
+        // and the nominal sun, then build the sampling grid over the sphere.
         let (nu, nv) = PREETHAM_TABLE;
         let mut values = vec![Vec3::ZERO; nu * nv];
         let mut irradiance = Vec3::ZERO;
@@ -260,7 +266,8 @@ impl PreethamSky {
                 irradiance += l * d.y * sin_t * (2.0 * PI * PI / (nu * nv) as f32);
             }
         }
-        sky.ground = irradiance * (GROUND_ALBEDO / PI);
+        let sun_irradiance = NOMINAL_SUN_IRRADIANCE * strength * sun.y;
+        sky.ground = (irradiance + Vec3::splat(sun_irradiance)) * (GROUND_ALBEDO / PI);
         for v in values.iter_mut().skip(nu * nv / 2) {
             *v = sky.ground;
         }
