@@ -1,6 +1,8 @@
 //! Command-line front end: argument parsing and progress only.
 
+pub mod lsys;
 pub mod render;
+pub mod simulate;
 
 use indicatif::{ProgressBar, ProgressStyle};
 

@@ -1,0 +1,503 @@
+//! Per-step statistics of a simulation: plant count and mean radius per
+//! species, written as CSV and drawn as a PNG plot.
+//!
+//! CSV (one row per step, step 0 the initial seedlings; mass is `r^3`):
+//!
+//! ```text
+//! step,oak_count,oak_mean_radius,oak_mean_mass,grass_count,grass_mean_radius,grass_mean_mass
+//! 0,1000,0.3,0.027,1000,0.01,0.000001
+//! 1,987,0.33,0.036,1712,0.018,0.000006
+//! ```
+//!
+//! The plot has two panels over the years, population on top and mean
+//! radius below, one coloured line per species, labelled axes and a legend
+//! (drawn with a built-in 3x5 pixel font, so no font files are needed).
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::Path;
+
+use image::{Rgb, RgbImage};
+
+use super::{EcosystemError, Plant, Species, Terrain};
+
+/// Counts and mean radii per step and species.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Stats {
+    pub species: Vec<String>,
+    pub steps: Vec<u32>,
+    /// Row-major: `counts[row * species.len() + s]`.
+    pub counts: Vec<u64>,
+    /// Row-major like `counts`; 0 where a species has no plants.
+    pub mean_radius: Vec<f32>,
+    /// Mean of `radius^3` (a mass proxy), row-major like `counts`.
+    pub mean_mass: Vec<f32>,
+}
+
+impl Stats {
+    pub fn new(species: Vec<String>) -> Self {
+        Self {
+            species,
+            ..Self::default()
+        }
+    }
+
+    pub fn push(&mut self, step: u32, counts: &[u64], mean_radius: &[f32], mean_mass: &[f32]) {
+        debug_assert_eq!(counts.len(), self.species.len());
+        self.steps.push(step);
+        self.counts.extend_from_slice(counts);
+        self.mean_radius.extend_from_slice(mean_radius);
+        self.mean_mass.extend_from_slice(mean_mass);
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+
+    pub fn count(&self, row: usize, species: usize) -> u64 {
+        self.counts[row * self.species.len() + species]
+    }
+
+    pub fn radius(&self, row: usize, species: usize) -> f32 {
+        self.mean_radius[row * self.species.len() + species]
+    }
+
+    pub fn mass(&self, row: usize, species: usize) -> f32 {
+        self.mean_mass[row * self.species.len() + species]
+    }
+
+    /// Total plants of a row.
+    pub fn total(&self, row: usize) -> u64 {
+        let n = self.species.len();
+        self.counts[row * n..(row + 1) * n].iter().sum()
+    }
+
+    pub fn to_csv(&self) -> String {
+        let mut s = String::from("step");
+        for name in &self.species {
+            let _ = write!(s, ",{name}_count,{name}_mean_radius,{name}_mean_mass");
+        }
+        s.push('\n');
+        for row in 0..self.len() {
+            let _ = write!(s, "{}", self.steps[row]);
+            for sp in 0..self.species.len() {
+                let _ = write!(
+                    s,
+                    ",{},{},{}",
+                    self.count(row, sp),
+                    self.radius(row, sp),
+                    self.mass(row, sp)
+                );
+            }
+            s.push('\n');
+        }
+        s
+    }
+
+    pub fn write_csv(&self, path: &Path) -> Result<(), EcosystemError> {
+        let io = |source| EcosystemError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let mut f = std::fs::File::create(path).map_err(io)?;
+        f.write_all(self.to_csv().as_bytes()).map_err(io)
+    }
+
+    /// Draws the two-panel plot.
+    pub fn plot(&self, width: u32, height: u32) -> RgbImage {
+        let (width, height) = (width.max(320), height.max(240));
+        let mut img = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
+        let n = self.species.len();
+        let last = self.steps.last().copied().unwrap_or(1).max(1) as f32;
+        let panel_h = (height - 60) / 2;
+        let left = 80;
+        let right = width - 20;
+        let panels = [
+            ("PLANTS (LOG SCALE)", 20, true),
+            ("MEAN RADIUS (M)", 40 + panel_h, false),
+        ];
+        for (title, top, counts) in panels {
+            let bottom = top + panel_h - 30;
+            let value = |row: usize, s: usize| {
+                if counts {
+                    self.count(row, s) as f32
+                } else {
+                    self.radius(row, s)
+                }
+            };
+            let vmax = (0..self.len())
+                .flat_map(|r| (0..n).map(move |s| (r, s)))
+                .map(|(r, s)| value(r, s))
+                .fold(0.0f32, f32::max);
+            // Counts on a log axis (species differ by orders of magnitude),
+            // radii on a linear one.
+            let (ymin, ymax, ticks): (f32, f32, Vec<f32>) = if counts {
+                let top = vmax.max(1.0).log10().ceil().max(1.0);
+                (0.0, top, (0..=top as i32).map(|e| e as f32).collect())
+            } else {
+                let tick = nice_step(vmax.max(1e-6) / 4.0);
+                let top = (vmax / tick).ceil().max(1.0) * tick;
+                let k = (top / tick).round() as i32;
+                (0.0, top, (0..=k).map(|i| i as f32 * tick).collect())
+            };
+            let axis = |v: f32| {
+                if counts {
+                    if v >= 1.0 { v.log10() } else { -0.15 }
+                } else {
+                    v
+                }
+            };
+            let to_px = |step: f32, v: f32| {
+                let x = left as f32 + step / last * (right - left) as f32;
+                let y = bottom as f32 - (axis(v) - ymin) / (ymax - ymin) * (bottom - top) as f32;
+                (x, y.min(bottom as f32 + 4.0))
+            };
+            // Grid lines and y ticks.
+            for &t in &ticks {
+                let y = bottom as f32 - (t - ymin) / (ymax - ymin) * (bottom - top) as f32;
+                hline(&mut img, left, right, y as u32, Rgb([225, 225, 225]));
+                let label = if counts {
+                    fmt_value(10f32.powf(t), 10f32.powf(t).max(1.0))
+                } else {
+                    fmt_value(t, ticks.get(1).copied().unwrap_or(1.0))
+                };
+                text(
+                    &mut img,
+                    left.saturating_sub(6 + text_width(&label)),
+                    (y as u32).saturating_sub(5),
+                    &label,
+                    Rgb([60, 60, 60]),
+                );
+            }
+            let xt = nice_step(last / 6.0);
+            let mut s = 0.0;
+            while s <= last * 1.0001 {
+                let (x, _) = to_px(s, 0.0);
+                vline(&mut img, x as u32, bottom, bottom + 4, Rgb([0, 0, 0]));
+                let label = fmt_value(s, xt);
+                text(
+                    &mut img,
+                    (x as u32).saturating_sub(text_width(&label) / 2),
+                    bottom + 8,
+                    &label,
+                    Rgb([60, 60, 60]),
+                );
+                s += xt;
+            }
+            // Axes.
+            hline(&mut img, left, right, bottom, Rgb([0, 0, 0]));
+            vline(&mut img, left, top, bottom, Rgb([0, 0, 0]));
+            text(
+                &mut img,
+                left + 6,
+                top.saturating_sub(14).max(2),
+                title,
+                Rgb([0, 0, 0]),
+            );
+            if !counts {
+                text(
+                    &mut img,
+                    right - text_width("YEAR"),
+                    bottom + 22,
+                    "YEAR",
+                    Rgb([0, 0, 0]),
+                );
+            }
+            // Lines.
+            for sp in 0..n {
+                let c = palette(sp);
+                for row in 1..self.len() {
+                    let a = to_px(self.steps[row - 1] as f32, value(row - 1, sp));
+                    let b = to_px(self.steps[row] as f32, value(row, sp));
+                    line(&mut img, a, b, c);
+                }
+            }
+            // Legend.
+            if counts {
+                let mut y = top + 6;
+                for (sp, name) in self.species.iter().enumerate() {
+                    let label = name.to_uppercase();
+                    let x = right - 30 - text_width(&label);
+                    for dy in 0..8 {
+                        hline(&mut img, x, x + 16, y + dy, palette(sp));
+                    }
+                    text(&mut img, x + 22, y - 1, &label, Rgb([0, 0, 0]));
+                    y += 16;
+                }
+            }
+        }
+        img
+    }
+
+    /// Writes the plot as PNG.
+    pub fn write_plot(&self, path: &Path, width: u32, height: u32) -> Result<(), EcosystemError> {
+        self.plot(width, height)
+            .save(path)
+            .map_err(|e| EcosystemError::Image {
+                path: path.to_owned(),
+                reason: e.to_string(),
+            })
+    }
+}
+
+/// A top-down map of the plants: each a disc of its crown radius in its
+/// species' colour (the plot's palette), tall species drawn over short
+/// ones, over the terrain shaded by height. `width` pixels across x.
+pub fn plot_map(plants: &[Plant], species: &[Species], terrain: &Terrain, width: u32) -> RgbImage {
+    let width = width.clamp(16, 16384);
+    let px_per_m = width as f32 / terrain.size.x;
+    let height = ((terrain.size.y * px_per_m).round() as u32).clamp(16, 16384);
+    let lo = terrain.min_corner();
+    let (hmin, hmax) = terrain
+        .heights
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &h| (a.min(h), b.max(h)));
+    let mut img = RgbImage::from_fn(width, height, |x, y| {
+        let wx = lo.x + (x as f32 + 0.5) / px_per_m;
+        let wz = lo.y + (y as f32 + 0.5) / px_per_m;
+        let t = if hmax > hmin {
+            (terrain.height(wx, wz) - hmin) / (hmax - hmin)
+        } else {
+            0.5
+        };
+        let shade = terrain
+            .normal(wx, wz)
+            .dot(glam::Vec3::new(-0.5, 0.8, -0.3).normalize())
+            .max(0.0);
+        let v = (140.0 + 60.0 * t) * (0.6 + 0.4 * shade);
+        Rgb([v as u8, (v * 0.97) as u8, (v * 0.85) as u8])
+    });
+    let tallest = species
+        .iter()
+        .map(|s| s.ecology.max_height)
+        .fold(0.0f32, f32::max);
+    let mut order: Vec<usize> = (0..species.len()).collect();
+    order.sort_by(|&a, &b| {
+        species[a]
+            .ecology
+            .max_height
+            .total_cmp(&species[b].ecology.max_height)
+    });
+    for &s in &order {
+        let c = palette(s);
+        let dark = Rgb([c.0[0] / 2, c.0[1] / 2, c.0[2] / 2]);
+        // The tallest species is see-through, so the understory shows.
+        let alpha = if species[s].ecology.max_height >= tallest && species.len() > 1 {
+            0.55
+        } else {
+            1.0
+        };
+        for p in plants.iter().filter(|p| p.species as usize == s) {
+            let r = (p.scale * species[s].ecology.max_radius * px_per_m).max(0.7);
+            let cx = (p.position.x - lo.x) * px_per_m;
+            let cz = (p.position.z - lo.y) * px_per_m;
+            let (x0, x1) = ((cx - r).floor() as i64, (cx + r).ceil() as i64);
+            let (z0, z1) = ((cz - r).floor() as i64, (cz + r).ceil() as i64);
+            for y in z0..=z1 {
+                for x in x0..=x1 {
+                    let d2 = (x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cz).powi(2);
+                    if d2 <= r * r {
+                        let edge = r > 3.0 && d2 > (r - 1.0).powi(2);
+                        if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height()
+                        {
+                            let under = *img.get_pixel(x as u32, y as u32);
+                            let top = if edge { dark } else { c };
+                            let a = if edge { 1.0 } else { alpha };
+                            let mix = |k: usize| {
+                                (a * top.0[k] as f32 + (1.0 - a) * under.0[k] as f32) as u8
+                            };
+                            img.put_pixel(x as u32, y as u32, Rgb([mix(0), mix(1), mix(2)]));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    img
+}
+
+fn palette(i: usize) -> Rgb<u8> {
+    const P: [[u8; 3]; 8] = [
+        [31, 119, 180],
+        [44, 160, 44],
+        [214, 39, 40],
+        [255, 127, 14],
+        [148, 103, 189],
+        [140, 86, 75],
+        [227, 119, 194],
+        [23, 190, 207],
+    ];
+    Rgb(P[i % P.len()])
+}
+
+/// 1, 2 or 5 times a power of ten, at least `raw`.
+fn nice_step(raw: f32) -> f32 {
+    let p = 10f32.powf(raw.log10().floor());
+    let m = raw / p;
+    p * if m <= 1.0 {
+        1.0
+    } else if m <= 2.0 {
+        2.0
+    } else if m <= 5.0 {
+        5.0
+    } else {
+        10.0
+    }
+}
+
+fn fmt_value(v: f32, tick: f32) -> String {
+    if v >= 1.0e6 && tick >= 1.0e5 {
+        format!("{}M", v / 1.0e6)
+    } else if v >= 10_000.0 && tick >= 1000.0 {
+        format!("{}K", (v / 1000.0).round())
+    } else if tick >= 1.0 {
+        format!("{}", v.round())
+    } else {
+        let digits = (-tick.log10().floor()) as usize;
+        format!("{v:.digits$}")
+    }
+}
+
+fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
+    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+        img.put_pixel(x as u32, y as u32, c);
+    }
+}
+
+fn hline(img: &mut RgbImage, x0: u32, x1: u32, y: u32, c: Rgb<u8>) {
+    for x in x0..=x1 {
+        put(img, x as i64, y as i64, c);
+    }
+}
+
+fn vline(img: &mut RgbImage, x: u32, y0: u32, y1: u32, c: Rgb<u8>) {
+    for y in y0..=y1 {
+        put(img, x as i64, y as i64, c);
+    }
+}
+
+/// A 2-pixel-wide line.
+fn line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), c: Rgb<u8>) {
+    let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).max(1);
+    for k in 0..=steps {
+        let t = k as f32 / steps as f32;
+        let x = (a.0 + t * (b.0 - a.0)).round() as i64;
+        let y = (a.1 + t * (b.1 - a.1)).round() as i64;
+        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            put(img, x + dx, y + dy, c);
+        }
+    }
+}
+
+/// Glyphs of the 3x5 font: five rows of three bits, top row first.
+fn glyph(ch: char) -> [u8; 5] {
+    match ch.to_ascii_uppercase() {
+        '0' => [7, 5, 5, 5, 7],
+        '1' => [2, 6, 2, 2, 7],
+        '2' => [7, 1, 7, 4, 7],
+        '3' => [7, 1, 7, 1, 7],
+        '4' => [5, 5, 7, 1, 1],
+        '5' => [7, 4, 7, 1, 7],
+        '6' => [7, 4, 7, 5, 7],
+        '7' => [7, 1, 1, 1, 1],
+        '8' => [7, 5, 7, 5, 7],
+        '9' => [7, 5, 7, 1, 7],
+        'A' => [2, 5, 7, 5, 5],
+        'B' => [6, 5, 6, 5, 6],
+        'C' => [3, 4, 4, 4, 3],
+        'D' => [6, 5, 5, 5, 6],
+        'E' => [7, 4, 6, 4, 7],
+        'F' => [7, 4, 6, 4, 4],
+        'G' => [3, 4, 5, 5, 3],
+        'H' => [5, 5, 7, 5, 5],
+        'I' => [7, 2, 2, 2, 7],
+        'J' => [1, 1, 1, 5, 2],
+        'K' => [5, 5, 6, 5, 5],
+        'L' => [4, 4, 4, 4, 7],
+        'M' => [5, 7, 7, 5, 5],
+        'N' => [6, 5, 5, 5, 5],
+        'O' => [2, 5, 5, 5, 2],
+        'P' => [6, 5, 6, 4, 4],
+        'Q' => [2, 5, 5, 6, 3],
+        'R' => [6, 5, 6, 5, 5],
+        'S' => [3, 4, 2, 1, 6],
+        'T' => [7, 2, 2, 2, 2],
+        'U' => [5, 5, 5, 5, 7],
+        'V' => [5, 5, 5, 5, 2],
+        'W' => [5, 5, 7, 7, 5],
+        'X' => [5, 5, 2, 5, 5],
+        'Y' => [5, 5, 2, 2, 2],
+        'Z' => [7, 1, 2, 4, 7],
+        '.' => [0, 0, 0, 0, 2],
+        '-' => [0, 0, 7, 0, 0],
+        '_' => [0, 0, 0, 0, 7],
+        ':' => [0, 2, 0, 2, 0],
+        '(' => [1, 2, 2, 2, 1],
+        ')' => [4, 2, 2, 2, 4],
+        '/' => [1, 1, 2, 4, 4],
+        _ => [0; 5],
+    }
+}
+
+const SCALE: u32 = 2;
+
+fn text_width(s: &str) -> u32 {
+    s.chars().count() as u32 * 4 * SCALE
+}
+
+fn text(img: &mut RgbImage, x: u32, y: u32, s: &str, c: Rgb<u8>) {
+    for (k, ch) in s.chars().enumerate() {
+        let g = glyph(ch);
+        let gx = x + k as u32 * 4 * SCALE;
+        for (row, bits) in g.iter().enumerate() {
+            for col in 0..3 {
+                if bits & (4 >> col) != 0 {
+                    for sy in 0..SCALE {
+                        for sx in 0..SCALE {
+                            put(
+                                img,
+                                (gx + col * SCALE + sx) as i64,
+                                (y + row as u32 * SCALE + sy) as i64,
+                                c,
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_and_plot() {
+        let mut s = Stats::new(vec!["oak".into(), "grass".into()]);
+        s.push(0, &[10, 100], &[0.1, 0.01], &[0.001, 0.5]);
+        s.push(1, &[9, 150], &[0.5, 0.02], &[0.125, 0.25]);
+        assert_eq!(
+            s.to_csv(),
+            "step,oak_count,oak_mean_radius,oak_mean_mass,grass_count,grass_mean_radius,grass_mean_mass\n\
+             0,10,0.1,0.001,100,0.01,0.5\n1,9,0.5,0.125,150,0.02,0.25\n"
+        );
+        assert_eq!(s.total(1), 159);
+        let img = s.plot(640, 480);
+        // The grass line (second colour) is drawn somewhere.
+        assert!(img.pixels().any(|p| *p == palette(1)));
+        assert!(img.pixels().any(|p| *p == palette(0)));
+    }
+
+    #[test]
+    fn nice_steps() {
+        assert_eq!(nice_step(0.3), 0.5);
+        assert_eq!(nice_step(17.0), 20.0);
+        assert_eq!(nice_step(2400.0), 5000.0);
+    }
+}
