@@ -1,0 +1,219 @@
+//! Scene assembly: instances declared inline and in instance files, plants
+//! grown from species grammars on a simulated terrain, and bad input.
+
+use std::path::{Path, PathBuf};
+use sylva::geometry::instance_file::{self, InstanceList, InstanceRecord};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sylva-scene-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn build(
+    text: &str,
+    dir: &Path,
+) -> Result<(sylva::render::World, sylva::scene::BuildReport), String> {
+    let scene = sylva::scene::parse(&dir.join("scene.toml"), text.to_string())
+        .map_err(|e| e.to_string())?;
+    sylva::scene::build(&scene, &Default::default()).map_err(|e| e.to_string())
+}
+
+const HEAD: &str = r#"
+[render]
+width = 32
+height = 24
+spp = 1
+[camera]
+position = [0.0, 2.0, 10.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 40.0
+[[material]]
+name = "grey"
+type = "diffuse"
+color = [0.5, 0.5, 0.5]
+"#;
+
+fn write_quad_ply(dir: &Path) {
+    let text = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n\
+        element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n";
+    std::fs::write(dir.join("quad.ply"), text).unwrap();
+}
+
+#[test]
+fn inline_and_file_instances_place_a_prototype() {
+    let dir = temp_dir("instances");
+    write_quad_ply(&dir);
+    let list = InstanceList {
+        prototypes: vec!["quad".into()],
+        records: (0..5)
+            .map(|i| InstanceRecord {
+                prototype: 0,
+                world_from_object: [
+                    1.0,
+                    0.0,
+                    0.0,
+                    i as f32 * 2.0,
+                    0.0,
+                    1.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    1.0,
+                    0.0,
+                ],
+            })
+            .collect(),
+    };
+    instance_file::write(&dir.join("quads.instb"), &list).unwrap();
+    let text = format!(
+        "{HEAD}\n[[mesh]]\nfile = \"quad.ply\"\nname = \"quad\"\nplace = false\nmaterial = \"grey\"\n\
+         [[instances]]\nfile = \"quads.instb\"\n\
+         [[instances]]\nprototype = \"quad\"\ntransforms = [[2, 0, 0, 0, 0, 2, 0, 3, 0, 0, 2, 0]]\n"
+    );
+    let (world, _) = build(&text, &dir).unwrap();
+    let m = world.accel.memory();
+    assert_eq!(m.instances, 6);
+    assert_eq!(m.unique_triangles, 2);
+    assert_eq!(m.effective_triangles, 12);
+    // A ray down -z at x = 4.5, y = 0.5 hits the third file instance (x in [4, 5]).
+    let ray = sylva::accel::Ray::new(
+        glam::Vec3A::new(4.5, 0.5, 5.0),
+        glam::Vec3A::NEG_Z,
+        0.0,
+        f32::INFINITY,
+    );
+    let hit = world.intersect(&ray);
+    assert!(hit.is_hit() && (hit.t - 5.0).abs() < 1e-5);
+    assert_eq!(hit.instance, 2);
+    // The inline instance is scaled by 2 and lifted by 3: covers y in [3, 5].
+    let ray = sylva::accel::Ray::new(
+        glam::Vec3A::new(1.0, 4.0, 5.0),
+        glam::Vec3A::NEG_Z,
+        0.0,
+        f32::INFINITY,
+    );
+    assert_eq!(world.intersect(&ray).instance, 5);
+}
+
+#[test]
+fn unknown_prototype_in_an_instance_file_is_named() {
+    let dir = temp_dir("unknown-proto");
+    write_quad_ply(&dir);
+    std::fs::write(dir.join("bad.inst"), "oak:0 1 0 0 0 0 1 0 0 0 0 1 0\n").unwrap();
+    let text = format!(
+        "{HEAD}\n[[mesh]]\nfile = \"quad.ply\"\nname = \"quad\"\nmaterial = \"grey\"\n[[instances]]\nfile = \"bad.inst\"\n"
+    );
+    let e = build(&text, &dir).err().unwrap();
+    assert!(
+        e.contains("unknown prototype \"oak:0\"") && e.contains("bad.inst"),
+        "{e}"
+    );
+}
+
+#[test]
+fn singular_inline_transform_is_an_error_naming_it() {
+    let dir = temp_dir("singular");
+    write_quad_ply(&dir);
+    let text = format!(
+        "{HEAD}\n[[mesh]]\nfile = \"quad.ply\"\nname = \"quad\"\nmaterial = \"grey\"\n\
+         [[instances]]\nprototype = \"quad\"\ntransforms = [[0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0]]\n"
+    );
+    let e = build(&text, &dir).err().unwrap();
+    assert!(e.contains("transform 0") && e.contains("singular"), "{e}");
+}
+
+fn ecosystem_scene(steps: u32) -> String {
+    let plants = Path::new(env!("CARGO_MANIFEST_DIR")).join("ecosystems/plants");
+    format!(
+        r#"{HEAD}
+[[material]]
+name = "bark"
+type = "diffuse"
+color = [0.3, 0.2, 0.1]
+[[material]]
+name = "leaf"
+type = "leaf"
+color = [0.1, 0.3, 0.1]
+transmittance = [0.1, 0.2, 0.05]
+[terrain]
+size = [30.0, 30.0]
+resolution = 17
+material = "grey"
+[[species]]
+name = "shrub"
+grammar = "{shrub}"
+variants = 2
+[species.ecology]
+max_radius = 1.0
+max_height = 2.0
+growth_rate = 0.5
+seedling_radius = 0.1
+lifespan = 40.0
+maturity_age = 3.0
+seeds_per_year = 1.0
+dispersal = 3.0
+shade_tolerance = 0.5
+mortality = 0.01
+[simulation]
+steps = {steps}
+seed = 4
+initial_plants = 60
+"#,
+        shrub = plants.join("shrub.lsys").display()
+    )
+}
+
+#[test]
+fn species_grow_into_height_normalised_prototypes_on_the_terrain() {
+    let dir = temp_dir("ecosystem");
+    let (world, report) = build(&ecosystem_scene(10), &dir).unwrap();
+    let m = world.accel.memory();
+    // The terrain plus the plants.
+    assert!(m.instances > 10, "{}", m.instances);
+    assert!(report.lod.effective_triangles_full > m.unique_triangles);
+    // Every plant prototype (BLAS 1..) is 2 m tall before its instance scale.
+    for sm in &world.shading[1..] {
+        let (lo, hi) = sm.mesh.bounds().unwrap();
+        assert!((hi.y - lo.y - 2.0).abs() < 1e-3, "{lo} {hi}");
+    }
+    // Plants stand inside the terrain's extent.
+    let b = world.accel.bounds();
+    assert!(b.min.x >= -16.5 && b.max.x <= 16.5, "{b:?}");
+}
+
+#[test]
+fn ecosystem_scenes_build_identically_for_a_seed() {
+    let dir = temp_dir("ecosystem-determinism");
+    let a = build(&ecosystem_scene(8), &dir).unwrap().0;
+    let b = build(&ecosystem_scene(8), &dir).unwrap().0;
+    let rows = |w: &sylva::render::World| {
+        w.accel
+            .instances()
+            .iter()
+            .map(|i| *i.rows())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(rows(&a), rows(&b));
+}
+
+#[test]
+fn species_without_terrain_and_bad_slot_names_are_errors() {
+    let dir = temp_dir("eco-bad");
+    let text = ecosystem_scene(5).replace(
+        "[terrain]\nsize = [30.0, 30.0]\nresolution = 17\nmaterial = \"grey\"\n",
+        "",
+    );
+    let e = build(&text, &dir).err().unwrap();
+    assert!(e.contains("need a [terrain]"), "{e}");
+    let text = ecosystem_scene(5).replace(
+        "variants = 2\n",
+        "variants = 2\nmaterials = { trunk = \"bark\" }\n",
+    );
+    let e = build(&text, &dir).err().unwrap();
+    assert!(e.contains("unknown slot \"trunk\""), "{e}");
+    let text = ecosystem_scene(5).replace("max_radius = 1.0", "max_radius = -1.0");
+    let e = build(&text, &dir).err().unwrap();
+    assert!(e.contains("scene.toml:") && e.contains("max_radius"), "{e}");
+}
