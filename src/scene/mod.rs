@@ -212,6 +212,8 @@ pub struct BuildReport {
     pub warnings: Vec<String>,
     /// Level-of-detail statistics of the placement.
     pub lod: plants::LodStats,
+    /// Seconds spent in each phase of the build, in order.
+    pub timings: Vec<(&'static str, f64)>,
 }
 
 /// Options from the command line that override the file.
@@ -232,6 +234,11 @@ pub fn build(
 ) -> Result<(World, BuildReport), SceneError> {
     let f = &scene.file;
     let mut report = BuildReport::default();
+    let mut clock = std::time::Instant::now();
+    let mut lap = |report: &mut BuildReport, phase: &'static str| {
+        report.timings.push((phase, clock.elapsed().as_secs_f64()));
+        clock = std::time::Instant::now();
+    };
     let (width, height) = (
         overrides.width.unwrap_or(f.render.get_ref().width),
         overrides.height.unwrap_or(f.render.get_ref().height),
@@ -316,7 +323,9 @@ pub fn build(
             );
         }
     }
+    lap(&mut report, "meshes");
     plants::add_ecosystem(scene, &lookup, &mut protos, &mut instances, &mut report)?;
+    lap(&mut report, "plants (grow, simulate or place)");
     for set in &f.instance_sets {
         plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
     }
@@ -524,7 +533,9 @@ pub fn build(
         lights.push(light);
     }
 
+    lap(&mut report, "level of detail and BLAS");
     let accel = accel::Scene::build(blases, instances, analytic);
+    lap(&mut report, "TLAS");
     let mut world = World {
         accel,
         shading,
