@@ -1,0 +1,140 @@
+//! Bottom-level BVH over one mesh's triangles: obvhs PLOC build, then the
+//! 8-wide quantised layout of `wide.rs` with leaves of up to two blocks of
+//! four triangles (`Tri4`, precomputed edges in SoA).
+
+use std::time::Duration;
+
+use glam::Vec3;
+use obvhs::{BvhBuildParams, aabb::Aabb, bvh2::builder::build_bvh2};
+
+use super::traverse::Tri4;
+use super::wide::{self, Wide};
+
+/// Bottom-level BVH over one mesh. Triangles with an index out of range or a
+/// non-finite corner are left out (they can never be hit); zero-area
+/// triangles are stored and never hit.
+#[derive(Clone)]
+pub struct Blas {
+    pub(crate) wide: Wide,
+    pub(crate) tris: Vec<Tri4>,
+    bounds: Aabb,
+    triangle_count: usize,
+}
+
+/// Triangles per leaf at most (two `Tri4` blocks).
+const MAX_LEAF_TRIS: u32 = 8;
+
+impl Blas {
+    pub fn build(positions: &[Vec3], triangles: &[[u32; 3]]) -> Blas {
+        Self::build_with(positions, triangles, Self::default_params())
+    }
+
+    /// The build preset [`Blas::build`] uses.
+    pub fn default_params() -> BvhBuildParams {
+        BvhBuildParams {
+            max_prims_per_leaf: MAX_LEAF_TRIS,
+            ..BvhBuildParams::medium_build()
+        }
+    }
+
+    /// Builds with an explicit obvhs preset (`max_prims_per_leaf` is clamped
+    /// to 8; spatial pre-splits are not used: leaves store whole triangles).
+    pub fn build_with(positions: &[Vec3], triangles: &[[u32; 3]], params: BvhBuildParams) -> Blas {
+        let mut corners = Vec::with_capacity(triangles.len());
+        let mut ids = Vec::with_capacity(triangles.len());
+        let mut boxes = Vec::with_capacity(triangles.len());
+        for (i, t) in triangles.iter().enumerate() {
+            let Some(c) = triangle_corners(positions, t) else {
+                continue;
+            };
+            let mut b = Aabb::from_point(c[0].into());
+            b.extend(c[1].into());
+            b.extend(c[2].into());
+            corners.push(c);
+            ids.push(i as u32);
+            boxes.push(b);
+        }
+        let bounds = boxes.iter().fold(Aabb::INVALID, |a, b| a.union(b));
+        let mut tris: Vec<Tri4> = Vec::with_capacity(boxes.len() / 3 + 1);
+        let wide = if boxes.is_empty() {
+            Wide::default()
+        } else {
+            let params = BvhBuildParams {
+                pre_split: false,
+                max_prims_per_leaf: params.max_prims_per_leaf.clamp(1, MAX_LEAF_TRIS),
+                ..params
+            };
+            let bvh = build_bvh2(&boxes, params, &mut Duration::default());
+            wide::widen(&bvh, false, |prims| {
+                let first = tris.len() as u32;
+                for chunk in prims.chunks(4) {
+                    let mut b = Tri4::default();
+                    for (lane, &p) in chunk.iter().enumerate() {
+                        let [p0, p1, p2] = corners[p as usize];
+                        let (e1, e2) = (p1 - p0, p2 - p0);
+                        for a in 0..3 {
+                            b.v0[a][lane] = p0[a];
+                            b.e1[a][lane] = e1[a];
+                            b.e2[a][lane] = e2[a];
+                        }
+                        b.id[lane] = ids[p as usize];
+                    }
+                    tris.push(b);
+                }
+                wide::leaf_ref(first, tris.len() as u32 - first)
+            })
+        };
+        Blas {
+            wide,
+            tris,
+            bounds,
+            triangle_count: triangles.len(),
+        }
+    }
+
+    /// Bounds of the triangles that can be hit (`Aabb::INVALID` when none).
+    pub fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    /// Triangles given to [`Blas::build`].
+    pub fn triangle_count(&self) -> usize {
+        self.triangle_count
+    }
+
+    /// Bytes held: nodes plus triangle blocks.
+    pub fn memory_bytes(&self) -> usize {
+        self.node_bytes() + self.triangle_bytes()
+    }
+
+    pub fn node_bytes(&self) -> usize {
+        self.wide.nodes.len() * std::mem::size_of::<wide::Node>()
+    }
+
+    pub fn triangle_bytes(&self) -> usize {
+        self.tris.len() * std::mem::size_of::<Tri4>()
+    }
+
+    /// The root node's child boxes (at most 8, conservative): their world
+    /// boxes under a rotation are much tighter than the rotated whole box.
+    pub fn root_child_boxes(&self) -> Vec<Aabb> {
+        let Some(root) = self.wide.nodes.first() else {
+            return Vec::new();
+        };
+        (0..wide::WIDTH)
+            .filter(|&k| root.valid & (1 << k) != 0)
+            .map(|k| root.child_box(k))
+            .collect()
+    }
+}
+
+/// The three corners of a triangle, or None if an index is out of range or a
+/// corner is not finite.
+pub(crate) fn triangle_corners(positions: &[Vec3], t: &[u32; 3]) -> Option<[Vec3; 3]> {
+    let c = [
+        *positions.get(t[0] as usize)?,
+        *positions.get(t[1] as usize)?,
+        *positions.get(t[2] as usize)?,
+    ];
+    c.iter().all(|p| p.is_finite()).then_some(c)
+}

@@ -1,0 +1,486 @@
+//! The whole world: a TLAS over instance world bounds, the BLAS list and the
+//! analytic primitives.
+//!
+//! The TLAS has the same 8-wide quantised layout as a BLAS; a leaf is a
+//! range of `tlas_ids` (instance indices, up to [`TLAS_LEAF_INSTANCES`] per
+//! leaf, chosen by obvhs's SAH collapse). Entering an instance costs a ray
+//! transform; its BLAS root node then tests the instance's own box in
+//! instance space (tighter than its world AABB), so a leaf of several
+//! instances still rejects each one by its own bounds.
+
+use std::mem::MaybeUninit;
+use std::time::Duration;
+
+use glam::Vec3A;
+use obvhs::{BvhBuildParams, aabb::Aabb, bvh2::builder::build_bvh2, ray::Ray};
+use rayon::prelude::*;
+
+use super::traverse::{Entry, Isa, RayK, Scalar, walk};
+use super::wide::{self, INLINE_STACK, Wide, leaf_range};
+use super::{Blas, Hit, Instance};
+use crate::geometry::primitives::Analytic;
+
+/// Instances per TLAS leaf at most.
+pub const TLAS_LEAF_INSTANCES: u32 = 4;
+
+/// How the TLAS is built.
+#[derive(Clone, Copy, Debug)]
+pub struct TlasOptions {
+    /// obvhs preset; `max_prims_per_leaf` (instances per leaf) is clamped to 1..=8.
+    pub build: BvhBuildParams,
+    /// Merge binary nodes bottom-up to fill wide nodes (fewer bytes, a few
+    /// more nodes visited per ray) instead of opening the largest child
+    /// top-down.
+    pub fill_nodes_first: bool,
+}
+
+impl Default for TlasOptions {
+    fn default() -> Self {
+        TlasOptions {
+            build: BvhBuildParams {
+                max_prims_per_leaf: TLAS_LEAF_INSTANCES,
+                ..BvhBuildParams::fast_build()
+            },
+            fill_nodes_first: false,
+        }
+    }
+}
+
+/// Bytes and counts of a built [`Scene`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MemoryReport {
+    /// Instance records (52 bytes each).
+    pub instance_bytes: usize,
+    /// TLAS nodes and its instance-index array.
+    pub tlas_bytes: usize,
+    /// BLAS nodes, summed over BLAS.
+    pub blas_node_bytes: usize,
+    /// BLAS triangle data (corner, edges and triangle ids in blocks of 4).
+    pub blas_triangle_bytes: usize,
+    /// Analytic primitives and their boxes.
+    pub analytic_bytes: usize,
+    pub instances: usize,
+    /// Triangles over all BLAS, each counted once.
+    pub unique_triangles: u64,
+    /// Triangles summed over instances.
+    pub effective_triangles: u64,
+}
+
+impl MemoryReport {
+    pub fn total_bytes(&self) -> usize {
+        self.instance_bytes
+            + self.tlas_bytes
+            + self.blas_node_bytes
+            + self.blas_triangle_bytes
+            + self.analytic_bytes
+    }
+
+    /// Instance record plus TLAS share, per instance.
+    pub fn bytes_per_instance(&self) -> f64 {
+        (self.instance_bytes + self.tlas_bytes) as f64 / self.instances.max(1) as f64
+    }
+}
+
+/// Instanced meshes plus analytic primitives.
+///
+/// Instances whose BLAS index is out of range or whose BLAS holds no
+/// triangle are kept in [`Scene::instances`] but are not in the TLAS (they
+/// can never be hit); [`Scene::skipped_instances`] counts them.
+pub struct Scene {
+    blas: Vec<Blas>,
+    instances: Vec<Instance>,
+    analytic: Vec<Analytic>,
+    analytic_boxes: Vec<Aabb>,
+    tlas: Wide,
+    /// Instance index per TLAS leaf slot.
+    tlas_ids: Vec<u32>,
+    /// Largest stack any BLAS needs.
+    blas_stack: usize,
+    bounds: Aabb,
+    skipped: usize,
+    avx2: bool,
+}
+
+impl Scene {
+    pub fn build(blas: Vec<Blas>, instances: Vec<Instance>, analytic: Vec<Analytic>) -> Scene {
+        Self::build_with(blas, instances, analytic, Self::default_tlas_params())
+    }
+
+    /// The TLAS options [`Scene::build`] uses.
+    pub fn default_tlas_params() -> TlasOptions {
+        TlasOptions::default()
+    }
+
+    /// Builds with explicit TLAS options.
+    pub fn build_with(
+        blas: Vec<Blas>,
+        instances: Vec<Instance>,
+        analytic: Vec<Analytic>,
+        options: TlasOptions,
+    ) -> Scene {
+        let (params, self_fill) = (options.build, options.fill_nodes_first);
+        // World boxes in parallel, from the BLAS root's child boxes (tight
+        // under rotation); instances that can never be hit are left out.
+        let hulls: Vec<Vec<Aabb>> = blas.iter().map(|b| b.root_child_boxes()).collect();
+        let boxes: Vec<Aabb> = instances
+            .par_iter()
+            .map(|inst| match hulls.get(inst.blas() as usize) {
+                Some(h) if !h.is_empty() => {
+                    let m = inst.world_from_instance();
+                    h.iter()
+                        .fold(Aabb::INVALID, |acc, b| acc.union(&transform_box(&m, b)))
+                }
+                _ => Aabb::INVALID,
+            })
+            .collect();
+        let ids: Vec<u32> = (0..instances.len() as u32)
+            .filter(|&i| boxes[i as usize].min.x <= boxes[i as usize].max.x)
+            .collect();
+        let skipped = instances.len() - ids.len();
+        let aabbs: Vec<Aabb> = if skipped == 0 {
+            boxes
+        } else {
+            ids.iter().map(|&i| boxes[i as usize]).collect()
+        };
+        let mut tlas_ids = Vec::with_capacity(ids.len());
+        let tlas = if aabbs.is_empty() {
+            Wide::default()
+        } else {
+            let params = BvhBuildParams {
+                pre_split: false,
+                max_prims_per_leaf: params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS),
+                ..params
+            };
+            let bvh = build_bvh2(&aabbs, params, &mut Duration::default());
+            wide::widen(&bvh, self_fill, |prims| {
+                let first = tlas_ids.len() as u32;
+                tlas_ids.extend(prims.iter().map(|&p| ids[p as usize]));
+                wide::leaf_ref(first, prims.len() as u32)
+            })
+        };
+        assert!(
+            tlas_ids.len() <= wide::MAX_FIRST as usize,
+            "more than 2^28 instances"
+        );
+        let analytic_boxes: Vec<Aabb> = analytic.iter().map(|a| a.aabb()).collect();
+        let bounds = aabbs
+            .iter()
+            .chain(analytic_boxes.iter())
+            .fold(Aabb::INVALID, |a, b| a.union(b));
+        let blas_stack = blas.iter().map(|b| b.wide.stack_needed).max().unwrap_or(0);
+        Scene {
+            blas,
+            instances,
+            analytic,
+            analytic_boxes,
+            tlas,
+            tlas_ids,
+            blas_stack,
+            bounds,
+            skipped,
+            avx2: detect_avx2(),
+        }
+    }
+
+    /// Closest hit in `[ray.tmin, ray.tmax]`; on a miss `!is_hit()` and
+    /// `t == ray.tmax`. `t` is in units of `ray.direction` (not normalised).
+    pub fn intersect(&self, ray: &Ray) -> Hit {
+        let hit = self.intersect_analytic(ray);
+        if self.tlas.nodes.is_empty() {
+            return hit;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 and FMA were detected at build.
+            return unsafe { self.intersect_avx2(ray, hit) };
+        }
+        self.intersect_with::<Scalar>(ray, hit)
+    }
+
+    /// Whether anything is hit in `[ray.tmin, ray.tmax]`; stops at the first hit.
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        if self.occluded_analytic(ray) {
+            return true;
+        }
+        if self.tlas.nodes.is_empty() {
+            return false;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 and FMA were detected at build.
+            return unsafe { self.occluded_avx2(ray) };
+        }
+        self.occluded_with::<Scalar>(ray)
+    }
+
+    /// The portable path, whatever the CPU (tests compare it with the SIMD one).
+    pub fn intersect_scalar(&self, ray: &Ray) -> Hit {
+        let hit = self.intersect_analytic(ray);
+        if self.tlas.nodes.is_empty() {
+            return hit;
+        }
+        self.intersect_with::<Scalar>(ray, hit)
+    }
+
+    /// Whether anything is hit, portable path.
+    pub fn occluded_scalar(&self, ray: &Ray) -> bool {
+        if self.occluded_analytic(ray) {
+            return true;
+        }
+        !self.tlas.nodes.is_empty() && self.occluded_with::<Scalar>(ray)
+    }
+
+    /// Closest analytic hit (a flat list: scenes hold few of them).
+    fn intersect_analytic(&self, ray: &Ray) -> Hit {
+        let mut hit = Hit::none(ray.tmax);
+        for (i, a) in self.analytic.iter().enumerate() {
+            if self.analytic_boxes[i].intersect_ray(ray) > hit.t {
+                continue;
+            }
+            let mut r = *ray;
+            r.tmax = hit.t;
+            if let Some((t, uv)) = a.intersect(&r)
+                && t >= r.tmin
+                && t <= r.tmax
+            {
+                hit = Hit {
+                    t,
+                    u: uv.x,
+                    v: uv.y,
+                    instance: Hit::ANALYTIC,
+                    prim: i as u32,
+                };
+            }
+        }
+        hit
+    }
+
+    fn occluded_analytic(&self, ray: &Ray) -> bool {
+        self.analytic
+            .iter()
+            .zip(&self.analytic_boxes)
+            .any(|(a, b)| {
+                b.intersect_ray(ray) <= ray.tmax
+                    && a.intersect(ray)
+                        .is_some_and(|(t, _)| t >= ray.tmin && t <= ray.tmax)
+            })
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn intersect_avx2(&self, ray: &Ray, hit: Hit) -> Hit {
+        self.intersect_with::<super::traverse::Avx2>(ray, hit)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn occluded_avx2(&self, ray: &Ray) -> bool {
+        self.occluded_with::<super::traverse::Avx2>(ray)
+    }
+
+    #[inline(always)]
+    fn intersect_with<I: Isa>(&self, ray: &Ray, mut hit: Hit) -> Hit {
+        let mut tbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
+        let mut bbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
+        let (mut theap, mut bheap) = (Vec::new(), Vec::new());
+        let tstack = stack(&mut tbuf, &mut theap, self.tlas.stack_needed);
+        let bstack = stack(&mut bbuf, &mut bheap, self.blas_stack);
+        let mut r = RayK::new(ray.origin, ray.direction, ray.tmin, hit.t);
+        // SAFETY: I is available (caller), stacks hold stack_needed entries.
+        unsafe {
+            walk::<I, false>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
+                let (first, count) = leaf_range(leaf);
+                for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
+                    let inst = &self.instances[id as usize];
+                    let blas = &self.blas[inst.blas() as usize];
+                    let mut lr = RayK::new(
+                        inst.point_to_instance(r.o),
+                        inst.vector_to_instance(r.d),
+                        r.tmin,
+                        r.tmax,
+                    );
+                    let mut best = None;
+                    walk::<I, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
+                        let (first, count) = leaf_range(leaf);
+                        for b in &blas.tris[first as usize..(first + count) as usize] {
+                            let (mut mask, t, u, v) = I::tri4(b, lr);
+                            while mask != 0 {
+                                let k = mask.trailing_zeros() as usize;
+                                mask &= mask - 1;
+                                if t[k] <= lr.tmax {
+                                    lr.tmax = t[k];
+                                    best = Some((t[k], u[k], v[k], b.id[k]));
+                                }
+                            }
+                        }
+                        false
+                    });
+                    if let Some((t, u, v, prim)) = best {
+                        r.tmax = t;
+                        hit = Hit {
+                            t,
+                            u,
+                            v,
+                            instance: id,
+                            prim,
+                        };
+                    }
+                }
+                false
+            });
+        }
+        hit
+    }
+
+    #[inline(always)]
+    fn occluded_with<I: Isa>(&self, ray: &Ray) -> bool {
+        let mut tbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
+        let mut bbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
+        let (mut theap, mut bheap) = (Vec::new(), Vec::new());
+        let tstack = stack(&mut tbuf, &mut theap, self.tlas.stack_needed);
+        let bstack = stack(&mut bbuf, &mut bheap, self.blas_stack);
+        let mut r = RayK::new(ray.origin, ray.direction, ray.tmin, ray.tmax);
+        let mut found = false;
+        // SAFETY: as in intersect_with.
+        unsafe {
+            walk::<I, true>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
+                let (first, count) = leaf_range(leaf);
+                for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
+                    let inst = &self.instances[id as usize];
+                    let blas = &self.blas[inst.blas() as usize];
+                    let mut lr = RayK::new(
+                        inst.point_to_instance(r.o),
+                        inst.vector_to_instance(r.d),
+                        r.tmin,
+                        r.tmax,
+                    );
+                    walk::<I, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
+                        let (first, count) = leaf_range(leaf);
+                        for b in &blas.tris[first as usize..(first + count) as usize] {
+                            if I::tri4(b, lr).0 != 0 {
+                                found = true;
+                                return true;
+                            }
+                        }
+                        false
+                    });
+                    if found {
+                        return true;
+                    }
+                }
+                false
+            });
+        }
+        found
+    }
+
+    pub fn instances(&self) -> &[Instance] {
+        &self.instances
+    }
+
+    pub fn blas(&self, i: u32) -> &Blas {
+        &self.blas[i as usize]
+    }
+
+    pub fn blas_count(&self) -> usize {
+        self.blas.len()
+    }
+
+    pub fn analytic(&self) -> &[Analytic] {
+        &self.analytic
+    }
+
+    /// Instances left out of the TLAS (bad BLAS index or empty BLAS).
+    pub fn skipped_instances(&self) -> usize {
+        self.skipped
+    }
+
+    /// World bounds of everything that can be hit.
+    pub fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    /// Whether traversal uses the AVX2 + FMA path on this CPU.
+    pub fn uses_avx2(&self) -> bool {
+        self.avx2
+    }
+
+    pub fn memory(&self) -> MemoryReport {
+        let mut effective = 0u64;
+        for inst in &self.instances {
+            if let Some(b) = self.blas.get(inst.blas() as usize) {
+                effective += b.triangle_count() as u64;
+            }
+        }
+        MemoryReport {
+            instance_bytes: self.instances.len() * std::mem::size_of::<Instance>(),
+            tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<wide::Node>()
+                + self.tlas_ids.len() * 4,
+            blas_node_bytes: self.blas.iter().map(|b| b.node_bytes()).sum(),
+            blas_triangle_bytes: self.blas.iter().map(|b| b.triangle_bytes()).sum(),
+            analytic_bytes: self.analytic.len()
+                * (std::mem::size_of::<Analytic>() + std::mem::size_of::<Aabb>()),
+            instances: self.instances.len(),
+            unique_triangles: self.blas.iter().map(|b| b.triangle_count() as u64).sum(),
+            effective_triangles: effective,
+        }
+    }
+}
+
+/// The inline buffer when it is deep enough, else a heap stack (only for
+/// pathologically deep trees; never per ray on ordinary scenes).
+#[inline(always)]
+fn stack<'a>(
+    inline: &'a mut [MaybeUninit<Entry>],
+    heap: &'a mut Vec<MaybeUninit<Entry>>,
+    needed: usize,
+) -> &'a mut [MaybeUninit<Entry>] {
+    if needed <= inline.len() {
+        inline
+    } else {
+        heap.resize(needed, MaybeUninit::uninit());
+        heap
+    }
+}
+
+fn detect_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The ray in instance space; direction not normalised, so t carries across.
+#[inline(always)]
+pub(crate) fn local_ray(inst: &Instance, r: &Ray) -> Ray {
+    Ray::new(
+        inst.point_to_instance(r.origin),
+        inst.vector_to_instance(r.direction),
+        r.tmin,
+        r.tmax,
+    )
+}
+
+/// World AABB of an instance-space box: its 8 corners through world_from_instance.
+pub(crate) fn world_box(inst: &Instance, b: &Aabb) -> Aabb {
+    transform_box(&inst.world_from_instance(), b)
+}
+
+/// AABB of a box's 8 corners through `m` (Arvo's method would round differently;
+/// corners keep it exact up to one rounding per coordinate).
+fn transform_box(m: &glam::Affine3A, b: &Aabb) -> Aabb {
+    let mut out = Aabb::INVALID;
+    for c in 0..8 {
+        let p = Vec3A::new(
+            if c & 1 == 0 { b.min.x } else { b.max.x },
+            if c & 2 == 0 { b.min.y } else { b.max.y },
+            if c & 4 == 0 { b.min.z } else { b.max.z },
+        );
+        out.extend(m.transform_point3a(p));
+    }
+    out
+}
