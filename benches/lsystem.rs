@@ -38,8 +38,8 @@ fn derive(c: &mut Criterion) {
     let mut g = c.benchmark_group("derive");
     g.sample_size(10);
     for (name, text, steps) in [
-        ("monopodial_fig_2_6", MONOPODIAL, 19),
-        ("bracketed_fig_1_24d", BRACKETED, 12),
+        ("monopodial_fig_2_6", MONOPODIAL, 21),
+        ("bracketed_fig_1_24d", BRACKETED, 13),
     ] {
         let l = LSystem::parse_str(text, name).unwrap();
         let modules = l.derive(Some(steps), 1).unwrap().len();

@@ -667,3 +667,24 @@ fn species_library_parses_and_grows() {
     }
     assert!(n >= 8, "{n} grammars");
 }
+
+#[test]
+fn bent_strip_polygons_are_cut_across_not_fanned() {
+    // A grass blade drawn around its outline (ABOP fig. 1.27's technique),
+    // bending 100 degrees: no triangle may chord along the blade.
+    let l = parse(
+        "module Edge\n#define segs 10\n#define angle 90\nAxiom: {.Edge(segs)}\nproduction:\n\
+         Edge(k) : k > 0 --> &(10)G(0.1)[-f(0.01)+.][Edge(k-1)][+f(0.01)-.]\n\
+         Edge(k) : k <= 0 --> G(0.05).\nendlsystem\n",
+    );
+    let s = l.derive(Some(12), 0).unwrap();
+    let (mesh, stats) = l.mesh(&s, &Detail::full()).unwrap();
+    assert_eq!(stats.leaves, 1);
+    // 22 distinct outline points: 20 triangles.
+    assert_eq!(mesh.triangles.len(), 20);
+    for t in 0..mesh.triangles.len() {
+        let [a, b, c] = mesh.corners(t);
+        let longest = a.distance(b).max(b.distance(c)).max(c.distance(a));
+        assert!(longest < 0.11, "triangle {t}: edge {longest}");
+    }
+}

@@ -477,7 +477,7 @@ impl Builder {
             self.mesh.uvs.push((self.poly2[k] - lo) / extent);
         }
         let before = self.mesh.triangles.len();
-        ear_clip(&self.poly2, &mut self.idx, |a, b, c| {
+        ear_clip(&self.poly2, verts, &mut self.idx, |a, b, c| {
             self.mesh.triangles.push([base + a, base + b, base + c]);
         });
         let added = self.mesh.triangles.len() - before;
@@ -487,54 +487,57 @@ impl Builder {
     }
 }
 
-/// Ear clipping of a counter-clockwise simple polygon; falls back to a fan
-/// when no ear is found (self-intersecting outlines).
-fn ear_clip(p: &[Vec2], idx: &mut Vec<u32>, mut emit: impl FnMut(u32, u32, u32)) {
+/// Ear clipping of a counter-clockwise simple polygon `p` (the 2D
+/// projection of `q`); falls back to a fan when no ear is found
+/// (self-intersecting outlines). Of all ears it clips the one with the
+/// shortest diagonal in 3D, so strips such as bent grass blades are cut
+/// across, not fanned along (a fan's long chords would cut corners of the
+/// bend).
+fn ear_clip(p: &[Vec2], q: &[Vec3], idx: &mut Vec<u32>, mut emit: impl FnMut(u32, u32, u32)) {
     let cross = |a: Vec2, b: Vec2, c: Vec2| (b - a).perp_dot(c - a);
     idx.clear();
     idx.extend(0..p.len() as u32);
     // Drop repeated consecutive points (F and `.` may record the same one).
-    idx.dedup_by(|a, b| p[*a as usize].distance_squared(p[*b as usize]) < 1e-14);
+    idx.dedup_by(|a, b| q[*a as usize].distance_squared(q[*b as usize]) < 1e-14);
     while idx.len() > 1
-        && p[idx[0] as usize].distance_squared(p[*idx.last().unwrap() as usize]) < 1e-14
+        && q[idx[0] as usize].distance_squared(q[*idx.last().unwrap() as usize]) < 1e-14
     {
         idx.pop();
     }
-    if p.len() > 512 {
+    if idx.len() > 256 {
         for k in 1..idx.len().saturating_sub(1) {
             emit(idx[0], idx[k], idx[k + 1]);
         }
         return;
     }
-    let mut guard = 0;
-    while idx.len() > 3 && guard < 4 * p.len() {
-        guard += 1;
+    while idx.len() > 3 {
         let m = idx.len();
-        let mut clipped = false;
+        let mut best: Option<(usize, f32)> = None;
         for k in 0..m {
             let (ia, ib, ic) = (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
             let (a, b, c) = (p[ia as usize], p[ib as usize], p[ic as usize]);
             if cross(a, b, c) <= 0.0 {
                 continue;
             }
+            let diagonal = q[ia as usize].distance_squared(q[ic as usize]);
+            if best.is_some_and(|(_, d)| d <= diagonal) {
+                continue;
+            }
             let inside = idx.iter().any(|&j| {
                 if j == ia || j == ib || j == ic {
                     return false;
                 }
-                let q = p[j as usize];
-                cross(a, b, q) >= 0.0 && cross(b, c, q) >= 0.0 && cross(c, a, q) >= 0.0
+                let v = p[j as usize];
+                cross(a, b, v) >= 0.0 && cross(b, c, v) >= 0.0 && cross(c, a, v) >= 0.0
             });
-            if inside {
-                continue;
+            if !inside {
+                best = Some((k, diagonal));
             }
-            emit(ia, ib, ic);
-            idx.remove(k);
-            clipped = true;
-            break;
         }
-        if !clipped {
-            break;
-        }
+        let Some((k, _)) = best else { break };
+        let m = idx.len();
+        emit(idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
+        idx.remove(k);
     }
     for k in 1..idx.len().saturating_sub(1) {
         if cross(
