@@ -23,8 +23,9 @@
 //!
 //! Both readers reject: unknown prototypes (binary index out of range),
 //! malformed numbers, a wrong column count, NaN or infinite entries and
-//! singular transforms (the 3x3 part's determinant is below 1e-6 of the
-//! product of its column lengths), naming the file and the line or record.
+//! singular transforms (the 3x3 part's |determinant| is at most 1e-7 of the
+//! cube of its longest column: collapsed or flattened, whatever the overall
+//! scale), naming the file and the line or record.
 //! A binary file's counts are checked against its length before anything
 //! is allocated, so a corrupt header cannot exhaust memory. Writing goes to
 //! a temporary file in the same folder, renamed over the target when done.
@@ -93,8 +94,10 @@ fn check_transform(m: &[f32; 12]) -> Option<String> {
         - a(0, 1) * (a(1, 0) * a(2, 2) - a(1, 2) * a(2, 0))
         + a(0, 2) * (a(1, 0) * a(2, 1) - a(1, 1) * a(2, 0));
     let col = |c: usize| (a(0, c).powi(2) + a(1, c).powi(2) + a(2, c).powi(2)).sqrt();
-    let scale = col(0) * col(1) * col(2);
-    if det.abs() <= 1e-6 * scale {
+    // Relative to the largest axis, so a uniformly tiny (moss) or huge
+    // transform is fine while a flattened or collapsed one is not.
+    let scale = col(0).max(col(1)).max(col(2)).powi(3);
+    if det.abs() <= 1e-7 * scale {
         return Some(format!("the transform is singular (determinant {det:e})"));
     }
     None
