@@ -599,6 +599,8 @@ fn empty_or_zero_area_terrain_is_an_error() {
     assert_eq!(invalid_field(&text), "terrain.size[1]");
     let text = MINIMAL.replace("resolution = 17", "resolution = 1");
     assert_eq!(invalid_field(&text), "terrain.resolution");
+    let text = MINIMAL.replace("resolution = 17", "resolution = 100000");
+    assert_eq!(invalid_field(&text), "terrain.resolution");
     assert!(Terrain::from_heights(Vec2::new(10.0, 0.0), 2, vec![0.0; 4]).is_err());
     assert!(Terrain::from_heights(Vec2::new(10.0, 10.0), 0, vec![]).is_err());
 }
@@ -628,6 +630,38 @@ fn other_simulation_errors() {
         .run(|_| {})
         .unwrap_err();
     assert!(err.to_string().contains("max_plants"), "{err}");
+    // Even with preferences that would thin it all away, the grid is bounded.
+    let text = MINIMAL
+        .replace("steps = 5", "steps = 5\nmode = \"poisson\"")
+        .replace(
+            "lifespan = 100.0",
+            "lifespan = 100.0\nmin_distance = 0.0001\naltitude = [5.0, 6.0, 7.0, 8.0]",
+        );
+    let err = parse(&text)
+        .unwrap()
+        .build()
+        .unwrap()
+        .run(|_| {})
+        .unwrap_err();
+    assert!(err.to_string().contains("min_distance"), "{err}");
+}
+
+#[test]
+fn huge_seed_counts_do_not_hang() {
+    // 10^4 seeds a year from every plant: the cap thins before sowing.
+    let terrain = flat(50.0, 50.0);
+    let mut e = SpeciesEcology::new(0.5, 1.0, 1.0, 10.0);
+    e.seeds_per_year = 10_000.0;
+    e.maturity_age = Some(0.0);
+    let mut s = sim(5, 1);
+    s.initial_plants = Some(5000);
+    s.max_plants = 20_000;
+    let r = simulate(&terrain, &[Species::new("weed", e)], &s, |_| {}).unwrap();
+    assert!(r.stats.total(r.stats.len() - 1) <= 20_000);
+    assert!(matches!(
+        r.warnings[..],
+        [Warning::CapReached { step: 1, .. }]
+    ));
 }
 
 // --- instance files -------------------------------------------------------------------
@@ -663,6 +697,18 @@ fn instance_files_round_trip_text_and_binary() {
         }
         if name.ends_with('b') {
             assert_eq!(back, list);
+            // Streaming from plants writes the same bytes as the built list.
+            let again = tmp("again.instb");
+            let terrain = flat(20.0, 20.0);
+            let species = meadow_species();
+            let mut s = sim(0, 2);
+            s.mode = Mode::Poisson;
+            let r = placement::poisson(&terrain, &species[..1], &s, None, |_| {}).unwrap();
+            sylva::ecosystem::write_instances(&again, &r.plants, &species[..1]).unwrap();
+            assert_eq!(
+                std::fs::read(&again).unwrap(),
+                std::fs::read(&path).unwrap()
+            );
             let bytes = std::fs::read(&path).unwrap();
             assert_eq!(&bytes[..8], b"SYLVINST");
         }

@@ -7,8 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use sylva::ecosystem::{EcosystemFile, Mode, stats};
-use sylva::geometry::instance_file;
+use sylva::ecosystem::{EcosystemFile, Mode, stats, write_instances};
 
 /// Arguments of `sylva simulate`.
 #[derive(Args, Debug)]
@@ -71,15 +70,15 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         bar.set_message(format!("{} plants", p.plants));
     })?;
     bar.finish_and_clear();
+    let grown = start.elapsed().as_secs_f64();
     for w in &result.warnings {
         eprintln!("warning: {w}");
     }
-    let list = eco.instances(&result.plants);
-    instance_file::write(&args.output, &list)?;
+    write_instances(&args.output, &result.plants, &eco.species)?;
     eprintln!(
-        "{} plants in {:.2} s -> {}",
+        "{} plants in {grown:.2} s, written in {:.2} s -> {}",
         result.plants.len(),
-        start.elapsed().as_secs_f64(),
+        start.elapsed().as_secs_f64() - grown,
         args.output.display()
     );
     if let Some(row) = result.stats.len().checked_sub(1) {

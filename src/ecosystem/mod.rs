@@ -62,7 +62,6 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use glam::{Affine3A, Mat3A, Vec3, Vec3A};
-use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::instance_file::{InstanceFileError, InstanceList, InstanceRecord};
@@ -551,9 +550,9 @@ pub fn affine_rows(a: &Affine3A) -> [f32; 12] {
     ]
 }
 
-/// Plants to an instance list: one prototype `name:variant` per variant of
-/// every species, in species order.
-pub fn to_instances(plants: &[Plant], species: &[Species]) -> InstanceList {
+/// Prototype names `name:variant` of every variant of every species, in
+/// species order, and the index of each species' first one.
+pub fn prototype_names(species: &[Species]) -> (Vec<String>, Vec<u32>) {
     let mut prototypes = Vec::new();
     let mut first = Vec::with_capacity(species.len());
     for s in species {
@@ -562,18 +561,42 @@ pub fn to_instances(plants: &[Plant], species: &[Species]) -> InstanceList {
             prototypes.push(format!("{}:{v}", s.name));
         }
     }
-    let records = plants
-        .iter()
-        .map(|p| InstanceRecord {
-            prototype: first[p.species as usize]
-                + (p.variant as u32).min(species[p.species as usize].variants as u32 - 1),
-            world_from_object: affine_rows(&p.world_from_object()),
-        })
-        .collect();
+    (prototypes, first)
+}
+
+#[inline]
+fn record(p: &Plant, species: &[Species], first: &[u32]) -> InstanceRecord {
+    InstanceRecord {
+        prototype: first[p.species as usize]
+            + (p.variant as u32).min(species[p.species as usize].variants as u32 - 1),
+        world_from_object: affine_rows(&p.world_from_object()),
+    }
+}
+
+/// Plants to an instance list (prototypes from [`prototype_names`]).
+pub fn to_instances(plants: &[Plant], species: &[Species]) -> InstanceList {
+    let (prototypes, first) = prototype_names(species);
+    let records = plants.iter().map(|p| record(p, species, &first)).collect();
     InstanceList {
         prototypes,
         records,
     }
+}
+
+/// Writes plants as an instance file without building the list in memory.
+pub fn write_instances(
+    path: &Path,
+    plants: &[Plant],
+    species: &[Species],
+) -> Result<(), EcosystemError> {
+    let (prototypes, first) = prototype_names(species);
+    crate::geometry::instance_file::write_records(
+        path,
+        &prototypes,
+        plants.len() as u64,
+        plants.iter().map(|p| record(p, species, &first)),
+    )?;
+    Ok(())
 }
 
 // --- keyed randomness -------------------------------------------------------
@@ -597,7 +620,8 @@ pub(crate) fn key(seed: u64, a: u64, b: u64, c: u64) -> u64 {
 /// A PCG stream for a key.
 #[inline]
 pub(crate) fn rng(k: u64) -> rand_pcg::Pcg32 {
-    rand_pcg::Pcg32::seed_from_u64(k)
+    // The key is already well mixed: use it as the state directly.
+    rand_pcg::Pcg32::new(k, 0xa02b_dbf7_bb3c_0a7b)
 }
 
 /// A uniform f32 in [0, 1) from the top bits of a hash.

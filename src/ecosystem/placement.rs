@@ -45,8 +45,10 @@ const TILE: usize = 16;
 const EMPTY: u64 = u64::MAX;
 /// Points per d^2 of a saturated dart-throwing set (packing about 0.55).
 const SATURATION: f64 = 0.7;
-/// Largest grid a species may allocate (8 bytes a cell).
-const MAX_CELLS: u64 = 1 << 31;
+/// Largest grid a species may allocate (8 bytes a cell: 2 GiB).
+const MAX_CELLS: u64 = 1 << 28;
+/// Most candidate plants a cluster process may generate before thinning.
+const MAX_CANDIDATES: f64 = 2.0e9;
 
 const STREAM_DART: u64 = 11;
 const STREAM_THIN: u64 = 12;
@@ -343,6 +345,17 @@ pub fn clustered(
             / (ext.x as f64 * ext.y as f64);
         if !estimate.is_finite() || plants.len() as f64 + estimate > sim.max_plants as f64 * 1.05 {
             return Err(too_many(&sp.name, estimate, sim.max_plants));
+        }
+        let candidates = lambda * cl.plants_per_cluster as f64;
+        if candidates > MAX_CANDIDATES {
+            return Err(ValidationError::new(
+                "simulation.cluster",
+                format!(
+                    "species '{}': {candidates:.0} candidate plants before thinning is more than {MAX_CANDIDATES:.0}",
+                    sp.name
+                ),
+            )
+            .into());
         }
         if !warnings.contains(&Warning::NoHabitat {
             species: sp.name.clone(),

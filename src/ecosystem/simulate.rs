@@ -28,8 +28,8 @@
 //!    deviation `dispersal`; a seed establishes as a seedling of radius
 //!    `seedling_radius` with probability equal to the suitability where it
 //!    lands (seeds off the terrain are lost). Seedlings beyond `max_plants`
-//!    are not sown (each seed kept with the same probability, so no region
-//!    is favoured).
+//!    are not sown (every parent's seed count is scaled by the same factor,
+//!    so no region is favoured).
 //!
 //! When the canopy closes, crowding removes the smaller plants while the
 //! survivors keep growing: density falls as mean size rises, and since
@@ -466,18 +466,19 @@ fn sow(
     let pr = &params[s];
     let sp = &species[s];
     let mut g = rng(key(seed, STREAM_SEED, step as u64, i as u64));
+    // Thin to the cap first, so the loop never runs over seeds that are
+    // not sown (a million plants of 10^4 seeds each would take hours).
+    let e = count as f32 * keep;
+    let whole = e.floor();
+    let count = whole as u32 + u32::from(g.random::<f32>() < e - whole);
     for _ in 0..count {
         // Draw every number whether or not the seed survives, so one seed's
         // fate never shifts the next seed's randomness.
-        let u_keep: f32 = g.random();
         let u_r: f32 = g.random();
         let angle: f32 = g.random::<f32>() * std::f32::consts::TAU;
         let u_est: f32 = g.random();
         let u_life: f32 = g.random();
         let tag = g.next_u32();
-        if u_keep >= keep {
-            continue;
-        }
         // Rayleigh radius: the 2D Gaussian kernel with sigma = dispersal.
         let d = pr.dispersal * (-2.0 * (1.0 - u_r).ln()).sqrt();
         let off = Vec2::from_angle(angle) * d;

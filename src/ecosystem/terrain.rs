@@ -46,6 +46,9 @@ use super::species::{non_negative, positive};
 use super::{EcosystemError, ValidationError};
 use crate::geometry::Mesh;
 
+/// Largest `resolution`: 16.8 million samples, about 300 MB with the maps.
+pub const MAX_RESOLUTION: usize = 4097;
+
 fn default_resolution() -> usize {
     257
 }
@@ -302,7 +305,7 @@ impl Terrain {
             )
             .into());
         }
-        if n < 2 || heights.len() != n * n {
+        if n < 2 || n > MAX_RESOLUTION || heights.len() != n * n {
             return Err(ValidationError::new(
                 "terrain.resolution",
                 format!(
@@ -375,6 +378,25 @@ impl Terrain {
     #[inline]
     pub fn moisture_at(&self, x: f32, z: f32) -> f32 {
         self.lookup(&self.moisture, x, z)
+    }
+
+    /// Height, slope and moisture at `(x, z)`, sharing one set of bilinear weights.
+    #[inline]
+    pub fn site(&self, x: f32, z: f32) -> [f32; 3] {
+        let n = self.n;
+        let (u, v) = self.uv(x, z);
+        let fx = (u.clamp(0.0, 1.0) * (n - 1) as f32).min((n - 1) as f32);
+        let fz = (v.clamp(0.0, 1.0) * (n - 1) as f32).min((n - 1) as f32);
+        let (x0, z0) = (fx as usize, fz as usize);
+        let (x1, z1) = ((x0 + 1).min(n - 1), (z0 + 1).min(n - 1));
+        let (tx, tz) = (fx - x0 as f32, fz - z0 as f32);
+        let (i00, i10, i01, i11) = (z0 * n + x0, z0 * n + x1, z1 * n + x0, z1 * n + x1);
+        let lerp = |m: &[f32]| {
+            let a = m[i00] + tx * (m[i10] - m[i00]);
+            let b = m[i01] + tx * (m[i11] - m[i01]);
+            a + tz * (b - a)
+        };
+        [lerp(&self.heights), lerp(&self.slope), lerp(&self.moisture)]
     }
 
     /// Unit surface normal at `(x, z)` from central differences of `height`.
@@ -547,6 +569,17 @@ mod tests {
         assert!((n - expect).length() < 1e-4, "{n}");
         let deg = 0.5f32.atan().to_degrees();
         assert!((t.slope_at(1.0, 1.0) - deg).abs() < 1e-3);
+    }
+
+    #[test]
+    fn site_matches_single_lookups() {
+        let t = ramp(17, 0.3);
+        for (x, z) in [(0.3, 0.1), (-49.0, 24.9), (12.7, -3.3), (80.0, 0.0)] {
+            let [h, s, m] = t.site(x, z);
+            assert_eq!(h, t.height(x, z));
+            assert_eq!(s, t.slope_at(x, z));
+            assert_eq!(m, t.moisture_at(x, z));
+        }
     }
 
     #[test]

@@ -288,25 +288,29 @@ fn read_binary(path: &Path, mut r: impl Read, len: u64) -> Result<InstanceList, 
 /// Writes `list`: binary for the extension `.instb`, text otherwise;
 /// atomically (temporary file, then rename).
 pub fn write(path: &Path, list: &InstanceList) -> Result<(), InstanceFileError> {
+    write_records(
+        path,
+        &list.prototypes,
+        list.records.len() as u64,
+        list.records.iter().copied(),
+    )
+}
+
+/// Like [`write`], streaming `count` records from an iterator, so callers
+/// with millions of instances need not build an [`InstanceList`].
+pub fn write_records(
+    path: &Path,
+    prototypes: &[String],
+    count: u64,
+    records: impl IntoIterator<Item = InstanceRecord>,
+) -> Result<(), InstanceFileError> {
     let invalid = |message: String| InstanceFileError::Invalid {
         path: path.to_owned(),
         message,
     };
-    if let Some(n) = list.prototypes.iter().find(|n| !valid_name(n)) {
+    if let Some(n) = prototypes.iter().find(|n| !valid_name(n)) {
         return Err(invalid(format!(
             "prototype name '{n}' is empty or has spaces or '#'"
-        )));
-    }
-    if let Some((i, r)) = list
-        .records
-        .iter()
-        .enumerate()
-        .find(|(_, r)| r.prototype as usize >= list.prototypes.len())
-    {
-        return Err(invalid(format!(
-            "record {i} refers to prototype {} of {}",
-            r.prototype,
-            list.prototypes.len()
         )));
     }
     let binary = path.extension().is_some_and(|e| e == "instb");
@@ -319,44 +323,66 @@ pub fn write(path: &Path, list: &InstanceList) -> Result<(), InstanceFileError> 
         path: path.to_owned(),
         source,
     };
-    let result = (|| -> std::io::Result<()> {
-        let mut w = BufWriter::with_capacity(1 << 20, File::create(&tmp)?);
+    let result = (|| -> Result<(), InstanceFileError> {
+        let mut w = BufWriter::with_capacity(1 << 20, File::create(&tmp).map_err(io)?);
+        let mut written = 0u64;
         if binary {
-            w.write_all(MAGIC)?;
-            w.write_all(&VERSION.to_le_bytes())?;
-            w.write_all(&(list.prototypes.len() as u32).to_le_bytes())?;
-            for n in &list.prototypes {
-                w.write_all(&(n.len() as u32).to_le_bytes())?;
-                w.write_all(n.as_bytes())?;
+            let mut head = Vec::new();
+            head.extend_from_slice(MAGIC);
+            head.extend_from_slice(&VERSION.to_le_bytes());
+            head.extend_from_slice(&(prototypes.len() as u32).to_le_bytes());
+            for n in prototypes {
+                head.extend_from_slice(&(n.len() as u32).to_le_bytes());
+                head.extend_from_slice(n.as_bytes());
             }
-            w.write_all(&(list.records.len() as u64).to_le_bytes())?;
-            for r in &list.records {
+            head.extend_from_slice(&count.to_le_bytes());
+            w.write_all(&head).map_err(io)?;
+        } else {
+            writeln!(
+                w,
+                "# sylva instances: prototype m00 m01 m02 m03 m10 m11 m12 m13 m20 m21 m22 m23"
+            )
+            .map_err(io)?;
+        }
+        for r in records {
+            if r.prototype as usize >= prototypes.len() {
+                return Err(invalid(format!(
+                    "record {written} refers to prototype {} of {}",
+                    r.prototype,
+                    prototypes.len()
+                )));
+            }
+            if binary {
                 let mut buf = [0u8; RECORD_BYTES as usize];
                 buf[0..4].copy_from_slice(&r.prototype.to_le_bytes());
                 for (k, v) in r.world_from_object.iter().enumerate() {
                     buf[4 + 4 * k..8 + 4 * k].copy_from_slice(&v.to_le_bytes());
                 }
-                w.write_all(&buf)?;
-            }
-        } else {
-            writeln!(
-                w,
-                "# sylva instances: prototype m00 m01 m02 m03 m10 m11 m12 m13 m20 m21 m22 m23"
-            )?;
-            for r in &list.records {
-                w.write_all(list.prototypes[r.prototype as usize].as_bytes())?;
+                w.write_all(&buf).map_err(io)?;
+            } else {
+                w.write_all(prototypes[r.prototype as usize].as_bytes())
+                    .map_err(io)?;
                 for v in &r.world_from_object {
                     // `{}` prints the shortest string that parses back to the same f32.
-                    write!(w, " {v}")?;
+                    write!(w, " {v}").map_err(io)?;
                 }
-                w.write_all(b"\n")?;
+                w.write_all(b"\n").map_err(io)?;
             }
+            written += 1;
         }
-        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-        std::fs::rename(&tmp, path)
+        if written != count {
+            return Err(invalid(format!(
+                "{written} records given, {count} announced"
+            )));
+        }
+        w.into_inner()
+            .map_err(|e| io(e.into_error()))?
+            .sync_all()
+            .map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
-    result.map_err(io)
+    result
 }
