@@ -305,7 +305,7 @@ impl Terrain {
             )
             .into());
         }
-        if n < 2 || n > MAX_RESOLUTION || heights.len() != n * n {
+        if !(2..=MAX_RESOLUTION).contains(&n) || heights.len() != n * n {
             return Err(ValidationError::new(
                 "terrain.resolution",
                 format!(
