@@ -7,8 +7,10 @@ mod cli;
 
 /// Sylva renders very large plant ecosystems with a path tracer or a
 /// Whitted ray tracer.
+///
+/// Start with `sylva render ecosystems/default.toml -o out.png`.
 #[derive(Parser)]
-#[command(name = "sylva", version, about, long_about = None)]
+#[command(name = "sylva", version, about, long_about)]
 struct Args {
     #[command(subcommand)]
     command: Command,
@@ -16,13 +18,29 @@ struct Args {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Render a scene or ecosystem file to PNG (and EXR).
+    Render(cli::render::RenderArgs),
+    /// Build a scene and print its instance, triangle and memory counts.
+    Info(cli::info::InfoArgs),
+    /// Print the string an L-system grammar derives.
+    Derive(cli::lsys::DeriveArgs),
+    /// Grow an L-system grammar into a PLY mesh.
+    Grow(cli::lsys::GrowArgs),
     /// Grow an ecosystem file's plants and write them as an instance file.
     Simulate(cli::simulate::SimulateArgs),
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() {
     let args = Args::parse();
-    match args.command {
+    let result = match args.command {
+        Command::Render(a) => cli::render::run(a),
+        Command::Info(a) => cli::info::run(a),
+        Command::Derive(a) => cli::lsys::derive(a),
+        Command::Grow(a) => cli::lsys::grow(a),
         Command::Simulate(a) => cli::simulate::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
     }
 }

@@ -2,5 +2,9 @@
 
 pub mod instance_file;
 pub mod mesh;
+pub mod obj;
+pub mod ply;
+pub mod primitives;
 
 pub use mesh::{Mesh, MeshStats};
+pub use primitives::Analytic;

@@ -1,0 +1,382 @@
+//! Single-ray traversal of the wide layout, written once and compiled per
+//! instruction set.
+//!
+//! [`walk`] is generic over an [`Isa`] (how 8 child boxes and 4 triangles
+//! are tested) and over the leaf handler, and is `#[inline(always)]`: the
+//! entry points in `scene.rs` instantiate it inside a
+//! `#[target_feature(enable = "avx2,fma")]` function (chosen once per call
+//! from a flag detected at build) or with the portable [`Scalar`] tests.
+//!
+//! Traversal is ordered: the children a ray hits are sorted by entry
+//! distance, the nearest is visited next and the rest are pushed farthest
+//! first with their distance, so closest-hit traversal drops stack entries
+//! beyond the current hit. The stack is a caller-provided slice sized from
+//! the tree depth (see `Wide::stack_needed`): no allocation, no overflow.
+
+use std::mem::MaybeUninit;
+
+use glam::Vec3A;
+
+use super::wide::{Node, is_leaf};
+
+/// Four triangles in SoA: corner 0 and the edges to corners 1 and 2, in the
+/// mesh's corner order (so barycentrics refer to the original corners), and
+/// the original triangle indices. Unused lanes are all zero (det = 0, never hit).
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(16))]
+pub(crate) struct Tri4 {
+    pub v0: [[f32; 4]; 3],
+    pub e1: [[f32; 4]; 3],
+    pub e2: [[f32; 4]; 3],
+    pub id: [u32; 4],
+}
+
+const _: () = assert!(std::mem::size_of::<Tri4>() == 160);
+
+/// A ray prepared for box tests.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RayK {
+    pub o: Vec3A,
+    pub d: Vec3A,
+    pub inv: Vec3A,
+    /// Plane index (2*axis + 0 for lo, +1 for hi) of the near plane per axis.
+    pub near: [usize; 3],
+    pub tmin: f32,
+    pub tmax: f32,
+}
+
+impl RayK {
+    #[inline(always)]
+    pub fn new(o: Vec3A, d: Vec3A, tmin: f32, tmax: f32) -> RayK {
+        // Same rule as obvhs's safe_inverse: finite and signed, so 0 * inv
+        // never makes NaN. glam does it in one SIMD register.
+        let small = d.abs().cmple(Vec3A::splat(f32::EPSILON));
+        let big = Vec3A::splat(1.0 / f32::EPSILON).copysign(d);
+        let inv = Vec3A::select(small, big, d.recip());
+        let neg = inv.is_negative_bitmask() as usize;
+        RayK {
+            o,
+            d,
+            inv,
+            near: [neg & 1, 2 + ((neg >> 1) & 1), 4 + ((neg >> 2) & 1)],
+            tmin,
+            tmax,
+        }
+    }
+}
+
+/// A pending subtree and its entry distance.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Entry {
+    pub r: u32,
+    pub t: f32,
+}
+
+/// Slack on box exit distances so that rounding never culls a box the ray
+/// touches (Ize 2013: a few ulps).
+const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
+
+/// How 8 quantised child boxes and 4 triangles are tested.
+pub(crate) trait Isa {
+    /// Bit k set when the ray enters child k within [tmin, tmax], and a
+    /// sort key per child: the entry distance (clamped to >= 0) as bits with
+    /// the low 3 bits replaced by k. Keys order as distances do.
+    ///
+    /// # Safety
+    /// The instruction set must be available.
+    unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]);
+    /// Lane k set when triangle k is hit within [tmin, tmax]; t, u, v per lane.
+    ///
+    /// # Safety
+    /// The instruction set must be available.
+    unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]);
+}
+
+/// Portable tests, lane by lane (the compiler vectorises some of it).
+pub(crate) struct Scalar;
+
+#[allow(clippy::needless_range_loop)] // lanes indexed in step across arrays
+impl Isa for Scalar {
+    #[inline(always)]
+    unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
+        let mut a = [0.0f32; 3];
+        let mut b = [0.0f32; 3];
+        for axis in 0..3 {
+            a[axis] = super::wide::exp2i(n.exp[axis]) * r.inv[axis];
+            b[axis] = (n.origin[axis] - r.o[axis]) * r.inv[axis];
+        }
+        let mut keys = [0u32; 8];
+        let mut mask = 0u32;
+        for k in 0..8 {
+            let mut tn = r.tmin;
+            let mut tf = f32::INFINITY;
+            for axis in 0..3 {
+                let near = n.q[r.near[axis]][k] as f32 * a[axis] + b[axis];
+                let far = n.q[r.near[axis] ^ 1][k] as f32 * a[axis] + b[axis];
+                tn = tn.max(near);
+                tf = tf.min(far);
+            }
+            tf = (tf * ROBUST).min(r.tmax);
+            keys[k] = (tn.max(0.0).to_bits() & !7) | k as u32;
+            mask |= ((tn <= tf) as u32) << k;
+        }
+        (mask & n.valid as u32, keys)
+    }
+
+    #[inline(always)]
+    unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
+        let (mut t, mut u, mut v) = ([0.0f32; 4], [0.0f32; 4], [0.0f32; 4]);
+        let mut mask = 0;
+        let [dx, dy, dz] = r.d.to_array();
+        for k in 0..4 {
+            let (e1x, e1y, e1z) = (b.e1[0][k], b.e1[1][k], b.e1[2][k]);
+            let (e2x, e2y, e2z) = (b.e2[0][k], b.e2[1][k], b.e2[2][k]);
+            let px = dy * e2z - dz * e2y;
+            let py = dz * e2x - dx * e2z;
+            let pz = dx * e2y - dy * e2x;
+            let det = e1x * px + e1y * py + e1z * pz;
+            let sx = r.o.x - b.v0[0][k];
+            let sy = r.o.y - b.v0[1][k];
+            let sz = r.o.z - b.v0[2][k];
+            let uu = sx * px + sy * py + sz * pz;
+            let qx = sy * e1z - sz * e1y;
+            let qy = sz * e1x - sx * e1z;
+            let qz = sx * e1y - sy * e1x;
+            let vv = dx * qx + dy * qy + dz * qz;
+            let tt = e2x * qx + e2y * qy + e2z * qz;
+            // Compare in det-scaled space; one division for the lanes that pass.
+            let ad = det.abs();
+            let (uu, vv, tt) = if det < 0.0 {
+                (-uu, -vv, -tt)
+            } else {
+                (uu, vv, tt)
+            };
+            let ok = ad > 0.0
+                && uu >= 0.0
+                && vv >= 0.0
+                && uu + vv <= ad
+                && tt >= ad * r.tmin
+                && tt <= ad * r.tmax;
+            if ok {
+                let inv = 1.0 / ad;
+                t[k] = tt * inv;
+                u[k] = uu * inv;
+                v[k] = vv * inv;
+                mask |= 1 << k;
+            }
+        }
+        (mask, t, u, v)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx2::Avx2;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+
+    use super::{Isa, ROBUST, RayK, Tri4};
+    use crate::accel::wide::Node;
+
+    /// AVX2 + FMA: 8 child boxes in one 256-bit register per plane, 4
+    /// triangles in 128-bit lanes.
+    pub(crate) struct Avx2;
+
+    impl Isa for Avx2 {
+        #[inline(always)]
+        unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
+            unsafe {
+                // Header: origin in lanes 0..3, exponents and valid bits in lane 3.
+                let hdr = _mm_loadu_ps(n.origin.as_ptr());
+                let e = _mm_cvtepi8_epi32(_mm_srli_si128::<12>(_mm_castps_si128(hdr)));
+                let scale =
+                    _mm_castsi128_ps(_mm_slli_epi32::<23>(_mm_add_epi32(e, _mm_set1_epi32(127))));
+                let inv: __m128 = r.inv.into();
+                let o: __m128 = r.o.into();
+                // origin + q*s - o, times inv  ==  q*(s*inv) + (origin-o)*inv
+                let a4 = _mm_mul_ps(scale, inv);
+                let b4 = _mm_mul_ps(_mm_sub_ps(hdr, o), inv);
+                let ax = _mm256_broadcastss_ps(a4);
+                let ay = _mm256_broadcastss_ps(_mm_movehdup_ps(a4));
+                let az = _mm256_broadcastss_ps(_mm_movehl_ps(a4, a4));
+                let bx = _mm256_broadcastss_ps(b4);
+                let by = _mm256_broadcastss_ps(_mm_movehdup_ps(b4));
+                let bz = _mm256_broadcastss_ps(_mm_movehl_ps(b4, b4));
+                let base = n.q.as_ptr() as *const u8;
+                let plane = |p: usize| {
+                    _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(
+                        base.add(p * 8) as *const __m128i
+                    )))
+                };
+                let nx = _mm256_fmadd_ps(plane(r.near[0]), ax, bx);
+                let ny = _mm256_fmadd_ps(plane(r.near[1]), ay, by);
+                let nz = _mm256_fmadd_ps(plane(r.near[2]), az, bz);
+                let fx = _mm256_fmadd_ps(plane(r.near[0] ^ 1), ax, bx);
+                let fy = _mm256_fmadd_ps(plane(r.near[1] ^ 1), ay, by);
+                let fz = _mm256_fmadd_ps(plane(r.near[2] ^ 1), az, bz);
+                let tn = _mm256_max_ps(
+                    _mm256_max_ps(nx, ny),
+                    _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
+                );
+                let tf = _mm256_min_ps(
+                    _mm256_mul_ps(
+                        _mm256_min_ps(_mm256_min_ps(fx, fy), fz),
+                        _mm256_set1_ps(ROBUST),
+                    ),
+                    _mm256_set1_ps(r.tmax),
+                );
+                let hit = _mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf);
+                let mask = _mm256_movemask_ps(hit) as u32 & n.valid as u32;
+                let key = _mm256_or_si256(
+                    _mm256_and_si256(
+                        _mm256_castps_si256(_mm256_max_ps(tn, _mm256_setzero_ps())),
+                        _mm256_set1_epi32(!7),
+                    ),
+                    _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+                );
+                let mut keys = [0u32; 8];
+                _mm256_storeu_si256(keys.as_mut_ptr() as *mut __m256i, key);
+                (mask, keys)
+            }
+        }
+
+        #[inline(always)]
+        unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
+            unsafe {
+                let ld = |a: &[f32; 4]| _mm_load_ps(a.as_ptr());
+                let dx = _mm_set1_ps(r.d.x);
+                let dy = _mm_set1_ps(r.d.y);
+                let dz = _mm_set1_ps(r.d.z);
+                let (e1x, e1y, e1z) = (ld(&b.e1[0]), ld(&b.e1[1]), ld(&b.e1[2]));
+                let (e2x, e2y, e2z) = (ld(&b.e2[0]), ld(&b.e2[1]), ld(&b.e2[2]));
+                let px = _mm_fmsub_ps(dy, e2z, _mm_mul_ps(dz, e2y));
+                let py = _mm_fmsub_ps(dz, e2x, _mm_mul_ps(dx, e2z));
+                let pz = _mm_fmsub_ps(dx, e2y, _mm_mul_ps(dy, e2x));
+                let det = _mm_fmadd_ps(e1x, px, _mm_fmadd_ps(e1y, py, _mm_mul_ps(e1z, pz)));
+                let sx = _mm_sub_ps(_mm_set1_ps(r.o.x), ld(&b.v0[0]));
+                let sy = _mm_sub_ps(_mm_set1_ps(r.o.y), ld(&b.v0[1]));
+                let sz = _mm_sub_ps(_mm_set1_ps(r.o.z), ld(&b.v0[2]));
+                let uu = _mm_fmadd_ps(sx, px, _mm_fmadd_ps(sy, py, _mm_mul_ps(sz, pz)));
+                let qx = _mm_fmsub_ps(sy, e1z, _mm_mul_ps(sz, e1y));
+                let qy = _mm_fmsub_ps(sz, e1x, _mm_mul_ps(sx, e1z));
+                let qz = _mm_fmsub_ps(sx, e1y, _mm_mul_ps(sy, e1x));
+                let vv = _mm_fmadd_ps(dx, qx, _mm_fmadd_ps(dy, qy, _mm_mul_ps(dz, qz)));
+                let tt = _mm_fmadd_ps(e2x, qx, _mm_fmadd_ps(e2y, qy, _mm_mul_ps(e2z, qz)));
+                let sign = _mm_and_ps(det, _mm_set1_ps(-0.0));
+                let ad = _mm_xor_ps(det, sign);
+                let uu = _mm_xor_ps(uu, sign);
+                let vv = _mm_xor_ps(vv, sign);
+                let tt = _mm_xor_ps(tt, sign);
+                let zero = _mm_setzero_ps();
+                let mut ok = _mm_cmp_ps::<_CMP_GT_OQ>(ad, zero);
+                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_GE_OQ>(uu, zero));
+                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_GE_OQ>(vv, zero));
+                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_LE_OQ>(_mm_add_ps(uu, vv), ad));
+                ok = _mm_and_ps(
+                    ok,
+                    _mm_cmp_ps::<_CMP_GE_OQ>(tt, _mm_mul_ps(ad, _mm_set1_ps(r.tmin))),
+                );
+                ok = _mm_and_ps(
+                    ok,
+                    _mm_cmp_ps::<_CMP_LE_OQ>(tt, _mm_mul_ps(ad, _mm_set1_ps(r.tmax))),
+                );
+                let mask = _mm_movemask_ps(ok) as u32;
+                let (mut t, mut u, mut v) = ([0.0f32; 4], [0.0f32; 4], [0.0f32; 4]);
+                if mask != 0 {
+                    let inv = _mm_div_ps(_mm_set1_ps(1.0), ad);
+                    _mm_storeu_ps(t.as_mut_ptr(), _mm_mul_ps(tt, inv));
+                    _mm_storeu_ps(u.as_mut_ptr(), _mm_mul_ps(uu, inv));
+                    _mm_storeu_ps(v.as_mut_ptr(), _mm_mul_ps(vv, inv));
+                }
+                (mask, t, u, v)
+            }
+        }
+    }
+}
+
+/// Ordered depth-first traversal from the root (node 0, which must exist).
+/// `leaf(child_ref, ray)` handles a leaf and may shorten `ray.tmax`; it
+/// returns true to stop. With `ANY`, popped entries are never culled by
+/// distance (tmax does not change in any-hit traversal).
+///
+/// # Safety
+/// `I` must be available; `stack` must hold the tree's `stack_needed` entries.
+#[inline(always)]
+pub(crate) unsafe fn walk<I: Isa, const ANY: bool>(
+    nodes: &[Node],
+    ray: &mut RayK,
+    stack: &mut [MaybeUninit<Entry>],
+    mut leaf: impl FnMut(u32, &mut RayK) -> bool,
+) {
+    let mut sp = 0usize;
+    let mut cur = 0u32;
+    loop {
+        if !is_leaf(cur) {
+            let node = &nodes[cur as usize];
+            let (mask, keys) = unsafe { I::node(node, ray) };
+            if mask != 0 {
+                let first = mask.trailing_zeros() as usize;
+                let rest = mask & (mask - 1);
+                if rest == 0 {
+                    cur = node.child[first];
+                    continue;
+                }
+                let second = rest.trailing_zeros() as usize;
+                if rest & (rest - 1) == 0 {
+                    // Two children, the common case: visit the nearer.
+                    let (near, far) = if keys[second] < keys[first] {
+                        (second, first)
+                    } else {
+                        (first, second)
+                    };
+                    stack[sp].write(Entry {
+                        r: node.child[far],
+                        t: f32::from_bits(keys[far] & !7),
+                    });
+                    sp += 1;
+                    cur = node.child[near];
+                    continue;
+                }
+                // More: insertion-sort the keys, push farthest first.
+                let mut sorted = [0u32; 8];
+                let mut n = 0;
+                let mut m = mask;
+                while m != 0 {
+                    let key = keys[m.trailing_zeros() as usize];
+                    m &= m - 1;
+                    let mut j = n;
+                    while j > 0 && sorted[j - 1] > key {
+                        sorted[j] = sorted[j - 1];
+                        j -= 1;
+                    }
+                    sorted[j] = key;
+                    n += 1;
+                }
+                for &key in sorted[1..n].iter().rev() {
+                    stack[sp].write(Entry {
+                        r: node.child[(key & 7) as usize],
+                        t: f32::from_bits(key & !7),
+                    });
+                    sp += 1;
+                }
+                cur = node.child[(sorted[0] & 7) as usize];
+                continue;
+            }
+        } else if leaf(cur, ray) {
+            return;
+        }
+        loop {
+            if sp == 0 {
+                return;
+            }
+            sp -= 1;
+            // SAFETY: entries below the pushed count are initialised.
+            let e = unsafe { stack[sp].assume_init() };
+            if ANY || e.t <= ray.tmax {
+                cur = e.r;
+                break;
+            }
+        }
+    }
+}
