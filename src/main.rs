@@ -20,6 +20,8 @@ struct Args {
 enum Command {
     /// Render a scene or ecosystem file to PNG (and EXR).
     Render(cli::render::RenderArgs),
+    /// Compare two linear EXR renders: RMSE and maximum difference.
+    Diff(cli::diff::DiffArgs),
     /// Build a scene and print its instance, triangle and memory counts.
     Info(cli::info::InfoArgs),
     /// Print the string an L-system grammar derives.
@@ -35,6 +37,7 @@ fn main() {
     let result = match args.command {
         Command::Render(a) => cli::render::run(a),
         Command::Info(a) => cli::info::run(a),
+        Command::Diff(a) => cli::diff::run(a),
         Command::Derive(a) => cli::lsys::derive(a),
         Command::Grow(a) => cli::lsys::grow(a),
         Command::Simulate(a) => cli::simulate::run(a),

@@ -1,5 +1,6 @@
 //! Command-line front end: argument parsing and progress only.
 
+pub mod diff;
 pub mod info;
 pub mod lsys;
 pub mod render;

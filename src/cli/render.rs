@@ -155,7 +155,11 @@ pub fn print_world_summary(world: &sylva::render::World, report: &sylva::scene::
         lod.effective_triangles_full
     );
     eprintln!("instances per LOD level: {:?}", lod.instances_per_level);
-    let phases: Vec<String> = report.timings.iter().map(|(p, t)| format!("{p} {t:.2} s")).collect();
+    let phases: Vec<String> = report
+        .timings
+        .iter()
+        .map(|(p, t)| format!("{p} {t:.2} s"))
+        .collect();
     eprintln!("build: {}", phases.join(", "));
     eprintln!(
         "memory: instance records {}, TLAS {}, BLAS nodes {}, BLAS triangles {}, total {} ({:.1} B per instance for records + TLAS)",
