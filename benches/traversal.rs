@@ -14,7 +14,7 @@ use criterion::{
 use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
 use sylva::accel::reference::{RefBlas, RefScene};
-use sylva::accel::{Blas, Instance, Ray, Scene, forest};
+use sylva::accel::{Blas, Instance, Ray, Scene, TlasOptions, forest};
 
 const INSTANCES: usize = 100_000;
 const SIDE: f32 = 1000.0;
@@ -68,24 +68,37 @@ fn traversal(c: &mut Criterion) {
         .map(|m| RefBlas::build(&m.positions, &m.triangles))
         .collect();
     let reference = RefScene::build(ref_blas, f.instances.clone(), vec![]);
-    let tlas_leaf = |n: u32| {
-        Scene::build_with(blas.clone(), f.instances.clone(), vec![], {
-            let mut o = Scene::default_tlas_params();
-            o.build.max_prims_per_leaf = n;
-            o
-        })
+    let with = |preset: obvhs::BvhBuildParams, leaf: u32, fill: bool| {
+        let options = TlasOptions {
+            build: obvhs::BvhBuildParams {
+                max_prims_per_leaf: leaf,
+                pre_split: false,
+                ..preset
+            },
+            fill_nodes_first: fill,
+        };
+        Scene::build_with(blas.clone(), f.instances.clone(), vec![], options)
     };
-    let wide1 = tlas_leaf(1);
+    let fast1 = with(obvhs::BvhBuildParams::fast_build(), 1, false);
+    let slow1 = with(obvhs::BvhBuildParams::slow_build(), 1, false);
+    let large = Scene::build_with(
+        blas.clone(),
+        f.instances.clone(),
+        vec![],
+        TlasOptions::for_instances(usize::MAX),
+    );
     let wide4 = Scene::build(blas.clone(), f.instances.clone(), vec![]);
     let m = wide4.memory();
     eprintln!(
-        "forest: {} instances, {} unique / {} effective triangles, avx2 {}, {:.1} B/instance (record + TLAS), TLAS leaf 1: {:.1} B/instance",
+        "forest: {} instances, {} unique / {} effective triangles, avx2 {}; B/instance (record + TLAS): default {:.1}, fast leaf1 {:.1}, slow leaf1 {:.1}, large preset {:.1}",
         m.instances,
         m.unique_triangles,
         m.effective_triangles,
         wide4.uses_avx2(),
         m.bytes_per_instance(),
-        wide1.memory().bytes_per_instance()
+        fast1.memory().bytes_per_instance(),
+        slow1.memory().bytes_per_instance(),
+        large.memory().bytes_per_instance(),
     );
     let hits = pool.install(|| count(&coherent, |r| wide4.intersect(r).is_hit()));
     let ref_hits = pool.install(|| count(&coherent, |r| reference.intersect(r).is_hit()));
@@ -104,12 +117,22 @@ fn traversal(c: &mut Criterion) {
             });
         };
         run("a_obvhs_closures", &|r| reference.intersect(r).is_hit());
-        run("b1_wide_scalar_leaf4", &|r| {
+        run("b1_wide_scalar_default", &|r| {
             wide4.intersect_scalar(r).is_hit()
         });
-        run("b2_wide_avx2_leaf1", &|r| wide1.intersect(r).is_hit());
-        run("b3_wide_avx2_leaf4", &|r| wide4.intersect(r).is_hit());
-        run("c_wide_avx2_anyhit", &|r| wide4.occluded(r));
+        run("b2_wide_avx2_fasttlas_leaf1", &|r| {
+            fast1.intersect(r).is_hit()
+        });
+        run("b3_wide_avx2_slowtlas_leaf1", &|r| {
+            slow1.intersect(r).is_hit()
+        });
+        run("b4_wide_avx2_default_leaf6", &|r| {
+            wide4.intersect(r).is_hit()
+        });
+        run("b5_wide_avx2_large_preset", &|r| {
+            large.intersect(r).is_hit()
+        });
+        run("c_wide_avx2_anyhit_default", &|r| wide4.occluded(r));
     }
     g.finish();
 }

@@ -1,6 +1,6 @@
 //! TLAS build time and bytes per instance for a forest of N instances.
 //!
-//! `cargo run --release --example tlas_scale -- 10000000`
+//! `cargo run --release --example tlas_scale -- 10000000 [fast|medium|slow] [leaf]`
 //! (peak RSS: prefix with `/usr/bin/time -v`).
 
 use std::time::Instant;
@@ -8,11 +8,64 @@ use std::time::Instant;
 use glam::Affine3A;
 use sylva::accel::{Blas, Instance, Scene, forest};
 
+/// Process CPU seconds (user + system) from /proc/self/stat.
+fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let f: Vec<&str> = s
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn main() {
     let n: usize = std::env::args()
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(1_000_000);
+    let preset = std::env::args().nth(2).unwrap_or_default();
+    let leaf: Option<u32> = std::env::args().nth(3).and_then(|a| a.parse().ok());
+    let mut options = sylva::accel::TlasOptions::for_instances(n + 1);
+    match preset.as_str() {
+        "veryfast" => {
+            options.build = obvhs::BvhBuildParams {
+                max_prims_per_leaf: options.build.max_prims_per_leaf,
+                ..obvhs::BvhBuildParams::very_fast_build()
+            }
+        }
+        "fastest" => {
+            options.build = obvhs::BvhBuildParams {
+                max_prims_per_leaf: options.build.max_prims_per_leaf,
+                ..obvhs::BvhBuildParams::fastest_build()
+            }
+        }
+        "fast" => {
+            options.build = obvhs::BvhBuildParams {
+                max_prims_per_leaf: options.build.max_prims_per_leaf,
+                ..obvhs::BvhBuildParams::fast_build()
+            }
+        }
+        "medium" => {
+            options.build = obvhs::BvhBuildParams {
+                max_prims_per_leaf: options.build.max_prims_per_leaf,
+                ..obvhs::BvhBuildParams::medium_build()
+            }
+        }
+        "slow" => {
+            options.build = obvhs::BvhBuildParams {
+                max_prims_per_leaf: options.build.max_prims_per_leaf,
+                pre_split: false,
+                ..obvhs::BvhBuildParams::slow_build()
+            }
+        }
+        _ => {}
+    }
+    if let Some(l) = leaf {
+        options.build.max_prims_per_leaf = l;
+    }
     let t0 = Instant::now();
     let meshes: Vec<forest::Mesh> = [6000, 11_700, 17_800]
         .iter()
@@ -26,15 +79,17 @@ fn main() {
     let side = (n as f32 / 0.1).sqrt(); // 0.1 trees per m^2, as 10^5 on 1 km^2
     let mut instances = forest::instances(42, n, side, 3);
     instances.push(Instance::new(&Affine3A::IDENTITY, 0).unwrap());
-    let t1 = Instant::now();
-    let scene = Scene::build(blas, instances, vec![]);
+    let (t1, c1) = (Instant::now(), cpu_seconds());
+    let scene = Scene::build_with(blas, instances, vec![], options);
     let build = t1.elapsed();
+    let cpu = cpu_seconds() - c1;
     let m = scene.memory();
     println!(
-        "instances {} | TLAS build {:.3} s on {} threads | record {} B + TLAS {} B = {:.1} B/instance | TLAS alone {:.1} B/instance | effective triangles {:.3e} | setup {:.2} s",
+        "instances {} | TLAS build {:.3} s wall on {} threads, {:.2} CPU-s | record {} B + TLAS {} B = {:.1} B/instance | TLAS alone {:.1} B/instance | effective triangles {:.3e} | setup {:.2} s",
         m.instances,
         build.as_secs_f64(),
         rayon::current_num_threads(),
+        cpu,
         m.instance_bytes,
         m.tlas_bytes,
         m.bytes_per_instance(),

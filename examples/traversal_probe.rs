@@ -106,6 +106,39 @@ fn main() {
             }
         }
     }
+    for (name, preset, leaf, fill) in [
+        ("tlasmed", obvhs::BvhBuildParams::medium_build(), 1, false),
+        ("tlasslow", obvhs::BvhBuildParams::slow_build(), 1, false),
+        ("slow4fill", obvhs::BvhBuildParams::slow_build(), 4, true),
+        ("slow4", obvhs::BvhBuildParams::slow_build(), 4, false),
+        ("slow2fill", obvhs::BvhBuildParams::slow_build(), 2, true),
+        ("vf4fill", obvhs::BvhBuildParams::very_fast_build(), 4, true),
+        ("slow6", obvhs::BvhBuildParams::slow_build(), 6, false),
+        ("slow8", obvhs::BvhBuildParams::slow_build(), 8, false),
+        ("med4", obvhs::BvhBuildParams::medium_build(), 4, false),
+        ("med6", obvhs::BvhBuildParams::medium_build(), 6, false),
+        ("fast6", obvhs::BvhBuildParams::fast_build(), 6, false),
+    ] {
+        if want(name) {
+            let mut o = Scene::default_tlas_params();
+            o.fill_nodes_first = fill;
+            o.build = obvhs::BvhBuildParams {
+                max_prims_per_leaf: leaf,
+                pre_split: false,
+                ..preset
+            };
+            let t = std::time::Instant::now();
+            let s = Scene::build_with(blas.clone(), instances.clone(), vec![], o);
+            println!(
+                "{name}: built in {:.2} s, {:.1} B/instance",
+                t.elapsed().as_secs_f64(),
+                s.memory().bytes_per_instance()
+            );
+            for (o, r) in orders {
+                measure(name, r, o, &|r| s.intersect(r).is_hit());
+            }
+        }
+    }
     if want("blas4") {
         let b4: Vec<Blas> = meshes
             .iter()

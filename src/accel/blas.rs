@@ -55,9 +55,8 @@ impl Blas {
             boxes.push(b);
         }
         let bounds = boxes.iter().fold(Aabb::INVALID, |a, b| a.union(b));
-        let mut tris: Vec<Tri4> = Vec::with_capacity(boxes.len() / 3 + 1);
-        let wide = if boxes.is_empty() {
-            Wide::default()
+        let (wide, tris) = if boxes.is_empty() {
+            (Wide::default(), Vec::new())
         } else {
             let params = BvhBuildParams {
                 pre_split: false,
@@ -65,7 +64,7 @@ impl Blas {
                 ..params
             };
             let bvh = build_bvh2(&boxes, params, &mut Duration::default());
-            wide::widen(&bvh, false, |prims| {
+            wide::widen(&bvh, false, |prims, tris: &mut Vec<Tri4>| {
                 let first = tris.len() as u32;
                 for chunk in prims.chunks(4) {
                     let mut b = Tri4::default();

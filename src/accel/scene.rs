@@ -11,7 +11,6 @@
 use std::mem::MaybeUninit;
 use std::time::Duration;
 
-use glam::Vec3A;
 use obvhs::{BvhBuildParams, aabb::Aabb, bvh2::builder::build_bvh2, ray::Ray};
 use rayon::prelude::*;
 
@@ -20,8 +19,14 @@ use super::wide::{self, INLINE_STACK, Wide, leaf_range};
 use super::{Blas, Hit, Instance};
 use crate::geometry::primitives::Analytic;
 
-/// Instances per TLAS leaf at most.
-pub const TLAS_LEAF_INSTANCES: u32 = 4;
+/// Instances per TLAS leaf at most (obvhs's SAH collapse picks the size).
+/// Six keeps a 10^5..10^7 forest under 64 bytes per instance all in, at
+/// about the speed of one instance per leaf (measured in benches/traversal.rs).
+pub const TLAS_LEAF_INSTANCES: u32 = 6;
+
+/// Above this many instances the TLAS is built with obvhs's very fast preset
+/// (and nodes filled bottom-up), so that 10^7 instances build in seconds.
+pub const LARGE_TLAS: usize = 1 << 19;
 
 /// How the TLAS is built.
 #[derive(Clone, Copy, Debug)]
@@ -35,13 +40,35 @@ pub struct TlasOptions {
 }
 
 impl Default for TlasOptions {
+    /// The quality preset (obvhs slow build without spatial splits).
     fn default() -> Self {
         TlasOptions {
             build: BvhBuildParams {
                 max_prims_per_leaf: TLAS_LEAF_INSTANCES,
-                ..BvhBuildParams::fast_build()
+                pre_split: false,
+                ..BvhBuildParams::slow_build()
             },
             fill_nodes_first: false,
+        }
+    }
+}
+
+impl TlasOptions {
+    /// What [`Scene::build`] uses for `n` instances: the quality preset up
+    /// to [`LARGE_TLAS`] instances (10^5 build in about 0.1 CPU-seconds),
+    /// then a very fast build with bottom-up filled nodes (traversal about
+    /// 30% slower, build about 6x faster, fewer bytes).
+    pub fn for_instances(n: usize) -> TlasOptions {
+        if n <= LARGE_TLAS {
+            TlasOptions::default()
+        } else {
+            TlasOptions {
+                build: BvhBuildParams {
+                    max_prims_per_leaf: TLAS_LEAF_INSTANCES,
+                    ..BvhBuildParams::very_fast_build()
+                },
+                fill_nodes_first: true,
+            }
         }
     }
 }
@@ -103,10 +130,11 @@ pub struct Scene {
 
 impl Scene {
     pub fn build(blas: Vec<Blas>, instances: Vec<Instance>, analytic: Vec<Analytic>) -> Scene {
-        Self::build_with(blas, instances, analytic, Self::default_tlas_params())
+        let options = TlasOptions::for_instances(instances.len());
+        Self::build_with(blas, instances, analytic, options)
     }
 
-    /// The TLAS options [`Scene::build`] uses.
+    /// The quality TLAS options ([`TlasOptions::default`]).
     pub fn default_tlas_params() -> TlasOptions {
         TlasOptions::default()
     }
@@ -142,9 +170,8 @@ impl Scene {
         } else {
             ids.iter().map(|&i| boxes[i as usize]).collect()
         };
-        let mut tlas_ids = Vec::with_capacity(ids.len());
-        let tlas = if aabbs.is_empty() {
-            Wide::default()
+        let (tlas, tlas_ids) = if aabbs.is_empty() {
+            (Wide::default(), Vec::new())
         } else {
             let params = BvhBuildParams {
                 pre_split: false,
@@ -152,9 +179,9 @@ impl Scene {
                 ..params
             };
             let bvh = build_bvh2(&aabbs, params, &mut Duration::default());
-            wide::widen(&bvh, self_fill, |prims| {
-                let first = tlas_ids.len() as u32;
-                tlas_ids.extend(prims.iter().map(|&p| ids[p as usize]));
+            wide::widen(&bvh, self_fill, |prims, out: &mut Vec<u32>| {
+                let first = out.len() as u32;
+                out.extend(prims.iter().map(|&p| ids[p as usize]));
                 wide::leaf_ref(first, prims.len() as u32)
             })
         };
@@ -470,17 +497,19 @@ pub(crate) fn world_box(inst: &Instance, b: &Aabb) -> Aabb {
     transform_box(&inst.world_from_instance(), b)
 }
 
-/// AABB of a box's 8 corners through `m` (Arvo's method would round differently;
-/// corners keep it exact up to one rounding per coordinate).
+/// World AABB of a box under `m` (Arvo: centre through `m`, half extent
+/// through `|m|`), padded by a few ulps so f32 rounding never makes it
+/// smaller than the exact image.
 fn transform_box(m: &glam::Affine3A, b: &Aabb) -> Aabb {
-    let mut out = Aabb::INVALID;
-    for c in 0..8 {
-        let p = Vec3A::new(
-            if c & 1 == 0 { b.min.x } else { b.max.x },
-            if c & 2 == 0 { b.min.y } else { b.max.y },
-            if c & 4 == 0 { b.min.z } else { b.max.z },
-        );
-        out.extend(m.transform_point3a(p));
-    }
-    out
+    let c = (b.min + b.max) * 0.5;
+    let e = (b.max - b.min) * 0.5;
+    let wc = m.transform_point3a(c);
+    let abs = glam::Mat3A::from_cols(
+        m.matrix3.x_axis.abs(),
+        m.matrix3.y_axis.abs(),
+        m.matrix3.z_axis.abs(),
+    );
+    let we = abs * e;
+    let pad = (wc.abs() + we) * (4.0 * f32::EPSILON);
+    Aabb::new(wc - we - pad, wc + we + pad)
 }

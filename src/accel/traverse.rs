@@ -72,6 +72,11 @@ pub(crate) struct Entry {
     pub t: f32,
 }
 
+/// Barycentric slack, relative to |det|: edges shared by two triangles are
+/// covered by both (plain Möller–Trumbore can miss a ray that runs exactly
+/// through a shared edge; a ground quad seen along its diagonal showed it).
+const EDGE_SLACK: f32 = 1.0 / (1 << 20) as f32;
+
 /// Slack on box exit distances so that rounding never culls a box the ray
 /// touches (Ize 2013: a few ulps).
 const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
@@ -151,10 +156,11 @@ impl Isa for Scalar {
             } else {
                 (uu, vv, tt)
             };
+            let slack = ad * EDGE_SLACK;
             let ok = ad > 0.0
-                && uu >= 0.0
-                && vv >= 0.0
-                && uu + vv <= ad
+                && uu >= -slack
+                && vv >= -slack
+                && uu + vv <= ad + slack
                 && tt >= ad * r.tmin
                 && tt <= ad * r.tmax;
             if ok {
@@ -176,7 +182,7 @@ pub(crate) use avx2::Avx2;
 mod avx2 {
     use std::arch::x86_64::*;
 
-    use super::{Isa, ROBUST, RayK, Tri4};
+    use super::{EDGE_SLACK, Isa, ROBUST, RayK, Tri4};
     use crate::accel::wide::Node;
 
     /// AVX2 + FMA: 8 child boxes in one 256-bit register per plane, 4
@@ -269,10 +275,15 @@ mod avx2 {
                 let vv = _mm_xor_ps(vv, sign);
                 let tt = _mm_xor_ps(tt, sign);
                 let zero = _mm_setzero_ps();
+                let slack = _mm_mul_ps(ad, _mm_set1_ps(EDGE_SLACK));
+                let neg_slack = _mm_sub_ps(zero, slack);
                 let mut ok = _mm_cmp_ps::<_CMP_GT_OQ>(ad, zero);
-                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_GE_OQ>(uu, zero));
-                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_GE_OQ>(vv, zero));
-                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_LE_OQ>(_mm_add_ps(uu, vv), ad));
+                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_GE_OQ>(uu, neg_slack));
+                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_GE_OQ>(vv, neg_slack));
+                ok = _mm_and_ps(
+                    ok,
+                    _mm_cmp_ps::<_CMP_LE_OQ>(_mm_add_ps(uu, vv), _mm_add_ps(ad, slack)),
+                );
                 ok = _mm_and_ps(
                     ok,
                     _mm_cmp_ps::<_CMP_GE_OQ>(tt, _mm_mul_ps(ad, _mm_set1_ps(r.tmin))),
@@ -378,5 +389,109 @@ pub(crate) unsafe fn walk<I: Isa, const ANY: bool>(
                 break;
             }
         }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use crate::accel::wide::Node;
+    use rand::{RngExt, SeedableRng};
+
+    fn rnd(r: &mut rand_pcg::Pcg64Mcg) -> f32 {
+        r.random_range(-1.0..1.0)
+    }
+
+    #[test]
+    fn avx2_matches_scalar() {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            return;
+        }
+        let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        let (mut node_hits, mut tri_hits) = (0, 0);
+        for _ in 0..20000 {
+            let mut n = Node {
+                origin: [rnd(&mut r), rnd(&mut r), rnd(&mut r)],
+                exp: [-6, -7, -5],
+                valid: r.random_range(0..=255u32) as u8,
+                q: [[0; 8]; 6],
+                child: [0; 8],
+            };
+            for k in 0..8 {
+                for a in 0..3 {
+                    let lo = r.random_range(0..200u32);
+                    n.q[2 * a][k] = lo as u8;
+                    n.q[2 * a + 1][k] = (lo + r.random_range(0..55u32)) as u8;
+                }
+            }
+            // Aimed at the node's middle, so that many boxes are hit.
+            let o = Vec3A::new(rnd(&mut r), rnd(&mut r), rnd(&mut r)) * 6.0;
+            let target = Vec3A::from_array(n.origin)
+                + Vec3A::splat(1.5)
+                + Vec3A::new(rnd(&mut r), rnd(&mut r), rnd(&mut r));
+            let ray = RayK::new(o, target - o, 0.0, r.random_range(0.5..2.0));
+            let (ms, ks) = unsafe { Scalar::node(&n, &ray) };
+            let (ma, ka) = unsafe { Avx2::node(&n, &ray) };
+            assert_eq!(ms, ma, "node masks differ");
+            for k in 0..8 {
+                if ms & (1 << k) != 0 {
+                    let (a, b) = (f32::from_bits(ks[k] & !7), f32::from_bits(ka[k] & !7));
+                    assert!((a - b).abs() <= 1e-4 * a.abs().max(1.0), "{a} vs {b}");
+                }
+            }
+            node_hits += ms.count_ones();
+            let mut b = Tri4::default();
+            for lane in 0..4 {
+                // well-conditioned: edges at a fair angle, not tiny
+                let (e1, e2) = loop {
+                    let e1 = Vec3A::new(rnd(&mut r), rnd(&mut r), rnd(&mut r));
+                    let e2 = Vec3A::new(rnd(&mut r), rnd(&mut r), rnd(&mut r));
+                    if e1.cross(e2).length() > 0.3 * e1.length() * e2.length()
+                        && e1.length() > 0.3
+                        && e2.length() > 0.3
+                    {
+                        break (e1, e2);
+                    }
+                };
+                for a in 0..3 {
+                    b.v0[a][lane] = rnd(&mut r);
+                    b.e1[a][lane] = e1[a];
+                    b.e2[a][lane] = e2[a];
+                }
+            }
+            // Aimed inside lane 0's triangle.
+            let t0 = Vec3A::new(b.v0[0][0], b.v0[1][0], b.v0[2][0])
+                + Vec3A::new(b.e1[0][0], b.e1[1][0], b.e1[2][0]) * 0.3
+                + Vec3A::new(b.e2[0][0], b.e2[1][0], b.e2[2][0]) * 0.3;
+            let ray = RayK::new(o, t0 - o, 0.0, 2.0);
+            let (ms, ts, us, vs) = unsafe { Scalar::tri4(&b, &ray) };
+            let (ma, ta, ua, va) = unsafe { Avx2::tri4(&b, &ray) };
+            assert_eq!(ms, ma, "triangle masks differ");
+            for k in 0..4 {
+                let e1 = Vec3A::new(b.e1[0][k], b.e1[1][k], b.e1[2][k]);
+                let e2 = Vec3A::new(b.e2[0][k], b.e2[1][k], b.e2[2][k]);
+                let n = e1.cross(e2);
+                // only where the ray meets the plane at a fair angle (well-conditioned)
+                let fair = n.dot(ray.d).abs() > 0.2 * n.length() * ray.d.length();
+                if ms & (1 << k) != 0 && fair {
+                    assert!((ts[k] - ta[k]).abs() <= 1e-4 * ts[k].abs().max(1.0));
+                    assert!(
+                        (us[k] - ua[k]).abs() <= 1e-4 && (vs[k] - va[k]).abs() <= 1e-4,
+                        "lane {k}: {} {} vs {} {} t {} {}",
+                        us[k],
+                        vs[k],
+                        ua[k],
+                        va[k],
+                        ts[k],
+                        ta[k]
+                    );
+                }
+            }
+            tri_hits += ms.count_ones();
+        }
+        assert!(
+            node_hits > 1000 && tri_hits > 1000,
+            "{node_hits} {tri_hits}"
+        );
     }
 }

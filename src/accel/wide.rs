@@ -97,9 +97,11 @@ impl Node {
         for axis in 0..3 {
             let lo = bounds.min[axis];
             let hi = bounds.max[axis];
-            let extent = (hi - lo).max(0.0);
-            let mut e: i32 = if extent > 0.0 {
-                ((extent as f64 / 255.0).log2().ceil() as i32).clamp(-126, 127)
+            let x = (hi - lo).max(0.0) / 255.0;
+            // ceil(log2(x)) from the float's bits (x normal or zero)
+            let bits = x.to_bits();
+            let mut e: i32 = if x >= f32::MIN_POSITIVE {
+                ((bits >> 23) as i32 - 127 + (bits & 0x7f_ffff != 0) as i32).clamp(-126, 127)
             } else {
                 -126
             };
@@ -110,13 +112,10 @@ impl Node {
             n.origin[axis] = lo;
             n.exp[axis] = e as i8;
             let s = exp2i(e as i8);
+            let inv_s = 1.0 / s; // exact: a power of two
             for (k, (b, _)) in children.iter().enumerate() {
-                let mut ql = (((b.min[axis] - lo) as f64) / s as f64)
-                    .floor()
-                    .clamp(0.0, 255.0) as u32;
-                let mut qh = (((b.max[axis] - lo) as f64) / s as f64)
-                    .ceil()
-                    .clamp(0.0, 255.0) as u32;
+                let mut ql = ((b.min[axis] - lo) * inv_s).floor().clamp(0.0, 255.0) as u32;
+                let mut qh = ((b.max[axis] - lo) * inv_s).ceil().clamp(0.0, 255.0) as u32;
                 // Conservative in f32 as traversal evaluates it.
                 while ql > 0 && lo + ql as f32 * s > b.min[axis] {
                     ql -= 1;
@@ -148,52 +147,83 @@ impl Node {
 }
 
 /// Collapses a binary obvhs tree into the wide layout. `emit_leaf` gets a
-/// Bvh2 leaf's primitive-index range and returns the leaf's child reference
-/// (it stores the leaf's items wherever they live).
+/// Bvh2 leaf's primitive indices, appends the leaf's items (triangle blocks,
+/// instance indices) to the vector it is given and returns the leaf's child
+/// reference relative to that vector. Returns the tree and the items.
 ///
-/// With `fill_first`, which binary nodes disappear is decided bottom-up: a binary node takes
-/// over its children's child lists whenever the union still fits in 8
-/// slots (both children if possible, else the one with the larger surface
-/// area), so nodes are as full as the tree allows. Testing 8 boxes costs
-/// the same as testing 2, so every binary node merged away is one box test
-/// and one cache miss less on every ray that reaches it.
-pub(crate) fn widen(
+/// By default each wide node opens its largest inner child until it has 8
+/// children (top-down, by surface area). With `fill_first`, which binary
+/// nodes disappear is decided bottom-up instead: a binary node takes over
+/// its children's child lists whenever the union still fits in 8 slots
+/// (both children if possible, else the one with the larger surface area),
+/// so nodes are as full as the tree allows: fewer bytes, but a few more
+/// nodes visited per ray.
+///
+/// The top two levels' subtrees are converted in parallel and concatenated
+/// (indices shifted), so a 10^7-instance TLAS converts on all threads.
+pub(crate) fn widen<T: Send>(
     bvh: &Bvh2,
     fill_first: bool,
-    mut emit_leaf: impl FnMut(&[u32]) -> u32,
-) -> Wide {
+    emit_leaf: impl Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
+) -> (Wide, Vec<T>) {
     if bvh.nodes.is_empty() {
-        return Wide::default();
+        return (Wide::default(), Vec::new());
     }
-    let n = bvh.nodes.len();
-    const MERGED: u8 = 0x80;
     let slots = if fill_first {
         merge_bottom_up(bvh)
     } else {
         Vec::new()
     };
-    let mut nodes: Vec<Node> = Vec::with_capacity(n / 6 + 1);
-    nodes.push(Node::empty());
-    let mut queue = std::collections::VecDeque::new();
-    queue.push_back((0u32, 0usize, 0usize));
-    let mut max_depth = 0;
-    let mut kids: Vec<u32> = Vec::with_capacity(WIDTH);
-    let mut todo: Vec<u32> = Vec::with_capacity(2 * WIDTH);
-    let mut refs: Vec<(Aabb, u32)> = Vec::with_capacity(WIDTH);
-    while let Some((b, slot, depth)) = queue.pop_front() {
-        max_depth = max_depth.max(depth);
+    let cx = Cx {
+        bvh,
+        fill_first,
+        slots: &slots,
+        emit: &emit_leaf,
+    };
+    let part = cx.part_par(0, 0);
+    (
+        Wide {
+            nodes: part.nodes,
+            stack_needed: (WIDTH - 1) * (part.depth + 1),
+        },
+        part.items,
+    )
+}
+
+const MERGED: u8 = 0x80;
+const PAR_LEVELS: usize = 2;
+
+/// A converted subtree: its nodes (root first) and items, with indices local to it.
+struct Part<T> {
+    nodes: Vec<Node>,
+    items: Vec<T>,
+    /// Depth of its deepest node below its root.
+    depth: usize,
+}
+
+struct Cx<'a, F> {
+    bvh: &'a Bvh2,
+    fill_first: bool,
+    slots: &'a [u8],
+    emit: &'a F,
+}
+
+impl<F> Cx<'_, F> {
+    /// The binary nodes that become the wide children of binary node `b`.
+    fn kids(&self, b: u32, kids: &mut Vec<u32>, todo: &mut Vec<u32>) {
+        let bvh = self.bvh;
         kids.clear();
         let root = &bvh.nodes[b as usize];
         if root.is_leaf() {
             kids.push(b);
-        } else if fill_first {
+        } else if self.fill_first {
             // Gather the children through merged binary nodes.
             todo.clear();
             todo.push(root.first_index + 1);
             todo.push(root.first_index);
             while let Some(c) = todo.pop() {
                 let cn = &bvh.nodes[c as usize];
-                if slots[c as usize] & MERGED != 0 {
+                if self.slots[c as usize] & MERGED != 0 {
                     todo.push(cn.first_index + 1);
                     todo.push(cn.first_index);
                 } else {
@@ -201,47 +231,135 @@ pub(crate) fn widen(
                 }
             }
         } else {
-            // Top-down: open the largest inner child until the node is full
-            // (fewer nodes visited per ray than filling first; more nodes).
             kids.push(root.first_index);
             kids.push(root.first_index + 1);
+            let mut area = [0.0f32; WIDTH];
+            area[0] = bvh.nodes[kids[0] as usize].aabb().half_area();
+            area[1] = bvh.nodes[kids[1] as usize].aabb().half_area();
             while kids.len() < WIDTH {
-                let best = kids
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, c)| !bvh.nodes[**c as usize].is_leaf())
-                    .max_by(|a, b| {
-                        let ha = bvh.nodes[*a.1 as usize].aabb().half_area();
-                        let hb = bvh.nodes[*b.1 as usize].aabb().half_area();
-                        ha.total_cmp(&hb)
-                    })
-                    .map(|(i, _)| i);
-                let Some(i) = best else { break };
-                let c = bvh.nodes[kids[i] as usize].first_index;
-                kids[i] = c;
+                let mut best = usize::MAX;
+                for i in 0..kids.len() {
+                    if !bvh.nodes[kids[i] as usize].is_leaf()
+                        && (best == usize::MAX || area[i] > area[best])
+                    {
+                        best = i;
+                    }
+                }
+                if best == usize::MAX {
+                    break;
+                }
+                let c = bvh.nodes[kids[best] as usize].first_index;
+                kids[best] = c;
+                area[best] = bvh.nodes[c as usize].aabb().half_area();
+                area[kids.len()] = bvh.nodes[c as usize + 1].aabb().half_area();
                 kids.push(c + 1);
             }
         }
         debug_assert!(kids.len() <= WIDTH);
-        refs.clear();
-        for &c in &kids {
-            let n = &bvh.nodes[c as usize];
-            let r = if n.is_leaf() {
-                let first = n.first_index as usize;
-                emit_leaf(&bvh.primitive_indices[first..first + n.prim_count as usize])
-            } else {
-                let idx = nodes.len();
-                nodes.push(Node::empty());
-                queue.push_back((c, idx, depth + 1));
-                idx as u32
+    }
+
+    fn part_par<T: Send>(&self, b: u32, level: usize) -> Part<T>
+    where
+        F: Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
+    {
+        if level >= PAR_LEVELS {
+            return self.part_seq(b);
+        }
+        use rayon::prelude::*;
+        let (mut kids, mut todo) = (Vec::new(), Vec::new());
+        self.kids(b, &mut kids, &mut todo);
+        let parts: Vec<Option<Part<T>>> = kids
+            .par_iter()
+            .map(|&c| (!self.bvh.nodes[c as usize].is_leaf()).then(|| self.part_par(c, level + 1)))
+            .collect();
+        let mut out = Part {
+            nodes: vec![Node::empty()],
+            items: Vec::new(),
+            depth: 0,
+        };
+        let mut refs: Vec<(Aabb, u32)> = Vec::with_capacity(WIDTH);
+        for (&c, part) in kids.iter().zip(parts) {
+            let n = &self.bvh.nodes[c as usize];
+            let r = match part {
+                None => {
+                    let first = n.first_index as usize;
+                    (self.emit)(
+                        &self.bvh.primitive_indices[first..first + n.prim_count as usize],
+                        &mut out.items,
+                    )
+                }
+                Some(p) => {
+                    let (node_off, item_off) = (out.nodes.len() as u32, out.items.len() as u32);
+                    out.nodes.extend(p.nodes.into_iter().map(|mut node| {
+                        for k in 0..WIDTH {
+                            if node.valid & (1 << k) != 0 {
+                                node.child[k] = shift(node.child[k], node_off, item_off);
+                            }
+                        }
+                        node
+                    }));
+                    out.items.extend(p.items);
+                    out.depth = out.depth.max(p.depth + 1);
+                    node_off
+                }
             };
             refs.push((*n.aabb(), r));
         }
-        nodes[slot] = Node::quantise(&refs);
+        out.nodes[0] = Node::quantise(&refs);
+        out
     }
-    Wide {
-        nodes,
-        stack_needed: (WIDTH - 1) * (max_depth + 1),
+
+    /// Breadth-first conversion of the subtree at `b`; children of one wide
+    /// node end up next to each other.
+    fn part_seq<T>(&self, b: u32) -> Part<T>
+    where
+        F: Fn(&[u32], &mut Vec<T>) -> u32,
+    {
+        let bvh = self.bvh;
+        let mut out = Part {
+            nodes: vec![Node::empty()],
+            items: Vec::new(),
+            depth: 0,
+        };
+        let mut queue = std::collections::VecDeque::new();
+        queue.push_back((b, 0usize, 0usize));
+        let (mut kids, mut todo) = (Vec::with_capacity(WIDTH), Vec::with_capacity(2 * WIDTH));
+        let mut refs: Vec<(Aabb, u32)> = Vec::with_capacity(WIDTH);
+        while let Some((b, slot, depth)) = queue.pop_front() {
+            out.depth = out.depth.max(depth);
+            self.kids(b, &mut kids, &mut todo);
+            refs.clear();
+            for &c in &kids {
+                let n = &bvh.nodes[c as usize];
+                let r = if n.is_leaf() {
+                    let first = n.first_index as usize;
+                    (self.emit)(
+                        &bvh.primitive_indices[first..first + n.prim_count as usize],
+                        &mut out.items,
+                    )
+                } else {
+                    let idx = out.nodes.len();
+                    out.nodes.push(Node::empty());
+                    queue.push_back((c, idx, depth + 1));
+                    idx as u32
+                };
+                refs.push((*n.aabb(), r));
+            }
+            out.nodes[slot] = Node::quantise(&refs);
+        }
+        out
+    }
+}
+
+/// A child reference moved into a larger array.
+fn shift(r: u32, node_off: u32, item_off: u32) -> u32 {
+    if is_leaf(r) {
+        let (first, count) = leaf_range(r);
+        let first = first + item_off;
+        assert!(first <= MAX_FIRST, "more than 2^28 leaf items");
+        leaf_ref(first, count)
+    } else {
+        r + node_off
     }
 }
 
