@@ -20,7 +20,11 @@ fn bumpy_torus(nu: u32, nv: u32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
             let (u, v) = (i as f32 / nu as f32, j as f32 / nv as f32);
             let (phi, theta) = (u * std::f32::consts::TAU, v * std::f32::consts::TAU);
             let r = 0.3 + 0.01 * (phi * 40.0).sin() * (theta * 25.0).cos();
-            let n = Vec3::new(phi.cos() * theta.cos(), theta.sin(), phi.sin() * theta.cos());
+            let n = Vec3::new(
+                phi.cos() * theta.cos(),
+                theta.sin(),
+                phi.sin() * theta.cos(),
+            );
             p.push(Vec3::new(phi.cos(), 0.0, phi.sin()) + n * r);
         }
     }
@@ -37,7 +41,8 @@ fn bumpy_torus(nu: u32, nv: u32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
 
 fn rays_primary(n: usize) -> Vec<Ray> {
     let eye = Vec3::new(0.0, 1.6, 2.2);
-    let cam = sylva::render::camera::Camera::new(eye, Vec3::ZERO, Vec3::Y, 50.0, 1000, 1000, 0.0, 1.0);
+    let cam =
+        sylva::render::camera::Camera::new(eye, Vec3::ZERO, Vec3::Y, 50.0, 1000, 1000, 0.0, 1.0);
     (0..n)
         .map(|i| {
             let mut s = Sampler::new(1, i as u64, 0);
@@ -54,7 +59,9 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("bvh");
     g.sample_size(10);
     g.throughput(Throughput::Elements(n_tris as u64));
-    g.bench_function(BenchmarkId::new("blas_build", n_tris), |b| b.iter(|| Blas::build(&positions, &triangles)));
+    g.bench_function(BenchmarkId::new("blas_build", n_tris), |b| {
+        b.iter(|| Blas::build(&positions, &triangles))
+    });
     let blas = Blas::build(&positions, &triangles);
     let inst = Instance::new(&Affine3A::IDENTITY, 0).unwrap();
     let scene = Scene::build(vec![blas], vec![inst], Vec::new());
@@ -86,7 +93,11 @@ fn bench(c: &mut Criterion) {
     for (name, rays) in [("primary", &primary), ("diffuse_bounce", &bounce)] {
         g.throughput(Throughput::Elements(rays.len() as u64));
         g.bench_function(BenchmarkId::new("closest_hit", name), |b| {
-            b.iter(|| rays.par_iter().filter(|r| scene.intersect(r).is_hit()).count())
+            b.iter(|| {
+                rays.par_iter()
+                    .filter(|r| scene.intersect(r).is_hit())
+                    .count()
+            })
         });
     }
     g.finish();

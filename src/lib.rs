@@ -7,6 +7,7 @@
 pub mod accel;
 pub mod ecosystem;
 pub mod geometry;
+pub mod lod;
 pub mod lsystem;
 pub mod output;
 pub mod render;
