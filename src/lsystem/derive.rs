@@ -19,7 +19,7 @@
 //! step, module index), so the string is cut into chunks rewritten by rayon
 //! in parallel and the result is bitwise the same on any number of threads.
 
-use super::expr::{EvalError, ModuleRng, module_key};
+use super::expr::{EvalError, ModuleRng};
 use super::parse::{PatMod, Production, RuleSet, sym};
 use super::{Error, LSystem, ModuleString};
 use rayon::prelude::*;
@@ -137,11 +137,15 @@ impl LSystem {
         let limit = self.module_limit;
         dst.clear();
         if n < PARALLEL_MIN {
-            for i in 0..n {
-                rw.module(i, dst)?;
+            let mut vars = [0f32; 64];
+            let mut i = 0;
+            while i < n {
+                let end = (i + 4096).min(n);
+                rw.range(i, end, dst, &mut vars)?;
                 if dst.len() > limit {
                     return Err(self.too_many(step, dst.len()));
                 }
+                i = end;
             }
             return Ok(());
         }
@@ -161,11 +165,16 @@ impl LSystem {
                 if produced.load(Ordering::Relaxed) > limit {
                     return Err(self.too_many(step, produced.load(Ordering::Relaxed)));
                 }
-                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                    rw.module(i, buf)?;
+                let mut vars = [0f32; 64];
+                let end = ((c + 1) * CHUNK).min(n);
+                let mut i = c * CHUNK;
+                while i < end {
+                    let to = (i + 4096).min(end);
+                    rw.range(i, to, buf, &mut vars)?;
                     if buf.len() > limit {
                         return Err(self.too_many(step, buf.len()));
                     }
+                    i = to;
                 }
                 let total = produced.fetch_add(buf.len(), Ordering::Relaxed) + buf.len();
                 if total > limit {
@@ -294,9 +303,43 @@ impl Rewriter<'_> {
         out.push(self.src.syms[i], self.src.params(i));
     }
 
+    /// Rewrites modules `from..to`, copying runs of modules no production
+    /// can match as whole slices (most of a grown plant: its old segments).
+    fn range(
+        &self,
+        from: usize,
+        to: usize,
+        out: &mut ModuleString,
+        vars: &mut [f32; 64],
+    ) -> Result<(), Error> {
+        let syms = &self.src.syms;
+        let by_symbol = &self.rules.by_symbol;
+        let mut i = from;
+        while i < to {
+            if !by_symbol[syms[i] as usize].is_empty() {
+                self.module(i, out, vars)?;
+                i += 1;
+                continue;
+            }
+            let mut j = i + 1;
+            while j < to && by_symbol[syms[j] as usize].is_empty() {
+                j += 1;
+            }
+            let (p0, p1) = (self.src.starts[i], self.src.starts[j]);
+            out.syms.extend_from_slice(&syms[i..j]);
+            let base = out.params.len() as u32;
+            out.params
+                .extend_from_slice(&self.src.params[p0 as usize..p1 as usize]);
+            out.starts
+                .extend(self.src.starts[i + 1..=j].iter().map(|&o| o - p0 + base));
+            i = j;
+        }
+        Ok(())
+    }
+
     /// Rewrites module `i` into `out`.
     #[inline]
-    fn module(&self, i: usize, out: &mut ModuleString) -> Result<(), Error> {
+    fn module(&self, i: usize, out: &mut ModuleString, vars: &mut [f32; 64]) -> Result<(), Error> {
         let s = self.src.syms[i];
         let groups = &self.rules.by_symbol[s as usize];
         if groups.is_empty() {
@@ -304,7 +347,8 @@ impl Rewriter<'_> {
             return Ok(());
         }
         let params = self.src.params(i);
-        let mut vars = [0f32; 64];
+        // Every slot a production reads is bound before it is read, so the
+        // buffer is reused across modules without clearing.
         for &g in groups {
             let group = self.rules.groups[g as usize];
             let p0 = &self.rules.prods[group.first as usize];
@@ -313,18 +357,18 @@ impl Rewriter<'_> {
             }
             let fv = p0.pred.first_var as usize;
             vars[fv..fv + params.len()].copy_from_slice(params);
-            if !p0.lc.is_empty() && !self.left(i, &p0.lc, &mut vars) {
+            if !p0.lc.is_empty() && !self.left(i, &p0.lc, vars) {
                 continue;
             }
-            if !p0.rc.is_empty() && !self.right(i, &p0.rc, &mut vars) {
+            if !p0.rc.is_empty() && !self.right(i, &p0.rc, vars) {
                 continue;
             }
-            let mut rng = ModuleRng::new(module_key(self.seed, self.step, i as u64));
+            let mut rng = ModuleRng::new(self.seed, self.step, i as u64);
             if let Some(c) = p0.cond {
                 let v = self
                     .lsys
                     .pool
-                    .eval(c, &vars, &mut rng)
+                    .eval(c, vars, &mut rng)
                     .map_err(|e| self.arith(p0, i, e))?;
                 if v == 0.0 {
                     continue;
@@ -337,11 +381,11 @@ impl Rewriter<'_> {
                     group.first as usize,
                     group.count as usize,
                     i,
-                    &vars,
+                    &vars[..],
                     &mut rng,
                 )?
             };
-            return self.emit(chosen, i, &vars, &mut rng, out);
+            return self.emit(chosen, i, vars, &mut rng, out);
         }
         self.copy(i, out);
         Ok(())

@@ -102,9 +102,13 @@ impl EvalError {
 
 /// The random stream of one module, keyed by (seed, step, module index) so
 /// the result does not depend on how the string is split between threads.
-/// The generator is only built if an expression asks for a number.
+/// The key is hashed and the generator built only if something asks for a
+/// number (most modules never do).
 pub(crate) struct ModuleRng {
-    key: u64,
+    seed: u64,
+    step: u32,
+    index: u64,
+    key: Option<u64>,
     rng: Option<Pcg32>,
 }
 
@@ -130,20 +134,35 @@ pub(crate) fn unit_from_hash(h: u64) -> f64 {
 }
 
 impl ModuleRng {
+    /// The stream of module `index` at derivation `step`.
     #[inline]
-    pub fn new(key: u64) -> Self {
-        ModuleRng { key, rng: None }
+    pub fn new(seed: u64, step: u32, index: u64) -> Self {
+        ModuleRng {
+            seed,
+            step,
+            index,
+            key: None,
+            rng: None,
+        }
+    }
+
+    #[inline]
+    fn key(&mut self) -> u64 {
+        let (seed, step, index) = (self.seed, self.step, self.index);
+        *self
+            .key
+            .get_or_insert_with(|| module_key(seed, step, index))
     }
 
     /// The number deciding among stochastic productions.
     #[inline]
-    pub fn choice(&self) -> f64 {
-        unit_from_hash(mix64(self.key ^ 0x5851_f42d_4c95_7f2d))
+    pub fn choice(&mut self) -> f64 {
+        unit_from_hash(mix64(self.key() ^ 0x5851_f42d_4c95_7f2d))
     }
 
     #[inline]
     fn next_unit(&mut self) -> f32 {
-        let key = self.key;
+        let key = self.key();
         let rng = self
             .rng
             .get_or_insert_with(|| Pcg32::new(key, 0x0a02_bdbf_7bb3_c0a7));
@@ -650,7 +669,7 @@ fn fold(ops: Vec<Op>) -> Vec<Op> {
         if n > 0 && out.len() >= n && out[tail..].iter().all(|o| matches!(o, Op::Const(_))) {
             let mut seq: Vec<Op> = out[tail..].to_vec();
             seq.push(op);
-            let mut rng = ModuleRng::new(0);
+            let mut rng = ModuleRng::new(0, 0, 0);
             if let Ok(v) = pool.eval_stack(&seq, &[], &mut rng) {
                 out.truncate(tail);
                 out.push(Op::Const(v));
@@ -672,7 +691,7 @@ mod tests {
         let lookup = |n: &str| names.iter().position(|m| *m == n).map(|i| i as u16);
         let consts = |n: &str| (n == "k").then_some(10.0);
         let e = Compiler::compile(&mut pool, text, &lookup, &consts).unwrap();
-        pool.eval(e, vars, &mut ModuleRng::new(1))
+        pool.eval(e, vars, &mut ModuleRng::new(1, 0, 0))
     }
 
     #[test]
@@ -721,8 +740,8 @@ mod tests {
         assert_eq!(pool.constant(e), Some(14.0));
         let e = Compiler::compile(&mut pool, "uniform(0, 1)", &none, &nonec).unwrap();
         assert_eq!(pool.constant(e), None);
-        let mut a = ModuleRng::new(7);
-        let mut b = ModuleRng::new(7);
+        let mut a = ModuleRng::new(7, 1, 2);
+        let mut b = ModuleRng::new(7, 1, 2);
         let va = pool.eval(e, &[], &mut a).unwrap();
         assert_eq!(va, pool.eval(e, &[], &mut b).unwrap());
         assert!((0.0..1.0).contains(&va));
