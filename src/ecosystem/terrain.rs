@@ -8,7 +8,7 @@
 //! ```toml
 //! [terrain]
 //! size = [400.0, 400.0]     # x and z extent (m)
-//! resolution = 257          # height samples per side (noise; a heightmap is resampled to it when given)
+//! resolution = 257          # height samples per side (default 257; a heightmap is resampled to it)
 //! material = "soil"         # material of the terrain mesh
 //! moisture_map = "wet.png"  # optional greyscale map (white = wet) instead of flow accumulation
 //!
