@@ -35,6 +35,7 @@ use super::{BuildReport, InstancesDesc, LoadedScene, SceneError};
 use crate::accel::{Blas, Instance};
 use crate::ecosystem::EcosystemFile;
 use crate::geometry::Mesh;
+use crate::lod::LodChain;
 use crate::lsystem::LSystem;
 use crate::render::camera::Camera;
 use crate::render::sampler::mix64;
@@ -58,20 +59,23 @@ pub struct LodStats {
 /// Material slots of generated plants, in slot order.
 const PLANT_SLOTS: [&str; 3] = ["bark", "leaf", "flower"];
 
-/// Levels of an imported mesh.
+/// Most levels a chain gets (each about half the triangles of the last).
+pub const MAX_LEVELS: usize = 6;
+
+/// Levels of an imported mesh: quadric simplification.
 pub fn lod_levels_for_mesh(mesh: Mesh) -> Vec<Level> {
-    vec![Level { mesh, error: 0.0 }]
+    LodChain::from_mesh(&mesh, MAX_LEVELS).levels
 }
 
-/// Levels of a generated plant.
+/// Levels of a generated plant: the same string re-tessellated coarser,
+/// thin branches pruned, leaves thinned with area compensation.
 fn lod_levels_for_plant(
     lsys: &LSystem,
     string: &crate::lsystem::ModuleString,
 ) -> Result<Vec<Level>, String> {
-    let (mesh, _) = lsys
-        .mesh(string, &crate::lsystem::geometry::Detail::full())
-        .map_err(|e| e.to_string())?;
-    Ok(vec![Level { mesh, error: 0.0 }])
+    LodChain::from_lsystem(lsys, string, MAX_LEVELS)
+        .map(|c| c.levels)
+        .map_err(|e| e.to_string())
 }
 
 /// Scales every level so the finest is `height` tall (its base stays put).

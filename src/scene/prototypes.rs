@@ -7,16 +7,9 @@
 //! grammar, scaled so that its height is the species' `max_height`), or
 //! from the terrain (`terrain`).
 
-use crate::geometry::Mesh;
+pub use crate::lod::LodLevel as Level;
 use crate::render::camera::Camera;
 use glam::{Affine3A, Vec3};
-
-/// One level of a prototype: a mesh and its object-space geometric error.
-#[derive(Clone, Debug)]
-pub struct Level {
-    pub mesh: Mesh,
-    pub error: f32,
-}
 
 /// Unique geometry, shared by every instance of it.
 #[derive(Clone, Debug)]
@@ -24,6 +17,8 @@ pub struct Prototype {
     pub name: String,
     /// Finest first; errors non-decreasing.
     pub levels: Vec<Level>,
+    /// The levels' errors, for selection without touching the meshes.
+    pub errors: Vec<f32>,
     /// Material index of each mesh slot.
     pub slot_materials: Vec<u32>,
     /// Object-space bounding sphere of the finest level.
@@ -40,15 +35,12 @@ impl Prototype {
         let center = 0.5 * (lo + hi);
         Prototype {
             name,
+            errors: levels.iter().map(|l| l.error).collect(),
             levels,
             slot_materials,
             center,
             radius: 0.5 * (hi - lo).length(),
         }
-    }
-
-    pub fn errors(&self) -> Vec<f32> {
-        self.levels.iter().map(|l| l.error).collect()
     }
 }
 
@@ -91,14 +83,5 @@ pub fn choose_level(
         .max(m.z_axis.length());
     let center = world_from_object.transform_point3(proto.center);
     let distance = ((center - camera.position).length() - proto.radius * scale).max(0.0);
-    let footprint = camera.pixel_footprint(distance);
-    let mut chosen = 0;
-    for (i, l) in proto.levels.iter().enumerate() {
-        if l.error * scale <= policy.pixel_error * footprint {
-            chosen = i;
-        } else {
-            break;
-        }
-    }
-    chosen
+    crate::lod::select_level(&proto.errors, scale, distance, camera, policy.pixel_error)
 }
