@@ -173,11 +173,20 @@ fn species_grow_into_height_normalised_prototypes_on_the_terrain() {
     // The terrain plus the plants.
     assert!(m.instances > 10, "{}", m.instances);
     assert!(report.lod.effective_triangles_full > m.unique_triangles);
-    // Every plant prototype (BLAS 1..) is 2 m tall before its instance scale.
-    for sm in &world.shading[1..] {
-        let (lo, hi) = sm.mesh.bounds().unwrap();
-        assert!((hi.y - lo.y - 2.0).abs() < 1e-3, "{lo} {hi}");
-    }
+    // Plant prototypes (BLAS 1..) are scaled so the finest level is 2 m
+    // tall; coarser levels (pruned tips, enlarged leaves) stay close.
+    let heights: Vec<f32> = world.shading[1..]
+        .iter()
+        .map(|sm| {
+            let (lo, hi) = sm.mesh.bounds().unwrap();
+            hi.y - lo.y
+        })
+        .collect();
+    assert!(
+        heights.iter().any(|&h| (h - 2.0).abs() < 1e-3),
+        "{heights:?}"
+    );
+    assert!(heights.iter().all(|&h| h > 1.5 && h < 2.5), "{heights:?}");
     // Plants stand inside the terrain's extent.
     let b = world.accel.bounds();
     assert!(b.min.x >= -16.5 && b.max.x <= 16.5, "{b:?}");
