@@ -11,6 +11,17 @@
 //! normalised, so a hit distance in instance space is the world distance in
 //! units of the world direction.
 //!
+//! Both levels are built with obvhs (PLOC, reinsertion, SAH leaf collapse)
+//! and then converted to our own layout (`wide.rs`): 8-wide nodes of 96
+//! bytes with child boxes quantised to 8 bits per plane, tested all at once
+//! with AVX2 + FMA (`traverse.rs`, detected once at build, portable fallback
+//! otherwise), BLAS leaves of up to two blocks of 4 triangles in SoA
+//! (precomputed-edge Möller–Trumbore), TLAS leaves of up to 6 instance
+//! indices. Traversal is ordered (children sorted by entry distance) with a
+//! stack sized from the tree depth. [`reference`] keeps obvhs's own closure
+//! traversal for comparison; [`forest`] makes the synthetic forest the
+//! benches use.
+//!
 //! ```
 //! use glam::{Affine3A, Vec3, Vec3A};
 //! use sylva::accel::{Blas, Instance, Ray, Scene};
