@@ -534,3 +534,27 @@ fn memory_report_counts() {
     let b = scene.bounds();
     assert!((b.max.x - 19.0).abs() < 1e-5 && b.min.x.abs() < 1e-5);
 }
+
+#[test]
+fn builds_and_hits_are_deterministic() {
+    // Enough instances for obvhs's PLOC to go parallel.
+    let tree = sylva::accel::forest::tree(3, 600);
+    let build = || {
+        let blas = vec![Blas::build(&tree.positions, &tree.triangles)];
+        Scene::build(blas, sylva::accel::forest::instances(9, 20_000, 300.0, 1), vec![])
+    };
+    let (a, b) = (build(), build());
+    assert_eq!(a.memory(), b.memory());
+    let eye = Vec3::new(150.0, 1.7, 150.0);
+    let rays = sylva::accel::forest::camera_rays(64, 32, eye, eye + Vec3::X, 60.0);
+    let mut hits = 0;
+    for r in &rays {
+        let (ha, hb) = (a.intersect(r), b.intersect(r));
+        assert_eq!(
+            (ha.t.to_bits(), ha.instance, ha.prim),
+            (hb.t.to_bits(), hb.instance, hb.prim)
+        );
+        hits += ha.is_hit() as usize;
+    }
+    assert!(hits > 100, "{hits} hits");
+}
