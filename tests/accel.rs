@@ -541,7 +541,11 @@ fn builds_and_hits_are_deterministic() {
     let tree = sylva::accel::forest::tree(3, 600);
     let build = || {
         let blas = vec![Blas::build(&tree.positions, &tree.triangles)];
-        Scene::build(blas, sylva::accel::forest::instances(9, 20_000, 300.0, 1), vec![])
+        Scene::build(
+            blas,
+            sylva::accel::forest::instances(9, 20_000, 300.0, 1),
+            vec![],
+        )
     };
     let (a, b) = (build(), build());
     assert_eq!(a.memory(), b.memory());
