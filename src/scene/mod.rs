@@ -280,6 +280,7 @@ pub fn build(
     };
 
     // --- Prototypes and their placements ---
+    let lod_enabled = overrides.lod.unwrap_or(f.lod.enabled);
     let mut protos: Vec<Prototype> = Vec::new();
     let mut instances: Vec<Instance> = Vec::new();
     for (mi, desc) in f.meshes.iter().enumerate() {
@@ -309,7 +310,7 @@ pub fn build(
         let proto = protos.len() as u32;
         protos.push(Prototype::new(
             name,
-            plants::lod_levels_for_mesh(mesh),
+            plants::lod_levels_for_mesh(mesh, lod_enabled),
             slot_materials,
         ));
         if desc.place.unwrap_or(true) {
@@ -324,7 +325,14 @@ pub fn build(
         }
     }
     lap(&mut report, "meshes");
-    plants::add_ecosystem(scene, &lookup, &mut protos, &mut instances, &mut report)?;
+    plants::add_ecosystem(
+        scene,
+        &lookup,
+        &mut protos,
+        &mut instances,
+        &mut report,
+        lod_enabled,
+    )?;
     lap(&mut report, "plants (grow, simulate or place)");
     for set in &f.instance_sets {
         plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
@@ -363,7 +371,7 @@ pub fn build(
 
     // --- Level of detail per instance; BLAS only for the levels in use ---
     let policy = LodPolicy {
-        enabled: overrides.lod.unwrap_or(f.lod.enabled),
+        enabled: lod_enabled,
         pixel_error: f.lod.pixel_error,
     };
     let (shading, blases, stats) =

@@ -62,9 +62,14 @@ const PLANT_SLOTS: [&str; 3] = ["bark", "leaf", "flower"];
 /// Most levels a chain gets (each about half the triangles of the last).
 pub const MAX_LEVELS: usize = 6;
 
-/// Levels of an imported mesh: quadric simplification.
-pub fn lod_levels_for_mesh(mesh: Mesh) -> Vec<Level> {
-    LodChain::from_mesh(&mesh, MAX_LEVELS).levels
+/// Levels of an imported mesh: quadric simplification (only the mesh
+/// itself when level of detail is off).
+pub fn lod_levels_for_mesh(mesh: Mesh, lod: bool) -> Vec<Level> {
+    if lod {
+        LodChain::from_mesh(&mesh, MAX_LEVELS).levels
+    } else {
+        vec![Level { mesh, error: 0.0 }]
+    }
 }
 
 /// Levels of a generated plant: the same string re-tessellated coarser,
@@ -72,7 +77,14 @@ pub fn lod_levels_for_mesh(mesh: Mesh) -> Vec<Level> {
 fn lod_levels_for_plant(
     lsys: &LSystem,
     string: &crate::lsystem::ModuleString,
+    lod: bool,
 ) -> Result<Vec<Level>, String> {
+    if !lod {
+        let (mesh, _) = lsys
+            .mesh(string, &crate::lsystem::geometry::Detail::full())
+            .map_err(|e| e.to_string())?;
+        return Ok(vec![Level { mesh, error: 0.0 }]);
+    }
     LodChain::from_lsystem(lsys, string, MAX_LEVELS)
         .map(|c| c.levels)
         .map_err(|e| e.to_string())
@@ -104,6 +116,7 @@ pub fn add_ecosystem(
     protos: &mut Vec<Prototype>,
     instances: &mut Vec<Instance>,
     report: &mut BuildReport,
+    lod: bool,
 ) -> Result<(), SceneError> {
     let f = &scene.file;
     if f.terrain.is_none() && f.species.is_empty() {
@@ -176,7 +189,9 @@ pub fn add_ecosystem(
         .push(Instance::new(&Affine3A::IDENTITY, terrain_proto).expect("identity is invertible"));
 
     // --- Species variants: grown in parallel, deterministically by seed ---
-    let seed = f.render.get_ref().seed ^ eco_file.simulation.seed.rotate_left(17);
+    // Geometry depends on the simulation seed only: `--seed` changes the
+    // sampling, never the plants.
+    let seed = mix64(eco_file.simulation.seed ^ 0x5EED_0F_91A7);
     let mut first_proto = Vec::with_capacity(f.species.len());
     let mut jobs: Vec<(usize, u16)> = Vec::new();
     for (si, sp) in eco.species.iter().enumerate() {
@@ -205,13 +220,13 @@ pub fn add_ecosystem(
                     let string = lsys.derive(None, s).map_err(|e| {
                         scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name))
                     })?;
-                    lod_levels_for_plant(&lsys, &string).map_err(|e| {
+                    lod_levels_for_plant(&lsys, &string, lod).map_err(|e| {
                         scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name))
                     })?
                 }
                 (None, Some(m)) => {
                     let (mesh, _, _) = super::load_mesh(&scene.resolve(m))?;
-                    lod_levels_for_mesh(mesh)
+                    lod_levels_for_mesh(mesh, lod)
                 }
                 _ => {
                     return Err(scene.error_at(
