@@ -198,6 +198,31 @@ impl Pool {
             };
             return Ok(v);
         }
+        // Fast path: `l*r`, `x-1`, `w/2`... (two leaves and an arithmetic
+        // op) skip the stack machine and its initialisation.
+        if let [a, b, op] = ops {
+            let leaf = |o: &Op| match *o {
+                Op::Const(c) => Some(c),
+                Op::Var(i) => Some(vars[i as usize]),
+                _ => None,
+            };
+            if let (Some(x), Some(y)) = (leaf(a), leaf(b)) {
+                let v = match op {
+                    Op::Add => Some(x + y),
+                    Op::Sub => Some(x - y),
+                    Op::Mul => Some(x * y),
+                    Op::Div if y != 0.0 => Some(x / y),
+                    _ => None,
+                };
+                if let Some(v) = v {
+                    return if v.is_finite() {
+                        Ok(v)
+                    } else {
+                        Err(EvalError::NotFinite)
+                    };
+                }
+            }
+        }
         self.eval_stack(ops, vars, rng)
     }
 
