@@ -193,32 +193,18 @@ impl LSystem {
         if total_params > u32::MAX as usize {
             return Err(self.too_many(step, total));
         }
-        dst.syms.resize(total, 0);
-        dst.starts.resize(total + 1, 0);
-        dst.params.resize(total_params, 0.0);
-        dst.starts[total] = total_params as u32;
-        let mut jobs = Vec::with_capacity(nchunks);
-        let (mut syms, mut starts, mut params) = (
-            &mut dst.syms[..],
-            &mut dst.starts[..total],
-            &mut dst.params[..],
-        );
-        let mut pbase = 0u32;
+        // Concatenate in order. One sequential pass: memory bandwidth bound,
+        // and unlike a parallel copy into a resized buffer it writes every
+        // byte once (no zero fill first).
+        dst.syms.reserve(total);
+        dst.starts.reserve(total);
+        dst.params.reserve(total_params);
         for c in chunks {
-            let (s, rs) = syms.split_at_mut(c.len());
-            let (st, rst) = starts.split_at_mut(c.len());
-            let (p, rp) = params.split_at_mut(c.params.len());
-            jobs.push((s, st, p, c, pbase));
-            pbase += c.params.len() as u32;
-            (syms, starts, params) = (rs, rst, rp);
+            let base = dst.params.len() as u32;
+            dst.syms.extend_from_slice(&c.syms);
+            dst.params.extend_from_slice(&c.params);
+            dst.starts.extend(c.starts[1..].iter().map(|&o| o + base));
         }
-        jobs.into_par_iter().for_each(|(s, st, p, c, base)| {
-            s.copy_from_slice(&c.syms);
-            p.copy_from_slice(&c.params);
-            for (d, &o) in st.iter_mut().zip(&c.starts[..c.len()]) {
-                *d = o + base;
-            }
-        });
         Ok(())
     }
 
