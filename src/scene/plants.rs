@@ -191,7 +191,7 @@ pub fn add_ecosystem(
     // --- Species variants: grown in parallel, deterministically by seed ---
     // Geometry depends on the simulation seed only: `--seed` changes the
     // sampling, never the plants.
-    let seed = mix64(eco_file.simulation.seed ^ 0x5EED_0F_91A7);
+    let seed = mix64(eco_file.simulation.seed ^ 0x005E_ED0F_91A7);
     let mut first_proto = Vec::with_capacity(f.species.len());
     let mut jobs: Vec<(usize, u16)> = Vec::new();
     for (si, sp) in eco.species.iter().enumerate() {
