@@ -56,9 +56,22 @@ impl ClosestPoint {
     /// Squared distance from `p` to the closest triangle (infinite when
     /// there are none).
     pub fn distance_squared(&self, p: Vec3) -> f32 {
+        self.closest(p, u32::MAX).0
+    }
+
+    /// Squared distance from `p` to the closest triangle and that
+    /// triangle's index; `hint` (a triangle index, or `u32::MAX`) seeds the
+    /// bound: the previous answer for a nearby point prunes most of the
+    /// tree.
+    pub fn closest(&self, p: Vec3, hint: u32) -> (f32, u32) {
         let mut best = f32::INFINITY;
+        let mut best_tri = u32::MAX;
         if self.nodes.is_empty() {
-            return best;
+            return (best, best_tri);
+        }
+        if let Some(t) = self.tris.get(hint as usize) {
+            best = point_triangle_distance_squared(p, t);
+            best_tri = hint;
         }
         // Depth is bounded by the median split: 64 levels is far beyond
         // any mesh that fits in memory.
@@ -72,8 +85,12 @@ impl ClosestPoint {
             }
             if n.count > 0 {
                 let s = n.first as usize;
-                for t in &self.tris[s..s + n.count as usize] {
-                    best = best.min(point_triangle_distance_squared(p, t));
+                for (k, t) in self.tris[s..s + n.count as usize].iter().enumerate() {
+                    let d = point_triangle_distance_squared(p, t);
+                    if d < best {
+                        best = d;
+                        best_tri = (s + k) as u32;
+                    }
                 }
                 continue;
             }
@@ -86,15 +103,23 @@ impl ClosestPoint {
                 let c = self.nodes[r as usize];
                 box_distance_squared(p, c.lo, c.hi)
             };
-            // Push the farther child first so the nearer is visited next.
-            let (near, far) = if dl <= dr { (l, r) } else { (r, l) };
-            if sp + 2 <= stack.len() {
+            // Push the farther child first so the nearer is visited next;
+            // children already beyond the bound are not pushed at all.
+            let (near, far, dn, df) = if dl <= dr {
+                (l, r, dl, dr)
+            } else {
+                (r, l, dr, dl)
+            };
+            if df < best && sp < stack.len() {
                 stack[sp] = far;
-                stack[sp + 1] = near;
-                sp += 2;
+                sp += 1;
+            }
+            if dn < best && sp < stack.len() {
+                stack[sp] = near;
+                sp += 1;
             }
         }
-        best
+        (best, best_tri)
     }
 }
 
@@ -260,9 +285,16 @@ pub fn max_distance(points: &[Vec3], target: &ClosestPoint) -> f32 {
     points
         .par_chunks(4096)
         .map(|c| {
-            c.iter()
-                .map(|&p| target.distance_squared(p))
-                .fold(0.0f32, f32::max)
+            // Samples come in mesh order, so neighbours are close: each
+            // query starts from the previous one's triangle.
+            let mut hint = u32::MAX;
+            let mut worst = 0.0f32;
+            for &p in c {
+                let (d, t) = target.closest(p, hint);
+                hint = t;
+                worst = worst.max(d);
+            }
+            worst
         })
         .reduce(|| 0.0, f32::max)
         .sqrt()
