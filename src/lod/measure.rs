@@ -56,14 +56,16 @@ impl ClosestPoint {
     /// Squared distance from `p` to the closest triangle (infinite when
     /// there are none).
     pub fn distance_squared(&self, p: Vec3) -> f32 {
-        self.closest(p, u32::MAX).0
+        self.closest(p, u32::MAX, 0.0).0
     }
 
     /// Squared distance from `p` to the closest triangle and that
     /// triangle's index; `hint` (a triangle index, or `u32::MAX`) seeds the
     /// bound: the previous answer for a nearby point prunes most of the
-    /// tree.
-    pub fn closest(&self, p: Vec3, hint: u32) -> (f32, u32) {
+    /// tree. The search stops as soon as a triangle within
+    /// `sqrt(enough)` is found (0: the exact closest), which is all a
+    /// maximum over many points needs.
+    pub fn closest(&self, p: Vec3, hint: u32, enough: f32) -> (f32, u32) {
         let mut best = f32::INFINITY;
         let mut best_tri = u32::MAX;
         if self.nodes.is_empty() {
@@ -72,6 +74,9 @@ impl ClosestPoint {
         if let Some(t) = self.tris.get(hint as usize) {
             best = point_triangle_distance_squared(p, t);
             best_tri = hint;
+            if best <= enough {
+                return (best, best_tri);
+            }
         }
         // Depth is bounded by the median split: 64 levels is far beyond
         // any mesh that fits in memory.
@@ -91,6 +96,9 @@ impl ClosestPoint {
                         best = d;
                         best_tri = (s + k) as u32;
                     }
+                }
+                if best <= enough {
+                    break;
                 }
                 continue;
             }
@@ -286,11 +294,12 @@ pub fn max_distance(points: &[Vec3], target: &ClosestPoint) -> f32 {
         .par_chunks(4096)
         .map(|c| {
             // Samples come in mesh order, so neighbours are close: each
-            // query starts from the previous one's triangle.
+            // query starts from the previous one's triangle, and stops once
+            // the point is known not to raise the maximum.
             let mut hint = u32::MAX;
             let mut worst = 0.0f32;
             for &p in c {
-                let (d, t) = target.closest(p, hint);
+                let (d, t) = target.closest(p, hint, worst);
                 hint = t;
                 worst = worst.max(d);
             }

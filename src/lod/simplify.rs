@@ -95,6 +95,37 @@ impl Quadric {
     }
 }
 
+/// A multiplicative hash for integer cell keys (the default SipHash is
+/// several times slower and needs no protection from adversaries here).
+#[derive(Clone, Copy, Default)]
+struct FastHash;
+
+impl std::hash::BuildHasher for FastHash {
+    type Hasher = FastHasher;
+    fn build_hasher(&self) -> FastHasher {
+        FastHasher(0)
+    }
+}
+
+struct FastHasher(u64);
+
+impl std::hash::Hasher for FastHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_i64(&mut self, x: i64) {
+        self.write_u64(x as u64);
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
 /// Progressive simplification state: run it to a triangle count, take a
 /// snapshot, run it further.
 pub struct Simplifier {
@@ -120,28 +151,34 @@ impl Simplifier {
         // -- Weld positions within a tolerance ----------------------------
         // Seams are rarely bit-identical (cos(2 pi) is not 1 in floats):
         // points closer than 1e-6 of the bounding diagonal are one vertex,
-        // found by hashing cells of that size and looking in the 27 around.
+        // found through a hash of grid cells.
         let eps = mesh
             .bounds()
             .map_or(0.0, |(lo, hi)| (hi - lo).length() * 1e-6)
             .max(f32::MIN_POSITIVE);
-        let cell = |p: Vec3| (p / eps).floor().as_i64vec3().to_array();
-        let mut map: HashMap<[i64; 3], Vec<u32>> = HashMap::with_capacity(mesh.positions.len());
+        // Cells twice the tolerance: a point's neighbours within `eps` lie
+        // in at most 2 cells per axis, so at most 8 lookups.
+        let inv = 0.5 / eps;
+        let cell = |x: f32| (x * inv).floor() as i64;
+        let mut map: HashMap<[i64; 3], Vec<u32>, FastHash> =
+            HashMap::with_capacity_and_hasher(mesh.positions.len(), FastHash);
         let mut remap = Vec::with_capacity(mesh.positions.len());
         let mut pos: Vec<Vec3> = Vec::new();
         let mut rep = Vec::new();
         for (i, p) in mesh.positions.iter().enumerate() {
-            let c = cell(*p);
+            let lo = (*p - eps).to_array().map(cell);
+            let hi = (*p + eps).to_array().map(cell);
             let mut found = None;
-            'search: for dz in -1..=1 {
-                for dy in -1..=1 {
-                    for dx in -1..=1 {
-                        if let Some(ids) = map.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) {
-                            for &id in ids {
-                                if pos[id as usize].distance_squared(*p) <= eps * eps {
-                                    found = Some(id);
-                                    break 'search;
-                                }
+            'search: for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        let Some(ids) = map.get(&[x, y, z]) else {
+                            continue;
+                        };
+                        for &id in ids {
+                            if pos[id as usize].distance_squared(*p) <= eps * eps {
+                                found = Some(id);
+                                break 'search;
                             }
                         }
                     }
@@ -151,7 +188,7 @@ impl Simplifier {
                 pos.push(*p);
                 rep.push(i as u32);
                 let id = (pos.len() - 1) as u32;
-                map.entry(c).or_default().push(id);
+                map.entry(p.to_array().map(cell)).or_default().push(id);
                 id
             });
             remap.push(id);
