@@ -446,3 +446,24 @@ fn tiny_inputs_give_a_single_level() {
     let (m, e) = simplify(&Mesh::default(), 10);
     assert!(m.triangles.is_empty() && e == 0.0);
 }
+
+#[test]
+fn selected_level_never_gets_finer_with_distance() {
+    // On a real chain: farther instances take the same or a coarser level,
+    // every level is reached, and a 2x bigger instance at 2x the distance
+    // takes the same level as the original.
+    let c = plant("abop_fig_2_6_monopodial.lsys", 1);
+    let e = c.errors();
+    let cam = Camera::new(Vec3::ZERO, Vec3::Z, Vec3::Y, 45.0, 640, 360, 0.0, 1.0);
+    let mut last = 0;
+    let mut seen = vec![false; e.len()];
+    for k in 0..400 {
+        let d = 0.5 * 1.05f32.powi(k);
+        let l = select_level(&e, 1.0, d, &cam, 1.0);
+        assert!(l >= last, "distance {d}: level {l} after {last}");
+        assert_eq!(select_level(&e, 2.0, 2.0 * d, &cam, 1.0), l, "distance {d}");
+        seen[l] = true;
+        last = l;
+    }
+    assert!(seen.iter().all(|&s| s), "{e:?} {seen:?}");
+}
