@@ -5,6 +5,7 @@
 //! -> `lod` -> `accel` (BVH) -> `render` (integrators) -> `output` (images).
 
 pub mod accel;
+pub mod bench;
 pub mod ecosystem;
 pub mod geometry;
 pub mod lsystem;

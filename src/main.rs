@@ -26,6 +26,10 @@ enum Command {
     Grow(cli::lsys::GrowArgs),
     /// Grow an ecosystem file's plants and write them as an instance file.
     Simulate(cli::simulate::SimulateArgs),
+    /// Sweep the instance count and measure build, memory and ray throughput.
+    Bench(cli::bench::BenchArgs),
+    /// Trace a file of rays against a scene and write the hit distances.
+    Trace(cli::trace::TraceArgs),
 }
 
 fn main() {
@@ -35,6 +39,8 @@ fn main() {
         Command::Derive(a) => cli::lsys::derive(a),
         Command::Grow(a) => cli::lsys::grow(a),
         Command::Simulate(a) => cli::simulate::run(a),
+        Command::Bench(a) => cli::bench::run(a),
+        Command::Trace(a) => cli::trace::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

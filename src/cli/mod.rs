@@ -1,8 +1,10 @@
 //! Command-line front end: argument parsing and progress only.
 
+pub mod bench;
 pub mod lsys;
 pub mod render;
 pub mod simulate;
+pub mod trace;
 
 use indicatif::{ProgressBar, ProgressStyle};
 

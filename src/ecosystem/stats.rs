@@ -321,7 +321,7 @@ pub fn plot_map(plants: &[Plant], species: &[Species], terrain: &Terrain, width:
     img
 }
 
-fn palette(i: usize) -> Rgb<u8> {
+pub(crate) fn palette(i: usize) -> Rgb<u8> {
     const P: [[u8; 3]; 8] = [
         [31, 119, 180],
         [44, 160, 44],
@@ -369,20 +369,20 @@ fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
     }
 }
 
-fn hline(img: &mut RgbImage, x0: u32, x1: u32, y: u32, c: Rgb<u8>) {
+pub(crate) fn hline(img: &mut RgbImage, x0: u32, x1: u32, y: u32, c: Rgb<u8>) {
     for x in x0..=x1 {
         put(img, x as i64, y as i64, c);
     }
 }
 
-fn vline(img: &mut RgbImage, x: u32, y0: u32, y1: u32, c: Rgb<u8>) {
+pub(crate) fn vline(img: &mut RgbImage, x: u32, y0: u32, y1: u32, c: Rgb<u8>) {
     for y in y0..=y1 {
         put(img, x as i64, y as i64, c);
     }
 }
 
 /// A 2-pixel-wide line.
-fn line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), c: Rgb<u8>) {
+pub(crate) fn line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), c: Rgb<u8>) {
     let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).max(1);
     for k in 0..=steps {
         let t = k as f32 / steps as f32;
@@ -446,11 +446,11 @@ fn glyph(ch: char) -> [u8; 5] {
 
 const SCALE: u32 = 2;
 
-fn text_width(s: &str) -> u32 {
+pub(crate) fn text_width(s: &str) -> u32 {
     s.chars().count() as u32 * 4 * SCALE
 }
 
-fn text(img: &mut RgbImage, x: u32, y: u32, s: &str, c: Rgb<u8>) {
+pub(crate) fn text(img: &mut RgbImage, x: u32, y: u32, s: &str, c: Rgb<u8>) {
     for (k, ch) in s.chars().enumerate() {
         let g = glyph(ch);
         let gx = x + k as u32 * 4 * SCALE;

@@ -1,0 +1,209 @@
+//! Ray replay (`sylva trace`): a batch of rays from a file, traced against
+//! a scene, one result per ray, so hits can be compared ray for ray with
+//! another tracer's.
+//!
+//! **Ray file**: raw little-endian `f32`, six per ray, no header:
+//!
+//! ```text
+//! ox oy oz dx dy dz   ox oy oz dx dy dz   ...      (24 bytes a ray)
+//! ```
+//!
+//! The direction need not be unit length; distances are in its units
+//! (`hit = o + t d`), over `t` in `[0, inf)`.
+//!
+//! **Hit file**: one little-endian `f32` per ray, in order. Closest hit:
+//! the hit's `t`, `+inf` for a miss. Any hit (`--any-hit`): `1.0` when
+//! something is hit, `+inf` for a miss (the any-hit query stops at the
+//! first hit it finds, whose `t` is not the closest and not reported).
+//!
+//! A ray with a NaN or infinite component, or a zero direction, is
+//! *invalid*: it is counted, reported, and written as a miss (`+inf`).
+//!
+//! ```
+//! use sylva::bench::trace::{Mode, parse_rays, trace_rays};
+//! use sylva::accel::Scene;
+//! use sylva::geometry::Analytic;
+//! use glam::Vec3;
+//! let scene = Scene::build(vec![], vec![],
+//!     vec![Analytic::Sphere { center: Vec3::new(0.0, 0.0, -5.0), radius: 1.0 }]);
+//! let bytes: Vec<u8> = [0.0f32, 0.0, 0.0, 0.0, 0.0, -2.0, f32::NAN, 0.0, 0.0, 0.0, 0.0, 1.0]
+//!     .iter().flat_map(|x| x.to_le_bytes()).collect();
+//! let rays = parse_rays(&bytes);
+//! let out = trace_rays(&scene, &rays, Mode::Closest);
+//! assert_eq!((out.hits, out.invalid), (1, 1));
+//! assert!((out.t[0] - 2.0).abs() < 1e-5 && out.t[1] == f32::INFINITY);
+//! ```
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use glam::Vec3A;
+use rayon::prelude::*;
+
+use super::BenchError;
+use crate::accel::{Ray, Scene};
+
+/// Bytes per ray in a ray file.
+pub const RAY_BYTES: u64 = 24;
+/// Rays read and traced per chunk (24 MiB of input).
+pub const CHUNK_RAYS: usize = 1 << 20;
+
+/// Closest hit or any hit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Closest,
+    Any,
+}
+
+/// Results of one batch.
+#[derive(Clone, Debug, Default)]
+pub struct TraceOutput {
+    /// One value per ray (see the module docs).
+    pub t: Vec<f32>,
+    pub hits: u64,
+    pub invalid: u64,
+    /// Time spent tracing (not reading).
+    pub trace_time: Duration,
+}
+
+/// The rays of raw little-endian bytes (a multiple of 24 bytes; a
+/// trailing partial ray is ignored, [`read_rays`] rejects it first).
+pub fn parse_rays(bytes: &[u8]) -> Vec<[f32; 6]> {
+    bytes
+        .chunks_exact(RAY_BYTES as usize)
+        .map(|c| {
+            let mut r = [0f32; 6];
+            for (k, v) in r.iter_mut().enumerate() {
+                *v = f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]]);
+            }
+            r
+        })
+        .collect()
+}
+
+/// Checks a ray file's size: a multiple of 24 bytes. Returns the ray count.
+pub fn check_ray_file(path: &Path) -> Result<u64, BenchError> {
+    let meta = std::fs::metadata(path).map_err(|source| BenchError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let len = meta.len();
+    if len % RAY_BYTES != 0 {
+        return Err(BenchError::Invalid {
+            path: path.to_path_buf(),
+            message: format!(
+                "size {len} bytes is not a multiple of 24 (six little-endian f32 per ray); {} trailing bytes",
+                len % RAY_BYTES
+            ),
+        });
+    }
+    Ok(len / RAY_BYTES)
+}
+
+/// A ray of the file, or None if it is invalid.
+#[inline]
+fn to_ray(r: &[f32; 6]) -> Option<Ray> {
+    let o = Vec3A::new(r[0], r[1], r[2]);
+    let d = Vec3A::new(r[3], r[4], r[5]);
+    (o.is_finite() && d.is_finite() && d != Vec3A::ZERO).then(|| Ray::new(o, d, 0.0, f32::INFINITY))
+}
+
+/// Traces a batch in parallel.
+pub fn trace_rays(scene: &Scene, rays: &[[f32; 6]], mode: Mode) -> TraceOutput {
+    let start = Instant::now();
+    let mut t = vec![f32::INFINITY; rays.len()];
+    let (hits, invalid) = t
+        .par_chunks_mut(4096)
+        .zip(rays.par_chunks(4096))
+        .map(|(out, rays)| {
+            let (mut hits, mut invalid) = (0u64, 0u64);
+            for (o, r) in out.iter_mut().zip(rays) {
+                let Some(ray) = to_ray(r) else {
+                    invalid += 1;
+                    continue;
+                };
+                match mode {
+                    Mode::Closest => {
+                        let h = scene.intersect(&ray);
+                        if h.is_hit() {
+                            *o = h.t;
+                            hits += 1;
+                        }
+                    }
+                    Mode::Any => {
+                        if scene.occluded(&ray) {
+                            *o = 1.0;
+                            hits += 1;
+                        }
+                    }
+                }
+            }
+            (hits, invalid)
+        })
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    TraceOutput {
+        t,
+        hits,
+        invalid,
+        trace_time: start.elapsed(),
+    }
+}
+
+/// Reads a ray file in chunks of [`CHUNK_RAYS`] and traces each chunk, so
+/// memory holds one chunk of rays plus one `f32` per ray.
+pub fn trace_file(scene: &Scene, path: &Path, mode: Mode) -> Result<TraceOutput, BenchError> {
+    let count = check_ray_file(path)?;
+    let io = |source| BenchError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    let mut out = TraceOutput {
+        t: Vec::with_capacity(count as usize),
+        ..TraceOutput::default()
+    };
+    let mut buf = vec![0u8; CHUNK_RAYS * RAY_BYTES as usize];
+    let mut left = count;
+    while left > 0 {
+        let n = (left as usize).min(CHUNK_RAYS);
+        let bytes = &mut buf[..n * RAY_BYTES as usize];
+        file.read_exact(bytes).map_err(io)?;
+        let rays = parse_rays(bytes);
+        let part = trace_rays(scene, &rays, mode);
+        out.t.extend_from_slice(&part.t);
+        out.hits += part.hits;
+        out.invalid += part.invalid;
+        out.trace_time += part.trace_time;
+        left -= n as u64;
+    }
+    Ok(out)
+}
+
+/// Writes one little-endian `f32` per ray, atomically.
+pub fn write_hits(path: &Path, t: &[f32]) -> Result<(), BenchError> {
+    crate::output::write_atomic_with(path, |w| {
+        use std::io::Write;
+        for chunk in t.chunks(1 << 16) {
+            let bytes: Vec<u8> = chunk.iter().flat_map(|x| x.to_le_bytes()).collect();
+            w.write_all(&bytes)?;
+        }
+        Ok(())
+    })
+    .map_err(|source| BenchError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes rays as a ray file (for tests and generators), atomically.
+pub fn write_rays(path: &Path, rays: &[[f32; 6]]) -> Result<(), BenchError> {
+    let bytes: Vec<u8> = rays
+        .iter()
+        .flat_map(|r| r.iter().flat_map(|x| x.to_le_bytes()))
+        .collect();
+    crate::output::write_atomic(path, &bytes).map_err(|source| BenchError::Io {
+        path: PathBuf::from(path),
+        source,
+    })
+}

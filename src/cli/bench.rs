@@ -1,0 +1,163 @@
+//! `sylva bench`: the scaling sweep (see `sylva::bench`), with a progress
+//! bar per step, a table on stdout, and `bench.csv` / `bench.png` in --out.
+//!
+//! ```text
+//! sylva bench --min 1e3 --max 1e7 --steps-per-decade 2 --out bench-out
+//! ```
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+use sylva::bench::{Event, Prototypes, STAGES, SweepConfig};
+
+use super::{human_bytes, progress_bar, with_threads};
+
+/// Arguments of `sylva bench`.
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Smallest instance count (1e3 notation accepted).
+    #[arg(long, default_value = "1e3", value_parser = parse_count)]
+    pub min: u64,
+    /// Largest instance count.
+    #[arg(long, default_value = "1e7", value_parser = parse_count)]
+    pub max: u64,
+    /// Log steps per decade of instance count.
+    #[arg(long, default_value_t = 2)]
+    pub steps_per_decade: u32,
+    /// Output folder for bench.csv and bench.png.
+    #[arg(long, default_value = "bench-out")]
+    pub out: PathBuf,
+    /// Memory limit in bytes (default: 75% of MemTotal).
+    #[arg(long, value_parser = parse_count)]
+    pub memory_limit: Option<u64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Folder of the prototype grammars.
+    #[arg(long, default_value = "ecosystems/plants")]
+    pub plants: PathBuf,
+    /// Use procedural trees instead of the grammars (no files needed).
+    #[arg(long)]
+    pub synthetic: bool,
+    /// Skip the flattened single-level baseline.
+    #[arg(long)]
+    pub no_flat: bool,
+    /// Largest triangle count of the flattened baseline.
+    #[arg(long, default_value = "5e7", value_parser = parse_count)]
+    pub flat_max_triangles: u64,
+    /// Placement seed.
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+}
+
+/// A non-negative whole number, in plain or `1e6` notation.
+pub fn parse_count(s: &str) -> Result<u64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("\"{s}\" is not a number"))?;
+    if !(v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v < 1.8e19) {
+        return Err(format!("\"{s}\" is not a non-negative whole number"));
+    }
+    Ok(v as u64)
+}
+
+pub fn run(args: BenchArgs) -> Result<()> {
+    // Argument checks and the output folder first, before any work.
+    sylva::bench::counts(args.min, args.max, args.steps_per_decade)?;
+    sylva::bench::check_out_dir(&args.out)?;
+    let cfg = SweepConfig {
+        min: args.min,
+        max: args.max,
+        steps_per_decade: args.steps_per_decade,
+        memory_limit: args
+            .memory_limit
+            .or_else(sylva::bench::default_memory_limit)
+            .unwrap_or(4 << 30),
+        prototypes: if args.synthetic {
+            Prototypes::Synthetic
+        } else {
+            Prototypes::Grammars(args.plants.clone())
+        },
+        seed: args.seed,
+        flat_max_triangles: args.flat_max_triangles,
+        flat: !args.no_flat,
+    };
+    eprintln!(
+        "memory limit {} ({} bytes)",
+        human_bytes(cfg.memory_limit),
+        cfg.memory_limit
+    );
+    eprintln!("LOD on/off baseline: skipped (no sylva::lod module in this build)");
+    let result = with_threads(args.threads, || {
+        let mut bar: Option<indicatif::ProgressBar> = None;
+        let r = sylva::bench::run_sweep(&cfg, &mut |e| match e {
+            Event::Step {
+                index,
+                total,
+                count,
+            } => {
+                let b = progress_bar(STAGES.len() as u64, &format!("{}/{}", index + 1, total));
+                b.set_message(format!("{count}"));
+                bar = Some(b);
+            }
+            Event::Stage(s) => {
+                if let Some(b) = &bar {
+                    b.set_position(s as u64);
+                }
+            }
+            Event::Done(row) => {
+                if let Some(b) = bar.take() {
+                    b.finish_and_clear();
+                }
+                eprintln!(
+                    "{:>10} instances: tlas {:.3} s, {:.1} B/inst, primary {:.1} ns/ray, shadow {:.1} ns/ray, path {:.0} samples/s",
+                    row.instances,
+                    row.tlas_build_s,
+                    row.bytes_per_instance,
+                    row.primary_ns(),
+                    row.shadow_ns(),
+                    row.path_samples_per_s
+                );
+            }
+        });
+        if let Some(b) = bar.take() {
+            b.finish_and_clear();
+        }
+        r
+    })??;
+    println!(
+        "prototypes: {} ({} unique triangles, BLAS {} built in {:.3} s); {} threads",
+        result
+            .prototypes
+            .iter()
+            .map(|(n, t)| format!("{n}: {t} tris"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        result.unique_triangles,
+        human_bytes(result.blas_bytes),
+        result.blas_build_s,
+        result.threads
+    );
+    print!("{}", result.table());
+    if let Some(g) = result.time_growth() {
+        println!(
+            "primary time per ray, last step / first step: {g:.2}x (from {} to {} instances)",
+            result.rows.first().map_or(0, |r| r.instances),
+            result.rows.last().map_or(0, |r| r.instances)
+        );
+    }
+    if !result.peak_is_per_step {
+        println!("peak RSS is the process-wide peak (VmHWM could not be reset)");
+    }
+    for n in &result.notes {
+        println!("{n}");
+    }
+    if let Some(s) = &result.stopped {
+        println!("{s}");
+    }
+    let (csv, png) = result.write(&args.out)?;
+    println!("wrote {} and {}", csv.display(), png.display());
+    Ok(())
+}

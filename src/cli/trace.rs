@@ -1,0 +1,79 @@
+//! `sylva trace FILE --rays rays.f32 [--any-hit] [--hits hits.f32]`: ray
+//! replay against a scene file (formats in `sylva::bench::trace`).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::Args;
+use sylva::bench::trace::{self, Mode};
+
+use super::render::check_writable;
+use super::with_threads;
+
+/// Arguments of `sylva trace`.
+#[derive(Args, Debug)]
+pub struct TraceArgs {
+    /// The scene file (TOML).
+    pub file: PathBuf,
+    /// Rays: raw little-endian f32, six per ray (origin xyz, direction xyz).
+    #[arg(long)]
+    pub rays: PathBuf,
+    /// Any-hit queries (shadow rays): writes 1.0 for a hit, inf for a miss.
+    #[arg(long)]
+    pub any_hit: bool,
+    /// Output: one little-endian f32 per ray (hit t, inf for a miss).
+    #[arg(long)]
+    pub hits: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+pub fn run(args: TraceArgs) -> Result<()> {
+    // Cheap checks first: the ray file's size and the output folder.
+    let count = trace::check_ray_file(&args.rays)?;
+    if let Some(h) = &args.hits {
+        check_writable(h)?;
+    }
+    let scene = sylva::scene::load(&args.file)?;
+    let mode = if args.any_hit {
+        Mode::Any
+    } else {
+        Mode::Closest
+    };
+    let (out, build) = with_threads(args.threads, || -> Result<_> {
+        let t0 = Instant::now();
+        let (world, report) = sylva::scene::build(&scene, &Default::default())?;
+        let build = t0.elapsed();
+        for w in &report.warnings {
+            eprintln!("warning: {w}");
+        }
+        let out = trace::trace_file(&world.accel, &args.rays, mode)?;
+        Ok((out, build))
+    })??;
+    let secs = out.trace_time.as_secs_f64();
+    println!(
+        "rays {count}, {} {} ({:.4} of all), invalid (NaN/inf/zero direction, counted as misses) {}",
+        if args.any_hit { "occluded" } else { "hits" },
+        out.hits,
+        out.hits as f64 / count.max(1) as f64,
+        out.invalid
+    );
+    println!(
+        "build {:.3} s, trace {:.3} s, {:.2} Mrays/s ({} mode)",
+        build.as_secs_f64(),
+        secs,
+        count as f64 / secs.max(1e-9) / 1e6,
+        if args.any_hit {
+            "any-hit"
+        } else {
+            "closest-hit"
+        }
+    );
+    if let Some(h) = &args.hits {
+        trace::write_hits(h, &out.t)?;
+        println!("wrote {}", h.display());
+    }
+    Ok(())
+}

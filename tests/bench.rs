@@ -1,0 +1,547 @@
+//! Benchmark and ray-replay tests: `sylva trace` against brute force on a
+//! small scene of meshes, spheres and boxes; NaN rays; bad input to
+//! `sylva trace` and `sylva bench` (clear errors naming the file); a tiny
+//! sweep through the library. Sizes are small: seconds, not minutes.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use glam::{Affine3A, DVec3, EulerRot, Quat, Vec3, Vec3A};
+use rand::RngExt;
+use rand_pcg::Pcg64Mcg;
+use sylva::accel::{Ray, forest};
+use sylva::bench::trace::{self, Mode};
+use sylva::bench::{BenchError, Prototypes, SweepConfig};
+use sylva::geometry::{Analytic, Mesh};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sylva-bench-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn sylva(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(args)
+        .output()
+        .expect("run sylva")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn read_f32s(path: &Path) -> Vec<f32> {
+    std::fs::read(path)
+        .unwrap()
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
+}
+
+const SPHERE_SCENE: &str = r#"
+[render]
+width = 8
+height = 8
+[camera]
+position = [0.0, 0.0, 5.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 40.0
+[[material]]
+name = "grey"
+type = "diffuse"
+color = [0.5, 0.5, 0.5]
+[[sphere]]
+center = [0.0, 0.0, -5.0]
+radius = 1.0
+material = "grey"
+"#;
+
+/// The mesh placements of the brute-force scene: (translate, rotate
+/// degrees about x then y then z, uniform scale).
+const PLACEMENTS: [([f32; 3], [f32; 3], f32); 3] = [
+    ([0.0, -1.0, 0.0], [0.0, 0.0, 0.0], 0.3),
+    ([2.5, -1.0, 1.0], [10.0, 70.0, -5.0], 0.25),
+    ([-2.0, -1.5, -1.5], [0.0, 200.0, 15.0], 0.4),
+];
+
+fn world_from(t: [f32; 3], r: [f32; 3], s: f32) -> Affine3A {
+    let [rx, ry, rz] = r.map(f32::to_radians);
+    Affine3A::from_scale_rotation_translation(
+        Vec3::splat(s),
+        Quat::from_euler(EulerRot::ZYX, rz, ry, rx),
+        Vec3::from(t),
+    )
+}
+
+/// Writes the brute-force scene: a small tree mesh placed three times,
+/// two spheres and a box. Returns the scene file, the world-space
+/// triangles and the analytic shapes.
+fn brute_scene(dir: &Path) -> (PathBuf, Vec<[DVec3; 3]>, Vec<Analytic>) {
+    let tree = forest::tree(3, 400);
+    let mesh = Mesh {
+        positions: tree.positions.clone(),
+        triangles: tree.triangles.clone(),
+        ..Mesh::default()
+    };
+    sylva::geometry::ply::write_ply(&dir.join("tree.ply"), &mesh).unwrap();
+    let mut text = String::from(
+        r#"
+[render]
+width = 8
+height = 8
+[camera]
+position = [0.0, 0.0, 10.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 40.0
+[[material]]
+name = "grey"
+type = "diffuse"
+color = [0.5, 0.5, 0.5]
+[[sphere]]
+center = [1.0, 1.5, 0.5]
+radius = 0.8
+material = "grey"
+[[sphere]]
+center = [-1.5, 0.5, 2.0]
+radius = 0.5
+material = "grey"
+[[box]]
+min = [-0.5, -2.0, -3.0]
+max = [0.5, -0.5, -2.0]
+material = "grey"
+"#,
+    );
+    let mut tris = Vec::new();
+    for (t, r, sc) in PLACEMENTS {
+        text.push_str(&format!(
+            "[[mesh]]\nfile = \"tree.ply\"\nmaterial = \"grey\"\ntranslate = {t:?}\nrotate = {r:?}\nscale = {sc:?}\n"
+        ));
+        let m = world_from(t, r, sc);
+        for tri in &tree.triangles {
+            tris.push(tri.map(|i| m.transform_point3(tree.positions[i as usize]).as_dvec3()));
+        }
+    }
+    let analytic = vec![
+        Analytic::Sphere {
+            center: Vec3::new(1.0, 1.5, 0.5),
+            radius: 0.8,
+        },
+        Analytic::Sphere {
+            center: Vec3::new(-1.5, 0.5, 2.0),
+            radius: 0.5,
+        },
+        Analytic::Box {
+            min: Vec3::new(-0.5, -2.0, -3.0),
+            max: Vec3::new(0.5, -0.5, -2.0),
+        },
+    ];
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    (path, tris, analytic)
+}
+
+/// Möller–Trumbore in f64, without the inside test: (t, the smallest
+/// barycentric, negative outside the triangle).
+fn tri_hit(o: DVec3, d: DVec3, [p0, p1, p2]: [DVec3; 3]) -> Option<(f64, f64)> {
+    let (e1, e2) = (p1 - p0, p2 - p0);
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-300 {
+        return None;
+    }
+    let s = o - p0;
+    let u = s.dot(p) / det;
+    let q = s.cross(e1);
+    let v = d.dot(q) / det;
+    let t = e2.dot(q) / det;
+    (t > 0.0).then_some((t, u.min(v).min(1.0 - u - v)))
+}
+
+/// Brute force closest hit over every triangle and every analytic shape:
+/// (t or inf, whether a triangle passing within 1e-4 of the ray, in
+/// barycentrics, lies at or before that hit: f32 may decide it either way).
+fn brute(ray: &[f32; 6], tris: &[[DVec3; 3]], analytic: &[Analytic]) -> (f64, bool) {
+    let o = DVec3::new(ray[0] as f64, ray[1] as f64, ray[2] as f64);
+    let d = DVec3::new(ray[3] as f64, ray[4] as f64, ray[5] as f64);
+    let mut best = f64::INFINITY;
+    let mut edge_ts = Vec::new();
+    for tri in tris {
+        if let Some((t, margin)) = tri_hit(o, d, *tri) {
+            if margin >= 0.0 && t < best {
+                best = t;
+            }
+            if margin.abs() < 1e-4 {
+                edge_ts.push(t);
+            }
+        }
+    }
+    let r = Ray::new(
+        Vec3A::new(ray[0], ray[1], ray[2]),
+        Vec3A::new(ray[3], ray[4], ray[5]),
+        0.0,
+        f32::INFINITY,
+    );
+    for a in analytic {
+        if let Some((t, _)) = a.intersect(&r) {
+            best = best.min(t as f64);
+        }
+    }
+    let near_edge = edge_ts.iter().any(|&t| t <= best * (1.0 + 1e-4) + 1e-6);
+    (best, near_edge)
+}
+
+/// Rays from a sphere of radius 8 toward points near the centre, with
+/// direction lengths from 0.3 to 3 (t is in those units).
+fn random_rays(n: usize, seed: u64) -> Vec<[f32; 6]> {
+    let mut r = Pcg64Mcg::new(seed as u128 | 1);
+    (0..n)
+        .map(|_| {
+            let o = loop {
+                let p = Vec3::new(
+                    r.random_range(-1.0..1.0f32),
+                    r.random_range(-1.0..1.0),
+                    r.random_range(-1.0..1.0),
+                );
+                if p.length_squared() > 0.01 && p.length_squared() <= 1.0 {
+                    break p.normalize() * 8.0;
+                }
+            };
+            let target = Vec3::new(
+                r.random_range(-3.0..3.0),
+                r.random_range(-2.0..2.0),
+                r.random_range(-3.0..3.0),
+            );
+            let d = (target - o).normalize() * r.random_range(0.3..3.0f32);
+            [o.x, o.y, o.z, d.x, d.y, d.z]
+        })
+        .collect()
+}
+
+#[test]
+fn trace_agrees_with_brute_force_closest_and_any_hit() {
+    let dir = temp_dir("brute");
+    let (scene, tris, analytic) = brute_scene(&dir);
+    let rays = random_rays(3000, 9);
+    let rays_path = dir.join("rays.f32");
+    trace::write_rays(&rays_path, &rays).unwrap();
+    let hits_path = dir.join("hits.f32");
+    let out = sylva(&[
+        "trace",
+        s(&scene),
+        "--rays",
+        s(&rays_path),
+        "--hits",
+        s(&hits_path),
+        "--threads",
+        "2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("rays 3000"), "{stdout}");
+    let got = read_f32s(&hits_path);
+    assert_eq!(got.len(), rays.len());
+    let (mut hits, mut mesh_hits, mut edge_cases) = (0, 0, 0);
+    for (i, ray) in rays.iter().enumerate() {
+        let (want, near_edge) = brute(ray, &tris, &analytic);
+        let g = got[i] as f64;
+        let agree = if want.is_infinite() {
+            g.is_infinite()
+        } else {
+            (g - want).abs() <= 1e-4 * want.max(1.0)
+        };
+        if !agree {
+            assert!(near_edge, "ray {i}: trace {g}, brute force {want}");
+            edge_cases += 1;
+        }
+        if want.is_finite() {
+            hits += 1;
+            if analytic.iter().all(|a| {
+                let r = Ray::new(
+                    Vec3A::new(ray[0], ray[1], ray[2]),
+                    Vec3A::new(ray[3], ray[4], ray[5]),
+                    0.0,
+                    f32::INFINITY,
+                );
+                a.intersect(&r)
+                    .is_none_or(|(t, _)| (t as f64 - want).abs() > 1e-6)
+            }) {
+                mesh_hits += 1;
+            }
+        }
+    }
+    // The scene is hit from many sides, meshes included; edge cases are rare.
+    assert!(
+        hits > 400 && mesh_hits > 100,
+        "{hits} hits, {mesh_hits} on meshes"
+    );
+    assert!(edge_cases <= 3, "{edge_cases}");
+
+    // Any hit: 1.0 exactly where closest hit found something.
+    let any_path = dir.join("any.f32");
+    let out = sylva(&[
+        "trace",
+        s(&scene),
+        "--rays",
+        s(&rays_path),
+        "--hits",
+        s(&any_path),
+        "--any-hit",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let any = read_f32s(&any_path);
+    for (i, (&a, &c)) in any.iter().zip(&got).enumerate() {
+        assert_eq!(a == 1.0, c.is_finite(), "ray {i}");
+        assert!(a == 1.0 || a == f32::INFINITY);
+    }
+}
+
+#[test]
+fn nan_and_degenerate_rays_are_counted_as_misses() {
+    let dir = temp_dir("nan");
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, SPHERE_SCENE).unwrap();
+    let rays = vec![
+        [0.0, 0.0, 0.0, 0.0, 0.0, -2.0], // hits at t = 2 (units of |d| = 2)
+        [f32::NAN, 0.0, 0.0, 0.0, 0.0, -1.0], // NaN origin
+        [0.0, 0.0, 0.0, 0.0, f32::NAN, -1.0], // NaN direction
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],  // zero direction
+        [0.0, 0.0, 0.0, 0.0, 0.0, f32::INFINITY],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 1.0], // misses
+    ];
+    let rays_path = dir.join("rays.f32");
+    trace::write_rays(&rays_path, &rays).unwrap();
+    let hits_path = dir.join("hits.f32");
+    let out = sylva(&[
+        "trace",
+        s(&scene),
+        "--rays",
+        s(&rays_path),
+        "--hits",
+        s(&hits_path),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("rays 6, hits 1"), "{stdout}");
+    assert!(stdout.contains("counted as misses) 4"), "{stdout}");
+    let got = read_f32s(&hits_path);
+    assert!((got[0] - 2.0).abs() < 1e-5, "{got:?}");
+    assert!(got[1..].iter().all(|t| *t == f32::INFINITY), "{got:?}");
+
+    // The library gives the same counts.
+    let world = sylva::scene::build(
+        &sylva::scene::parse(&scene, SPHERE_SCENE.into()).unwrap(),
+        &Default::default(),
+    )
+    .unwrap()
+    .0;
+    let lib = trace::trace_rays(&world.accel, &rays, Mode::Closest);
+    assert_eq!((lib.hits, lib.invalid), (1, 4));
+}
+
+#[test]
+fn ray_file_not_a_multiple_of_24_bytes_is_rejected() {
+    let dir = temp_dir("size");
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, SPHERE_SCENE).unwrap();
+    let rays = dir.join("odd_rays.f32");
+    std::fs::write(&rays, [0u8; 50]).unwrap();
+    let out = sylva(&["trace", s(&scene), "--rays", s(&rays)]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("odd_rays.f32")
+            && err.contains("not a multiple of 24")
+            && err.contains("2 trailing"),
+        "{err}"
+    );
+    assert!(matches!(
+        trace::check_ray_file(&rays),
+        Err(BenchError::Invalid { .. })
+    ));
+    // A missing ray file names itself too.
+    let out = sylva(&["trace", s(&scene), "--rays", s(&dir.join("nope.f32"))]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope.f32"));
+}
+
+#[test]
+fn trace_into_an_unwritable_folder_fails_before_tracing() {
+    let dir = temp_dir("trace-out");
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, SPHERE_SCENE).unwrap();
+    let rays = dir.join("rays.f32");
+    trace::write_rays(&rays, &[[0.0, 0.0, 0.0, 0.0, 0.0, -1.0]]).unwrap();
+    // A folder below a regular file cannot exist, even for root.
+    let blocker = dir.join("a_file");
+    std::fs::write(&blocker, b"x").unwrap();
+    let hits = blocker.join("hits.f32");
+    let out = sylva(&["trace", s(&scene), "--rays", s(&rays), "--hits", s(&hits)]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("hits.f32") && err.contains("not writable"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bench_rejects_max_below_min() {
+    let dir = temp_dir("minmax");
+    let out = sylva(&[
+        "bench",
+        "--min",
+        "1e4",
+        "--max",
+        "1e3",
+        "--out",
+        s(&dir),
+        "--synthetic",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--max (1000) is below --min (10000)"), "{err}");
+    let out = sylva(&["bench", "--min", "-5", "--out", s(&dir)]);
+    assert!(!out.status.success());
+    let out = sylva(&["bench", "--min", "1.5", "--out", s(&dir)]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("whole number"));
+}
+
+#[test]
+fn bench_rejects_a_memory_limit_too_small_for_one_step() {
+    let dir = temp_dir("limit");
+    let out = sylva(&[
+        "bench",
+        "--min",
+        "1000",
+        "--max",
+        "1000",
+        "--memory-limit",
+        "1e6",
+        "--out",
+        s(&dir),
+        "--synthetic",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("memory limit 1000000 bytes is too small to run one step"),
+        "{err}"
+    );
+    assert!(!dir.join("bench.csv").exists());
+}
+
+#[test]
+fn bench_rejects_an_unwritable_out_folder() {
+    let dir = temp_dir("benchout");
+    let blocker = dir.join("a_file");
+    std::fs::write(&blocker, b"x").unwrap();
+    let out_dir = blocker.join("results");
+    let out = sylva(&["bench", "--synthetic", "--out", s(&out_dir)]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("a_file/results"), "{err}");
+}
+
+#[test]
+fn bench_rejects_a_missing_grammar_folder() {
+    let dir = temp_dir("plants");
+    let out = sylva(&[
+        "bench",
+        "--min",
+        "10",
+        "--max",
+        "10",
+        "--plants",
+        s(&dir.join("no_plants_here")),
+        "--out",
+        s(&dir),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no_plants_here") && err.contains("--synthetic"),
+        "{err}"
+    );
+}
+
+/// A two-step sweep through the library: rows, flat memory, the CSV and
+/// the plot.
+#[test]
+fn small_sweep_measures_every_column() {
+    let dir = temp_dir("sweep");
+    let cfg = SweepConfig {
+        min: 100,
+        max: 300,
+        prototypes: Prototypes::Synthetic,
+        ..SweepConfig::default()
+    };
+    let mut steps = 0;
+    let r = sylva::bench::run_sweep(&cfg, &mut |e| {
+        if let sylva::bench::Event::Done(_) = e {
+            steps += 1;
+        }
+    })
+    .unwrap();
+    assert_eq!(steps, 2);
+    assert_eq!(
+        r.rows.iter().map(|r| r.instances).collect::<Vec<_>>(),
+        vec![100, 300]
+    );
+    // forest::tree makes its count to within two triangles.
+    assert!(
+        r.unique_triangles.abs_diff(35_500) <= 6,
+        "{}",
+        r.unique_triangles
+    );
+    for row in &r.rows {
+        // 52-byte records plus the TLAS share (64-byte target).
+        assert!(
+            row.bytes_per_instance >= 52.0 && row.bytes_per_instance <= 80.0,
+            "{}",
+            row.bytes_per_instance
+        );
+        assert!(row.primary_mrays > 0.0 && row.shadow_mrays > 0.0 && row.path_samples_per_s > 0.0);
+        assert!(
+            row.primary_hit_fraction > 0.5,
+            "{}",
+            row.primary_hit_fraction
+        );
+        // The flat copy holds every instance's triangles: thousands of
+        // times the instanced bytes.
+        let flat = row.flat_bytes_per_instance.unwrap();
+        assert!(flat > 100.0 * row.bytes_per_instance, "{flat}");
+    }
+    let (csv, png) = r.write(&dir).unwrap();
+    let text = std::fs::read_to_string(csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3);
+    assert_eq!(lines[0], sylva::bench::CSV_HEADER);
+    let cols = lines[0].split(',').count();
+    assert!(lines[1..].iter().all(|l| l.split(',').count() == cols));
+    assert!(lines[1].starts_with("100,"));
+    let img = image::open(png).unwrap();
+    assert_eq!((img.width(), img.height()), (900, 720));
+
+    // A limit below the first step's need is refused before any step.
+    let tight = SweepConfig {
+        memory_limit: 1_000_000,
+        ..cfg
+    };
+    assert!(matches!(
+        sylva::bench::run_sweep(&tight, &mut |_| {}),
+        Err(BenchError::LimitTooSmall { .. })
+    ));
+}
