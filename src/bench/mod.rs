@@ -8,7 +8,7 @@
 //! (seed, index), [`crate::accel::forest::instances`]: yaw, scale 0.7..1.3)
 //! over a square whose side grows with the count, `side = sqrt(n /
 //! DENSITY)`, so that the density stays constant and what the camera sees
-//! (from the centre of the square, 20 m up, looking down across the forest)
+//! (from the centre of the square, 20 m up, looking 45 degrees down)
 //! is statistically the same at every step: the growth of the time per ray
 //! is the cost of the deeper TLAS alone.
 //!
@@ -443,13 +443,14 @@ pub fn prototype_meshes(p: &Prototypes) -> Result<Vec<(String, Mesh)>, BenchErro
 }
 
 /// The fixed camera over a square of side `side`: from the centre, 20 m up,
-/// looking 35 degrees down across the forest; vertical fov 50 degrees, so
-/// the top rows meet the ground within about 115 m (inside the square from
-/// 10^3 instances on, whose half side is 112 m).
+/// looking 45 degrees down across the forest; vertical fov 50 degrees, so
+/// the top rows meet the ground within 55 m: inside the square from about
+/// 300 instances on (half side 61 m), so every step sees the same kind of
+/// view and no rays escape past the edge.
 pub fn camera(side: f32, width: u32, height: u32) -> Camera {
     let c = side * 0.5;
     let eye = Vec3::new(c, 20.0, c);
-    let target = Vec3::new(c + 27.2, 0.0, c + 9.07);
+    let target = Vec3::new(c + 18.97, 0.0, c + 6.32);
     Camera::new(eye, target, Vec3::Y, 50.0, width, height, 0.0, 1.0)
 }
 
