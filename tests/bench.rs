@@ -91,6 +91,8 @@ fn brute_scene(dir: &Path) -> (PathBuf, Vec<[DVec3; 3]>, Vec<Analytic>) {
 [render]
 width = 8
 height = 8
+[lod]
+enabled = false    # brute force sees the full meshes
 [camera]
 position = [0.0, 0.0, 10.0]
 look_at = [0.0, 0.0, 0.0]

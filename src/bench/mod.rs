@@ -24,8 +24,11 @@
 //! the machine may be shared; times per ray are wall time over all threads. Baseline in the same run: the flattened single-level BVH (every
 //! instance's triangles copied to world space into one BLAS), where its
 //! estimated memory fits under the limit and its triangle count under
-//! `flat_max_triangles`. LOD on/off: there is no `sylva::lod` module in this
-//! build, so that baseline is skipped (the CLI says so).
+//! `flat_max_triangles`. LOD on against off: each prototype gets a
+//! [`crate::lod::LodChain`] (quadric simplification of the grown mesh, up to
+//! 6 levels), each instance the coarsest level whose error projects to at
+//! most one pixel of the 512 x 512 ray batch ([`crate::lod::select_level`]),
+//! and the same rays are traced again.
 //!
 //! **Stopping.** Before each step the memory it needs is estimated as the
 //! current resident set plus `count x` the peak bytes per instance measured
@@ -52,6 +55,7 @@ use rayon::prelude::*;
 
 use crate::accel::{Blas, Hit, Instance, Ray, Scene, forest};
 use crate::geometry::{Analytic, Mesh};
+use crate::lod::{LodChain, select_level};
 use crate::lsystem::{Detail, LSystem};
 use crate::render::camera::Camera;
 use crate::render::light::Light;
@@ -107,6 +111,8 @@ pub struct SweepConfig {
     pub flat_max_triangles: u64,
     /// Run the flattened baseline at all.
     pub flat: bool,
+    /// Run the LOD-on measurement ([`crate::lod`] chains, 1 pixel budget).
+    pub lod: bool,
 }
 
 impl Default for SweepConfig {
@@ -120,6 +126,7 @@ impl Default for SweepConfig {
             seed: 42,
             flat_max_triangles: 50_000_000,
             flat: true,
+            lod: true,
         }
     }
 }
@@ -241,6 +248,10 @@ pub struct Row {
     pub flat_bytes_per_instance: Option<f64>,
     pub flat_primary_mrays: Option<f64>,
     pub flat_shadow_mrays: Option<f64>,
+    pub lod_primary_mrays: Option<f64>,
+    pub lod_shadow_mrays: Option<f64>,
+    /// Triangles summed over instances with LOD on.
+    pub lod_effective_triangles: Option<u64>,
 }
 
 impl Row {
@@ -285,10 +296,10 @@ pub enum Event<'a> {
 }
 
 /// The stages of one step, in order.
-pub const STAGES: [&str; 6] = ["place", "tlas", "primary", "shadow", "path", "flat"];
+pub const STAGES: [&str; 7] = ["place", "tlas", "primary", "shadow", "path", "flat", "lod"];
 
 /// The CSV header (one row per step; empty cells: baseline skipped).
-pub const CSV_HEADER: &str = "instances,side_m,tlas_build_s,blas_build_s,bytes_per_instance,accel_bytes,effective_triangles,rss_bytes,rss_growth_bytes,peak_rss_bytes,primary_mrays,primary_ns_per_ray,primary_hit_fraction,shadow_mrays,shadow_ns_per_ray,path_samples_per_s,flat_build_s,flat_bytes_per_instance,flat_primary_mrays,flat_primary_ns_per_ray,flat_shadow_mrays";
+pub const CSV_HEADER: &str = "instances,side_m,tlas_build_s,blas_build_s,bytes_per_instance,accel_bytes,effective_triangles,rss_bytes,rss_growth_bytes,peak_rss_bytes,primary_mrays,primary_ns_per_ray,primary_hit_fraction,shadow_mrays,shadow_ns_per_ray,path_samples_per_s,flat_build_s,flat_bytes_per_instance,flat_primary_mrays,flat_primary_ns_per_ray,flat_shadow_mrays,lod_primary_mrays,lod_primary_ns_per_ray,lod_shadow_mrays,lod_effective_triangles";
 
 impl SweepResult {
     pub fn to_csv(&self) -> String {
@@ -297,7 +308,7 @@ impl SweepResult {
         s.push('\n');
         for r in &self.rows {
             s.push_str(&format!(
-                "{},{:.1},{:.6},{:.6},{:.3},{},{},{},{},{},{:.4},{:.2},{:.4},{:.4},{:.2},{:.1},{},{},{},{},{}\n",
+                "{},{:.1},{:.6},{:.6},{:.3},{},{},{},{},{},{:.4},{:.2},{:.4},{:.4},{:.2},{:.1},{},{},{},{},{},{},{},{},{}\n",
                 r.instances,
                 r.side_m,
                 r.tlas_build_s,
@@ -319,6 +330,10 @@ impl SweepResult {
                 opt(r.flat_primary_mrays),
                 opt(r.flat_primary_mrays.map(|m| 1e3 / m)),
                 opt(r.flat_shadow_mrays),
+                opt(r.lod_primary_mrays),
+                opt(r.lod_primary_mrays.map(|m| 1e3 / m)),
+                opt(r.lod_shadow_mrays),
+                r.lod_effective_triangles.map(|t| t.to_string()).unwrap_or_default(),
             ));
         }
         s
@@ -327,7 +342,7 @@ impl SweepResult {
     /// A fixed-width table for the terminal.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "{:>10} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9}\n",
+            "{:>10} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>8}\n",
             "instances",
             "tlas s",
             "B/inst",
@@ -338,12 +353,13 @@ impl SweepResult {
             "Mrays/s",
             "path S/s",
             "flat ns",
-            "flat B/i"
+            "flat B/i",
+            "LOD ns"
         );
         let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
         for r in &self.rows {
             s.push_str(&format!(
-                "{:>10} {:>9.3} {:>8.1} {:>9.1} {:>9.1} {:>8.1} {:>8.1} {:>8.2} {:>9.0} {:>9} {:>9}\n",
+                "{:>10} {:>9.3} {:>8.1} {:>9.1} {:>9.1} {:>8.1} {:>8.1} {:>8.2} {:>9.0} {:>9} {:>9} {:>8}\n",
                 r.instances,
                 r.tlas_build_s,
                 r.bytes_per_instance,
@@ -358,6 +374,9 @@ impl SweepResult {
                     .unwrap_or_else(|| "-".into()),
                 r.flat_bytes_per_instance
                     .map(|b| format!("{b:.0}"))
+                    .unwrap_or_else(|| "-".into()),
+                r.lod_primary_mrays
+                    .map(|m| format!("{:.1}", 1e3 / m))
                     .unwrap_or_else(|| "-".into()),
             ));
         }
@@ -578,6 +597,51 @@ pub fn run_sweep(
             .collect(),
         ..SweepResult::default()
     };
+    // LOD chains (quadric simplification of each grown mesh), one BLAS
+    // per level; `lod_base[p]` is the first BLAS of prototype p.
+    let chains: Vec<LodChain> = if cfg.lod {
+        meshes
+            .par_iter()
+            .map(|(_, m)| LodChain::from_mesh(m, 6))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let lod_blas: Vec<Blas> = chains
+        .iter()
+        .flat_map(|c| c.levels.iter())
+        .collect::<Vec<_>>()
+        .par_iter()
+        .map(|l| Blas::build(&l.mesh.positions, &l.mesh.triangles))
+        .collect();
+    let mut lod_base = Vec::new();
+    let mut lod_shading = Vec::new();
+    for c in &chains {
+        lod_base.push(lod_shading.len() as u32);
+        for l in &c.levels {
+            lod_shading.push(ShadingMesh {
+                mesh: l.mesh.clone(),
+                slot_materials: vec![0, 1, 1],
+            });
+        }
+    }
+    let radii: Vec<f32> = meshes
+        .iter()
+        .map(|(_, m)| {
+            m.positions
+                .iter()
+                .fold(0.0f32, |r, p| r.max(Vec2::new(p.x, p.z).length().max(p.y)))
+        })
+        .collect();
+    if cfg.lod {
+        result.notes.push(format!(
+            "LOD on: quadric chains of {:?} levels ({:?} triangles), coarsest level within 1 pixel at {}x{}",
+            chains.iter().map(|c| c.levels.len()).collect::<Vec<_>>(),
+            chains.iter().map(|c| c.triangle_counts()).collect::<Vec<_>>(),
+            RAY_SIDE,
+            RAY_SIDE
+        ));
+    }
     let mut shading: Vec<ShadingMesh> = meshes
         .into_iter()
         .map(|(_, mesh)| ShadingMesh {
@@ -685,8 +749,38 @@ pub fn run_sweep(
         } else {
             Some(flat_baseline(&w, side, &rays))
         };
-        let World { shading: back, .. } = w;
-        shading = back;
+        // --- LOD on: each instance switches to its level's BLAS ---
+        event(Event::Stage(6));
+        let lod = if cfg.lod {
+            let cam = camera(side, RAY_SIDE, RAY_SIDE);
+            let lod_instances: Vec<Instance> = w
+                .accel
+                .instances()
+                .par_iter()
+                .map(|inst| {
+                    let p = inst.blas() as usize;
+                    let m = inst.world_from_instance();
+                    let scale = m.matrix3.x_axis.length();
+                    let centre = Vec3::from(m.translation);
+                    let d = ((centre - cam.position).length() - radii[p] * scale).max(0.0);
+                    let level = select_level(&chains[p].errors(), scale, d, &cam, 1.0);
+                    inst.with_blas(lod_base[p] + level as u32)
+                })
+                .collect();
+            let World { shading: back, .. } = w;
+            shading = back;
+            let accel = Scene::build(lod_blas.clone(), lod_instances, vec![ground(side)]);
+            let tris = accel.memory().effective_triangles;
+            let lw = world(accel, std::mem::take(&mut lod_shading), side);
+            let (p, sh, _) = trace_throughput(&lw, &rays);
+            let World { shading: back, .. } = lw;
+            lod_shading = back;
+            Some((p, sh, tris))
+        } else {
+            let World { shading: back, .. } = w;
+            shading = back;
+            None
+        };
 
         let row = Row {
             instances: n,
@@ -707,6 +801,9 @@ pub fn run_sweep(
             flat_bytes_per_instance: flat.map(|f| f.1 / n as f64),
             flat_primary_mrays: flat.map(|f| f.2),
             flat_shadow_mrays: flat.map(|f| f.3),
+            lod_primary_mrays: lod.map(|l| l.0),
+            lod_shadow_mrays: lod.map(|l| l.1),
+            lod_effective_triangles: lod.map(|l| l.2),
         };
         // Peak bytes per instance of this step (the flat baseline aside),
         // the estimate for the next one.

@@ -43,6 +43,9 @@ pub struct BenchArgs {
     /// Skip the flattened single-level baseline.
     #[arg(long)]
     pub no_flat: bool,
+    /// Skip the LOD-on measurement.
+    #[arg(long)]
+    pub no_lod: bool,
     /// Largest triangle count of the flattened baseline.
     #[arg(long, default_value = "5e7", value_parser = parse_count)]
     pub flat_max_triangles: u64,
@@ -83,13 +86,13 @@ pub fn run(args: BenchArgs) -> Result<()> {
         seed: args.seed,
         flat_max_triangles: args.flat_max_triangles,
         flat: !args.no_flat,
+        lod: !args.no_lod,
     };
     eprintln!(
         "memory limit {} ({} bytes)",
         human_bytes(cfg.memory_limit),
         cfg.memory_limit
     );
-    eprintln!("LOD on/off baseline: skipped (no sylva::lod module in this build)");
     let result = with_threads(args.threads, || {
         let mut bar: Option<indicatif::ProgressBar> = None;
         let r = sylva::bench::run_sweep(&cfg, &mut |e| match e {

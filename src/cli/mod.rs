@@ -1,6 +1,8 @@
 //! Command-line front end: argument parsing and progress only.
 
 pub mod bench;
+pub mod diff;
+pub mod info;
 pub mod lsys;
 pub mod render;
 pub mod simulate;
