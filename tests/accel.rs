@@ -260,7 +260,7 @@ fn two_level_matches_flattened_single_level() {
         if a.is_hit() {
             hits += 1;
             // Normal through the instance vs the flattened geometric normal.
-            let inst = &scene.instances()[a.instance as usize];
+            let inst = &scene.instance(a.instance);
             let (p, t) = &meshes[a.instance as usize % 3];
             let c = t[a.prim as usize].map(|v| p[v as usize]);
             let nl = (c[1] - c[0]).cross(c[2] - c[0]);
@@ -308,7 +308,7 @@ fn rotation_and_nonuniform_scale_give_exact_hits_and_normals() {
         (hit.u - 0.3).abs() < 1e-5 && (hit.v - 0.3).abs() < 1e-5,
         "{hit:?}"
     );
-    let nw = scene.instances()[0].normal_to_world(Vec3::Z);
+    let nw = scene.instance(0).normal_to_world(Vec3::Z);
     assert!((nw - n).length() < 1e-5, "normal {nw} vs {n}");
     // With a shear-free non-uniform scale in the plane the normal must not
     // follow the naive forward transform of z (that is also n here), so check a
@@ -527,7 +527,7 @@ fn memory_report_counts() {
     let scene = Scene::build(blas, inst, vec![]);
     let m = scene.memory();
     assert_eq!(m.instances, 10);
-    assert_eq!(m.instance_bytes, 520);
+    assert_eq!(m.instance_bytes, 500); // 48-byte rows + u16 BLAS index
     assert_eq!(m.unique_triangles, 2);
     assert_eq!(m.effective_triangles, 20);
     assert!(m.tlas_bytes > 0 && m.blas_node_bytes > 0 && m.blas_triangle_bytes > 0);

@@ -509,9 +509,9 @@ fn small_sweep_measures_every_column() {
         r.unique_triangles
     );
     for row in &r.rows {
-        // 52-byte records plus the TLAS share (64-byte target).
+        // 50-byte records plus the TLAS share (64-byte target).
         assert!(
-            row.bytes_per_instance >= 52.0 && row.bytes_per_instance <= 80.0,
+            row.bytes_per_instance >= 50.0 && row.bytes_per_instance <= 80.0,
             "{}",
             row.bytes_per_instance
         );

@@ -197,13 +197,8 @@ fn ecosystem_scenes_build_identically_for_a_seed() {
     let dir = temp_dir("ecosystem-determinism");
     let a = build(&ecosystem_scene(8), &dir).unwrap().0;
     let b = build(&ecosystem_scene(8), &dir).unwrap().0;
-    let rows = |w: &sylva::render::World| {
-        w.accel
-            .instances()
-            .iter()
-            .map(|i| *i.rows())
-            .collect::<Vec<_>>()
-    };
+    let rows =
+        |w: &sylva::render::World| w.accel.instances().map(|i| *i.rows()).collect::<Vec<_>>();
     assert_eq!(rows(&a), rows(&b));
 }
 

@@ -64,7 +64,7 @@ impl Blas {
                 ..params
             };
             let bvh = build_bvh2(&boxes, params, &mut Duration::default());
-            wide::widen(&bvh, false, |prims, tris: &mut Vec<Tri4>| {
+            wide::widen(&bvh, false, 0, |prims, tris: &mut Vec<Tri4>| {
                 let first = tris.len() as u32;
                 for chunk in prims.chunks(4) {
                     let mut b = Tri4::default();

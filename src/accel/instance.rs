@@ -1,4 +1,5 @@
-//! The instance record: 52 bytes, no heap data.
+//! The instance record: 52 bytes, no heap data (a built [`super::Scene`]
+//! stores it as 48-byte rows plus a `u16` BLAS index: 50 bytes).
 //!
 //! An instance stores only what traversal needs: the instance-from-world
 //! affine map as 12 `f32` (a 3x4 row-major matrix) and the index of the BLAS
@@ -73,6 +74,11 @@ impl Instance {
             return Err(AccelError::Singular { det });
         }
         Ok(Instance { rows, blas })
+    }
+
+    /// An instance from stored rows (as [`Instance::rows`] returns them).
+    pub(crate) fn from_parts(rows: [f32; 12], blas: u32) -> Instance {
+        Instance { rows, blas }
     }
 
     /// The BLAS this instance places.

@@ -2,7 +2,8 @@
 //! flat list of analytic primitives.
 //!
 //! * [`Blas`]: one per mesh (per prototype and LOD), built once and shared.
-//! * [`Instance`]: 52 bytes, the instance-from-world 3x4 map and a BLAS index.
+//! * [`Instance`]: 52 bytes, the instance-from-world 3x4 map and a BLAS
+//!   index (stored in a [`Scene`] as 48 + 2 bytes).
 //! * [`Scene`]: the TLAS over instance world bounds, the BLAS list and the
 //!   analytic primitives; [`Scene::intersect`] (closest hit) and
 //!   [`Scene::occluded`] (any hit, for shadow rays).
@@ -43,7 +44,7 @@ mod wide;
 pub use blas::Blas;
 pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
-pub use scene::{LARGE_TLAS, MemoryReport, Scene, TLAS_LEAF_INSTANCES, TlasOptions};
+pub use scene::{LARGE_TLAS, MAX_BLAS, MemoryReport, Scene, TLAS_LEAF_INSTANCES, TlasOptions};
 
 /// A closest-hit record, lean: shading is computed once, after traversal.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -2,16 +2,24 @@
 //! analytic primitives.
 //!
 //! The TLAS has the same 8-wide quantised layout as a BLAS; a leaf is a
-//! range of `tlas_ids` (instance indices, up to [`TLAS_LEAF_INSTANCES`] per
-//! leaf, chosen by obvhs's SAH collapse). Entering an instance costs a ray
+//! range of `tlas_ids` (instance indices, at most [`TLAS_LEAF_INSTANCES`]
+//! per leaf). obvhs builds it with one instance per leaf (PLOC and
+//! reinsertion, no collapse); `wide::widen` then turns every subtree of at
+//! most that many instances into one leaf. Entering an instance costs a ray
 //! transform; its BLAS root node then tests the instance's own box in
-//! instance space (tighter than its world AABB), so a leaf of several
-//! instances still rejects each one by its own bounds.
+//! instance space (tighter than its world AABB).
+//!
+//! Instances are stored as two arrays: the 48-byte instance-from-world rows
+//! (16-byte aligned, what traversal reads) and a `u16` BLAS index each, so
+//! a record is 50 bytes; with the TLAS nodes and its index array a forest
+//! takes about 62 bytes per instance all in.
 
 use std::mem::MaybeUninit;
-use std::time::Duration;
 
-use obvhs::{BvhBuildParams, aabb::Aabb, bvh2::builder::build_bvh2, ray::Ray};
+use glam::Vec3A;
+use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
+use obvhs::ploc::PlocBuilder;
+use obvhs::{BvhBuildParams, aabb::Aabb, ray::Ray};
 use rayon::prelude::*;
 
 use super::traverse::{Entry, Isa, RayK, Scalar, walk};
@@ -19,23 +27,31 @@ use super::wide::{self, INLINE_STACK, Wide, leaf_range};
 use super::{Blas, Hit, Instance};
 use crate::geometry::primitives::Analytic;
 
-/// Instances per TLAS leaf at most (obvhs's SAH collapse picks the size).
-/// Six keeps a 10^5..10^7 forest under 64 bytes per instance all in, at
-/// about the speed of one instance per leaf (measured in benches/traversal.rs).
-pub const TLAS_LEAF_INSTANCES: u32 = 6;
+/// Instances per TLAS leaf at most. Two is as fast as one (measured on
+/// the bench forest: the instances a ray enters barely change) and keeps a
+/// 10^5..10^7 forest under 64 bytes per instance all in; six (the first
+/// layout) entered twice as many instances per ray.
+pub const TLAS_LEAF_INSTANCES: u32 = 2;
 
-/// Above this many instances the TLAS is built with obvhs's very fast preset
-/// (and nodes filled bottom-up), so that 10^7 instances build in seconds.
+/// Most BLAS a scene can hold (the per-instance index is a `u16`).
+pub const MAX_BLAS: usize = u16::MAX as usize;
+
+/// Above this many instances the TLAS is built with obvhs's very fast
+/// preset (PLOC search distance 1, little reinsertion), so that 10^7
+/// instances build in seconds.
 pub const LARGE_TLAS: usize = 1 << 19;
 
 /// How the TLAS is built.
 #[derive(Clone, Copy, Debug)]
 pub struct TlasOptions {
-    /// obvhs preset; `max_prims_per_leaf` (instances per leaf) is clamped to 1..=8.
+    /// obvhs preset (PLOC search distance, sort precision, reinsertion
+    /// ratio; collapse is not used); `max_prims_per_leaf` is the most
+    /// instances per leaf, clamped to 1..=8.
     pub build: BvhBuildParams,
-    /// Merge binary nodes bottom-up to fill wide nodes (fewer bytes, a few
-    /// more nodes visited per ray) instead of opening the largest child
-    /// top-down.
+    /// Merge binary nodes bottom-up to fill wide nodes instead of the
+    /// top-down conversion. Measured on the 10^5 bench forest: the same
+    /// bytes (63 per instance) but about 30% slower traversal, so it is off
+    /// by default and kept for comparison (examples/traversal_probe).
     pub fill_nodes_first: bool,
 }
 
@@ -56,8 +72,7 @@ impl Default for TlasOptions {
 impl TlasOptions {
     /// What [`Scene::build`] uses for `n` instances: the quality preset up
     /// to [`LARGE_TLAS`] instances (10^5 build in about 0.1 CPU-seconds),
-    /// then a very fast build with bottom-up filled nodes (traversal about
-    /// 30% slower, build about 6x faster, fewer bytes).
+    /// then the very fast preset (10^7 in about 7 CPU-seconds).
     pub fn for_instances(n: usize) -> TlasOptions {
         if n <= LARGE_TLAS {
             TlasOptions::default()
@@ -67,7 +82,7 @@ impl TlasOptions {
                     max_prims_per_leaf: TLAS_LEAF_INSTANCES,
                     ..BvhBuildParams::very_fast_build()
                 },
-                fill_nodes_first: true,
+                fill_nodes_first: false,
             }
         }
     }
@@ -76,7 +91,7 @@ impl TlasOptions {
 /// Bytes and counts of a built [`Scene`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct MemoryReport {
-    /// Instance records (52 bytes each).
+    /// Instance records (48-byte rows plus a 2-byte BLAS index each).
     pub instance_bytes: usize,
     /// TLAS nodes and its instance-index array.
     pub tlas_bytes: usize,
@@ -111,11 +126,14 @@ impl MemoryReport {
 /// Instanced meshes plus analytic primitives.
 ///
 /// Instances whose BLAS index is out of range or whose BLAS holds no
-/// triangle are kept in [`Scene::instances`] but are not in the TLAS (they
+/// triangle are kept (see [`Scene::instance`]) but are not in the TLAS (they
 /// can never be hit); [`Scene::skipped_instances`] counts them.
 pub struct Scene {
     blas: Vec<Blas>,
-    instances: Vec<Instance>,
+    /// instance_from_world rows per instance (what traversal reads).
+    rows: Vec<Rows>,
+    /// BLAS index per instance.
+    blas_ids: Vec<u16>,
     analytic: Vec<Analytic>,
     analytic_boxes: Vec<Aabb>,
     tlas: Wide,
@@ -140,12 +158,17 @@ impl Scene {
     }
 
     /// Builds with explicit TLAS options.
+    ///
+    /// # Panics
+    /// With more than [`MAX_BLAS`] BLAS (the scene builder reports that as
+    /// an error first).
     pub fn build_with(
         blas: Vec<Blas>,
         instances: Vec<Instance>,
         analytic: Vec<Analytic>,
         options: TlasOptions,
     ) -> Scene {
+        assert!(blas.len() <= MAX_BLAS, "more than {MAX_BLAS} BLAS");
         let (params, self_fill) = (options.build, options.fill_nodes_first);
         // World boxes in parallel, from the BLAS root's child boxes (tight
         // under rotation); instances that can never be hit are left out.
@@ -170,16 +193,28 @@ impl Scene {
         } else {
             ids.iter().map(|&i| boxes[i as usize]).collect()
         };
+        let bounds = aabbs.iter().fold(Aabb::INVALID, |a, b| a.union(b));
+        // The stored form, before the build's temporaries (lower peak memory).
+        let rows: Vec<Rows> = instances.par_iter().map(|i| Rows(*i.rows())).collect();
+        let blas_ids: Vec<u16> = instances
+            .iter()
+            .map(|i| i.blas().min(u16::MAX as u32) as u16)
+            .collect();
+        drop(instances);
         let (tlas, tlas_ids) = if aabbs.is_empty() {
             (Wide::default(), Vec::new())
         } else {
-            let params = BvhBuildParams {
-                pre_split: false,
-                max_prims_per_leaf: params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS),
-                ..params
-            };
-            let bvh = build_bvh2(&aabbs, params, &mut Duration::default());
-            wide::widen(&bvh, self_fill, |prims, out: &mut Vec<u32>| {
+            let group = params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS);
+            let mut bvh = PlocBuilder::with_capacity(aabbs.len()).build(
+                params.ploc_search_distance,
+                &aabbs,
+                (0..aabbs.len() as u32).collect(),
+                params.sort_precision,
+                params.search_depth_threshold,
+            );
+            ReinsertionOptimizer::default().run(&mut bvh, params.reinsertion_batch_ratio, None);
+            drop(aabbs);
+            wide::widen(&bvh, self_fill, group, |prims, out: &mut Vec<u32>| {
                 let first = out.len() as u32;
                 out.extend(prims.iter().map(|&p| ids[p as usize]));
                 wide::leaf_ref(first, prims.len() as u32)
@@ -190,14 +225,12 @@ impl Scene {
             "more than 2^28 instances"
         );
         let analytic_boxes: Vec<Aabb> = analytic.iter().map(|a| a.aabb()).collect();
-        let bounds = aabbs
-            .iter()
-            .chain(analytic_boxes.iter())
-            .fold(Aabb::INVALID, |a, b| a.union(b));
+        let bounds = analytic_boxes.iter().fold(bounds, |a, b| a.union(b));
         let blas_stack = blas.iter().map(|b| b.wide.stack_needed).max().unwrap_or(0);
         Scene {
             blas,
-            instances,
+            rows,
+            blas_ids,
             analytic,
             analytic_boxes,
             tlas,
@@ -318,14 +351,9 @@ impl Scene {
             walk::<I, false>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
                 let (first, count) = leaf_range(leaf);
                 for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
-                    let inst = &self.instances[id as usize];
-                    let blas = &self.blas[inst.blas() as usize];
-                    let mut lr = RayK::new(
-                        inst.point_to_instance(r.o),
-                        inst.vector_to_instance(r.d),
-                        r.tmin,
-                        r.tmax,
-                    );
+                    let m = &self.rows[id as usize];
+                    let blas = &self.blas[self.blas_ids[id as usize] as usize];
+                    let mut lr = RayK::new(m.point(r.o), m.vector(r.d), r.tmin, r.tmax);
                     let mut best = None;
                     walk::<I, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
                         let (first, count) = leaf_range(leaf);
@@ -373,14 +401,9 @@ impl Scene {
             walk::<I, true>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
                 let (first, count) = leaf_range(leaf);
                 for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
-                    let inst = &self.instances[id as usize];
-                    let blas = &self.blas[inst.blas() as usize];
-                    let mut lr = RayK::new(
-                        inst.point_to_instance(r.o),
-                        inst.vector_to_instance(r.d),
-                        r.tmin,
-                        r.tmax,
-                    );
+                    let m = &self.rows[id as usize];
+                    let blas = &self.blas[self.blas_ids[id as usize] as usize];
+                    let mut lr = RayK::new(m.point(r.o), m.vector(r.d), r.tmin, r.tmax);
                     walk::<I, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
                         let (first, count) = leaf_range(leaf);
                         for b in &blas.tris[first as usize..(first + count) as usize] {
@@ -401,8 +424,22 @@ impl Scene {
         found
     }
 
-    pub fn instances(&self) -> &[Instance] {
-        &self.instances
+    /// Instance `i` (its placement and BLAS), as given to the build.
+    ///
+    /// # Panics
+    /// When `i >= self.instance_count()`.
+    #[inline]
+    pub fn instance(&self, i: u32) -> Instance {
+        Instance::from_parts(self.rows[i as usize].0, self.blas_ids[i as usize] as u32)
+    }
+
+    pub fn instance_count(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Every instance, in order.
+    pub fn instances(&self) -> impl ExactSizeIterator<Item = Instance> + '_ {
+        (0..self.rows.len() as u32).map(|i| self.instance(i))
     }
 
     pub fn blas(&self, i: u32) -> &Blas {
@@ -433,21 +470,26 @@ impl Scene {
     }
 
     pub fn memory(&self) -> MemoryReport {
-        let mut effective = 0u64;
-        for inst in &self.instances {
-            if let Some(b) = self.blas.get(inst.blas() as usize) {
-                effective += b.triangle_count() as u64;
+        let mut per_blas = vec![0u64; self.blas.len()];
+        for &b in &self.blas_ids {
+            if let Some(c) = per_blas.get_mut(b as usize) {
+                *c += 1;
             }
         }
+        let effective = per_blas
+            .iter()
+            .zip(&self.blas)
+            .map(|(&n, b)| n * b.triangle_count() as u64)
+            .sum();
         MemoryReport {
-            instance_bytes: self.instances.len() * std::mem::size_of::<Instance>(),
+            instance_bytes: self.rows.len() * (std::mem::size_of::<Rows>() + 2),
             tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<wide::Node>()
                 + self.tlas_ids.len() * 4,
             blas_node_bytes: self.blas.iter().map(|b| b.node_bytes()).sum(),
             blas_triangle_bytes: self.blas.iter().map(|b| b.triangle_bytes()).sum(),
             analytic_bytes: self.analytic.len()
                 * (std::mem::size_of::<Analytic>() + std::mem::size_of::<Aabb>()),
-            instances: self.instances.len(),
+            instances: self.rows.len(),
             unique_triangles: self.blas.iter().map(|b| b.triangle_count() as u64).sum(),
             effective_triangles: effective,
         }
@@ -478,6 +520,34 @@ fn detect_avx2() -> bool {
     #[cfg(not(target_arch = "x86_64"))]
     {
         false
+    }
+}
+
+/// instance_from_world as three rows `[m00 m01 m02 m03]`, 16-byte aligned.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct Rows([f32; 12]);
+
+const _: () = assert!(std::mem::size_of::<Rows>() == 48);
+
+impl Rows {
+    /// A world point in instance space.
+    #[inline(always)]
+    fn point(&self, p: Vec3A) -> Vec3A {
+        let r = &self.0;
+        Vec3A::new(r[0], r[4], r[8]) * p.x
+            + Vec3A::new(r[1], r[5], r[9]) * p.y
+            + Vec3A::new(r[2], r[6], r[10]) * p.z
+            + Vec3A::new(r[3], r[7], r[11])
+    }
+
+    /// A world direction in instance space (not normalised).
+    #[inline(always)]
+    fn vector(&self, d: Vec3A) -> Vec3A {
+        let r = &self.0;
+        Vec3A::new(r[0], r[4], r[8]) * d.x
+            + Vec3A::new(r[1], r[5], r[9]) * d.y
+            + Vec3A::new(r[2], r[6], r[10]) * d.z
     }
 }
 

@@ -161,23 +161,30 @@ impl Node {
 ///
 /// The top two levels' subtrees are converted in parallel and concatenated
 /// (indices shifted), so a 10^7-instance TLAS converts on all threads.
+///
+/// With `group > 0`, every binary subtree of at most `group` primitives
+/// becomes one leaf (its primitives in tree order): the TLAS is built with
+/// one instance per obvhs leaf and grouped here, which is much cheaper at
+/// 10^7 instances than obvhs's SAH collapse and, for instances, as good
+/// (entering an instance costs far more than a box test, so leaves stay
+/// as small as the byte budget allows).
 pub(crate) fn widen<T: Send>(
     bvh: &Bvh2,
     fill_first: bool,
+    group: u32,
     emit_leaf: impl Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
 ) -> (Wide, Vec<T>) {
     if bvh.nodes.is_empty() {
         return (Wide::default(), Vec::new());
     }
-    let slots = if fill_first {
-        merge_bottom_up(bvh)
-    } else {
-        Vec::new()
-    };
+    let (counts, below, slots) = bottom_up(bvh, fill_first, group);
     let cx = Cx {
         bvh,
         fill_first,
         slots: &slots,
+        counts: &counts,
+        below: &below,
+        group,
         emit: &emit_leaf,
     };
     let part = cx.part_par(0, 0);
@@ -205,16 +212,68 @@ struct Cx<'a, F> {
     bvh: &'a Bvh2,
     fill_first: bool,
     slots: &'a [u8],
+    /// Primitives below each binary node, saturated at `group + 1` (empty
+    /// when not grouping).
+    counts: &'a [u32],
+    /// Wide leaves below each binary node, saturated at `WIDTH + 1` (empty
+    /// with `fill_first`).
+    below: &'a [u8],
+    group: u32,
     emit: &'a F,
 }
 
 impl<F> Cx<'_, F> {
+    /// Whether binary node `c` becomes a wide leaf.
+    #[inline]
+    fn is_wide_leaf(&self, c: u32) -> bool {
+        self.bvh.nodes[c as usize].is_leaf()
+            || (self.group > 0 && self.counts[c as usize] <= self.group)
+    }
+
+    /// Emits binary node `c` (a wide leaf) into `items`.
+    fn emit_leaf<T>(
+        &self,
+        c: u32,
+        items: &mut Vec<T>,
+        prims: &mut Vec<u32>,
+        todo: &mut Vec<u32>,
+    ) -> u32
+    where
+        F: Fn(&[u32], &mut Vec<T>) -> u32,
+    {
+        let bvh = self.bvh;
+        let n = &bvh.nodes[c as usize];
+        if n.is_leaf() {
+            let first = n.first_index as usize;
+            return (self.emit)(
+                &bvh.primitive_indices[first..first + n.prim_count as usize],
+                items,
+            );
+        }
+        prims.clear();
+        todo.clear();
+        todo.push(c);
+        while let Some(v) = todo.pop() {
+            let vn = &bvh.nodes[v as usize];
+            if vn.is_leaf() {
+                let first = vn.first_index as usize;
+                prims.extend_from_slice(
+                    &bvh.primitive_indices[first..first + vn.prim_count as usize],
+                );
+            } else {
+                todo.push(vn.first_index + 1);
+                todo.push(vn.first_index);
+            }
+        }
+        (self.emit)(prims, items)
+    }
+
     /// The binary nodes that become the wide children of binary node `b`.
     fn kids(&self, b: u32, kids: &mut Vec<u32>, todo: &mut Vec<u32>) {
         let bvh = self.bvh;
         kids.clear();
         let root = &bvh.nodes[b as usize];
-        if root.is_leaf() {
+        if self.is_wide_leaf(b) {
             kids.push(b);
         } else if self.fill_first {
             // Gather the children through merged binary nodes.
@@ -223,7 +282,7 @@ impl<F> Cx<'_, F> {
             todo.push(root.first_index);
             while let Some(c) = todo.pop() {
                 let cn = &bvh.nodes[c as usize];
-                if self.slots[c as usize] & MERGED != 0 {
+                if !self.is_wide_leaf(c) && self.slots[c as usize] & MERGED != 0 {
                     todo.push(cn.first_index + 1);
                     todo.push(cn.first_index);
                 } else {
@@ -231,28 +290,50 @@ impl<F> Cx<'_, F> {
                 }
             }
         } else {
+            // Top-down: a child whose whole subtree fits in the free slots
+            // is flattened into this node (so small subtrees do not become
+            // nodes of two or three children); otherwise the largest child
+            // of more than WIDTH wide leaves is opened.
             kids.push(root.first_index);
             kids.push(root.first_index + 1);
-            let mut area = [0.0f32; WIDTH];
-            area[0] = bvh.nodes[kids[0] as usize].aabb().half_area();
-            area[1] = bvh.nodes[kids[1] as usize].aabb().half_area();
-            while kids.len() < WIDTH {
-                let mut best = usize::MAX;
-                for i in 0..kids.len() {
-                    if !bvh.nodes[kids[i] as usize].is_leaf()
-                        && (best == usize::MAX || area[i] > area[best])
-                    {
-                        best = i;
+            loop {
+                let free = WIDTH - kids.len();
+                let (mut small, mut big) = (usize::MAX, usize::MAX);
+                let (mut small_area, mut big_area) = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+                for (i, &k) in kids.iter().enumerate() {
+                    if self.is_wide_leaf(k) {
+                        continue;
+                    }
+                    let w = self.below[k as usize] as usize;
+                    let area = bvh.nodes[k as usize].aabb().half_area();
+                    if w <= free + 1 {
+                        if area > small_area {
+                            (small, small_area) = (i, area);
+                        }
+                    } else if w > WIDTH && free > 0 && area > big_area {
+                        (big, big_area) = (i, area);
                     }
                 }
-                if best == usize::MAX {
+                if small != usize::MAX {
+                    let k = kids.swap_remove(small);
+                    todo.clear();
+                    todo.push(k);
+                    while let Some(c) = todo.pop() {
+                        if self.is_wide_leaf(c) {
+                            kids.push(c);
+                        } else {
+                            let cn = &bvh.nodes[c as usize];
+                            todo.push(cn.first_index + 1);
+                            todo.push(cn.first_index);
+                        }
+                    }
+                } else if big != usize::MAX {
+                    let c = bvh.nodes[kids[big] as usize].first_index;
+                    kids[big] = c;
+                    kids.push(c + 1);
+                } else {
                     break;
                 }
-                let c = bvh.nodes[kids[best] as usize].first_index;
-                kids[best] = c;
-                area[best] = bvh.nodes[c as usize].aabb().half_area();
-                area[kids.len()] = bvh.nodes[c as usize + 1].aabb().half_area();
-                kids.push(c + 1);
             }
         }
         debug_assert!(kids.len() <= WIDTH);
@@ -270,8 +351,9 @@ impl<F> Cx<'_, F> {
         self.kids(b, &mut kids, &mut todo);
         let parts: Vec<Option<Part<T>>> = kids
             .par_iter()
-            .map(|&c| (!self.bvh.nodes[c as usize].is_leaf()).then(|| self.part_par(c, level + 1)))
+            .map(|&c| (!self.is_wide_leaf(c)).then(|| self.part_par(c, level + 1)))
             .collect();
+        let (mut prims, mut todo) = (Vec::new(), Vec::new());
         let mut out = Part {
             nodes: vec![Node::empty()],
             items: Vec::new(),
@@ -281,13 +363,7 @@ impl<F> Cx<'_, F> {
         for (&c, part) in kids.iter().zip(parts) {
             let n = &self.bvh.nodes[c as usize];
             let r = match part {
-                None => {
-                    let first = n.first_index as usize;
-                    (self.emit)(
-                        &self.bvh.primitive_indices[first..first + n.prim_count as usize],
-                        &mut out.items,
-                    )
-                }
+                None => self.emit_leaf(c, &mut out.items, &mut prims, &mut todo),
                 Some(p) => {
                     let (node_off, item_off) = (out.nodes.len() as u32, out.items.len() as u32);
                     out.nodes.extend(p.nodes.into_iter().map(|mut node| {
@@ -324,6 +400,7 @@ impl<F> Cx<'_, F> {
         let mut queue = std::collections::VecDeque::new();
         queue.push_back((b, 0usize, 0usize));
         let (mut kids, mut todo) = (Vec::with_capacity(WIDTH), Vec::with_capacity(2 * WIDTH));
+        let mut prims = Vec::new();
         let mut refs: Vec<(Aabb, u32)> = Vec::with_capacity(WIDTH);
         while let Some((b, slot, depth)) = queue.pop_front() {
             out.depth = out.depth.max(depth);
@@ -331,12 +408,8 @@ impl<F> Cx<'_, F> {
             refs.clear();
             for &c in &kids {
                 let n = &bvh.nodes[c as usize];
-                let r = if n.is_leaf() {
-                    let first = n.first_index as usize;
-                    (self.emit)(
-                        &bvh.primitive_indices[first..first + n.prim_count as usize],
-                        &mut out.items,
-                    )
+                let r = if self.is_wide_leaf(c) {
+                    self.emit_leaf(c, &mut out.items, &mut prims, &mut todo)
                 } else {
                     let idx = out.nodes.len();
                     out.nodes.push(Node::empty());
@@ -363,33 +436,51 @@ fn shift(r: u32, node_off: u32, item_off: u32) -> u32 {
     }
 }
 
-/// Bottom-up merge decisions: per binary node, the wide children it brings
-/// when merged into its parent (bits 0..4) and whether it is merged (bit 7).
-fn merge_bottom_up(bvh: &Bvh2) -> Vec<u8> {
+/// One bottom-up pass over the binary tree (post-order; the top levels
+/// in parallel): per node the primitives below it, saturated at
+/// `group + 1` (when grouping), the wide leaves below it saturated at
+/// `WIDTH + 1` (top-down conversion), and the merge decision of the fill-first
+/// conversion: the wide children the node brings when merged into its
+/// parent (bits 0..4) and whether it is merged (bit 7). Empty vectors for
+/// what is not asked for.
+fn bottom_up(bvh: &Bvh2, fill_first: bool, group: u32) -> (Vec<u32>, Vec<u8>, Vec<u8>) {
+    use std::sync::atomic::{AtomicU8, AtomicU32, Ordering::Relaxed};
     let n = bvh.nodes.len();
-    // Breadth-first order from the root: parents before children.
-    let mut order: Vec<u32> = Vec::with_capacity(n);
-    order.push(0);
-    let mut i = 0;
-    while i < order.len() {
-        let node = &bvh.nodes[order[i] as usize];
-        if !node.is_leaf() {
-            order.push(node.first_index);
-            order.push(node.first_index + 1);
-        }
-        i += 1;
-    }
+    let counts: Vec<AtomicU32> = (0..if group > 0 { n } else { 0 })
+        .map(|_| AtomicU32::new(0))
+        .collect();
     // Leaves count 1 and are never merged.
-    const MERGED: u8 = 0x80;
-    let mut slots = vec![1u8; n];
-    for &v in order.iter().rev() {
+    let slots: Vec<AtomicU8> = (0..if fill_first { n } else { 0 })
+        .map(|_| AtomicU8::new(1))
+        .collect();
+    let below: Vec<AtomicU8> = (0..if fill_first { 0 } else { n })
+        .map(|_| AtomicU8::new(1))
+        .collect();
+    let wide_leaf =
+        |c: usize| bvh.nodes[c].is_leaf() || (group > 0 && counts[c].load(Relaxed) <= group);
+    let visit = |v: u32| {
         let node = &bvh.nodes[v as usize];
-        if node.is_leaf() {
-            continue;
+        if group > 0 {
+            let c = if node.is_leaf() {
+                node.prim_count
+            } else {
+                let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
+                (counts[a].load(Relaxed) + counts[b].load(Relaxed)).min(group + 1)
+            };
+            counts[v as usize].store(c, Relaxed);
+        }
+        if wide_leaf(v as usize) {
+            return;
+        }
+        if !fill_first {
+            let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
+            let w = (below[a].load(Relaxed) + below[b].load(Relaxed)).min(WIDTH as u8 + 1);
+            below[v as usize].store(w, Relaxed);
+            return;
         }
         let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
-        let inner = |c: usize| !bvh.nodes[c].is_leaf();
-        let (ca, cb) = (slots[a] & 0x7f, slots[b] & 0x7f);
+        let inner = |c: usize| !wide_leaf(c);
+        let (ca, cb) = (slots[a].load(Relaxed) & 0x7f, slots[b].load(Relaxed) & 0x7f);
         let w = WIDTH as u8;
         let (ma, mb) = if inner(a) && inner(b) && ca + cb <= w {
             (true, true)
@@ -405,14 +496,53 @@ fn merge_bottom_up(bvh: &Bvh2) -> Vec<u8> {
             }
         };
         if ma {
-            slots[a] |= MERGED;
+            slots[a].fetch_or(MERGED, Relaxed);
         }
         if mb {
-            slots[b] |= MERGED;
+            slots[b].fetch_or(MERGED, Relaxed);
         }
-        slots[v as usize] = (if ma { ca } else { 1 }) + (if mb { cb } else { 1 });
+        slots[v as usize].store(
+            (if ma { ca } else { 1 }) + (if mb { cb } else { 1 }),
+            Relaxed,
+        );
+    };
+    post_order_par(bvh, 0, 0, &visit);
+    (
+        counts.into_iter().map(AtomicU32::into_inner).collect(),
+        below.into_iter().map(AtomicU8::into_inner).collect(),
+        slots.into_iter().map(AtomicU8::into_inner).collect(),
+    )
+}
+
+/// Calls `f` on every node below `v` after its children; subtrees of the
+/// top levels run in parallel (rayon::join), the rest with an explicit stack.
+fn post_order_par(bvh: &Bvh2, v: u32, depth: usize, f: &(impl Fn(u32) + Sync)) {
+    const PAR_DEPTH: usize = 8;
+    let node = &bvh.nodes[v as usize];
+    if node.is_leaf() {
+        f(v);
+        return;
     }
-    slots
+    if depth < PAR_DEPTH {
+        rayon::join(
+            || post_order_par(bvh, node.first_index, depth + 1, f),
+            || post_order_par(bvh, node.first_index + 1, depth + 1, f),
+        );
+        f(v);
+        return;
+    }
+    // (node, children done)
+    let mut stack = vec![(v, false)];
+    while let Some((u, done)) = stack.pop() {
+        let un = &bvh.nodes[u as usize];
+        if done || un.is_leaf() {
+            f(u);
+        } else {
+            stack.push((u, true));
+            stack.push((un.first_index + 1, false));
+            stack.push((un.first_index, false));
+        }
+    }
 }
 
 #[cfg(test)]

@@ -753,11 +753,10 @@ pub fn run_sweep(
         event(Event::Stage(6));
         let lod = if cfg.lod {
             let cam = camera(side, RAY_SIDE, RAY_SIDE);
-            let lod_instances: Vec<Instance> = w
-                .accel
-                .instances()
-                .par_iter()
-                .map(|inst| {
+            let lod_instances: Vec<Instance> = (0..w.accel.instance_count() as u32)
+                .into_par_iter()
+                .map(|i| {
+                    let inst = w.accel.instance(i);
                     let p = inst.blas() as usize;
                     let m = inst.world_from_instance();
                     let scale = m.matrix3.x_axis.length();
@@ -832,11 +831,11 @@ fn note_once(notes: &mut Vec<String>, s: String) {
 /// Mrays/s, shadow Mrays/s).
 fn flat_baseline(w: &World, side: f32, rays: &[Ray]) -> (f64, f64, f64, f64) {
     let t = Instant::now();
-    let insts = w.accel.instances();
+    let insts: Vec<Instance> = w.accel.instances().collect();
     // Vertex and triangle offsets per instance, then a parallel fill.
     let mut voff = Vec::with_capacity(insts.len() + 1);
     let (mut v, mut tr) = (0usize, 0usize);
-    for inst in insts {
+    for inst in &insts {
         voff.push(v);
         let m = &w.shading[inst.blas() as usize].mesh;
         v += m.positions.len();
@@ -848,7 +847,7 @@ fn flat_baseline(w: &World, side: f32, rays: &[Ray]) -> (f64, f64, f64, f64) {
     let mut tri_chunks: Vec<&mut [[u32; 3]]> = Vec::with_capacity(insts.len());
     {
         let (mut p, mut q) = (positions.as_mut_slice(), triangles.as_mut_slice());
-        for inst in insts {
+        for inst in &insts {
             let m = &w.shading[inst.blas() as usize].mesh;
             let (a, rest) = p.split_at_mut(m.positions.len());
             let (b, rest2) = q.split_at_mut(m.triangles.len());

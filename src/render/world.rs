@@ -110,7 +110,7 @@ impl World {
                 material: self.analytic_materials[hit.prim as usize],
             };
         }
-        let inst = &self.accel.instances()[hit.instance as usize];
+        let inst = &self.accel.instance(hit.instance);
         let sm = &self.shading[inst.blas() as usize];
         let m = &sm.mesh;
         let prim = hit.prim as usize;

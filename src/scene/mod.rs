@@ -542,6 +542,16 @@ pub fn build(
     }
 
     lap(&mut report, "level of detail and BLAS");
+    if blases.len() > accel::MAX_BLAS {
+        return Err(SceneError::Invalid {
+            path: scene.path.clone(),
+            message: format!(
+                "{} prototype meshes and LOD levels; at most {} fit (fewer [[mesh]] tables, species variants or [lod] levels)",
+                blases.len(),
+                accel::MAX_BLAS
+            ),
+        });
+    }
     let accel = accel::Scene::build(blases, instances, analytic);
     lap(&mut report, "TLAS");
     let mut world = World {
