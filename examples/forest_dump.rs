@@ -152,8 +152,9 @@ fn main() -> anyhow::Result<()> {
     let t1 = Instant::now();
     let scene = Scene::build(blas, instances, vec![]);
     let tlas_s = t1.elapsed().as_secs_f64();
-    let hwm = status_bytes("VmHWM");
+    let (hwm, rss1) = (status_bytes("VmHWM"), status_bytes("VmRSS"));
     let rss_per_inst = hwm.saturating_sub(rss0) as f64 / (n + 1) as f64;
+    let rss_after_per_inst = rss1.saturating_sub(rss0) as f64 / (n + 1) as f64;
     let mem = scene.memory();
 
     let eye = Vec3::new(side / 2.0, 1.7, side / 2.0);
@@ -161,13 +162,15 @@ fn main() -> anyhow::Result<()> {
     let random = forest::shuffled(&coherent, 7);
     let mut report = format!(
         "instances {}\nside {side}\nblas_build_s {blas_s:.4}\ntlas_build_s {tlas_s:.4}\n\
-         bytes_per_instance {:.1}\nrss_delta_per_instance {rss_per_inst:.1}\n",
+         bytes_per_instance {:.1}\nrss_delta_per_instance {rss_per_inst:.1}\n\
+         rss_after_per_instance {rss_after_per_inst:.1}\n",
         n + 1,
         mem.bytes_per_instance()
     );
     println!(
         "sylva: {} instances (+ground), side {side:.1} m, BLAS build {:.3} s, TLAS build {:.3} s, \
-         {:.1} B/instance (records+TLAS), peak RSS - RSS before build {rss_per_inst:.1} B/instance",
+         {:.1} B/instance (records+TLAS), RSS - RSS before build: peak {rss_per_inst:.1}, \
+         after {rss_after_per_inst:.1} B/instance",
         n,
         blas_s,
         tlas_s,

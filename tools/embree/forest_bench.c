@@ -221,17 +221,19 @@ int main(int argc, char **argv) {
     rtcCommitScene(top);
     double commit_s = now() - tc;
     double tlas_s = now() - tt;
-    long long hwm = status_bytes("VmHWM");
+    long long hwm = status_bytes("VmHWM"), rss1 = status_bytes("VmRSS");
     double rss_per = (double)(hwm - rss0) / (double)ninst;
+    double rss_after_per = (double)(rss1 - rss0) / (double)ninst;
     double emb_per = (double)atomic_load(&mem_peak) / (double)ninst;
     double emb_now_per = (double)atomic_load(&mem_now) / (double)ninst;
 
     printf("embree %s robust=%d top=%s: %zu instances, %lld unique tris, BLAS build %.3f s, "
-           "TLAS %.3f s (geometries %.3f + commit %.3f), peak RSS - RSS before %.1f B/instance, "
+           "TLAS %.3f s (geometries %.3f + commit %.3f), RSS - RSS before: peak %.1f, after %.1f "
+           "B/instance, "
            "Embree alloc peak %.1f / after %.1f B/instance\n",
            RTC_VERSION_STRING,
            robust, top_medium ? "medium" : "high", ninst, tris, blas_s, tlas_s, attach_s,
-           commit_s, rss_per, emb_per, emb_now_per);
+           commit_s, rss_per, rss_after_per, emb_per, emb_now_per);
 
     const char *orders[2] = {"random", "coherent"};
     for (int o = 0; o < 2; o++) {
