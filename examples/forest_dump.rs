@@ -29,8 +29,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 use glam::{Affine3A, Vec3};
-use sylva::accel::{Blas, Instance, Ray, Scene, forest};
-use sylva::bench::trace::{Mode, parse_rays, trace_rays, write_hits, write_rays};
+use sylva::accel::{Blas, Instance, LARGE_TLAS, Ray, Scene, TlasOptions, forest};
+use sylva::bench::trace::{Mode, TraceOutput, parse_rays, trace_rays, write_hits, write_rays};
 
 /// A `kB` field of /proc/self/status, in bytes (0 where unavailable).
 fn status_bytes(field: &str) -> u64 {
@@ -109,6 +109,24 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// Five closest-hit runs: median Mrays/s wall, median Mrays per 2
+/// CPU-seconds, and the last run's output.
+fn time_trace(scene: &Scene, recs: &[[f32; 6]]) -> (f64, f64, TraceOutput) {
+    let (mut times, mut cpu) = (Vec::new(), Vec::new());
+    let mut out = TraceOutput::default();
+    for _ in 0..5 {
+        let c0 = cpu_seconds();
+        out = trace_rays(scene, recs, Mode::Closest);
+        cpu.push(cpu_seconds() - c0);
+        times.push(out.trace_time.as_secs_f64());
+    }
+    let mrays = recs.len() as f64 / 1e6 / median(times);
+    // On a shared machine wall time counts other processes' slices too;
+    // rays per CPU-second times 2 is "2 threads with 2 free cores".
+    let mrays_cpu = 2.0 * recs.len() as f64 / 1e6 / median(cpu).max(1e-9);
+    (mrays, mrays_cpu, out)
+}
+
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
     let n: usize = match args.next() {
@@ -182,20 +200,7 @@ fn main() -> anyhow::Result<()> {
         // Trace what the file holds, bit for bit, as the other tracer will.
         let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
         let recs = parse_rays(&bytes);
-        let (mut times, mut cpu) = (Vec::new(), Vec::new());
-        let mut out = None;
-        for _ in 0..5 {
-            let c0 = cpu_seconds();
-            let o = trace_rays(&scene, &recs, Mode::Closest);
-            cpu.push(cpu_seconds() - c0);
-            times.push(o.trace_time.as_secs_f64());
-            out = Some(o);
-        }
-        let out = out.expect("five runs");
-        let mrays = recs.len() as f64 / 1e6 / median(times);
-        // On a shared machine wall time counts other processes' slices too;
-        // rays per CPU-second times 2 is "2 threads with 2 free cores".
-        let mrays_cpu = 2.0 * recs.len() as f64 / 1e6 / median(cpu).max(1e-9);
+        let (mrays, mrays_cpu, out) = time_trace(&scene, &recs);
         println!(
             "sylva {name:>8}: {mrays:6.3} Mrays/s wall (median of 5, 2 threads), \
              {mrays_cpu:6.3} per 2 CPU-s, {} hits of {}",
@@ -207,6 +212,35 @@ fn main() -> anyhow::Result<()> {
             out.hits
         ));
         write_hits(&dir.join(format!("sylva_{name}.bin")), &out.t)?;
+    }
+    // Above LARGE_TLAS instances Scene::build picks a very fast TLAS build
+    // (slower traversal); also time the quality TLAS it uses below that.
+    if n + 1 > LARGE_TLAS {
+        let blas: Vec<Blas> = (0..meshes.len() as u32)
+            .map(|i| scene.blas(i).clone())
+            .collect();
+        let instances = scene.instances().to_vec();
+        drop(scene);
+        let t = Instant::now();
+        let q = Scene::build_with(blas, instances, vec![], TlasOptions::default());
+        let q_s = t.elapsed().as_secs_f64();
+        println!(
+            "sylva quality TLAS (TlasOptions::default): build {q_s:.3} s, {:.1} B/instance",
+            q.memory().bytes_per_instance()
+        );
+        report.push_str(&format!("quality_tlas_build_s {q_s:.4}\n"));
+        for name in ["random", "coherent"] {
+            let path = dir.join(format!("rays_{name}.bin"));
+            let bytes =
+                std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+            let (mrays, mrays_cpu, _) = time_trace(&q, &parse_rays(&bytes));
+            println!(
+                "sylva quality {name:>8}: {mrays:6.3} Mrays/s wall, {mrays_cpu:6.3} per 2 CPU-s"
+            );
+            report.push_str(&format!(
+                "quality_mrays_{name} {mrays:.4}\nquality_mrays_cpu_{name} {mrays_cpu:.4}\n"
+            ));
+        }
     }
     write_file(&dir.join("sylva.txt"), report.as_bytes())?;
     println!("wrote {}", dir.display());
