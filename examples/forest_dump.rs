@@ -219,7 +219,7 @@ fn main() -> anyhow::Result<()> {
         let blas: Vec<Blas> = (0..meshes.len() as u32)
             .map(|i| scene.blas(i).clone())
             .collect();
-        let instances = scene.instances().to_vec();
+        let instances = scene.instances().collect::<Vec<_>>();
         drop(scene);
         let t = Instant::now();
         let q = Scene::build_with(blas, instances, vec![], TlasOptions::default());

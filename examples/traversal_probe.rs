@@ -118,6 +118,10 @@ fn main() {
         ("med4", obvhs::BvhBuildParams::medium_build(), 4, false),
         ("med6", obvhs::BvhBuildParams::medium_build(), 6, false),
         ("fast6", obvhs::BvhBuildParams::fast_build(), 6, false),
+        ("vf2", obvhs::BvhBuildParams::very_fast_build(), 2, false),
+        ("fast2", obvhs::BvhBuildParams::fast_build(), 2, false),
+        ("med2", obvhs::BvhBuildParams::medium_build(), 2, false),
+        ("slow2", obvhs::BvhBuildParams::slow_build(), 2, false),
     ] {
         if want(name) {
             let mut o = Scene::default_tlas_params();
@@ -133,6 +137,68 @@ fn main() {
                 "{name}: built in {:.2} s, {:.1} B/instance",
                 t.elapsed().as_secs_f64(),
                 s.memory().bytes_per_instance()
+            );
+            for (o, r) in orders {
+                measure(name, r, o, &|r| s.intersect(r).is_hit());
+            }
+        }
+    }
+    // Custom TLAS presets: pD-rR-uU, e.g. p2-r0.05-u64 (PLOC search distance
+    // 1/2/6/14/24/32, reinsertion batch ratio, sort precision 64/128).
+    for c in configs.iter().filter(|c| c.starts_with('p')) {
+        let mut it = c.split('-');
+        let dist = match it.next().unwrap_or("p1") {
+            "p1" => obvhs::ploc::PlocSearchDistance::Minimum,
+            "p2" => obvhs::ploc::PlocSearchDistance::VeryLow,
+            "p6" => obvhs::ploc::PlocSearchDistance::Low,
+            "p14" => obvhs::ploc::PlocSearchDistance::Medium,
+            "p24" => obvhs::ploc::PlocSearchDistance::High,
+            _ => obvhs::ploc::PlocSearchDistance::VeryHigh,
+        };
+        let ratio: f32 = it
+            .next()
+            .and_then(|r| r.trim_start_matches('r').parse().ok())
+            .unwrap_or(0.01);
+        let u128 = it.next() == Some("u128");
+        let mut o = Scene::default_tlas_params();
+        o.build.ploc_search_distance = dist;
+        o.build.reinsertion_batch_ratio = ratio;
+        o.build.search_depth_threshold = 2;
+        o.build.sort_precision = if u128 {
+            obvhs::ploc::SortPrecision::U128
+        } else {
+            obvhs::ploc::SortPrecision::U64
+        };
+        let t = std::time::Instant::now();
+        let s = Scene::build_with(blas.clone(), instances.clone(), vec![], o);
+        println!("{c}: built in {:.2} s", t.elapsed().as_secs_f64());
+        for (o, r) in orders {
+            measure(c, r, o, &|r| s.intersect(r).is_hit());
+        }
+    }
+    for (name, preset) in [
+        ("blasslow", obvhs::BvhBuildParams::slow_build()),
+        (
+            "blasslownosplit",
+            obvhs::BvhBuildParams {
+                pre_split: false,
+                ..obvhs::BvhBuildParams::slow_build()
+            },
+        ),
+        ("blasvslow", obvhs::BvhBuildParams::very_slow_build()),
+    ] {
+        if want(name) {
+            let t = std::time::Instant::now();
+            let b: Vec<Blas> = meshes
+                .iter()
+                .map(|m| Blas::build_with(&m.positions, &m.triangles, preset))
+                .collect();
+            let bt = t.elapsed().as_secs_f64();
+            let s = Scene::build(b, instances.clone(), vec![]);
+            let m = s.memory();
+            println!(
+                "{name}: BLAS built in {bt:.2} s, nodes {} B, tris {} B",
+                m.blas_node_bytes, m.blas_triangle_bytes
             );
             for (o, r) in orders {
                 measure(name, r, o, &|r| s.intersect(r).is_hit());

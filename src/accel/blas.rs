@@ -1,21 +1,23 @@
 //! Bottom-level BVH over one mesh's triangles: obvhs PLOC build, then the
-//! 8-wide quantised layout of `wide.rs` with leaves of up to two blocks of
-//! four triangles (`Tri4`, precomputed edges in SoA).
-
+//! 8-wide layout of `wide.rs` with full-precision child boxes (`NodeF`:
+//! measured faster than the quantised TLAS layout here, for a few hundred
+//! kilobytes per prototype) and leaves of up to two blocks of four
+//! triangles (`Tri4`, precomputed edges in SoA).
 use std::time::Duration;
 
 use glam::Vec3;
-use obvhs::{BvhBuildParams, aabb::Aabb, bvh2::builder::build_bvh2};
+use obvhs::bvh2::builder::{build_bvh2, build_bvh2_from_tris};
+use obvhs::{BvhBuildParams, aabb::Aabb, triangle::Triangle};
 
 use super::traverse::Tri4;
-use super::wide::{self, Wide};
+use super::wide::{self, Wide, WideNode};
 
 /// Bottom-level BVH over one mesh. Triangles with an index out of range or a
 /// non-finite corner are left out (they can never be hit); zero-area
 /// triangles are stored and never hit.
 #[derive(Clone)]
 pub struct Blas {
-    pub(crate) wide: Wide,
+    pub(crate) wide: Wide<wide::NodeF>,
     pub(crate) tris: Vec<Tri4>,
     bounds: Aabb,
     triangle_count: usize,
@@ -30,15 +32,22 @@ impl Blas {
     }
 
     /// The build preset [`Blas::build`] uses.
+    ///
+    /// obvhs's slow preset (PLOC search distance 24, more reinsertion,
+    /// spatial pre-splits): on the bench forest it built three trees of
+    /// 6k-18k triangles in 0.04 s and traced about 5% faster than the medium
+    /// preset (examples/traversal_probe `blasslow`).
     pub fn default_params() -> BvhBuildParams {
         BvhBuildParams {
             max_prims_per_leaf: MAX_LEAF_TRIS,
-            ..BvhBuildParams::medium_build()
+            ..BvhBuildParams::slow_build()
         }
     }
 
     /// Builds with an explicit obvhs preset (`max_prims_per_leaf` is clamped
-    /// to 8; spatial pre-splits are not used: leaves store whole triangles).
+    /// to 8). With `pre_split`, obvhs splits the boxes of large triangles
+    /// first; a triangle may then sit in several leaves (each stores a copy,
+    /// so the hit is the same whichever leaf finds it).
     pub fn build_with(positions: &[Vec3], triangles: &[[u32; 3]], params: BvhBuildParams) -> Blas {
         let mut corners = Vec::with_capacity(triangles.len());
         let mut ids = Vec::with_capacity(triangles.len());
@@ -59,11 +68,22 @@ impl Blas {
             (Wide::default(), Vec::new())
         } else {
             let params = BvhBuildParams {
-                pre_split: false,
                 max_prims_per_leaf: params.max_prims_per_leaf.clamp(1, MAX_LEAF_TRIS),
                 ..params
             };
-            let bvh = build_bvh2(&boxes, params, &mut Duration::default());
+            let bvh = if params.pre_split {
+                let tris: Vec<Triangle> = corners
+                    .iter()
+                    .map(|c| Triangle {
+                        v0: c[0].into(),
+                        v1: c[1].into(),
+                        v2: c[2].into(),
+                    })
+                    .collect();
+                build_bvh2_from_tris(&tris, params, &mut Duration::default())
+            } else {
+                build_bvh2(&boxes, params, &mut Duration::default())
+            };
             wide::widen(&bvh, false, 0, |prims, tris: &mut Vec<Tri4>| {
                 let first = tris.len() as u32;
                 for chunk in prims.chunks(4) {
@@ -107,7 +127,7 @@ impl Blas {
     }
 
     pub fn node_bytes(&self) -> usize {
-        self.wide.nodes.len() * std::mem::size_of::<wide::Node>()
+        self.wide.nodes.len() * std::mem::size_of::<wide::NodeF>()
     }
 
     pub fn triangle_bytes(&self) -> usize {
@@ -121,7 +141,7 @@ impl Blas {
             return Vec::new();
         };
         (0..wide::WIDTH)
-            .filter(|&k| root.valid & (1 << k) != 0)
+            .filter(|&k| root.valid() & (1 << k) != 0)
             .map(|k| root.child_box(k))
             .collect()
     }

@@ -80,6 +80,8 @@ impl TlasOptions {
             TlasOptions {
                 build: BvhBuildParams {
                     max_prims_per_leaf: TLAS_LEAF_INSTANCES,
+                    ploc_search_distance: obvhs::ploc::PlocSearchDistance::Medium,
+                    search_depth_threshold: 2,
                     ..BvhBuildParams::very_fast_build()
                 },
                 fill_nodes_first: false,
@@ -216,7 +218,11 @@ impl Scene {
             drop(aabbs);
             wide::widen(&bvh, self_fill, group, |prims, out: &mut Vec<u32>| {
                 let first = out.len() as u32;
-                out.extend(prims.iter().map(|&p| ids[p as usize]));
+                if skipped == 0 {
+                    out.extend_from_slice(prims); // ids is the identity
+                } else {
+                    out.extend(prims.iter().map(|&p| ids[p as usize]));
+                }
                 wide::leaf_ref(first, prims.len() as u32)
             })
         };
@@ -348,14 +354,14 @@ impl Scene {
         let mut r = RayK::new(ray.origin, ray.direction, ray.tmin, hit.t);
         // SAFETY: I is available (caller), stacks hold stack_needed entries.
         unsafe {
-            walk::<I, false>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
+            walk::<I, _, false>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
                 let (first, count) = leaf_range(leaf);
                 for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
                     let m = &self.rows[id as usize];
                     let blas = &self.blas[self.blas_ids[id as usize] as usize];
                     let mut lr = RayK::new(m.point(r.o), m.vector(r.d), r.tmin, r.tmax);
                     let mut best = None;
-                    walk::<I, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
+                    walk::<I, _, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
                         let (first, count) = leaf_range(leaf);
                         for b in &blas.tris[first as usize..(first + count) as usize] {
                             let (mut mask, t, u, v) = I::tri4(b, lr);
@@ -398,13 +404,13 @@ impl Scene {
         let mut found = false;
         // SAFETY: as in intersect_with.
         unsafe {
-            walk::<I, true>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
+            walk::<I, _, true>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
                 let (first, count) = leaf_range(leaf);
                 for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
                     let m = &self.rows[id as usize];
                     let blas = &self.blas[self.blas_ids[id as usize] as usize];
                     let mut lr = RayK::new(m.point(r.o), m.vector(r.d), r.tmin, r.tmax);
-                    walk::<I, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
+                    walk::<I, _, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
                         let (first, count) = leaf_range(leaf);
                         for b in &blas.tris[first as usize..(first + count) as usize] {
                             if I::tri4(b, lr).0 != 0 {

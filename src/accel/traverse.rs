@@ -17,7 +17,7 @@ use std::mem::MaybeUninit;
 
 use glam::Vec3A;
 
-use super::wide::{Node, is_leaf};
+use super::wide::{Node, NodeF, is_leaf};
 
 /// Four triangles in SoA: corner 0 and the edges to corners 1 and 2, in the
 /// mesh's corner order (so barycentrics refer to the original corners), and
@@ -39,6 +39,8 @@ pub(crate) struct RayK {
     pub o: Vec3A,
     pub d: Vec3A,
     pub inv: Vec3A,
+    /// `o * inv`, for the one-FMA slab test of full-precision nodes.
+    pub oinv: Vec3A,
     /// Plane index (2*axis + 0 for lo, +1 for hi) of the near plane per axis.
     pub near: [usize; 3],
     pub tmin: f32,
@@ -58,6 +60,7 @@ impl RayK {
             o,
             d,
             inv,
+            oinv: o * inv,
             near: [neg & 1, 2 + ((neg >> 1) & 1), 4 + ((neg >> 2) & 1)],
             tmin,
             tmax,
@@ -90,6 +93,11 @@ pub(crate) trait Isa {
     /// # Safety
     /// The instruction set must be available.
     unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]);
+    /// The same for a full-precision node.
+    ///
+    /// # Safety
+    /// The instruction set must be available.
+    unsafe fn node_f(n: &NodeF, r: &RayK) -> (u32, [u32; 8]);
     /// Lane k set when triangle k is hit within [tmin, tmax]; t, u, v per lane.
     ///
     /// # Safety
@@ -126,6 +134,26 @@ impl Isa for Scalar {
             mask |= ((tn <= tf) as u32) << k;
         }
         (mask & n.valid as u32, keys)
+    }
+
+    #[inline(always)]
+    unsafe fn node_f(n: &NodeF, r: &RayK) -> (u32, [u32; 8]) {
+        let mut keys = [0u32; 8];
+        let mut mask = 0u32;
+        for k in 0..8 {
+            let mut tn = r.tmin;
+            let mut tf = f32::INFINITY;
+            for axis in 0..3 {
+                let near = n.b[r.near[axis]][k].mul_add(r.inv[axis], -r.oinv[axis]);
+                let far = n.b[r.near[axis] ^ 1][k].mul_add(r.inv[axis], -r.oinv[axis]);
+                tn = tn.max(near);
+                tf = tf.min(far);
+            }
+            tf = (tf * ROBUST).min(r.tmax);
+            keys[k] = (tn.max(0.0).to_bits() & !7) | k as u32;
+            mask |= ((tn <= tf) as u32) << k;
+        }
+        (mask, keys)
     }
 
     #[inline(always)]
@@ -183,7 +211,7 @@ mod avx2 {
     use std::arch::x86_64::*;
 
     use super::{EDGE_SLACK, Isa, ROBUST, RayK, Tri4};
-    use crate::accel::wide::Node;
+    use crate::accel::wide::{Node, NodeF};
 
     /// AVX2 + FMA: 8 child boxes in one 256-bit register per plane, 4
     /// triangles in 128-bit lanes.
@@ -234,6 +262,49 @@ mod avx2 {
                 );
                 let hit = _mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf);
                 let mask = _mm256_movemask_ps(hit) as u32 & n.valid as u32;
+                let key = _mm256_or_si256(
+                    _mm256_and_si256(
+                        _mm256_castps_si256(_mm256_max_ps(tn, _mm256_setzero_ps())),
+                        _mm256_set1_epi32(!7),
+                    ),
+                    _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+                );
+                let mut keys = [0u32; 8];
+                _mm256_storeu_si256(keys.as_mut_ptr() as *mut __m256i, key);
+                (mask, keys)
+            }
+        }
+
+        #[inline(always)]
+        unsafe fn node_f(n: &NodeF, r: &RayK) -> (u32, [u32; 8]) {
+            unsafe {
+                let inv: __m128 = r.inv.into();
+                let oinv: __m128 = r.oinv.into();
+                let ix = _mm256_broadcastss_ps(inv);
+                let iy = _mm256_broadcastss_ps(_mm_movehdup_ps(inv));
+                let iz = _mm256_broadcastss_ps(_mm_movehl_ps(inv, inv));
+                let ox = _mm256_broadcastss_ps(oinv);
+                let oy = _mm256_broadcastss_ps(_mm_movehdup_ps(oinv));
+                let oz = _mm256_broadcastss_ps(_mm_movehl_ps(oinv, oinv));
+                let plane = |p: usize| _mm256_load_ps(n.b[p].as_ptr());
+                let nx = _mm256_fmsub_ps(plane(r.near[0]), ix, ox);
+                let ny = _mm256_fmsub_ps(plane(r.near[1]), iy, oy);
+                let nz = _mm256_fmsub_ps(plane(r.near[2]), iz, oz);
+                let fx = _mm256_fmsub_ps(plane(r.near[0] ^ 1), ix, ox);
+                let fy = _mm256_fmsub_ps(plane(r.near[1] ^ 1), iy, oy);
+                let fz = _mm256_fmsub_ps(plane(r.near[2] ^ 1), iz, oz);
+                let tn = _mm256_max_ps(
+                    _mm256_max_ps(nx, ny),
+                    _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
+                );
+                let tf = _mm256_min_ps(
+                    _mm256_mul_ps(
+                        _mm256_min_ps(_mm256_min_ps(fx, fy), fz),
+                        _mm256_set1_ps(ROBUST),
+                    ),
+                    _mm256_set1_ps(r.tmax),
+                );
+                let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf)) as u32;
                 let key = _mm256_or_si256(
                     _mm256_and_si256(
                         _mm256_castps_si256(_mm256_max_ps(tn, _mm256_setzero_ps())),
@@ -306,6 +377,36 @@ mod avx2 {
     }
 }
 
+/// A node layout traversal can test.
+pub(crate) trait TestNode {
+    /// # Safety
+    /// `I` must be available.
+    unsafe fn test<I: Isa>(&self, r: &RayK) -> (u32, [u32; 8]);
+    fn child(&self, k: usize) -> u32;
+}
+
+impl TestNode for Node {
+    #[inline(always)]
+    unsafe fn test<I: Isa>(&self, r: &RayK) -> (u32, [u32; 8]) {
+        unsafe { I::node(self, r) }
+    }
+    #[inline(always)]
+    fn child(&self, k: usize) -> u32 {
+        self.child[k]
+    }
+}
+
+impl TestNode for NodeF {
+    #[inline(always)]
+    unsafe fn test<I: Isa>(&self, r: &RayK) -> (u32, [u32; 8]) {
+        unsafe { I::node_f(self, r) }
+    }
+    #[inline(always)]
+    fn child(&self, k: usize) -> u32 {
+        self.child[k]
+    }
+}
+
 /// Ordered depth-first traversal from the root (node 0, which must exist).
 /// `leaf(child_ref, ray)` handles a leaf and may shorten `ray.tmax`; it
 /// returns true to stop. With `ANY`, popped entries are never culled by
@@ -314,8 +415,8 @@ mod avx2 {
 /// # Safety
 /// `I` must be available; `stack` must hold the tree's `stack_needed` entries.
 #[inline(always)]
-pub(crate) unsafe fn walk<I: Isa, const ANY: bool>(
-    nodes: &[Node],
+pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
+    nodes: &[N],
     ray: &mut RayK,
     stack: &mut [MaybeUninit<Entry>],
     mut leaf: impl FnMut(u32, &mut RayK) -> bool,
@@ -325,12 +426,12 @@ pub(crate) unsafe fn walk<I: Isa, const ANY: bool>(
     loop {
         if !is_leaf(cur) {
             let node = &nodes[cur as usize];
-            let (mask, keys) = unsafe { I::node(node, ray) };
+            let (mask, keys) = unsafe { node.test::<I>(ray) };
             if mask != 0 {
                 let first = mask.trailing_zeros() as usize;
                 let rest = mask & (mask - 1);
                 if rest == 0 {
-                    cur = node.child[first];
+                    cur = node.child(first);
                     continue;
                 }
                 let second = rest.trailing_zeros() as usize;
@@ -342,11 +443,11 @@ pub(crate) unsafe fn walk<I: Isa, const ANY: bool>(
                         (first, second)
                     };
                     stack[sp].write(Entry {
-                        r: node.child[far],
+                        r: node.child(far),
                         t: f32::from_bits(keys[far] & !7),
                     });
                     sp += 1;
-                    cur = node.child[near];
+                    cur = node.child(near);
                     continue;
                 }
                 // More: insertion-sort the keys, push farthest first.
@@ -366,12 +467,12 @@ pub(crate) unsafe fn walk<I: Isa, const ANY: bool>(
                 }
                 for &key in sorted[1..n].iter().rev() {
                     stack[sp].write(Entry {
-                        r: node.child[(key & 7) as usize],
+                        r: node.child((key & 7) as usize),
                         t: f32::from_bits(key & !7),
                     });
                     sp += 1;
                 }
-                cur = node.child[(sorted[0] & 7) as usize];
+                cur = node.child((sorted[0] & 7) as usize);
                 continue;
             }
         } else if leaf(cur, ray) {
@@ -395,7 +496,7 @@ pub(crate) unsafe fn walk<I: Isa, const ANY: bool>(
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
-    use crate::accel::wide::Node;
+    use crate::accel::wide::{Node, NodeF};
     use rand::{RngExt, SeedableRng};
 
     fn rnd(r: &mut rand_pcg::Pcg64Mcg) -> f32 {
@@ -440,6 +541,27 @@ mod tests {
                 }
             }
             node_hits += ms.count_ones();
+            // The same boxes at full precision: both paths agree, and with
+            // the quantised test (tiny boxes may differ by the rounding of
+            // the two slab formulas; these are not tiny).
+            let mut nf = <NodeF as crate::accel::wide::WideNode>::empty();
+            for k in (0..8).filter(|k| n.valid & (1 << k) != 0) {
+                let b = n.child_box(k);
+                for a in 0..3 {
+                    nf.b[2 * a][k] = b.min[a];
+                    nf.b[2 * a + 1][k] = b.max[a];
+                }
+            }
+            let (mfs, kfs) = unsafe { Scalar::node_f(&nf, &ray) };
+            let (mfa, kfa) = unsafe { Avx2::node_f(&nf, &ray) };
+            assert_eq!(mfs, mfa, "full-precision node masks differ");
+            assert_eq!(mfs, ms, "full-precision and quantised masks differ");
+            for k in 0..8 {
+                if mfs & (1 << k) != 0 {
+                    let (a, b) = (f32::from_bits(kfs[k] & !7), f32::from_bits(kfa[k] & !7));
+                    assert!((a - b).abs() <= 1e-4 * a.abs().max(1.0), "{a} vs {b}");
+                }
+            }
             let mut b = Tri4::default();
             for lane in 0..4 {
                 // well-conditioned: edges at a fair angle, not tiny

@@ -66,12 +66,111 @@ pub(crate) fn exp2i(e: i8) -> f32 {
 }
 
 /// A wide tree: its nodes (root at 0, none when empty) and the stack depth
-/// traversal needs.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct Wide {
-    pub nodes: Vec<Node>,
+/// traversal needs. `N` is the node layout: quantised [`Node`] (the TLAS,
+/// where bytes per instance count) or full-precision [`NodeF`] (BLAS, where
+/// a few hundred kilobytes buy tighter boxes and a shorter test).
+#[derive(Clone, Debug)]
+pub(crate) struct Wide<N = Node> {
+    pub nodes: Vec<N>,
     /// Traversal stack entries needed: at most 7 pending per inner level.
     pub stack_needed: usize,
+}
+
+impl<N> Default for Wide<N> {
+    fn default() -> Self {
+        Wide {
+            nodes: Vec::new(),
+            stack_needed: 0,
+        }
+    }
+}
+
+/// What `widen` needs of a node layout.
+pub(crate) trait WideNode: Copy + Send {
+    fn empty() -> Self;
+    /// A node over (child box, child reference) pairs, at most 8.
+    fn from_children(children: &[(Aabb, u32)]) -> Self;
+    fn valid(&self) -> u8;
+    fn child_mut(&mut self, k: usize) -> &mut u32;
+    /// Child `k`'s box (conservative).
+    fn child_box(&self, k: usize) -> Aabb;
+}
+
+impl WideNode for Node {
+    fn empty() -> Self {
+        Node::empty()
+    }
+    fn from_children(children: &[(Aabb, u32)]) -> Self {
+        Node::quantise(children)
+    }
+    fn valid(&self) -> u8 {
+        self.valid
+    }
+    fn child_mut(&mut self, k: usize) -> &mut u32 {
+        &mut self.child[k]
+    }
+    fn child_box(&self, k: usize) -> Aabb {
+        Node::child_box(self, k)
+    }
+}
+
+/// A full-precision 8-wide node, 224 bytes (32-byte aligned): child boxes
+/// as planes `b[plane][child]` (lo_x hi_x lo_y hi_y lo_z hi_z, f32), then
+/// the child references. An unused slot has an empty box (lo = +inf,
+/// hi = -inf), which no ray enters, and reference `u32::MAX`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(32))]
+pub(crate) struct NodeF {
+    pub b: [[f32; WIDTH]; 6],
+    pub child: [u32; WIDTH],
+}
+
+const _: () = assert!(std::mem::size_of::<NodeF>() == 224);
+
+impl WideNode for NodeF {
+    fn empty() -> Self {
+        let mut b = [[0.0f32; WIDTH]; 6];
+        for (p, plane) in b.iter_mut().enumerate() {
+            *plane = [if p % 2 == 0 {
+                f32::INFINITY
+            } else {
+                f32::NEG_INFINITY
+            }; WIDTH];
+        }
+        NodeF {
+            b,
+            child: [u32::MAX; WIDTH],
+        }
+    }
+    fn from_children(children: &[(Aabb, u32)]) -> Self {
+        let mut n = NodeF::empty();
+        for (k, (bx, r)) in children.iter().enumerate() {
+            for axis in 0..3 {
+                n.b[2 * axis][k] = bx.min[axis];
+                n.b[2 * axis + 1][k] = bx.max[axis];
+            }
+            n.child[k] = *r;
+        }
+        n
+    }
+    fn valid(&self) -> u8 {
+        let mut v = 0;
+        for k in 0..WIDTH {
+            v |= ((self.b[0][k] <= self.b[1][k]) as u8) << k;
+        }
+        v
+    }
+    fn child_mut(&mut self, k: usize) -> &mut u32 {
+        &mut self.child[k]
+    }
+    fn child_box(&self, k: usize) -> Aabb {
+        let mut b = Aabb::INVALID;
+        for axis in 0..3 {
+            b.min[axis] = self.b[2 * axis][k];
+            b.max[axis] = self.b[2 * axis + 1][k];
+        }
+        b
+    }
 }
 
 impl Node {
@@ -168,12 +267,12 @@ impl Node {
 /// 10^7 instances than obvhs's SAH collapse and, for instances, as good
 /// (entering an instance costs far more than a box test, so leaves stay
 /// as small as the byte budget allows).
-pub(crate) fn widen<T: Send>(
+pub(crate) fn widen<N: WideNode, T: Send>(
     bvh: &Bvh2,
     fill_first: bool,
     group: u32,
     emit_leaf: impl Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
-) -> (Wide, Vec<T>) {
+) -> (Wide<N>, Vec<T>) {
     if bvh.nodes.is_empty() {
         return (Wide::default(), Vec::new());
     }
@@ -201,8 +300,8 @@ const MERGED: u8 = 0x80;
 const PAR_LEVELS: usize = 2;
 
 /// A converted subtree: its nodes (root first) and items, with indices local to it.
-struct Part<T> {
-    nodes: Vec<Node>,
+struct Part<N, T> {
+    nodes: Vec<N>,
     items: Vec<T>,
     /// Depth of its deepest node below its root.
     depth: usize,
@@ -296,30 +395,43 @@ impl<F> Cx<'_, F> {
             // of more than WIDTH wide leaves is opened.
             kids.push(root.first_index);
             kids.push(root.first_index + 1);
+            // Per kid: its surface area, or -1 for a wide leaf (never opened).
+            let mut area = [0.0f32; WIDTH];
+            let area_of = |k: u32| {
+                if self.is_wide_leaf(k) {
+                    -1.0
+                } else {
+                    bvh.nodes[k as usize].aabb().half_area()
+                }
+            };
+            area[0] = area_of(kids[0]);
+            area[1] = area_of(kids[1]);
             loop {
                 let free = WIDTH - kids.len();
                 let (mut small, mut big) = (usize::MAX, usize::MAX);
                 let (mut small_area, mut big_area) = (f32::NEG_INFINITY, f32::NEG_INFINITY);
                 for (i, &k) in kids.iter().enumerate() {
-                    if self.is_wide_leaf(k) {
+                    if area[i] < 0.0 {
                         continue;
                     }
                     let w = self.below[k as usize] as usize;
-                    let area = bvh.nodes[k as usize].aabb().half_area();
                     if w <= free + 1 {
-                        if area > small_area {
-                            (small, small_area) = (i, area);
+                        if area[i] > small_area {
+                            (small, small_area) = (i, area[i]);
                         }
-                    } else if w > WIDTH && free > 0 && area > big_area {
-                        (big, big_area) = (i, area);
+                    } else if w > WIDTH && free > 0 && area[i] > big_area {
+                        (big, big_area) = (i, area[i]);
                     }
                 }
                 if small != usize::MAX {
+                    let last = kids.len() - 1;
                     let k = kids.swap_remove(small);
+                    area[small] = area[last];
                     todo.clear();
                     todo.push(k);
                     while let Some(c) = todo.pop() {
                         if self.is_wide_leaf(c) {
+                            area[kids.len()] = -1.0;
                             kids.push(c);
                         } else {
                             let cn = &bvh.nodes[c as usize];
@@ -330,6 +442,8 @@ impl<F> Cx<'_, F> {
                 } else if big != usize::MAX {
                     let c = bvh.nodes[kids[big] as usize].first_index;
                     kids[big] = c;
+                    area[big] = area_of(c);
+                    area[kids.len()] = area_of(c + 1);
                     kids.push(c + 1);
                 } else {
                     break;
@@ -339,7 +453,7 @@ impl<F> Cx<'_, F> {
         debug_assert!(kids.len() <= WIDTH);
     }
 
-    fn part_par<T: Send>(&self, b: u32, level: usize) -> Part<T>
+    fn part_par<N: WideNode, T: Send>(&self, b: u32, level: usize) -> Part<N, T>
     where
         F: Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
     {
@@ -349,13 +463,13 @@ impl<F> Cx<'_, F> {
         use rayon::prelude::*;
         let (mut kids, mut todo) = (Vec::new(), Vec::new());
         self.kids(b, &mut kids, &mut todo);
-        let parts: Vec<Option<Part<T>>> = kids
+        let parts: Vec<Option<Part<N, T>>> = kids
             .par_iter()
             .map(|&c| (!self.is_wide_leaf(c)).then(|| self.part_par(c, level + 1)))
             .collect();
         let (mut prims, mut todo) = (Vec::new(), Vec::new());
         let mut out = Part {
-            nodes: vec![Node::empty()],
+            nodes: vec![N::empty()],
             items: Vec::new(),
             depth: 0,
         };
@@ -367,9 +481,11 @@ impl<F> Cx<'_, F> {
                 Some(p) => {
                     let (node_off, item_off) = (out.nodes.len() as u32, out.items.len() as u32);
                     out.nodes.extend(p.nodes.into_iter().map(|mut node| {
+                        let valid = node.valid();
                         for k in 0..WIDTH {
-                            if node.valid & (1 << k) != 0 {
-                                node.child[k] = shift(node.child[k], node_off, item_off);
+                            if valid & (1 << k) != 0 {
+                                let c = node.child_mut(k);
+                                *c = shift(*c, node_off, item_off);
                             }
                         }
                         node
@@ -381,19 +497,19 @@ impl<F> Cx<'_, F> {
             };
             refs.push((*n.aabb(), r));
         }
-        out.nodes[0] = Node::quantise(&refs);
+        out.nodes[0] = N::from_children(&refs);
         out
     }
 
     /// Breadth-first conversion of the subtree at `b`; children of one wide
     /// node end up next to each other.
-    fn part_seq<T>(&self, b: u32) -> Part<T>
+    fn part_seq<N: WideNode, T>(&self, b: u32) -> Part<N, T>
     where
         F: Fn(&[u32], &mut Vec<T>) -> u32,
     {
         let bvh = self.bvh;
         let mut out = Part {
-            nodes: vec![Node::empty()],
+            nodes: vec![N::empty()],
             items: Vec::new(),
             depth: 0,
         };
@@ -412,13 +528,13 @@ impl<F> Cx<'_, F> {
                     self.emit_leaf(c, &mut out.items, &mut prims, &mut todo)
                 } else {
                     let idx = out.nodes.len();
-                    out.nodes.push(Node::empty());
+                    out.nodes.push(N::empty());
                     queue.push_back((c, idx, depth + 1));
                     idx as u32
                 };
                 refs.push((*n.aabb(), r));
             }
-            out.nodes[slot] = Node::quantise(&refs);
+            out.nodes[slot] = N::from_children(&refs);
         }
         out
     }
