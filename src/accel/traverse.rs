@@ -217,6 +217,37 @@ mod avx2 {
     /// triangles in 128-bit lanes.
     pub(crate) struct Avx2;
 
+    /// Slab distances to (entered mask, sort keys): see [`Isa::node`].
+    #[inline(always)]
+    unsafe fn finish(r: &RayK, near: [__m256; 3], far: [__m256; 3]) -> (u32, [u32; 8]) {
+        unsafe {
+            let [nx, ny, nz] = near;
+            let [fx, fy, fz] = far;
+            let tn = _mm256_max_ps(
+                _mm256_max_ps(nx, ny),
+                _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
+            );
+            let tf = _mm256_min_ps(
+                _mm256_mul_ps(
+                    _mm256_min_ps(_mm256_min_ps(fx, fy), fz),
+                    _mm256_set1_ps(ROBUST),
+                ),
+                _mm256_set1_ps(r.tmax),
+            );
+            let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf)) as u32;
+            let key = _mm256_or_si256(
+                _mm256_and_si256(
+                    _mm256_castps_si256(_mm256_max_ps(tn, _mm256_setzero_ps())),
+                    _mm256_set1_epi32(!7),
+                ),
+                _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            );
+            let mut keys = [0u32; 8];
+            _mm256_storeu_si256(keys.as_mut_ptr() as *mut __m256i, key);
+            (mask, keys)
+        }
+    }
+
     impl Isa for Avx2 {
         #[inline(always)]
         unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
@@ -249,29 +280,8 @@ mod avx2 {
                 let fx = _mm256_fmadd_ps(plane(r.near[0] ^ 1), ax, bx);
                 let fy = _mm256_fmadd_ps(plane(r.near[1] ^ 1), ay, by);
                 let fz = _mm256_fmadd_ps(plane(r.near[2] ^ 1), az, bz);
-                let tn = _mm256_max_ps(
-                    _mm256_max_ps(nx, ny),
-                    _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
-                );
-                let tf = _mm256_min_ps(
-                    _mm256_mul_ps(
-                        _mm256_min_ps(_mm256_min_ps(fx, fy), fz),
-                        _mm256_set1_ps(ROBUST),
-                    ),
-                    _mm256_set1_ps(r.tmax),
-                );
-                let hit = _mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf);
-                let mask = _mm256_movemask_ps(hit) as u32 & n.valid as u32;
-                let key = _mm256_or_si256(
-                    _mm256_and_si256(
-                        _mm256_castps_si256(_mm256_max_ps(tn, _mm256_setzero_ps())),
-                        _mm256_set1_epi32(!7),
-                    ),
-                    _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-                );
-                let mut keys = [0u32; 8];
-                _mm256_storeu_si256(keys.as_mut_ptr() as *mut __m256i, key);
-                (mask, keys)
+                let (mask, keys) = finish(r, [nx, ny, nz], [fx, fy, fz]);
+                (mask & n.valid as u32, keys)
             }
         }
 
@@ -293,28 +303,7 @@ mod avx2 {
                 let fx = _mm256_fmsub_ps(plane(r.near[0] ^ 1), ix, ox);
                 let fy = _mm256_fmsub_ps(plane(r.near[1] ^ 1), iy, oy);
                 let fz = _mm256_fmsub_ps(plane(r.near[2] ^ 1), iz, oz);
-                let tn = _mm256_max_ps(
-                    _mm256_max_ps(nx, ny),
-                    _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
-                );
-                let tf = _mm256_min_ps(
-                    _mm256_mul_ps(
-                        _mm256_min_ps(_mm256_min_ps(fx, fy), fz),
-                        _mm256_set1_ps(ROBUST),
-                    ),
-                    _mm256_set1_ps(r.tmax),
-                );
-                let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf)) as u32;
-                let key = _mm256_or_si256(
-                    _mm256_and_si256(
-                        _mm256_castps_si256(_mm256_max_ps(tn, _mm256_setzero_ps())),
-                        _mm256_set1_epi32(!7),
-                    ),
-                    _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-                );
-                let mut keys = [0u32; 8];
-                _mm256_storeu_si256(keys.as_mut_ptr() as *mut __m256i, key);
-                (mask, keys)
+                finish(r, [nx, ny, nz], [fx, fy, fz])
             }
         }
 
