@@ -42,19 +42,6 @@ fn status_bytes(field: &str) -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-/// User plus system CPU seconds of this process (from /proc/self/stat).
-fn cpu_seconds() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let f: Vec<&str> = s
-        .rsplit(')')
-        .next()
-        .unwrap_or("")
-        .split_whitespace()
-        .collect();
-    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
-    (tick(11) + tick(12)) / 100.0
-}
-
 fn write_file(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let mut f = std::io::BufWriter::new(
         std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
@@ -115,9 +102,9 @@ fn time_trace(scene: &Scene, recs: &[[f32; 6]]) -> (f64, f64, TraceOutput) {
     let (mut times, mut cpu) = (Vec::new(), Vec::new());
     let mut out = TraceOutput::default();
     for _ in 0..5 {
-        let c0 = cpu_seconds();
+        let c0 = sylva::bench::cpu_seconds();
         out = trace_rays(scene, recs, Mode::Closest);
-        cpu.push(cpu_seconds() - c0);
+        cpu.push(sylva::bench::cpu_seconds() - c0);
         times.push(out.trace_time.as_secs_f64());
     }
     let mrays = recs.len() as f64 / 1e6 / median(times);

@@ -8,19 +8,6 @@ use std::time::Instant;
 use glam::Affine3A;
 use sylva::accel::{Blas, Instance, Scene, forest};
 
-/// Process CPU seconds (user + system) from /proc/self/stat.
-fn cpu_seconds() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let f: Vec<&str> = s
-        .rsplit(')')
-        .next()
-        .unwrap_or("")
-        .split_whitespace()
-        .collect();
-    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
-    (tick(11) + tick(12)) / 100.0
-}
-
 fn main() {
     let n: usize = std::env::args()
         .nth(1)
@@ -79,10 +66,10 @@ fn main() {
     let side = (n as f32 / 0.1).sqrt(); // 0.1 trees per m^2, as 10^5 on 1 km^2
     let mut instances = forest::instances(42, n, side, 3);
     instances.push(Instance::new(&Affine3A::IDENTITY, 0).unwrap());
-    let (t1, c1) = (Instant::now(), cpu_seconds());
+    let (t1, c1) = (Instant::now(), sylva::bench::cpu_seconds());
     let scene = Scene::build_with(blas, instances, vec![], options);
     let build = t1.elapsed();
-    let cpu = cpu_seconds() - c1;
+    let cpu = sylva::bench::cpu_seconds() - c1;
     let m = scene.memory();
     println!(
         "instances {} | TLAS build {:.3} s wall on {} threads, {:.2} CPU-s | record {} B + TLAS {} B = {:.1} B/instance | TLAS alone {:.1} B/instance | effective triangles {:.3e} | setup {:.2} s",

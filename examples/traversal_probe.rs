@@ -12,25 +12,13 @@ use rayon::prelude::*;
 use sylva::accel::reference::{RefBlas, RefScene};
 use sylva::accel::{Blas, Instance, Ray, Scene, forest};
 
-fn cpu_seconds() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let f: Vec<&str> = s
-        .rsplit(')')
-        .next()
-        .unwrap_or("")
-        .split_whitespace()
-        .collect();
-    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
-    (tick(11) + tick(12)) / 100.0
-}
-
 fn measure(name: &str, rays: &[Ray], order: &str, f: &(dyn Fn(&Ray) -> bool + Sync)) {
-    let (w0, c0) = (Instant::now(), cpu_seconds());
+    let (w0, c0) = (Instant::now(), sylva::bench::cpu_seconds());
     let hits: usize = rays
         .par_chunks(1024)
         .map(|c| c.iter().filter(|r| f(r)).count())
         .sum();
-    let (wall, cpu) = (w0.elapsed().as_secs_f64(), cpu_seconds() - c0);
+    let (wall, cpu) = (w0.elapsed().as_secs_f64(), sylva::bench::cpu_seconds() - c0);
     let n = rays.len() as f64 / 1e6;
     println!(
         "{name:>10} {order:>8}: {:6.3} Mrays/s wall, {:6.3} Mrays/s per 2 CPU-s, {hits} hits",

@@ -903,6 +903,23 @@ fn flat_baseline(w: &World, side: f32, rays: &[Ray]) -> (f64, f64, f64, f64) {
     (build_s, bytes, primary, shadow_mrays)
 }
 
+/// User plus system CPU seconds of this process so far (Linux
+/// `/proc/self/stat`; 0 elsewhere). On a shared machine, rays per
+/// CPU-second are steadier than wall-clock rates.
+pub fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the parenthesised command name; utime and stime are
+    // the 14th and 15th fields of the line, in clock ticks (100 per second).
+    let f: Vec<&str> = s
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
