@@ -133,7 +133,7 @@ fn main() {
     }
     // Custom TLAS presets: pD-rR-uU, e.g. p2-r0.05-u64 (PLOC search distance
     // 1/2/6/14/24/32, reinsertion batch ratio, sort precision 64/128).
-    for c in configs.iter().filter(|c| c.starts_with('p')) {
+    for c in configs.iter().filter(|c| c.starts_with("p") && c.contains("-r")) {
         let mut it = c.split('-');
         let dist = match it.next().unwrap_or("p1") {
             "p1" => obvhs::ploc::PlocSearchDistance::Minimum,
