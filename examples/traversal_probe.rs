@@ -85,7 +85,7 @@ fn main() {
             measure("anyhit", r, o, &|r| s.occluded(r));
         }
     }
-    for k in [1u32, 2] {
+    for k in [1u32, 2, 3, 4] {
         if want(&format!("leaf{k}")) {
             let s = leaf(k);
             println!("leaf{k}: {:.1} B/instance", s.memory().bytes_per_instance());
@@ -133,7 +133,10 @@ fn main() {
     }
     // Custom TLAS presets: pD-rR-uU, e.g. p2-r0.05-u64 (PLOC search distance
     // 1/2/6/14/24/32, reinsertion batch ratio, sort precision 64/128).
-    for c in configs.iter().filter(|c| c.starts_with("p") && c.contains("-r")) {
+    for c in configs
+        .iter()
+        .filter(|c| c.starts_with("p") && c.contains("-r"))
+    {
         let mut it = c.split('-');
         let dist = match it.next().unwrap_or("p1") {
             "p1" => obvhs::ploc::PlocSearchDistance::Minimum,

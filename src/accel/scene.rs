@@ -33,6 +33,13 @@ use crate::geometry::primitives::Analytic;
 /// layout) entered twice as many instances per ray.
 pub const TLAS_LEAF_INSTANCES: u32 = 2;
 
+/// Instances per TLAS leaf at most above [`LARGE_TLAS`] instances. PLOC
+/// pairs instances first, so three changes little and four (pairs of
+/// pairs) takes the TLAS from 13 to 9 bytes per instance at 10^7 forest
+/// instances; mixed-size scenes (grass tufts beside trees, the stress
+/// ecosystem) need it to stay under 64 bytes per instance all in.
+pub const LARGE_TLAS_LEAF_INSTANCES: u32 = 4;
+
 /// Most BLAS a scene can hold (the per-instance index is a `u16`).
 pub const MAX_BLAS: usize = u16::MAX as usize;
 
@@ -79,7 +86,7 @@ impl TlasOptions {
         } else {
             TlasOptions {
                 build: BvhBuildParams {
-                    max_prims_per_leaf: TLAS_LEAF_INSTANCES,
+                    max_prims_per_leaf: LARGE_TLAS_LEAF_INSTANCES,
                     ploc_search_distance: obvhs::ploc::PlocSearchDistance::Medium,
                     search_depth_threshold: 2,
                     ..BvhBuildParams::very_fast_build()

@@ -20,8 +20,8 @@
 //! shadow-ray throughput over a fixed batch (512 x 512 camera rays; shadow
 //! rays from every primary hit toward the sun), and path-traced samples per
 //! second (the real integrator, [`crate::render::render_world`], on a small
-//! film). Ray batches are timed three times and the fastest run counts, as
-//! the machine may be shared; times per ray are wall time over all threads. Baseline in the same run: the flattened single-level BVH (every
+//! film). Ray batches are timed five times and the median counts; times per
+//! ray are wall time over all threads. Baseline in the same run: the flattened single-level BVH (every
 //! instance's triangles copied to world space into one BLAS), where its
 //! estimated memory fits under the limit and its triangle count under
 //! `flat_max_triangles`. LOD on against off: each prototype gets a
@@ -527,26 +527,27 @@ pub fn primary_rays(side: f32) -> Vec<Ray> {
         .collect()
 }
 
-/// Repetitions of each ray batch; the fastest counts (the machine is shared).
-pub const REPEATS: usize = 3;
+/// Repetitions of each ray batch; the median counts.
+pub const REPEATS: usize = 5;
 
-/// The fastest of [`REPEATS`] runs of `f`, in seconds, and its result.
-fn best_of<T>(mut f: impl FnMut() -> T) -> (f64, T) {
-    let mut best = f64::INFINITY;
+/// The median of [`REPEATS`] runs of `f`, in seconds, and its result.
+fn median_of<T>(mut f: impl FnMut() -> T) -> (f64, T) {
+    let mut times = [0.0f64; REPEATS];
     let mut out = None;
-    for _ in 0..REPEATS {
-        let t = Instant::now();
+    for t in times.iter_mut() {
+        let start = Instant::now();
         let r = f();
-        best = best.min(t.elapsed().as_secs_f64());
+        *t = start.elapsed().as_secs_f64();
         out = Some(r);
     }
-    (best.max(1e-9), out.expect("REPEATS >= 1"))
+    times.sort_by(f64::total_cmp);
+    (times[REPEATS / 2].max(1e-9), out.expect("REPEATS >= 1"))
 }
 
 /// Primary and shadow throughput (Mrays/s) and the primary hit fraction.
 fn trace_throughput(world: &World, rays: &[Ray]) -> (f64, f64, f64) {
     let (secs, hits) =
-        best_of(|| -> Vec<Hit> { rays.par_iter().map(|r| world.intersect(r)).collect() });
+        median_of(|| -> Vec<Hit> { rays.par_iter().map(|r| world.intersect(r)).collect() });
     let primary = rays.len() as f64 / secs / 1e6;
     let sun = to_sun();
     let shadow: Vec<Ray> = rays
@@ -555,7 +556,7 @@ fn trace_throughput(world: &World, rays: &[Ray]) -> (f64, f64, f64) {
         .filter(|(_, h)| h.is_hit())
         .map(|(r, h)| shadow_ray(&world.surface(r, h), sun, f32::INFINITY))
         .collect();
-    let (secs, blocked) = best_of(|| shadow.par_iter().filter(|r| world.occluded(r)).count());
+    let (secs, blocked) = median_of(|| shadow.par_iter().filter(|r| world.occluded(r)).count());
     std::hint::black_box(blocked);
     let shadow_mrays = shadow.len() as f64 / secs / 1e6;
     (
@@ -883,7 +884,7 @@ fn flat_baseline(w: &World, side: f32, rays: &[Ray]) -> (f64, f64, f64, f64) {
     let build_s = t.elapsed().as_secs_f64();
     let bytes = scene.memory().total_bytes() as f64;
     let (secs, hits) =
-        best_of(|| -> Vec<Hit> { rays.par_iter().map(|r| scene.intersect(r)).collect() });
+        median_of(|| -> Vec<Hit> { rays.par_iter().map(|r| scene.intersect(r)).collect() });
     let primary = rays.len() as f64 / secs / 1e6;
     let sun = Vec3A::from(to_sun());
     // Shadow origins from the flat hits, offset along the ray's reverse
@@ -897,7 +898,7 @@ fn flat_baseline(w: &World, side: f32, rays: &[Ray]) -> (f64, f64, f64, f64) {
             Ray::new(p, sun, 1e-4, f32::INFINITY)
         })
         .collect();
-    let (secs, blocked) = best_of(|| shadow.par_iter().filter(|r| scene.occluded(r)).count());
+    let (secs, blocked) = median_of(|| shadow.par_iter().filter(|r| scene.occluded(r)).count());
     std::hint::black_box(blocked);
     let shadow_mrays = shadow.len() as f64 / secs / 1e6;
     (build_s, bytes, primary, shadow_mrays)
