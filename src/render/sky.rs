@@ -390,16 +390,21 @@ impl Sky {
     /// Importance-samples a direction: (dir, radiance(dir), solid-angle pdf).
     /// A zero pdf means "no sample" (the integrator skips it).
     pub fn sample(&self, u: Vec2) -> (Vec3, Vec3, f32) {
+        let (d, pdf) = self.sample_direction(u);
+        (d, self.radiance(d), pdf)
+    }
+
+    /// The direction and solid-angle pdf of [`Sky::sample`] without the
+    /// radiance, so that a caller can skip the sky model's evaluation when
+    /// the BSDF is zero in that direction.
+    #[inline]
+    pub fn sample_direction(&self, u: Vec2) -> (Vec3, f32) {
         match self {
-            Sky::Constant(c) => (uniform_sphere(u), c.radiance, UNIFORM_SPHERE_PDF),
-            Sky::Preetham(p) => {
-                let (d, pdf) = p.table.sample(u);
-                (d, p.radiance(d), pdf)
-            }
+            Sky::Constant(_) => (uniform_sphere(u), UNIFORM_SPHERE_PDF),
+            Sky::Preetham(p) => p.table.sample(u),
             Sky::Environment(e) => {
                 let (d, pdf) = e.table.sample(u);
-                let d = e.to_world(d);
-                (d, e.radiance(d), pdf)
+                (e.to_world(d), pdf)
             }
         }
     }

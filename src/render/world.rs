@@ -119,7 +119,9 @@ impl World {
         let b0 = 1.0 - b1 - b2;
         let (p0, p1, p2) = (m.positions[i0], m.positions[i1], m.positions[i2]);
         let p_obj = p0 * b0 + p1 * b1 + p2 * b2;
-        let world_from_instance = inst.world_from_instance();
+        // An f32 inverse of the stored map: `Instance::world_from_instance`
+        // inverts in f64, which is meant for setup, not for every hit.
+        let world_from_instance = inst.instance_from_world().inverse();
         let p = Vec3::from(world_from_instance.transform_point3a(Vec3A::from(p_obj)));
         let mut ng = inst.normal_to_world((p1 - p0).cross(p2 - p0));
         let mut ns = ng;

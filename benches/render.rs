@@ -1,0 +1,233 @@
+//! Whole path-traced renders of the issue-5 forest, per sample.
+//!
+//! The scene: the three `sylva bench` tree prototypes (grown from
+//! `ecosystems/plants` with seed 1, one BLAS each, no LOD), `N` = 10^5
+//! instances with random yaw and scale 0.7..1.3 over a 1 km square
+//! ([`sylva::accel::forest::instances`], seed 1), the analytic ground quad,
+//! the `sylva bench` camera (from the square's centre, 20 m up, 45 degrees
+//! down, vertical fov 50), a 0.53 degree sun of 1000 W/m^2 plus a Preetham
+//! sky (turbidity 3) for the same sun; bark and ground diffuse, foliage a
+//! two-sided `leaf` (reflection + transmission). The render is the real
+//! integrator: 640 x 360, 16 samples per pixel, path depth 5.
+//!
+//! ```text
+//! CARGO_TARGET_DIR=... cargo bench --bench render
+//! SYLVA_RENDER_INSTANCES=100000 SYLVA_RENDER_DIV=2 SYLVA_RENDER_REPEATS=3 cargo bench --bench render
+//! ```
+//!
+//! It prints samples/s (wall), CPU-seconds per million samples (user + sys
+//! of the whole process over the render, from `/proc/self/stat`: the
+//! figure to compare on a shared machine) and rays per sample.
+//! `SYLVA_RENDER_DIV=k` divides the film's width and height by `k` (quick
+//! A/B runs); `SYLVA_RENDER_REPEATS` repeats the render and prints every run.
+//! `SYLVA_RENDER_SPP`, `SYLVA_RENDER_SEED` and `SYLVA_RENDER_SYNTHETIC=1`
+//! (the procedural 6.0k / 11.7k / 17.8k-triangle trees of
+//! `sylva::accel::forest::tree`, all bark) vary the render;
+//! `SYLVA_RENDER_REFERENCE=FILE` writes the colour as raw f32 RGB when FILE
+//! does not exist, else prints the RMSE and relative MSE against it and the
+//! efficiency 1 / (relative MSE x CPU-s), to weigh speed against noise.
+//! `SYLVA_RENDER_CRITERION=1` also runs a criterion group on a 64 x 36 film
+//! of the same scene (16 spp, depth 5) for regression tracking.
+
+use criterion::{Criterion, Throughput};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+use sylva::accel::{Blas, Scene, forest};
+use sylva::bench::{Prototypes, camera, ground, prototype_meshes, to_sun};
+use sylva::render::light::Light;
+use sylva::render::material::{Material, MaterialDesc};
+use sylva::render::sampling::Distribution1D;
+use sylva::render::sky::{PreethamSky, Sky};
+use sylva::render::world::{ShadingMesh, World};
+use sylva::render::{FilmSettings, IntegratorKind, filter::Filter, render_world};
+
+/// Side of the square the instances are scattered over (issue 5: 1 km).
+const SIDE: f32 = 1000.0;
+const WIDTH: u32 = 640;
+const HEIGHT: u32 = 360;
+const SPP: u32 = 16;
+const DEPTH: u32 = 5;
+
+fn env_u64(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// User + system CPU seconds of this process (all threads).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the parenthesised command name; utime and stime are the
+    // 14th and 15th fields overall, in clock ticks (100 per second on Linux).
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
+fn leaf() -> Material {
+    MaterialDesc {
+        name: "needles".into(),
+        kind: "leaf".into(),
+        color: Some([0.07, 0.16, 0.06]),
+        transmittance: Some([0.05, 0.12, 0.03]),
+        ..Default::default()
+    }
+    .build()
+    .expect("a valid leaf")
+}
+
+/// The forest world of the module docs, its camera made for `width x height`.
+fn forest_world(instances: usize, width: u32, height: u32) -> World {
+    let plants = Path::new(env!("CARGO_MANIFEST_DIR")).join("ecosystems/plants");
+    let protos = if env_u64("SYLVA_RENDER_SYNTHETIC", 0) != 0 {
+        Prototypes::Synthetic
+    } else {
+        Prototypes::Grammars(plants)
+    };
+    let meshes = prototype_meshes(&protos).expect("bench grammars");
+    for (name, m) in &meshes {
+        eprintln!("prototype {name}: {} triangles", m.triangles.len());
+    }
+    let blas: Vec<Blas> = meshes
+        .par_iter()
+        .map(|(_, m)| Blas::build(&m.positions, &m.triangles))
+        .collect();
+    let shading = meshes
+        .into_iter()
+        .map(|(_, mesh)| ShadingMesh {
+            mesh,
+            // slot 0 bark, 1 leaf, 2 flower (drawn as leaf)
+            slot_materials: vec![0, 1, 1],
+        })
+        .collect();
+    let inst = forest::instances(1, instances, SIDE, blas.len() as u32);
+    let accel = Scene::build(blas, inst, vec![ground(SIDE)]);
+    let sun = to_sun();
+    let mut w = World {
+        accel,
+        shading,
+        analytic_materials: vec![2],
+        materials: vec![
+            Material::diffuse(Vec3::new(0.25, 0.17, 0.11)),
+            leaf(),
+            Material::diffuse(Vec3::new(0.28, 0.24, 0.16)),
+        ],
+        lights: vec![Light::sun(sun, Vec3::splat(1000.0), 0.53), Light::Sky],
+        light_distribution: Distribution1D::new(&[]),
+        emitters: Default::default(),
+        sky: Some(Sky::Preetham(PreethamSky::new(3.0, sun, 1.0))),
+        sun: None,
+        sky_light: None,
+        camera: camera(SIDE, width, height),
+    };
+    w.finish_lights();
+    w
+}
+
+fn settings(width: u32, height: u32, spp: u32, seed: u64) -> FilmSettings {
+    FilmSettings {
+        width,
+        height,
+        spp,
+        seed,
+        filter: Filter::default(),
+    }
+}
+
+/// Writes the film's colour as raw little-endian f32 RGB, or, when `path`
+/// exists, compares against it: (RMSE, relative MSE).
+fn reference(path: &Path, color: &[Vec3]) -> Option<(f64, f64)> {
+    let Ok(bytes) = std::fs::read(path) else {
+        let raw: Vec<u8> = color
+            .iter()
+            .flat_map(|c| c.to_array())
+            .flat_map(f32::to_le_bytes)
+            .collect();
+        std::fs::write(path, raw).expect("write the reference");
+        eprintln!("wrote reference {}", path.display());
+        return None;
+    };
+    let r: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    assert_eq!(r.len(), color.len() * 3, "reference of another film size");
+    let (mut se, mut rel) = (0.0f64, 0.0f64);
+    for (c, r) in color.iter().flat_map(|c| c.to_array()).zip(&r) {
+        let d = (c - r) as f64;
+        se += d * d;
+        rel += d * d / ((*r as f64) * (*r as f64) + 1e-2);
+    }
+    let n = r.len() as f64;
+    Some(((se / n).sqrt(), rel / n))
+}
+
+fn main() {
+    let n = env_u64("SYLVA_RENDER_INSTANCES", 100_000) as usize;
+    let div = env_u64("SYLVA_RENDER_DIV", 1).max(1) as u32;
+    let repeats = env_u64("SYLVA_RENDER_REPEATS", 1).max(1);
+    let (w, h) = ((WIDTH / div).max(1), (HEIGHT / div).max(1));
+    let t = Instant::now();
+    let world = forest_world(n, w, h);
+    eprintln!(
+        "scene: {n} instances over {SIDE} m, built in {:.2} s; {} threads",
+        t.elapsed().as_secs_f64(),
+        rayon::current_num_threads()
+    );
+    let spp = env_u64("SYLVA_RENDER_SPP", SPP as u64).max(1) as u32;
+    let s = settings(w, h, spp, env_u64("SYLVA_RENDER_SEED", 1));
+    let samples = (w * h * spp) as f64;
+    for run in 0..repeats {
+        let (c0, t0) = (cpu_seconds(), Instant::now());
+        let film = render_world(&world, IntegratorKind::Path, DEPTH, &s, &|_, _| {});
+        let wall = t0.elapsed().as_secs_f64();
+        let cpu = cpu_seconds() - c0;
+        let mean: Vec3 = film.color.iter().copied().sum::<Vec3>() / film.color.len() as f32;
+        if let Ok(p) = std::env::var("SYLVA_RENDER_REFERENCE")
+            && let Some((rmse, rel)) = reference(Path::new(&p), &film.color)
+        {
+            // Efficiency: inverse of (error x cost); higher is better.
+            println!(
+                "vs reference: RMSE {rmse:.4}, relative MSE {rel:.5}, efficiency 1/(relMSE x CPU-s) {:.2}",
+                1.0 / (rel * cpu)
+            );
+        }
+        println!(
+            "render {w}x{h}x{spp} depth {DEPTH}, run {run}: {:.3} M samples/s wall, {:.3} CPU-s per M samples, {:.2} rays/sample, {:.1} s wall, {:.2} CPU-s, mean radiance {:.4} {:.4} {:.4}",
+            samples / wall / 1e6,
+            cpu / (samples / 1e6),
+            film.rays as f64 / samples,
+            wall,
+            cpu,
+            mean.x,
+            mean.y,
+            mean.z
+        );
+    }
+    if env_u64("SYLVA_RENDER_CRITERION", 0) != 0 {
+        let (cw, ch) = (64, 36);
+        let small = forest_world(n, cw, ch);
+        let s = settings(cw, ch, SPP, 1);
+        let mut c = Criterion::default().sample_size(10).configure_from_args();
+        let mut g = c.benchmark_group("render");
+        g.throughput(Throughput::Elements((cw * ch * SPP) as u64));
+        g.bench_function("forest_64x36x16_depth5", |b| {
+            b.iter(|| {
+                black_box(render_world(
+                    &small,
+                    IntegratorKind::Path,
+                    DEPTH,
+                    &s,
+                    &|_, _| {},
+                ))
+            })
+        });
+        g.finish();
+        c.final_summary();
+    }
+}
