@@ -105,18 +105,10 @@ pub fn power_heuristic(pdf_a: f32, pdf_b: f32) -> f32 {
 }
 
 /// A piecewise-constant distribution over [0, 1).
-///
-/// Sampling inverts the CDF through a guide table (Chen and Asau's
-/// cutpoint method): `guide[k]` is the bucket holding `u = k / n`, so a
-/// sample starts there and walks a bucket or two instead of binary
-/// searching the whole CDF (which, for the sky's 128 x 256 table, costs a
-/// chain of dependent cache misses per light sample). The walk finds the
-/// same bucket as the binary search, so samples are bit-identical.
 #[derive(Clone, Debug)]
 pub struct Distribution1D {
     func: Vec<f32>,
     cdf: Vec<f32>,
-    guide: Vec<u32>,
     integral: f32,
 }
 
@@ -147,36 +139,11 @@ impl Distribution1D {
             }
         }
         *cdf.last_mut().unwrap() = 1.0;
-        let guide = (0..n)
-            .map(|k| Self::search(&cdf, n, k as f32 / n as f32) as u32)
-            .collect();
         Distribution1D {
             func,
             cdf,
-            guide,
             integral,
         }
-    }
-
-    /// Largest bucket `i < n` with `cdf[i] <= u` (binary search).
-    fn search(cdf: &[f32], n: usize, u: f32) -> usize {
-        cdf.partition_point(|&c| c <= u).clamp(1, n) - 1
-    }
-
-    /// [`Self::search`] started from the guide table.
-    #[inline]
-    fn find(&self, u: f32) -> usize {
-        let n = self.func.len();
-        let k = ((u * n as f32) as usize).min(n - 1);
-        let mut i = self.guide[k] as usize;
-        // `k / n` may round above `u`: step back first, then forward.
-        while i > 0 && self.cdf[i] > u {
-            i -= 1;
-        }
-        while i + 1 < n && self.cdf[i + 1] <= u {
-            i += 1;
-        }
-        i
     }
 
     pub fn len(&self) -> usize {
@@ -195,7 +162,7 @@ impl Distribution1D {
     pub fn sample(&self, u: f32) -> (f32, f32, usize) {
         let n = self.func.len();
         // Largest i with cdf[i] <= u.
-        let i = self.find(u);
+        let i = self.cdf.partition_point(|&c| c <= u).clamp(1, n) - 1;
         let width = self.cdf[i + 1] - self.cdf[i];
         let du = if width > 0.0 {
             (u - self.cdf[i]) / width
@@ -298,30 +265,6 @@ mod tests {
         // Bucket 2 has zero weight and is never chosen.
         for k in 0..1000 {
             assert_ne!(d.sample(k as f32 / 1000.0).2, 2);
-        }
-    }
-
-    #[test]
-    fn guided_search_finds_the_binary_search_bucket() {
-        // Peaked, flat-with-zeros and single-bucket functions; u on a fine
-        // grid, at every CDF value, and just either side of each.
-        let peaked: Vec<f32> = (0..300)
-            .map(|i| if i % 97 == 3 { 1e4 } else { (i % 7) as f32 })
-            .collect();
-        for func in [peaked, vec![0.0, 1.0, 0.0, 0.0, 2.0, 0.0], vec![5.0]] {
-            let d = Distribution1D::new(&func);
-            let n = func.len();
-            let mut us: Vec<f32> = (0..10_000).map(|k| k as f32 / 10_000.0).collect();
-            for &c in &d.cdf {
-                us.extend(
-                    [c, c.next_down(), c.next_up()]
-                        .into_iter()
-                        .filter(|u| (0.0..1.0).contains(u)),
-                );
-            }
-            for u in us {
-                assert_eq!(d.find(u), Distribution1D::search(&d.cdf, n, u), "u = {u}");
-            }
         }
     }
 }

@@ -28,7 +28,10 @@ impl ShadingMesh {
     }
 }
 
-/// The integrator's view of a surface point, built once per hit.
+/// The integrator's view of a surface point, built once per hit. Texture
+/// coordinates are not in it: no material reads them yet, and fetching
+/// three UVs is three more cache misses per hit on a large forest; ask
+/// [`World::uv`] when one does.
 #[derive(Clone, Copy, Debug)]
 pub struct Surface {
     pub p: Vec3,
@@ -37,7 +40,6 @@ pub struct Surface {
     /// Unit shading normal; `ng` is flipped to its side when a mesh has
     /// vertex normals.
     pub ns: Vec3,
-    pub uv: Vec2,
     pub material: u32,
 }
 
@@ -106,7 +108,6 @@ impl World {
                 p,
                 ng: n,
                 ns: n,
-                uv: Vec2::new(hit.u, hit.v),
                 material: self.analytic_materials[hit.prim as usize],
             };
         }
@@ -136,18 +137,28 @@ impl World {
                 }
             }
         }
-        let uv = if m.has_uvs() {
-            m.uvs[i0] * b0 + m.uvs[i1] * b1 + m.uvs[i2] * b2
-        } else {
-            Vec2::new(b1, b2)
-        };
         Surface {
             p,
             ng,
             ns,
-            uv,
             material: sm.material_of(prim),
         }
+    }
+
+    /// Texture coordinates of a hit: the mesh's interpolated UVs, else the
+    /// barycentrics (analytic shapes: their own (u, v)).
+    pub fn uv(&self, hit: &Hit) -> Vec2 {
+        if hit.instance == Hit::ANALYTIC {
+            return Vec2::new(hit.u, hit.v);
+        }
+        let inst = &self.accel.instances()[hit.instance as usize];
+        let m = &self.shading[inst.blas() as usize].mesh;
+        let (b1, b2) = (hit.u, hit.v);
+        if !m.has_uvs() {
+            return Vec2::new(b1, b2);
+        }
+        let [i0, i1, i2] = m.triangles[hit.prim as usize].map(|i| i as usize);
+        m.uvs[i0] * (1.0 - b1 - b2) + m.uvs[i1] * b1 + m.uvs[i2] * b2
     }
 
     /// Radiance arriving along an escaping ray direction `w` (unit): the
@@ -215,6 +226,66 @@ pub fn shadow_ray(s: &Surface, wi: Vec3, distance: f32) -> Ray {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One UV-mapped triangle placed by a rotation, non-uniform scale and
+    /// translation: the hit point, normal and UVs of a ray aimed at known
+    /// barycentrics come back in world space.
+    #[test]
+    fn surface_and_uv_of_a_placed_triangle() {
+        use glam::{Affine3A, Quat};
+        let mesh = Mesh {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y],
+            uvs: vec![
+                Vec2::new(0.0, 0.0),
+                Vec2::new(1.0, 0.0),
+                Vec2::new(0.5, 1.0),
+            ],
+            triangles: vec![[0, 1, 2]],
+            ..Mesh::default()
+        };
+        let world_from = Affine3A::from_scale_rotation_translation(
+            Vec3::new(2.0, 3.0, 1.0),
+            Quat::from_rotation_y(0.7),
+            Vec3::new(100.0, 5.0, -40.0),
+        );
+        let blas = accel::Blas::build(&mesh.positions, &mesh.triangles);
+        let inst = accel::Instance::new(&world_from, 0).unwrap();
+        let world = World {
+            accel: accel::Scene::build(vec![blas], vec![inst], vec![]),
+            shading: vec![ShadingMesh {
+                mesh,
+                slot_materials: vec![0],
+            }],
+            analytic_materials: vec![],
+            materials: vec![Material::diffuse(Vec3::splat(0.5))],
+            lights: vec![],
+            light_distribution: Distribution1D::new(&[]),
+            emitters: HashMap::new(),
+            sky: None,
+            sun: None,
+            sky_light: None,
+            camera: Camera::new(Vec3::Z, Vec3::ZERO, Vec3::Y, 45.0, 4, 4, 0.0, 1.0),
+        };
+        let (b1, b2) = (0.25f32, 0.5f32);
+        let target = world_from.transform_point3(Vec3::X * b1 + Vec3::Y * b2);
+        let normal = world_from.matrix3.inverse().transpose() * Vec3A::Z;
+        let normal = Vec3::from(normal).normalize();
+        let origin = target + normal * 3.0;
+        let ray = Ray::new(
+            Vec3A::from(origin),
+            Vec3A::from(-normal),
+            0.0,
+            f32::INFINITY,
+        );
+        let hit = world.intersect(&ray);
+        assert!(hit.is_hit());
+        let s = world.surface(&ray, &hit);
+        assert!((s.p - target).length() < 1e-4, "{} vs {target}", s.p);
+        assert!((s.ng - normal).length() < 1e-5, "{} vs {normal}", s.ng);
+        let uv = world.uv(&hit);
+        let expected = Vec2::new(b1 + 0.5 * b2, b2);
+        assert!((uv - expected).length() < 1e-5, "{uv} vs {expected}");
+    }
 
     #[test]
     fn offset_moves_off_the_surface_at_every_scale() {
