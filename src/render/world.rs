@@ -151,7 +151,7 @@ impl World {
         if hit.instance == Hit::ANALYTIC {
             return Vec2::new(hit.u, hit.v);
         }
-        let inst = &self.accel.instances()[hit.instance as usize];
+        let inst = self.accel.instance(hit.instance);
         let m = &self.shading[inst.blas() as usize].mesh;
         let (b1, b2) = (hit.u, hit.v);
         if !m.has_uvs() {
