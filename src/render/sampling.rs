@@ -159,18 +159,9 @@ impl Distribution1D {
     }
 
     /// Returns (x in [0,1), pdf(x), bucket index).
+    #[inline]
     pub fn sample(&self, u: f32) -> (f32, f32, usize) {
-        let n = self.func.len();
-        // Largest i with cdf[i] <= u.
-        let i = self.cdf.partition_point(|&c| c <= u).clamp(1, n) - 1;
-        let width = self.cdf[i + 1] - self.cdf[i];
-        let du = if width > 0.0 {
-            (u - self.cdf[i]) / width
-        } else {
-            0.0
-        };
-        let pdf = self.pdf_bucket(i);
-        (((i as f32 + du) / n as f32).min(1.0 - f32::EPSILON), pdf, i)
+        sample_buckets(&self.func, &self.cdf, self.integral, u)
     }
 
     /// Density of bucket `i` with respect to [0, 1).
@@ -194,42 +185,93 @@ impl Distribution1D {
     }
 }
 
+/// Inverts the CDF of a piecewise-constant function: (x in [0,1), pdf(x),
+/// bucket index). Shared by [`Distribution1D`] and the flat rows of
+/// [`Distribution2D`], so both give bit-identical samples.
+#[inline]
+fn sample_buckets(func: &[f32], cdf: &[f32], integral: f32, u: f32) -> (f32, f32, usize) {
+    let n = func.len();
+    // Largest i with cdf[i] <= u.
+    let i = cdf.partition_point(|&c| c <= u).clamp(1, n) - 1;
+    let width = cdf[i + 1] - cdf[i];
+    let du = if width > 0.0 {
+        (u - cdf[i]) / width
+    } else {
+        0.0
+    };
+    let pdf = if integral == 0.0 {
+        1.0
+    } else {
+        func[i] / integral
+    };
+    (((i as f32 + du) / n as f32).min(1.0 - f32::EPSILON), pdf, i)
+}
+
 /// A piecewise-constant distribution over [0, 1)^2, rows (v) of columns (u).
+///
+/// The rows' functions and CDFs live in two flat arrays rather than one
+/// [`Distribution1D`] (three heap blocks) per row: a sky sample then costs
+/// no pointer chase through a row header, which on a large scene is one
+/// cache miss less per light sample.
 #[derive(Clone, Debug)]
 pub struct Distribution2D {
-    conditional: Vec<Distribution1D>,
+    nu: usize,
+    nv: usize,
+    /// Row `v`'s function at `func[v * nu..][..nu]`.
+    func: Vec<f32>,
+    /// Row `v`'s CDF at `cdf[v * (nu + 1)..][..nu + 1]`.
+    cdf: Vec<f32>,
+    /// Row `v`'s integral.
+    row_integral: Vec<f32>,
     marginal: Distribution1D,
 }
 
 impl Distribution2D {
     /// `func[v * nu + u]`.
     pub fn new(func: &[f32], nu: usize, nv: usize) -> Self {
-        let conditional: Vec<Distribution1D> = (0..nv)
-            .map(|v| Distribution1D::new(&func[v * nu..(v + 1) * nu]))
-            .collect();
-        let marginal: Vec<f32> = conditional.iter().map(|d| d.integral()).collect();
-        Distribution2D {
-            conditional,
-            marginal: Distribution1D::new(&marginal),
+        assert!(
+            nu > 0 && nv > 0 && func.len() >= nu * nv,
+            "Distribution2D of {nu} x {nv}"
+        );
+        let mut d = Distribution2D {
+            nu,
+            nv,
+            func: Vec::with_capacity(nu * nv),
+            cdf: Vec::with_capacity((nu + 1) * nv),
+            row_integral: Vec::with_capacity(nv),
+            marginal: Distribution1D::new(&[]),
+        };
+        for v in 0..nv {
+            let r = Distribution1D::new(&func[v * nu..(v + 1) * nu]);
+            d.func.extend_from_slice(&r.func);
+            d.cdf.extend_from_slice(&r.cdf);
+            d.row_integral.push(r.integral);
         }
+        d.marginal = Distribution1D::new(&d.row_integral);
+        d
     }
 
     /// Returns (point in [0,1)^2, pdf).
     pub fn sample(&self, u: Vec2) -> (Vec2, f32) {
         let (v, pdf_v, iv) = self.marginal.sample(u.y);
-        let (x, pdf_u, _) = self.conditional[iv].sample(u.x);
+        let nu = self.nu;
+        let (x, pdf_u, _) = sample_buckets(
+            &self.func[iv * nu..(iv + 1) * nu],
+            &self.cdf[iv * (nu + 1)..(iv + 1) * (nu + 1)],
+            self.row_integral[iv],
+            u.x,
+        );
         (Vec2::new(x, v), pdf_u * pdf_v)
     }
 
     pub fn pdf(&self, p: Vec2) -> f32 {
-        let nv = self.conditional.len();
-        let nu = self.conditional[0].len();
+        let (nu, nv) = (self.nu, self.nv);
         let iv = ((p.y * nv as f32) as usize).min(nv - 1);
         let iu = ((p.x * nu as f32) as usize).min(nu - 1);
         if self.marginal.integral() == 0.0 {
             return 1.0;
         }
-        self.conditional[iv].func[iu] / self.marginal.integral()
+        self.func[iv * nu + iu] / self.marginal.integral()
     }
 }
 
@@ -250,6 +292,46 @@ mod tests {
             assert!((f.x.length() - 1.0).abs() < 1e-5 && (f.y.length() - 1.0).abs() < 1e-5);
             let v = Vec3::new(0.2, 0.5, -0.7);
             assert!((f.to_world(f.to_local(v)) - v).length() < 1e-5);
+        }
+    }
+
+    /// The flat rows sample exactly as one `Distribution1D` per row did
+    /// (marginal over the row integrals, then the chosen row), bit for bit,
+    /// and `pdf` is the product of the two densities.
+    #[test]
+    fn distribution_2d_matches_nested_rows_bitwise() {
+        let (nu, nv) = (7, 5);
+        let func: Vec<f32> = (0..nu * nv)
+            .map(|i| {
+                if i / nu == 2 {
+                    0.0
+                } else {
+                    ((i * 37) % 11) as f32
+                }
+            })
+            .collect();
+        let d = Distribution2D::new(&func, nu, nv);
+        let rows: Vec<Distribution1D> = (0..nv)
+            .map(|v| Distribution1D::new(&func[v * nu..(v + 1) * nu]))
+            .collect();
+        let marginal = Distribution1D::new(&rows.iter().map(|r| r.integral()).collect::<Vec<_>>());
+        for k in 0..2000u32 {
+            let u = Vec2::new(
+                (k.wrapping_mul(2_654_435_761) >> 8) as f32 / 16_777_216.0,
+                (k as f32 + 0.5) / 2000.0,
+            );
+            let (v, pdf_v, iv) = marginal.sample(u.y);
+            let (x, pdf_u, _) = rows[iv].sample(u.x);
+            let (p, pdf) = d.sample(u);
+            assert_eq!(p.x.to_bits(), x.to_bits());
+            assert_eq!(p.y.to_bits(), v.to_bits());
+            assert_eq!(pdf.to_bits(), (pdf_u * pdf_v).to_bits());
+            assert_ne!(iv, 2, "a zero row is never chosen");
+            assert!(
+                (d.pdf(p) - pdf).abs() <= 1e-5 * pdf,
+                "{} vs {pdf}",
+                d.pdf(p)
+            );
         }
     }
 
