@@ -28,6 +28,20 @@
 //! efficiency 1 / (relative MSE x CPU-s), to weigh speed against noise.
 //! `SYLVA_RENDER_CRITERION=1` also runs a criterion group on a 64 x 36 film
 //! of the same scene (16 spp, depth 5) for regression tracking.
+//!
+//! Figures (2 cores shared with other builds, so CPU-s is the figure; the
+//! base is main's render code at 5080f52, same binary layout, same run):
+//!
+//! | scene | render code | rays/sample | CPU-s per M samples |
+//! |---|---|---|---|
+//! | grammar trees (9.6k, 18.4k, 35.4k tris) | main | 4.05 | 5.13-5.31 |
+//! | grammar trees | this branch | 3.29 | 3.80-4.10 |
+//! | synthetic trees (6.0k, 11.7k, 17.8k) | main | 4.23 | 4.40 |
+//! | synthetic trees | this branch | 3.12 | 3.01 |
+//!
+//! 2 cores at 3.9 CPU-s per M samples is 0.51 M samples/s; traversal
+//! (`Scene::intersect` + `Scene::occluded`) is about 80% of the render's
+//! CPU time, shading, sampling and the integrator the rest.
 
 use criterion::{Criterion, Throughput};
 use glam::Vec3;
