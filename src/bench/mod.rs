@@ -17,8 +17,9 @@
 //! (current, its growth over the step, and the step's peak: the kernel's
 //! `VmHWM` is reset before each step through `/proc/self/clear_refs` where
 //! permitted, else it is the process-wide monotone peak), primary-ray and
-//! shadow-ray throughput over a fixed batch (512 x 512 camera rays; shadow
-//! rays from every primary hit toward the sun), and path-traced samples per
+//! shadow-ray throughput over a fixed batch (512 x 512 camera rays in 16
+//! views turned about the vertical, [`primary_rays`]; shadow rays from every
+//! primary hit toward the sun), and path-traced samples per
 //! second (the real integrator, [`crate::render::render_world`], on a small
 //! film). Ray batches are timed five times and the median counts; times per
 //! ray are wall time over all threads. Baseline in the same run: the flattened single-level BVH (every
@@ -515,16 +516,34 @@ fn world(accel: Scene, shading: Vec<ShadingMesh>, side: f32) -> World {
     w
 }
 
-/// The fixed primary-ray batch for a square of side `side`.
+/// Views in the primary-ray batch: the camera turned about the vertical
+/// in equal steps, each view a `RAY_SIDE / 4` square. One view sees only
+/// some 60 trees, so which trees happen to stand in front of it swung the
+/// time per ray by 2x between neighbouring steps; 16 views average that out.
+pub const VIEWS: u32 = 16;
+
+/// The fixed primary-ray batch for a square of side `side`: [`VIEWS`]
+/// views from [`camera`]'s eye, turned about the vertical, `RAY_SIDE^2`
+/// rays in all.
 pub fn primary_rays(side: f32) -> Vec<Ray> {
-    let cam = camera(side, RAY_SIDE, RAY_SIDE);
-    (0..RAY_SIDE * RAY_SIDE)
-        .map(|i| {
-            let film = Vec2::new((i % RAY_SIDE) as f32 + 0.5, (i / RAY_SIDE) as f32 + 0.5);
+    let base = camera(side, RAY_SIDE, RAY_SIDE);
+    let n = RAY_SIDE / 4;
+    let c = side * 0.5;
+    let eye = Vec3::new(c, 20.0, c);
+    let ahead = Vec3::new(18.97, 0.0, 6.32);
+    let mut rays = Vec::with_capacity((RAY_SIDE * RAY_SIDE) as usize);
+    for v in 0..VIEWS {
+        let yaw = std::f32::consts::TAU * v as f32 / VIEWS as f32;
+        let target = eye + glam::Quat::from_rotation_y(yaw) * ahead - Vec3::new(0.0, 20.0, 0.0);
+        let cam = Camera::new(eye, target, Vec3::Y, 50.0, n, n, 0.0, 1.0);
+        debug_assert_eq!(cam.position, base.position);
+        rays.extend((0..n * n).map(|i| {
+            let film = Vec2::new((i % n) as f32 + 0.5, (i / n) as f32 + 0.5);
             let (o, d) = cam.generate_ray(film, Vec2::splat(0.5));
             Ray::new(Vec3A::from(o), Vec3A::from(d), 0.0, f32::INFINITY)
-        })
-        .collect()
+        }));
+    }
+    rays
 }
 
 /// Repetitions of each ray batch; the median counts.
