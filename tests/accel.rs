@@ -532,7 +532,15 @@ fn memory_report_counts() {
     assert_eq!(m.effective_triangles, 20);
     assert!(m.tlas_bytes > 0 && m.blas_node_bytes > 0 && m.blas_triangle_bytes > 0);
     let b = scene.bounds();
-    assert!((b.max.x - 19.0).abs() < 1e-5 && b.min.x.abs() < 1e-5);
+    // Instance boxes are padded by at most 3e-5 of their coordinates.
+    assert!(
+        (b.max.x - 19.0).abs() < 19.0 * 1e-4 && b.min.x.abs() < 1e-4,
+        "{b:?}"
+    );
+    assert!(
+        b.max.x >= 19.0 && b.min.x <= 0.0,
+        "padding only grows the box: {b:?}"
+    );
 }
 
 #[test]

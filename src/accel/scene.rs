@@ -33,12 +33,13 @@ use crate::geometry::primitives::Analytic;
 /// layout) entered twice as many instances per ray.
 pub const TLAS_LEAF_INSTANCES: u32 = 2;
 
-/// Instances per TLAS leaf at most above [`LARGE_TLAS`] instances. PLOC
-/// pairs instances first, so three changes little and four (pairs of
-/// pairs) takes the TLAS from 13 to 9 bytes per instance at 10^7 forest
-/// instances; mixed-size scenes (grass tufts beside trees, the stress
-/// ecosystem) need it to stay under 64 bytes per instance all in.
-pub const LARGE_TLAS_LEAF_INSTANCES: u32 = 4;
+/// Instances per TLAS leaf at most above [`LARGE_TLAS`] instances. Mixed
+/// sizes (grass tufts beside trees: the stress ecosystem) leave many
+/// subtrees of three instances that a limit of two splits into a pair and
+/// a single leaf: three takes the stress ecosystem from 65.1 to 61.8 bytes
+/// per instance, at the speed of two on the bench sweep at 10^6 (278 vs
+/// 272 ns per ray). Four (pairs of pairs) traced 1.8x slower there.
+pub const LARGE_TLAS_LEAF_INSTANCES: u32 = 3;
 
 /// Most BLAS a scene can hold (the per-instance index is a `u16`).
 pub const MAX_BLAS: usize = u16::MAX as usize;
@@ -186,9 +187,10 @@ impl Scene {
             .par_iter()
             .map(|inst| match hulls.get(inst.blas() as usize) {
                 Some(h) if !h.is_empty() => {
-                    let m = inst.world_from_instance();
-                    h.iter()
-                        .fold(Aabb::INVALID, |acc, b| acc.union(&transform_box(&m, b)))
+                    let (m, pad) = fast_world_from_instance(inst);
+                    h.iter().fold(Aabb::INVALID, |acc, b| {
+                        acc.union(&transform_box(&m, b, pad))
+                    })
                 }
                 _ => Aabb::INVALID,
             })
@@ -577,13 +579,34 @@ pub(crate) fn local_ray(inst: &Instance, r: &Ray) -> Ray {
 
 /// World AABB of an instance-space box: its 8 corners through world_from_instance.
 pub(crate) fn world_box(inst: &Instance, b: &Aabb) -> Aabb {
-    transform_box(&inst.world_from_instance(), b)
+    transform_box(&inst.world_from_instance(), b, 4.0 * f32::EPSILON)
+}
+
+/// world_from_instance for the TLAS boxes, and the relative padding its
+/// boxes need: glam's f32 inverse when it checks out (M * M^-1 within 1e-5
+/// of the identity, true of every rotation-and-scale placement), padded by
+/// 3e-5; else the f64 inverse, padded by 4 ulps. At 10^7 instances the f64
+/// path cost about 0.2 CPU-seconds of the build.
+fn fast_world_from_instance(inst: &Instance) -> (glam::Affine3A, f32) {
+    let a = inst.instance_from_world();
+    let m = a.inverse();
+    let p = a.matrix3 * m.matrix3;
+    let dev = (p.x_axis - Vec3A::X)
+        .abs()
+        .max((p.y_axis - Vec3A::Y).abs())
+        .max((p.z_axis - Vec3A::Z).abs())
+        .max_element();
+    if dev <= 1e-5 && m.is_finite() {
+        (m, 3e-5)
+    } else {
+        (inst.world_from_instance(), 4.0 * f32::EPSILON)
+    }
 }
 
 /// World AABB of a box under `m` (Arvo: centre through `m`, half extent
-/// through `|m|`), padded by a few ulps so f32 rounding never makes it
-/// smaller than the exact image.
-fn transform_box(m: &glam::Affine3A, b: &Aabb) -> Aabb {
+/// through `|m|`), padded by `pad` relative to its coordinates (a few ulps
+/// at least) so rounding never makes it smaller than the exact image.
+fn transform_box(m: &glam::Affine3A, b: &Aabb, pad: f32) -> Aabb {
     let c = (b.min + b.max) * 0.5;
     let e = (b.max - b.min) * 0.5;
     let wc = m.transform_point3a(c);
@@ -593,6 +616,6 @@ fn transform_box(m: &glam::Affine3A, b: &Aabb) -> Aabb {
         m.matrix3.z_axis.abs(),
     );
     let we = abs * e;
-    let pad = (wc.abs() + we) * (4.0 * f32::EPSILON);
+    let pad = (wc.abs() + we) * pad;
     Aabb::new(wc - we - pad, wc + we + pad)
 }

@@ -313,7 +313,7 @@ struct Cx<'a, F> {
     slots: &'a [u8],
     /// Primitives below each binary node, saturated at `group + 1` (empty
     /// when not grouping).
-    counts: &'a [u32],
+    counts: &'a [u8],
     /// Wide leaves below each binary node, saturated at `WIDTH + 1` (empty
     /// with `fill_first`).
     below: &'a [u8],
@@ -326,7 +326,7 @@ impl<F> Cx<'_, F> {
     #[inline]
     fn is_wide_leaf(&self, c: u32) -> bool {
         self.bvh.nodes[c as usize].is_leaf()
-            || (self.group > 0 && self.counts[c as usize] <= self.group)
+            || (self.group > 0 && (self.counts[c as usize] as u32) <= self.group)
     }
 
     /// Emits binary node `c` (a wide leaf) into `items`.
@@ -559,11 +559,13 @@ fn shift(r: u32, node_off: u32, item_off: u32) -> u32 {
 /// conversion: the wide children the node brings when merged into its
 /// parent (bits 0..4) and whether it is merged (bit 7). Empty vectors for
 /// what is not asked for.
-fn bottom_up(bvh: &Bvh2, fill_first: bool, group: u32) -> (Vec<u32>, Vec<u8>, Vec<u8>) {
-    use std::sync::atomic::{AtomicU8, AtomicU32, Ordering::Relaxed};
+fn bottom_up(bvh: &Bvh2, fill_first: bool, group: u32) -> (Vec<u8>, Vec<u8>, Vec<u8>) {
+    use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
+    // Saturated counts fit a byte: group is at most MAX_LEAF_ITEMS.
+    let cap = (group + 1).min(u8::MAX as u32) as u8;
     let n = bvh.nodes.len();
-    let counts: Vec<AtomicU32> = (0..if group > 0 { n } else { 0 })
-        .map(|_| AtomicU32::new(0))
+    let counts: Vec<AtomicU8> = (0..if group > 0 { n } else { 0 })
+        .map(|_| AtomicU8::new(0))
         .collect();
     // Leaves count 1 and are never merged.
     let slots: Vec<AtomicU8> = (0..if fill_first { n } else { 0 })
@@ -572,16 +574,20 @@ fn bottom_up(bvh: &Bvh2, fill_first: bool, group: u32) -> (Vec<u32>, Vec<u8>, Ve
     let below: Vec<AtomicU8> = (0..if fill_first { 0 } else { n })
         .map(|_| AtomicU8::new(1))
         .collect();
-    let wide_leaf =
-        |c: usize| bvh.nodes[c].is_leaf() || (group > 0 && counts[c].load(Relaxed) <= group);
+    let wide_leaf = |c: usize| {
+        bvh.nodes[c].is_leaf() || (group > 0 && (counts[c].load(Relaxed) as u32) <= group)
+    };
     let visit = |v: u32| {
         let node = &bvh.nodes[v as usize];
         if group > 0 {
             let c = if node.is_leaf() {
-                node.prim_count
+                node.prim_count.min(cap as u32) as u8
             } else {
                 let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
-                (counts[a].load(Relaxed) + counts[b].load(Relaxed)).min(group + 1)
+                counts[a]
+                    .load(Relaxed)
+                    .saturating_add(counts[b].load(Relaxed))
+                    .min(cap)
             };
             counts[v as usize].store(c, Relaxed);
         }
@@ -624,7 +630,7 @@ fn bottom_up(bvh: &Bvh2, fill_first: bool, group: u32) -> (Vec<u32>, Vec<u8>, Ve
     };
     post_order_par(bvh, 0, 0, &visit);
     (
-        counts.into_iter().map(AtomicU32::into_inner).collect(),
+        counts.into_iter().map(AtomicU8::into_inner).collect(),
         below.into_iter().map(AtomicU8::into_inner).collect(),
         slots.into_iter().map(AtomicU8::into_inner).collect(),
     )

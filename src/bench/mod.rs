@@ -18,7 +18,7 @@
 //! `VmHWM` is reset before each step through `/proc/self/clear_refs` where
 //! permitted, else it is the process-wide monotone peak), primary-ray and
 //! shadow-ray throughput over a fixed batch (512 x 512 camera rays in 16
-//! views turned about the vertical, [`primary_rays`]; shadow rays from every
+//! views from 16 eyes, [`primary_rays`]; shadow rays from every
 //! primary hit toward the sun), and path-traced samples per
 //! second (the real integrator, [`crate::render::render_world`], on a small
 //! film). Ray batches are timed five times and the median counts; times per
@@ -462,7 +462,7 @@ pub fn prototype_meshes(p: &Prototypes) -> Result<Vec<(String, Mesh)>, BenchErro
     }
 }
 
-/// The fixed camera over a square of side `side`: from the centre, 20 m up,
+/// The path-traced film's camera over a square of side `side`: from the centre, 20 m up,
 /// looking 45 degrees down across the forest; vertical fov 50 degrees, so
 /// the top rows meet the ground within 55 m: inside the square from about
 /// 300 instances on (half side 61 m), so every step sees the same kind of
@@ -516,27 +516,39 @@ fn world(accel: Scene, shading: Vec<ShadingMesh>, side: f32) -> World {
     w
 }
 
-/// Views in the primary-ray batch: the camera turned about the vertical
-/// in equal steps, each view a `RAY_SIDE / 4` square. One view sees only
-/// some 60 trees, so which trees happen to stand in front of it swung the
-/// time per ray by 2x between neighbouring steps; 16 views average that out.
+/// Views in the primary-ray batch. One view sees only some 60 trees, so
+/// which trees happened to stand in front of it swung the time per ray by
+/// 2x between neighbouring steps (and a view from the centre alone kept a
+/// per-step bias, the same few trees every run); 16 views from 16 eyes
+/// average over 16 neighbourhoods.
 pub const VIEWS: u32 = 16;
 
-/// The fixed primary-ray batch for a square of side `side`: [`VIEWS`]
-/// views from [`camera`]'s eye, turned about the vertical, `RAY_SIDE^2`
-/// rays in all.
-pub fn primary_rays(side: f32) -> Vec<Ray> {
-    let base = camera(side, RAY_SIDE, RAY_SIDE);
-    let n = RAY_SIDE / 4;
+/// The eyes of the [`VIEWS`] views: 20 m up, on a circle of a quarter of
+/// the side around the square's centre, each looking at the centre.
+pub fn view_eyes(side: f32) -> Vec<(Vec3, Vec3)> {
     let c = side * 0.5;
-    let eye = Vec3::new(c, 20.0, c);
-    let ahead = Vec3::new(18.97, 0.0, 6.32);
+    let r = side * 0.25;
+    (0..VIEWS)
+        .map(|v| {
+            let a = std::f32::consts::TAU * (v as f32 + 0.5) / VIEWS as f32;
+            let (sa, ca) = a.sin_cos();
+            let eye = Vec3::new(c + r * ca, 20.0, c + r * sa);
+            // 45 degrees down, towards the centre.
+            let target = Vec3::new(eye.x - 20.0 * ca, 0.0, eye.z - 20.0 * sa);
+            (eye, target)
+        })
+        .collect()
+}
+
+/// The fixed primary-ray batch for a square of side `side`: [`VIEWS`]
+/// views of `RAY_SIDE / 4` squared rays ([`view_eyes`]), vertical fov 50
+/// degrees: the top rows meet the ground within 55 m, inside the square
+/// from about 300 instances on. `RAY_SIDE^2` rays in all.
+pub fn primary_rays(side: f32) -> Vec<Ray> {
+    let n = RAY_SIDE / 4;
     let mut rays = Vec::with_capacity((RAY_SIDE * RAY_SIDE) as usize);
-    for v in 0..VIEWS {
-        let yaw = std::f32::consts::TAU * v as f32 / VIEWS as f32;
-        let target = eye + glam::Quat::from_rotation_y(yaw) * ahead - Vec3::new(0.0, 20.0, 0.0);
+    for (eye, target) in view_eyes(side) {
         let cam = Camera::new(eye, target, Vec3::Y, 50.0, n, n, 0.0, 1.0);
-        debug_assert_eq!(cam.position, base.position);
         rays.extend((0..n * n).map(|i| {
             let film = Vec2::new((i % n) as f32 + 0.5, (i / n) as f32 + 0.5);
             let (o, d) = cam.generate_ray(film, Vec2::splat(0.5));
@@ -772,7 +784,9 @@ pub fn run_sweep(
         // --- LOD on: each instance switches to its level's BLAS ---
         event(Event::Stage(6));
         let lod = if cfg.lod {
-            let cam = camera(side, RAY_SIDE, RAY_SIDE);
+            // Resolution and fov of one view, at each view's eye.
+            let cam = camera(side, RAY_SIDE / 4, RAY_SIDE / 4);
+            let eyes = view_eyes(side);
             let lod_instances: Vec<Instance> = (0..w.accel.instance_count() as u32)
                 .into_par_iter()
                 .map(|i| {
@@ -781,7 +795,12 @@ pub fn run_sweep(
                     let m = inst.world_from_instance();
                     let scale = m.matrix3.x_axis.length();
                     let centre = Vec3::from(m.translation);
-                    let d = ((centre - cam.position).length() - radii[p] * scale).max(0.0);
+                    // Distance to the nearest of the views' eyes.
+                    let near = eyes
+                        .iter()
+                        .map(|(e, _)| (centre - *e).length())
+                        .fold(f32::INFINITY, f32::min);
+                    let d = (near - radii[p] * scale).max(0.0);
                     let level = select_level(&chains[p].errors(), scale, d, &cam, 1.0);
                     inst.with_blas(lod_base[p] + level as u32)
                 })
