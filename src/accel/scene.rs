@@ -27,19 +27,16 @@ use super::wide::{self, INLINE_STACK, Wide, leaf_range};
 use super::{Blas, Hit, Instance};
 use crate::geometry::primitives::Analytic;
 
-/// Instances per TLAS leaf at most. Two is as fast as one (measured on
-/// the bench forest: the instances a ray enters barely change) and keeps a
-/// 10^5..10^7 forest under 64 bytes per instance all in; six (the first
-/// layout) entered twice as many instances per ray.
-pub const TLAS_LEAF_INSTANCES: u32 = 2;
-
-/// Instances per TLAS leaf at most above [`LARGE_TLAS`] instances. Mixed
-/// sizes (grass tufts beside trees: the stress ecosystem) leave many
-/// subtrees of three instances that a limit of two splits into a pair and
-/// a single leaf: three takes the stress ecosystem from 65.1 to 61.8 bytes
-/// per instance, at the speed of two on the bench sweep at 10^6 (278 vs
-/// 272 ns per ray). Four (pairs of pairs) traced 1.8x slower there.
-pub const LARGE_TLAS_LEAF_INSTANCES: u32 = 3;
+/// Instances per TLAS leaf at most. obvhs's PLOC pairs instances first,
+/// so on a uniform forest three gives the same tree as two (63 bytes per
+/// instance, as fast as one instance per leaf); where sizes mix (grass
+/// tufts beside trees) it also takes the subtrees of three that two would
+/// split into a pair and a single leaf: the stress ecosystem goes from
+/// 65.1 to 61.8 bytes per instance, the default forest from 65.6 to 62.5.
+/// Four (pairs of pairs) traced 1.8x slower on the bench sweep at 10^6;
+/// obvhs's SAH collapse to six (the first layout) entered twice as many
+/// instances per ray.
+pub const TLAS_LEAF_INSTANCES: u32 = 3;
 
 /// Most BLAS a scene can hold (the per-instance index is a `u16`).
 pub const MAX_BLAS: usize = u16::MAX as usize;
@@ -87,7 +84,7 @@ impl TlasOptions {
         } else {
             TlasOptions {
                 build: BvhBuildParams {
-                    max_prims_per_leaf: LARGE_TLAS_LEAF_INSTANCES,
+                    max_prims_per_leaf: TLAS_LEAF_INSTANCES,
                     ploc_search_distance: obvhs::ploc::PlocSearchDistance::Medium,
                     search_depth_threshold: 2,
                     ..BvhBuildParams::very_fast_build()
