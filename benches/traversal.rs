@@ -126,9 +126,7 @@ fn traversal(c: &mut Criterion) {
         run("b3_wide_avx2_slowtlas_leaf1", &|r| {
             slow1.intersect(r).is_hit()
         });
-        run("b4_wide_avx2_default_leaf2", &|r| {
-            wide4.intersect(r).is_hit()
-        });
+        run("b4_wide_avx2_default", &|r| wide4.intersect(r).is_hit());
         run("b5_wide_avx2_large_preset", &|r| {
             large.intersect(r).is_hit()
         });
