@@ -141,27 +141,32 @@ impl Instance {
     /// A world point in instance space.
     #[inline(always)]
     pub(crate) fn point_to_instance(&self, p: Vec3A) -> Vec3A {
-        let r = &self.rows;
-        Vec3A::new(
-            r[0] * p.x + r[1] * p.y + r[2] * p.z + r[3],
-            r[4] * p.x + r[5] * p.y + r[6] * p.z + r[7],
-            r[8] * p.x + r[9] * p.y + r[10] * p.z + r[11],
-        )
+        rows_point(&self.rows, p)
     }
 
     /// A world direction in instance space (not normalised: local t == world t).
     #[inline(always)]
     pub(crate) fn vector_to_instance(&self, d: Vec3A) -> Vec3A {
-        let r = &self.rows;
-        Vec3A::new(
-            r[0] * d.x + r[1] * d.y + r[2] * d.z,
-            r[4] * d.x + r[5] * d.y + r[6] * d.z,
-            r[8] * d.x + r[9] * d.y + r[10] * d.z,
-        )
+        rows_vector(&self.rows, d)
     }
 
     /// The 3x3 block of instance_from_world.
     pub fn linear_instance_from_world(&self) -> Mat3 {
         Mat3::from(self.instance_from_world().matrix3)
     }
+}
+
+/// A world point through stored rows `[m00 m01 m02 m03, m10 .., m20 ..]`
+/// (instance space); shared by [`Instance`] and the scene's stored rows.
+#[inline(always)]
+pub(crate) fn rows_point(r: &[f32; 12], p: Vec3A) -> Vec3A {
+    rows_vector(r, p) + Vec3A::new(r[3], r[7], r[11])
+}
+
+/// A world direction through stored rows (not normalised: local t == world t).
+#[inline(always)]
+pub(crate) fn rows_vector(r: &[f32; 12], d: Vec3A) -> Vec3A {
+    Vec3A::new(r[0], r[4], r[8]) * d.x
+        + Vec3A::new(r[1], r[5], r[9]) * d.y
+        + Vec3A::new(r[2], r[6], r[10]) * d.z
 }

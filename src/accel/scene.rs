@@ -546,20 +546,13 @@ impl Rows {
     /// A world point in instance space.
     #[inline(always)]
     fn point(&self, p: Vec3A) -> Vec3A {
-        let r = &self.0;
-        Vec3A::new(r[0], r[4], r[8]) * p.x
-            + Vec3A::new(r[1], r[5], r[9]) * p.y
-            + Vec3A::new(r[2], r[6], r[10]) * p.z
-            + Vec3A::new(r[3], r[7], r[11])
+        super::instance::rows_point(&self.0, p)
     }
 
     /// A world direction in instance space (not normalised).
     #[inline(always)]
     fn vector(&self, d: Vec3A) -> Vec3A {
-        let r = &self.0;
-        Vec3A::new(r[0], r[4], r[8]) * d.x
-            + Vec3A::new(r[1], r[5], r[9]) * d.y
-            + Vec3A::new(r[2], r[6], r[10]) * d.z
+        super::instance::rows_vector(&self.0, d)
     }
 }
 

@@ -225,7 +225,7 @@ pub fn poisson(
     global: Option<&GreyMap>,
     mut progress: impl FnMut(Progress),
 ) -> Result<SimResult, EcosystemError> {
-    let mut warnings = check_inputs(terrain, species, sim)?;
+    let warnings = check_inputs(terrain, species, sim)?;
     let lo = terrain.min_corner();
     let hi = lo + terrain.size;
     let area = (terrain.size.x * terrain.size.y) as f64;
@@ -271,21 +271,28 @@ pub fn poisson(
             plants: plants.len() as u64,
         });
     }
-    cap(&mut plants, sim, &mut warnings);
-    Ok(SimResult {
-        plants,
-        stats: Stats::new(species.iter().map(|s| s.name.clone()).collect()),
-        warnings,
-    })
+    Ok(placed_result(plants, sim, species, warnings))
 }
 
-fn cap(plants: &mut Vec<Plant>, sim: &SimulationDesc, warnings: &mut Vec<Warning>) {
+/// The result of a direct placement: plants capped at `max_plants` (with a
+/// warning when that cut), no per-step statistics.
+fn placed_result(
+    mut plants: Vec<Plant>,
+    sim: &SimulationDesc,
+    species: &[Species],
+    mut warnings: Vec<Warning>,
+) -> SimResult {
     if plants.len() as u64 > sim.max_plants {
         plants.truncate(sim.max_plants as usize);
         warnings.push(Warning::CapReached {
             step: 0,
             max_plants: sim.max_plants,
         });
+    }
+    SimResult {
+        plants,
+        stats: Stats::new(species.iter().map(|s| s.name.clone()).collect()),
+        warnings,
     }
 }
 
@@ -320,7 +327,7 @@ pub fn clustered(
     global: Option<&GreyMap>,
     mut progress: impl FnMut(Progress),
 ) -> Result<SimResult, EcosystemError> {
-    let mut warnings = check_inputs(terrain, species, sim)?;
+    let warnings = check_inputs(terrain, species, sim)?;
     let Some(cl) = &sim.cluster else {
         return Err(ValidationError::new(
             "simulation.cluster",
@@ -391,12 +398,7 @@ pub fn clustered(
             plants: plants.len() as u64,
         });
     }
-    cap(&mut plants, sim, &mut warnings);
-    Ok(SimResult {
-        plants,
-        stats: Stats::new(species.iter().map(|s| s.name.clone()).collect()),
-        warnings,
-    })
+    Ok(placed_result(plants, sim, species, warnings))
 }
 
 #[cfg(test)]
