@@ -18,6 +18,7 @@ use std::mem::MaybeUninit;
 
 use glam::Vec3A;
 use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
+use obvhs::bvh2::{Bvh2, node::Bvh2Node};
 use obvhs::ploc::PlocBuilder;
 use obvhs::{BvhBuildParams, aabb::Aabb, ray::Ray};
 use rayon::prelude::*;
@@ -42,9 +43,11 @@ pub const TLAS_LEAF_INSTANCES: u32 = 3;
 pub const MAX_BLAS: usize = u16::MAX as usize;
 
 /// Above this many instances the TLAS is built with obvhs's very fast
-/// preset (PLOC search distance 1, little reinsertion), so that 10^7
-/// instances build in seconds.
-pub const LARGE_TLAS: usize = 1 << 19;
+/// preset (with PLOC search distance 14, little reinsertion), so that 10^7
+/// instances build in seconds. Up to it, the quality preset: at 10^6 the
+/// bench forest traces 1.4x faster on it (1.04 against 0.74 Mrays/s, random
+/// order) for 1.2 s of build instead of 0.6 s.
+pub const LARGE_TLAS: usize = 1 << 21;
 
 /// How the TLAS is built.
 #[derive(Clone, Copy, Debug)]
@@ -177,31 +180,27 @@ impl Scene {
     ) -> Scene {
         assert!(blas.len() <= MAX_BLAS, "more than {MAX_BLAS} BLAS");
         let (params, self_fill) = (options.build, options.fill_nodes_first);
-        // World boxes in parallel, from the BLAS root's child boxes (tight
-        // under rotation); instances that can never be hit are left out.
+        // PLOC's leaf nodes straight from the instances, in parallel: world
+        // boxes from the BLAS root's child boxes (tight under rotation), the
+        // instance id as the node's index. No separate box array: at 10^6
+        // instances that copy was 31 MiB of the peak.
         let hulls: Vec<Vec<Aabb>> = blas.iter().map(|b| b.root_child_boxes()).collect();
-        let boxes: Vec<Aabb> = instances
+        let mut leaves: Vec<Bvh2Node> = instances
             .par_iter()
-            .map(|inst| match hulls.get(inst.blas() as usize) {
-                Some(h) if !h.is_empty() => {
-                    let (m, pad) = fast_world_from_instance(inst);
-                    h.iter().fold(Aabb::INVALID, |acc, b| {
-                        acc.union(&transform_box(&m, b, pad))
-                    })
-                }
-                _ => Aabb::INVALID,
+            .enumerate()
+            .map(|(i, inst)| {
+                let aabb = match hulls.get(inst.blas() as usize) {
+                    Some(h) if !h.is_empty() => {
+                        let (m, pad) = fast_world_from_instance(inst);
+                        h.iter().fold(Aabb::INVALID, |acc, b| {
+                            acc.union(&transform_box(&m, b, pad))
+                        })
+                    }
+                    _ => Aabb::INVALID,
+                };
+                Bvh2Node::new(aabb, 1, i as u32)
             })
             .collect();
-        let ids: Vec<u32> = (0..instances.len() as u32)
-            .filter(|&i| boxes[i as usize].min.x <= boxes[i as usize].max.x)
-            .collect();
-        let skipped = instances.len() - ids.len();
-        let aabbs: Vec<Aabb> = if skipped == 0 {
-            boxes
-        } else {
-            ids.iter().map(|&i| boxes[i as usize]).collect()
-        };
-        let bounds = aabbs.iter().fold(Aabb::INVALID, |a, b| a.union(b));
         // The stored form, before the build's temporaries (lower peak memory).
         let rows: Vec<Rows> = instances.par_iter().map(|i| Rows(*i.rows())).collect();
         let blas_ids: Vec<u16> = instances
@@ -209,26 +208,21 @@ impl Scene {
             .map(|i| i.blas().min(u16::MAX as u32) as u16)
             .collect();
         drop(instances);
-        let (tlas, tlas_ids) = if aabbs.is_empty() {
+        // Instances that can never be hit are left out.
+        let count = leaves.len();
+        leaves.retain(|n| n.aabb.min.x <= n.aabb.max.x);
+        let skipped = count - leaves.len();
+        let bounds = leaves.iter().fold(Aabb::INVALID, |a, n| a.union(&n.aabb));
+        let (tlas, tlas_ids) = if leaves.is_empty() {
             (Wide::default(), Vec::new())
         } else {
             let group = params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS);
-            let mut bvh = PlocBuilder::with_capacity(aabbs.len()).build(
-                params.ploc_search_distance,
-                &aabbs,
-                (0..aabbs.len() as u32).collect(),
-                params.sort_precision,
-                params.search_depth_threshold,
-            );
+            let mut bvh = ploc_from_leaves(leaves, &params);
             ReinsertionOptimizer::default().run(&mut bvh, params.reinsertion_batch_ratio, None);
-            drop(aabbs);
+            // Leaves hold instance ids already (primitive_indices).
             wide::widen(&bvh, self_fill, group, |prims, out: &mut Vec<u32>| {
                 let first = out.len() as u32;
-                if skipped == 0 {
-                    out.extend_from_slice(prims); // ids is the identity
-                } else {
-                    out.extend(prims.iter().map(|&p| ids[p as usize]));
-                }
+                out.extend_from_slice(prims);
                 wide::leaf_ref(first, prims.len() as u32)
             })
         };
@@ -506,6 +500,37 @@ impl Scene {
             effective_triangles: effective,
         }
     }
+}
+
+/// obvhs's PLOC over prepared leaf nodes (one instance each, `first_index`
+/// the instance id): the builder's own entry point would copy a box array
+/// into the same nodes. `primitive_indices` ends up holding instance ids.
+fn ploc_from_leaves(leaves: Vec<Bvh2Node>, params: &BvhBuildParams) -> Bvh2 {
+    let n = leaves.len();
+    let mut bvh = Bvh2::zeroed(n);
+    bvh.reset_for_reuse(n, Some(leaves.iter().map(|l| l.first_index).collect()));
+    let mut leaves = leaves;
+    for (i, l) in leaves.iter_mut().enumerate() {
+        l.first_index = i as u32;
+    }
+    let total = leaves.iter().fold(Aabb::INVALID, |a, l| a.union(&l.aabb));
+    let mut builder = PlocBuilder {
+        current_nodes: leaves,
+        ..PlocBuilder::new()
+    };
+    let (precision, depth) = (params.sort_precision, params.search_depth_threshold);
+    use obvhs::ploc::PlocSearchDistance as D;
+    match params.ploc_search_distance {
+        D::Minimum => builder.build_ploc_from_leaves::<1, false>(&mut bvh, total, precision, depth),
+        D::VeryLow => builder.build_ploc_from_leaves::<2, false>(&mut bvh, total, precision, depth),
+        D::Low => builder.build_ploc_from_leaves::<6, false>(&mut bvh, total, precision, depth),
+        D::Medium => builder.build_ploc_from_leaves::<14, false>(&mut bvh, total, precision, depth),
+        D::High => builder.build_ploc_from_leaves::<24, false>(&mut bvh, total, precision, depth),
+        D::VeryHigh => {
+            builder.build_ploc_from_leaves::<32, false>(&mut bvh, total, precision, depth)
+        }
+    }
+    bvh
 }
 
 /// The inline buffer when it is deep enough, else a heap stack (only for
