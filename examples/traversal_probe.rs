@@ -3,14 +3,14 @@
 //! /proc/self/stat), times 2 for "2 threads if they had the cores".
 //!
 //! `cargo run --release --example traversal_probe -- [instances] [configs..]`
-//! configs: ref scalar avx2 any leaf1 leaf2 blas4
+//! configs: ref scalar avx2 any counts leaf1 leaf2 blas4 (counts: work per ray)
 
 use std::time::Instant;
 
 use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
 use sylva::accel::reference::{RefBlas, RefScene};
-use sylva::accel::{Blas, Instance, Ray, Scene, forest};
+use sylva::accel::{Blas, Instance, Ray, Scene, TraversalCounts, forest};
 
 fn measure(name: &str, rays: &[Ray], order: &str, f: &(dyn Fn(&Ray) -> bool + Sync)) {
     let (w0, c0) = (Instant::now(), sylva::bench::cpu_seconds());
@@ -80,6 +80,28 @@ fn main() {
         }
         if want("avx2") {
             measure("avx2", r, o, &|r| s.intersect(r).is_hit());
+        }
+        if want("counts") {
+            let c = r
+                .par_chunks(1024)
+                .map(|c| {
+                    let mut k = TraversalCounts::default();
+                    for ray in c {
+                        s.intersect_counted(ray, &mut k);
+                    }
+                    k
+                })
+                .reduce(TraversalCounts::default, |mut a, b| {
+                    a.add(&b);
+                    a
+                });
+            let [t, b, tri, inst] = c.per_ray();
+            println!(
+                "{o:>8} per ray: {t:.1} TLAS nodes ({:.0}% let it into one child), \
+                 {inst:.1} instances entered, {b:.1} BLAS nodes ({:.0}% into none), {tri:.1} blocks of 4 triangles",
+                100.0 * c.tlas_one_child as f64 / c.tlas_nodes.max(1) as f64,
+                100.0 * c.blas_no_child as f64 / c.blas_nodes.max(1) as f64,
+            );
         }
         if want("any") {
             measure("anyhit", r, o, &|r| s.occluded(r));

@@ -570,3 +570,56 @@ fn builds_and_hits_are_deterministic() {
     }
     assert!(hits > 100, "{hits} hits");
 }
+
+#[test]
+fn traversal_counts_follow_the_work_done() {
+    // Unit quads at z = 0; one scene with one, one with two 10 apart.
+    let pos = [
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+    ];
+    let blas = Blas::build(&pos, &[[0, 1, 2], [0, 2, 3]]);
+    let at =
+        |x: f32| Instance::new(&Affine3A::from_translation(Vec3::new(x, 0.0, 0.0)), 0).unwrap();
+    let one = Scene::build(vec![blas.clone()], vec![at(10.0)], vec![]);
+    let two = Scene::build(vec![blas], vec![at(0.0), at(10.0)], vec![]);
+    let ray = |x: f32| {
+        Ray::new(
+            Vec3A::new(x, 0.5, 5.0),
+            Vec3A::new(0.0, 0.0, -1.0),
+            0.0,
+            f32::INFINITY,
+        )
+    };
+    // A hit: the same answer as the plain path, one instance entered, its
+    // BLAS root and at least one triangle block tested.
+    let mut c = sylva::accel::TraversalCounts::default();
+    let hit = one.intersect_counted(&ray(10.5), &mut c);
+    assert_eq!(hit, one.intersect(&ray(10.5)));
+    assert!(hit.is_hit() && (hit.t - 5.0).abs() < 1e-5);
+    assert_eq!((c.rays, c.instances), (1, 1), "{c:?}");
+    assert!(
+        c.tlas_nodes >= 1 && c.blas_nodes >= 1 && c.tri4 >= 1,
+        "{c:?}"
+    );
+    // Beside the quad: the TLAS box test rejects it, nothing else is done.
+    let mut m = sylva::accel::TraversalCounts::default();
+    assert!(!one.intersect_counted(&ray(20.0), &mut m).is_hit());
+    assert_eq!(
+        (m.rays, m.instances, m.blas_nodes, m.tri4),
+        (1, 0, 0, 0),
+        "{m:?}"
+    );
+    // Between two quads that may share a TLAS leaf: whatever is entered is
+    // rejected at its BLAS root, and no triangle is tested.
+    let mut b = sylva::accel::TraversalCounts::default();
+    assert!(!two.intersect_counted(&ray(5.0), &mut b).is_hit());
+    assert!(b.instances <= 2 && b.blas_nodes == b.instances, "{b:?}");
+    assert_eq!((b.blas_no_child, b.tri4), (b.instances, 0), "{b:?}");
+    // Counts add up over rays.
+    c.add(&m);
+    assert_eq!(c.rays, 2);
+    assert_eq!(c.per_ray()[3], 0.5);
+}

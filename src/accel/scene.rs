@@ -23,7 +23,7 @@ use obvhs::ploc::PlocBuilder;
 use obvhs::{BvhBuildParams, aabb::Aabb, ray::Ray};
 use rayon::prelude::*;
 
-use super::traverse::{Entry, Isa, RayK, Scalar, walk};
+use super::traverse::{Counting, Entry, Isa, RayK, Scalar, TraversalCounts, walk};
 use super::wide::{self, INLINE_STACK, Wide, leaf_range};
 use super::{Blas, Hit, Instance};
 use crate::geometry::primitives::Analytic;
@@ -263,6 +263,30 @@ impl Scene {
         self.intersect_with::<Scalar>(ray, hit)
     }
 
+    /// [`Scene::intersect`] (same instruction set) that also adds the work
+    /// it did to `counts`: for analysis (examples/traversal_probe
+    /// `counts`), slower than the plain path.
+    pub fn intersect_counted(&self, ray: &Ray, counts: &mut TraversalCounts) -> Hit {
+        let hit = self.intersect_counted_inner(ray);
+        let mut c = Counting::<Scalar>::take();
+        c.rays = 1;
+        counts.add(&c);
+        hit
+    }
+
+    fn intersect_counted_inner(&self, ray: &Ray) -> Hit {
+        let hit = self.intersect_analytic(ray);
+        if self.tlas.nodes.is_empty() {
+            return hit;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 and FMA were detected at build.
+            return unsafe { self.intersect_counted_avx2(ray, hit) };
+        }
+        self.intersect_with::<Counting<Scalar>>(ray, hit)
+    }
+
     /// Whether anything is hit in `[ray.tmin, ray.tmax]`; stops at the first hit.
     pub fn occluded(&self, ray: &Ray) -> bool {
         if self.occluded_analytic(ray) {
@@ -340,6 +364,12 @@ impl Scene {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
+    unsafe fn intersect_counted_avx2(&self, ray: &Ray, hit: Hit) -> Hit {
+        self.intersect_with::<Counting<super::traverse::Avx2>>(ray, hit)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
     unsafe fn occluded_avx2(&self, ray: &Ray) -> bool {
         self.occluded_with::<super::traverse::Avx2>(ray)
     }
@@ -359,6 +389,7 @@ impl Scene {
                 for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
                     let m = &self.rows[id as usize];
                     let blas = &self.blas[self.blas_ids[id as usize] as usize];
+                    I::entered();
                     let mut lr = RayK::new(m.point(r.o), m.vector(r.d), r.tmin, r.tmax);
                     let mut best = None;
                     walk::<I, _, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {

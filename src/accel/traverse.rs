@@ -103,6 +103,113 @@ pub(crate) trait Isa {
     /// # Safety
     /// The instruction set must be available.
     unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]);
+    /// Called once per instance a ray enters (a no-op but for [`Counting`]).
+    #[inline(always)]
+    fn entered() {}
+}
+
+/// Work done by traversal, summed over the rays of
+/// [`Scene::intersect_counted`](super::Scene::intersect_counted).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TraversalCounts {
+    pub rays: u64,
+    /// TLAS nodes tested.
+    pub tlas_nodes: u64,
+    /// BLAS nodes tested (each entered instance tests its root).
+    pub blas_nodes: u64,
+    /// Blocks of 4 triangles tested.
+    pub tri4: u64,
+    /// Instances entered (ray transformed into instance space).
+    pub instances: u64,
+    /// TLAS nodes whose test let the ray into exactly one child.
+    pub tlas_one_child: u64,
+    /// BLAS nodes whose test let the ray into no child.
+    pub blas_no_child: u64,
+}
+
+impl TraversalCounts {
+    /// Per-ray averages: TLAS nodes, BLAS nodes, triangle blocks, instances.
+    pub fn per_ray(&self) -> [f64; 4] {
+        let n = self.rays.max(1) as f64;
+        [
+            self.tlas_nodes as f64 / n,
+            self.blas_nodes as f64 / n,
+            self.tri4 as f64 / n,
+            self.instances as f64 / n,
+        ]
+    }
+
+    pub fn add(&mut self, o: &TraversalCounts) {
+        self.rays += o.rays;
+        self.tlas_nodes += o.tlas_nodes;
+        self.blas_nodes += o.blas_nodes;
+        self.tri4 += o.tri4;
+        self.instances += o.instances;
+        self.tlas_one_child += o.tlas_one_child;
+        self.blas_no_child += o.blas_no_child;
+    }
+}
+
+thread_local! {
+    static COUNTS: std::cell::Cell<TraversalCounts> = const {
+        std::cell::Cell::new(TraversalCounts {
+            rays: 0,
+            tlas_nodes: 0,
+            blas_nodes: 0,
+            tri4: 0,
+            instances: 0,
+            tlas_one_child: 0,
+            blas_no_child: 0,
+        })
+    };
+}
+
+/// `I` with every test counted in this thread's [`TraversalCounts`] (a
+/// separate instantiation: the plain entry points never count).
+pub(crate) struct Counting<I>(std::marker::PhantomData<I>);
+
+impl<I> Counting<I> {
+    fn bump(f: impl FnOnce(&mut TraversalCounts)) {
+        COUNTS.with(|c| {
+            let mut v = c.get();
+            f(&mut v);
+            c.set(v);
+        });
+    }
+
+    /// This thread's counts so far, reset to zero.
+    pub fn take() -> TraversalCounts {
+        COUNTS.with(|c| c.take())
+    }
+}
+
+impl<I: Isa> Isa for Counting<I> {
+    #[inline(always)]
+    unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
+        let out = unsafe { I::node(n, r) };
+        Self::bump(|c| {
+            c.tlas_nodes += 1;
+            c.tlas_one_child += (out.0.count_ones() == 1) as u64;
+        });
+        out
+    }
+    #[inline(always)]
+    unsafe fn node_f(n: &NodeF, r: &RayK) -> (u32, [u32; 8]) {
+        let out = unsafe { I::node_f(n, r) };
+        Self::bump(|c| {
+            c.blas_nodes += 1;
+            c.blas_no_child += (out.0 == 0) as u64;
+        });
+        out
+    }
+    #[inline(always)]
+    unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
+        Self::bump(|c| c.tri4 += 1);
+        unsafe { I::tri4(b, r) }
+    }
+    fn entered() {
+        Self::bump(|c| c.instances += 1);
+    }
 }
 
 /// Portable tests, lane by lane (the compiler vectorises some of it).
