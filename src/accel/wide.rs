@@ -468,11 +468,17 @@ impl<F> Cx<'_, F> {
             .map(|&c| (!self.is_wide_leaf(c)).then(|| self.part_par(c, level + 1)))
             .collect();
         let (mut prims, mut todo) = (Vec::new(), Vec::new());
+        // Sized once: growing by doubling copied the TLAS up to twice more
+        // at 10^7 instances and touched fresh pages each time.
+        let (node_total, item_total) = parts.iter().flatten().fold((1, WIDTH), |(n, i), p| {
+            (n + p.nodes.len(), i + p.items.len())
+        });
         let mut out = Part {
-            nodes: vec![N::empty()],
-            items: Vec::new(),
+            nodes: Vec::with_capacity(node_total),
+            items: Vec::with_capacity(item_total),
             depth: 0,
         };
+        out.nodes.push(N::empty());
         let mut refs: Vec<(Aabb, u32)> = Vec::with_capacity(WIDTH);
         for (&c, part) in kids.iter().zip(parts) {
             let n = &self.bvh.nodes[c as usize];
