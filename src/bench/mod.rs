@@ -25,11 +25,13 @@
 //! ray are wall time over all threads. Baseline in the same run: the flattened single-level BVH (every
 //! instance's triangles copied to world space into one BLAS), where its
 //! estimated memory fits under the limit and its triangle count under
-//! `flat_max_triangles`. LOD on against off: each prototype gets a
-//! [`crate::lod::LodChain`] (quadric simplification of the grown mesh, up to
-//! 6 levels), each instance the coarsest level whose error projects to at
-//! most one pixel of the 512 x 512 ray batch ([`crate::lod::select_level`]),
-//! and the same rays are traced again.
+//! `flat_max_triangles`. LOD on against off: each prototype gets the
+//! [`crate::lod::LodChain`] the renders build ([`prototype_lod_chains`]: the
+//! plant LOD builder from full detail for the grammars, quadric
+//! simplification for the synthetic trees; up to 6 levels), each instance
+//! the coarsest level whose error projects to at most one pixel of the
+//! 512 x 512 ray batch ([`crate::lod::select_level`]), and the same rays are
+//! traced again.
 //!
 //! **Stopping.** Before each step the memory it needs is estimated as the
 //! current resident set plus `count x` the peak bytes per instance measured
@@ -462,6 +464,34 @@ pub fn prototype_meshes(p: &Prototypes) -> Result<Vec<(String, Mesh)>, BenchErro
     }
 }
 
+/// The LOD chains of the prototypes, as the renders build them: for the
+/// grammars the plant LOD builder ([`LodChain::from_lsystem`]: the same
+/// string re-tessellated coarser, thin branches pruned, leaves thinned with
+/// area compensation, from full detail), for the synthetic trees quadric
+/// simplification of `meshes` ([`LodChain::from_mesh`]).
+pub fn prototype_lod_chains(
+    p: &Prototypes,
+    meshes: &[(String, Mesh)],
+) -> Result<Vec<LodChain>, BenchError> {
+    let levels = crate::scene::plants::MAX_LEVELS;
+    match p {
+        Prototypes::Synthetic => Ok(meshes
+            .par_iter()
+            .map(|(_, m)| LodChain::from_mesh(m, levels))
+            .collect()),
+        Prototypes::Grammars(dir) => GRAMMARS
+            .par_iter()
+            .map(|&(file, _)| {
+                let l = LSystem::parse_file(dir.join(file))?;
+                let s = l.derive(None, GRAMMAR_SEED)?;
+                LodChain::from_lsystem(&l, &s, levels).map_err(|e| match e {
+                    crate::lod::LodError::LSystem(e) => BenchError::Grammar(e),
+                })
+            })
+            .collect(),
+    }
+}
+
 /// The path-traced film's camera over a square of side `side`: from the centre, 20 m up,
 /// looking 45 degrees down across the forest; vertical fov 50 degrees, so
 /// the top rows meet the ground within 55 m: inside the square from about
@@ -629,13 +659,10 @@ pub fn run_sweep(
             .collect(),
         ..SweepResult::default()
     };
-    // LOD chains (quadric simplification of each grown mesh), one BLAS
-    // per level; `lod_base[p]` is the first BLAS of prototype p.
+    // LOD chains, one BLAS per level; `lod_base[p]` is the first BLAS of
+    // prototype p.
     let chains: Vec<LodChain> = if cfg.lod {
-        meshes
-            .par_iter()
-            .map(|(_, m)| LodChain::from_mesh(m, 6))
-            .collect()
+        prototype_lod_chains(&cfg.prototypes, &meshes)?
     } else {
         Vec::new()
     };
@@ -667,7 +694,11 @@ pub fn run_sweep(
         .collect();
     if cfg.lod {
         result.notes.push(format!(
-            "LOD on: quadric chains of {:?} levels ({:?} triangles), coarsest level within 1 pixel at {}x{}",
+            "LOD on: {} chains of {:?} levels ({:?} triangles), coarsest level within 1 pixel at {}x{}",
+            match cfg.prototypes {
+                Prototypes::Synthetic => "quadric",
+                Prototypes::Grammars(_) => "plant (from full detail)",
+            },
             chains.iter().map(|c| c.levels.len()).collect::<Vec<_>>(),
             chains.iter().map(|c| c.triangle_counts()).collect::<Vec<_>>(),
             RAY_SIDE,
