@@ -3,14 +3,15 @@
 //! /proc/self/stat), times 2 for "2 threads if they had the cores".
 //!
 //! `cargo run --release --example traversal_probe -- [instances] [configs..]`
-//! configs: ref scalar avx2 any counts leaf1 leaf2 blas4 (counts: work per ray)
+//! configs: ref scalar avx2 any counts fast balanced high leaf1 leaf2 blas4
+//! (counts: work per ray; fast/balanced/high: the TLAS qualities)
 
 use std::time::Instant;
 
 use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
 use sylva::accel::reference::{RefBlas, RefScene};
-use sylva::accel::{Blas, Instance, Ray, Scene, TraversalCounts, forest};
+use sylva::accel::{Blas, Instance, Ray, Scene, TlasQuality, TraversalCounts, forest};
 
 fn measure(name: &str, rays: &[Ray], order: &str, f: &(dyn Fn(&Ray) -> bool + Sync)) {
     let (w0, c0) = (Instant::now(), sylva::bench::cpu_seconds());
@@ -107,6 +108,28 @@ fn main() {
             measure("anyhit", r, o, &|r| s.occluded(r));
         }
     }
+    // Builds the TLAS with `o`, prints build time and bytes, traces both orders.
+    let tlas_run = |name: &str, o: sylva::accel::TlasOptions| {
+        let t = std::time::Instant::now();
+        let s = Scene::build_with(blas.clone(), instances.clone(), vec![], o);
+        println!(
+            "{name}: built in {:.2} s, {:.1} B/instance",
+            t.elapsed().as_secs_f64(),
+            s.memory().bytes_per_instance()
+        );
+        for (o, r) in orders {
+            measure(name, r, o, &|r| s.intersect(r).is_hit());
+        }
+    };
+    for (name, q) in [
+        ("fast", TlasQuality::Fast),
+        ("balanced", TlasQuality::Balanced),
+        ("high", TlasQuality::High),
+    ] {
+        if want(name) {
+            tlas_run(name, sylva::accel::TlasOptions::with_quality(q));
+        }
+    }
     for k in [1u32, 2, 3, 4] {
         if want(&format!("leaf{k}")) {
             let s = leaf(k);
@@ -141,16 +164,7 @@ fn main() {
                 pre_split: false,
                 ..preset
             };
-            let t = std::time::Instant::now();
-            let s = Scene::build_with(blas.clone(), instances.clone(), vec![], o);
-            println!(
-                "{name}: built in {:.2} s, {:.1} B/instance",
-                t.elapsed().as_secs_f64(),
-                s.memory().bytes_per_instance()
-            );
-            for (o, r) in orders {
-                measure(name, r, o, &|r| s.intersect(r).is_hit());
-            }
+            tlas_run(name, o);
         }
     }
     // Custom TLAS presets: pD-rR-uU, e.g. p2-r0.05-u64 (PLOC search distance

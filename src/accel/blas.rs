@@ -33,14 +33,17 @@ impl Blas {
 
     /// The build preset [`Blas::build`] uses.
     ///
-    /// obvhs's slow preset (PLOC search distance 24, more reinsertion,
-    /// spatial pre-splits): on the bench forest it built three trees of
-    /// 6k-18k triangles in 0.04 s and traced about 5% faster than the medium
-    /// preset (examples/traversal_probe `blasslow`).
+    /// obvhs's very slow preset (PLOC search distance 14, reinsertion over
+    /// the whole tree, spatial pre-splits): on the bench forest it builds
+    /// the three trees of 6k-18k triangles in 0.06 s instead of 0.02 s and
+    /// traces 1.2x faster than the slow preset, random and coherent rays
+    /// alike (three same-process runs of examples/traversal_probe `avx2
+    /// blasvslow`: 1.68-1.77 against 1.40-1.41 Mrays/s random); the slow
+    /// preset traced about 5% faster than the medium one.
     pub fn default_params() -> BvhBuildParams {
         BvhBuildParams {
             max_prims_per_leaf: MAX_LEAF_TRIS,
-            ..BvhBuildParams::slow_build()
+            ..BvhBuildParams::very_slow_build()
         }
     }
 

@@ -44,7 +44,9 @@ mod wide;
 pub use blas::Blas;
 pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
-pub use scene::{LARGE_TLAS, MAX_BLAS, MemoryReport, Scene, TLAS_LEAF_INSTANCES, TlasOptions};
+pub use scene::{
+    LARGE_TLAS, MAX_BLAS, MemoryReport, Scene, TLAS_LEAF_INSTANCES, TlasOptions, TlasQuality,
+};
 pub use traverse::TraversalCounts;
 
 /// A closest-hit record, lean: shading is computed once, after traversal.

@@ -42,12 +42,52 @@ pub const TLAS_LEAF_INSTANCES: u32 = 3;
 /// Most BLAS a scene can hold (the per-instance index is a `u16`).
 pub const MAX_BLAS: usize = u16::MAX as usize;
 
-/// Above this many instances the TLAS is built with obvhs's very fast
-/// preset (with PLOC search distance 14, little reinsertion), so that 10^7
-/// instances build in seconds. Up to it, the quality preset: at 10^6 the
-/// bench forest traces 1.4x faster on it (1.04 against 0.74 Mrays/s, random
-/// order) for 1.2 s of build instead of 0.6 s.
+/// Up to this many instances [`TlasQuality::for_instances`] picks
+/// [`TlasQuality::Balanced`], above it [`TlasQuality::Fast`] (so that 10^7
+/// instances build in seconds). At 10^6 `Balanced` traces 1.15-1.2x faster
+/// than `Fast` for 1.0 s of build instead of 0.5 s.
 pub const LARGE_TLAS: usize = 1 << 21;
+
+/// How much build time the TLAS may spend for traversal speed. Measured on
+/// the bench forest (examples/traversal_probe, random / coherent order):
+///
+/// | quality | obvhs preset | 10^5: build, Mrays/s | 10^6: build, Mrays/s |
+/// |---|---|---|---|
+/// | `High` | slow, reinsertion over the whole tree | 0.17 s, 1.45-1.69 / 1.67-2.41 | 3.6 s, 1.46 / 2.04 |
+/// | `Balanced` | slow (PLOC distance 24, reinsertion ratio 0.2) | 0.07 s, 1.55-1.80 / 2.29-2.47 | 1.0 s, 1.12 / 1.67 |
+/// | `Fast` | very fast with PLOC distance 14 | 0.04 s, 1.24 / 1.76 | 0.47 s, 0.98 / 1.41 |
+///
+/// So `High` pays at 10^6 (1.3x faster rays for 2.6 s more build) but not
+/// at 10^5 (the same within noise), and is only used when asked for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TlasQuality {
+    Fast,
+    Balanced,
+    High,
+}
+
+impl TlasQuality {
+    /// What [`Scene::build`] uses: `Balanced` up to [`LARGE_TLAS`]
+    /// instances, then `Fast` (10^6 instances from a file reach the first
+    /// pixel in under 3 s; 10^7 build in about 5 s).
+    pub fn for_instances(n: usize) -> TlasQuality {
+        if n <= LARGE_TLAS {
+            TlasQuality::Balanced
+        } else {
+            TlasQuality::Fast
+        }
+    }
+
+    /// Parses `fast`, `balanced` or `high`.
+    pub fn from_name(name: &str) -> Option<TlasQuality> {
+        match name {
+            "fast" => Some(TlasQuality::Fast),
+            "balanced" => Some(TlasQuality::Balanced),
+            "high" => Some(TlasQuality::High),
+            _ => None,
+        }
+    }
+}
 
 /// How the TLAS is built.
 #[derive(Clone, Copy, Debug)]
@@ -64,37 +104,43 @@ pub struct TlasOptions {
 }
 
 impl Default for TlasOptions {
-    /// The quality preset (obvhs slow build without spatial splits).
+    /// [`TlasQuality::Balanced`].
     fn default() -> Self {
-        TlasOptions {
-            build: BvhBuildParams {
-                max_prims_per_leaf: TLAS_LEAF_INSTANCES,
-                pre_split: false,
-                ..BvhBuildParams::slow_build()
-            },
-            fill_nodes_first: false,
-        }
+        TlasOptions::with_quality(TlasQuality::Balanced)
     }
 }
 
 impl TlasOptions {
-    /// What [`Scene::build`] uses for `n` instances: the quality preset up
-    /// to [`LARGE_TLAS`] instances (10^5 build in about 0.1 CPU-seconds),
-    /// then the very fast preset (10^7 in about 7 CPU-seconds).
-    pub fn for_instances(n: usize) -> TlasOptions {
-        if n <= LARGE_TLAS {
-            TlasOptions::default()
-        } else {
-            TlasOptions {
-                build: BvhBuildParams {
-                    max_prims_per_leaf: TLAS_LEAF_INSTANCES,
-                    ploc_search_distance: obvhs::ploc::PlocSearchDistance::Medium,
-                    search_depth_threshold: 2,
-                    ..BvhBuildParams::very_fast_build()
-                },
-                fill_nodes_first: false,
-            }
+    /// The build for a [`TlasQuality`].
+    pub fn with_quality(q: TlasQuality) -> TlasOptions {
+        let slow = BvhBuildParams {
+            max_prims_per_leaf: TLAS_LEAF_INSTANCES,
+            pre_split: false,
+            ..BvhBuildParams::slow_build()
+        };
+        let build = match q {
+            TlasQuality::High => BvhBuildParams {
+                reinsertion_batch_ratio: 1.0,
+                ..slow
+            },
+            TlasQuality::Balanced => slow,
+            TlasQuality::Fast => BvhBuildParams {
+                max_prims_per_leaf: TLAS_LEAF_INSTANCES,
+                ploc_search_distance: obvhs::ploc::PlocSearchDistance::Medium,
+                search_depth_threshold: 2,
+                ..BvhBuildParams::very_fast_build()
+            },
+        };
+        TlasOptions {
+            build,
+            fill_nodes_first: false,
         }
+    }
+
+    /// What [`Scene::build`] uses for `n` instances
+    /// ([`TlasQuality::for_instances`]).
+    pub fn for_instances(n: usize) -> TlasOptions {
+        TlasOptions::with_quality(TlasQuality::for_instances(n))
     }
 }
 
@@ -162,7 +208,7 @@ impl Scene {
         Self::build_with(blas, instances, analytic, options)
     }
 
-    /// The quality TLAS options ([`TlasOptions::default`]).
+    /// The balanced TLAS options ([`TlasOptions::default`]).
     pub fn default_tlas_params() -> TlasOptions {
         TlasOptions::default()
     }

@@ -14,6 +14,11 @@ pub struct InfoArgs {
     /// Level of detail on or off (see `sylva render --help`).
     #[arg(long, value_parser = ["on", "off"])]
     pub lod: Option<String>,
+    /// TLAS build quality: `high` (reinsertion over the whole tree: 1.3x
+    /// faster rays at 10^6 instances for 3.5x the build time), `balanced`
+    /// or `fast`. Default: balanced up to 2^21 instances, fast above.
+    #[arg(long, value_parser = ["fast", "balanced", "high"])]
+    pub tlas: Option<String>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -24,6 +29,10 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
     let scene = sylva::scene::load(&args.file)?;
     let overrides = sylva::scene::Overrides {
         lod: args.lod.as_deref().map(|v| v == "on"),
+        tlas: args
+            .tlas
+            .as_deref()
+            .and_then(sylva::accel::TlasQuality::from_name),
         ..Default::default()
     };
     let (world, report) = with_threads(args.threads, || sylva::scene::build(&scene, &overrides))??;

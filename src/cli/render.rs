@@ -36,6 +36,11 @@ pub struct RenderArgs {
     /// error (`[lod] pixel_error`), `off` renders everything at full detail.
     #[arg(long, value_parser = ["on", "off"])]
     pub lod: Option<String>,
+    /// TLAS build quality: `high` (reinsertion over the whole tree: 1.3x
+    /// faster rays at 10^6 instances for 3.5x the build time), `balanced`
+    /// or `fast`. Default: balanced up to 2^21 instances, fast above.
+    #[arg(long, value_parser = ["fast", "balanced", "high"])]
+    pub tlas: Option<String>,
     /// Print nothing but errors.
     #[arg(short, long)]
     pub quiet: bool,
@@ -54,6 +59,10 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         width: args.width,
         height: args.height,
         lod: args.lod.as_deref().map(|v| v == "on"),
+        tlas: args
+            .tlas
+            .as_deref()
+            .and_then(sylva::accel::TlasQuality::from_name),
     };
     let r = scene.file.render.get_ref();
     let settings = FilmSettings {

@@ -225,6 +225,8 @@ pub struct Overrides {
     pub height: Option<u32>,
     /// `Some(false)`: every instance at full detail (`--lod off`).
     pub lod: Option<bool>,
+    /// TLAS build quality (`--tlas`); `None`: chosen by instance count.
+    pub tlas: Option<accel::TlasQuality>,
 }
 
 /// Assembles the render world from a loaded scene.
@@ -552,7 +554,15 @@ pub fn build(
             ),
         });
     }
-    let accel = accel::Scene::build(blases, instances, analytic);
+    let tlas = overrides
+        .tlas
+        .unwrap_or(accel::TlasQuality::for_instances(instances.len()));
+    let accel = accel::Scene::build_with(
+        blases,
+        instances,
+        analytic,
+        accel::TlasOptions::with_quality(tlas),
+    );
     lap(&mut report, "TLAS");
     let mut world = World {
         accel,
