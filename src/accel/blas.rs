@@ -26,6 +26,10 @@ pub struct Blas {
 /// Triangles per leaf at most (two `Tri4` blocks).
 const MAX_LEAF_TRIS: u32 = 8;
 
+/// Most triangles over a scene's BLAS for which [`Blas::params_for`] picks
+/// the very slow preset.
+pub const HIGH_QUALITY_TRIANGLES: usize = 1 << 20;
+
 impl Blas {
     pub fn build(positions: &[Vec3], triangles: &[[u32; 3]]) -> Blas {
         Self::build_with(positions, triangles, Self::default_params())
@@ -44,6 +48,23 @@ impl Blas {
         BvhBuildParams {
             max_prims_per_leaf: MAX_LEAF_TRIS,
             ..BvhBuildParams::very_slow_build()
+        }
+    }
+
+    /// The preset for a scene whose BLAS hold `total_triangles` in all:
+    /// [`Blas::default_params`] up to [`HIGH_QUALITY_TRIANGLES`], then
+    /// obvhs's slow preset. The very slow preset costs about 1.1 µs more
+    /// per triangle: 2 s more build for the default forest's 1.7 M unique
+    /// triangles, which its 9 s render did not win back (13.3 s in all
+    /// against 11.5 s).
+    pub fn params_for(total_triangles: usize) -> BvhBuildParams {
+        if total_triangles <= HIGH_QUALITY_TRIANGLES {
+            Self::default_params()
+        } else {
+            BvhBuildParams {
+                max_prims_per_leaf: MAX_LEAF_TRIS,
+                ..BvhBuildParams::slow_build()
+            }
         }
     }
 

@@ -41,7 +41,7 @@ mod scene;
 mod traverse;
 mod wide;
 
-pub use blas::Blas;
+pub use blas::{Blas, HIGH_QUALITY_TRIANGLES};
 pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
 pub use scene::{

@@ -465,6 +465,11 @@ pub fn select_and_build(
         }
     }
     stats.blas_built = used.len();
+    let total: usize = used
+        .iter()
+        .map(|&(p, l)| protos[p].levels[l].mesh.triangles.len())
+        .sum();
+    let params = Blas::params_for(total);
     let built: Vec<(ShadingMesh, Blas)> = used
         .par_iter()
         .map(|&(p, l)| {
@@ -475,7 +480,7 @@ pub fn select_and_build(
                     mesh: mesh.clone(),
                     slot_materials: proto.slot_materials.clone(),
                 },
-                Blas::build(&mesh.positions, &mesh.triangles),
+                Blas::build_with(&mesh.positions, &mesh.triangles, params),
             )
         })
         .collect();
