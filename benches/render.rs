@@ -39,6 +39,10 @@
 //! | synthetic trees (6.0k, 11.7k, 17.8k) | main | 4.23 | 4.40 |
 //! | synthetic trees | this branch | 3.12 | 3.01 |
 //!
+//! Third session (BLAS on obvhs's very slow preset, unsorted any-hit
+//! pushes), same command: grammar trees 3.44 CPU-s per M samples (0.55 M
+//! samples/s), synthetic trees 2.53 (0.77 M).
+//!
 //! 2 cores at 3.9 CPU-s per M samples is 0.51 M samples/s; traversal
 //! (`Scene::intersect` + `Scene::occluded`) is about 80% of the render's
 //! CPU time, shading, sampling and the integrator the rest.
