@@ -623,3 +623,55 @@ fn traversal_counts_follow_the_work_done() {
     assert_eq!(c.rays, 2);
     assert_eq!(c.per_ray()[3], 0.5);
 }
+
+#[test]
+fn tlas_qualities_give_the_same_hits() {
+    use sylva::accel::{LARGE_TLAS, TlasOptions, TlasQuality};
+    // The automatic choice follows the documented thresholds.
+    assert_eq!(TlasQuality::for_instances(10), TlasQuality::Balanced);
+    assert_eq!(
+        TlasQuality::for_instances(LARGE_TLAS),
+        TlasQuality::Balanced
+    );
+    assert_eq!(
+        TlasQuality::for_instances(LARGE_TLAS + 1),
+        TlasQuality::Fast
+    );
+    assert_eq!(TlasQuality::from_name("high"), Some(TlasQuality::High));
+    assert_eq!(TlasQuality::from_name("best"), None);
+    // Three builds of one instance set: different trees, the same answers.
+    let mut rng = Pcg64Mcg::seed_from_u64(9);
+    let meshes: Vec<_> = (0..2)
+        .map(|i| random_mesh(&mut rng, 150 + 100 * i, 0.15))
+        .collect();
+    let blas: Vec<Blas> = meshes.iter().map(|(p, t)| Blas::build(p, t)).collect();
+    let instances: Vec<Instance> = (0..400)
+        .map(|i| Instance::new(&random_affine(&mut rng, 6.0), (i % 2) as u32).unwrap())
+        .collect();
+    let scenes: Vec<Scene> = [TlasQuality::Fast, TlasQuality::Balanced, TlasQuality::High]
+        .into_iter()
+        .map(|q| {
+            Scene::build_with(
+                blas.clone(),
+                instances.clone(),
+                vec![],
+                TlasOptions::with_quality(q),
+            )
+        })
+        .collect();
+    let mut hits = 0;
+    for _ in 0..2000 {
+        let ray = random_ray(&mut rng, 6.0);
+        let a = scenes[0].intersect(&ray);
+        hits += a.is_hit() as usize;
+        for s in &scenes[1..] {
+            let b = s.intersect(&ray);
+            assert_eq!(a.is_hit(), b.is_hit(), "{a:?} vs {b:?}");
+            if a.is_hit() {
+                assert!((a.t - b.t).abs() <= 1e-5 * a.t.max(1.0), "{a:?} vs {b:?}");
+            }
+            assert_eq!(s.occluded(&ray), a.is_hit());
+        }
+    }
+    assert!(hits > 300, "only {hits} hits");
+}
