@@ -11,36 +11,25 @@ use std::time::Duration;
 use criterion::{
     BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
 };
-use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
 use sylva::accel::reference::{RefBlas, RefScene};
-use sylva::accel::{Blas, Instance, Ray, Scene, TlasOptions, forest};
+use sylva::accel::{Blas, Ray, Scene, TlasOptions, forest};
 
 const INSTANCES: usize = 100_000;
 const SIDE: f32 = 1000.0;
-const TRIS: [usize; 3] = [6000, 11_700, 17_800];
 
-struct Forest {
-    meshes: Vec<forest::Mesh>,
-    instances: Vec<Instance>,
+fn make_forest(n: usize) -> forest::BenchForest {
+    let f = forest::bench_forest(n);
+    assert_eq!(
+        f.side, SIDE,
+        "the bench forest of {n} trees is not 1 km wide"
+    );
+    f
 }
 
-fn make_forest(n: usize) -> Forest {
-    let mut meshes: Vec<forest::Mesh> = TRIS
-        .iter()
-        .enumerate()
-        .map(|(i, &t)| forest::tree(i as u64 + 1, t))
-        .collect();
-    meshes.push(forest::ground(SIDE));
-    let mut instances = forest::instances(42, n, SIDE, 3);
-    instances.push(Instance::new(&Affine3A::IDENTITY, 3).unwrap());
-    Forest { meshes, instances }
-}
-
+/// (random, coherent) order.
 fn rays() -> (Vec<Ray>, Vec<Ray>) {
-    let eye = Vec3::new(500.0, 1.7, 500.0);
-    let coherent = forest::camera_rays(1000, 1000, eye, eye + Vec3::new(1.0, 0.05, 0.3), 60.0);
-    let random = forest::shuffled(&coherent, 7);
+    let (coherent, random) = forest::bench_rays(SIDE);
     (random, coherent)
 }
 

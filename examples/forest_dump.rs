@@ -28,7 +28,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use glam::{Affine3A, Vec3};
 use sylva::accel::{Blas, Instance, LARGE_TLAS, Ray, Scene, TlasOptions, forest};
 use sylva::bench::trace::{Mode, TraceOutput, parse_rays, trace_rays, write_hits, write_rays};
 
@@ -132,16 +131,9 @@ fn main() -> anyhow::Result<()> {
         .build_global()
         .context("rayon pool")?;
 
-    // The forest exactly as traversal_probe builds it.
-    let side = (n as f32 / 0.1).sqrt();
-    let mut meshes: Vec<forest::Mesh> = [6000, 11_700, 17_800]
-        .iter()
-        .enumerate()
-        .map(|(i, &t)| forest::tree(i as u64 + 1, t))
-        .collect();
-    meshes.push(forest::ground(side));
-    let mut instances = forest::instances(42, n, side, 3);
-    instances.push(Instance::new(&Affine3A::IDENTITY, 3)?);
+    // The forest traversal_probe and the criterion bench use.
+    let f = forest::bench_forest(n);
+    let (side, meshes, instances) = (f.side, f.meshes, f.instances);
     write_file(&dir.join("meshes.bin"), &mesh_bytes(&meshes))?;
     write_file(&dir.join("instances.bin"), &instance_bytes(&instances))?;
 
@@ -162,9 +154,7 @@ fn main() -> anyhow::Result<()> {
     let rss_after_per_inst = rss1.saturating_sub(rss0) as f64 / (n + 1) as f64;
     let mem = scene.memory();
 
-    let eye = Vec3::new(side / 2.0, 1.7, side / 2.0);
-    let coherent = forest::camera_rays(1000, 1000, eye, eye + Vec3::new(1.0, 0.05, 0.3), 60.0);
-    let random = forest::shuffled(&coherent, 7);
+    let (coherent, random) = forest::bench_rays(side);
     let mut report = format!(
         "instances {}\nside {side}\nblas_build_s {blas_s:.4}\ntlas_build_s {tlas_s:.4}\n\
          bytes_per_instance {:.1}\nrss_delta_per_instance {rss_per_inst:.1}\n\

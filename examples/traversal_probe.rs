@@ -8,10 +8,9 @@
 
 use std::time::Instant;
 
-use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
 use sylva::accel::reference::{RefBlas, RefScene};
-use sylva::accel::{Blas, Instance, Ray, Scene, TlasQuality, TraversalCounts, forest};
+use sylva::accel::{Blas, Ray, Scene, TlasQuality, TraversalCounts, forest};
 
 fn measure(name: &str, rays: &[Ray], order: &str, f: &(dyn Fn(&Ray) -> bool + Sync)) {
     let (w0, c0) = (Instant::now(), sylva::bench::cpu_seconds());
@@ -33,18 +32,9 @@ fn main() {
     let n: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(100_000);
     let configs: Vec<String> = args.collect();
     let want = |c: &str| configs.is_empty() || configs.iter().any(|x| x == c);
-    let side = (n as f32 / 0.1).sqrt();
-    let mut meshes: Vec<forest::Mesh> = [6000, 11_700, 17_800]
-        .iter()
-        .enumerate()
-        .map(|(i, &t)| forest::tree(i as u64 + 1, t))
-        .collect();
-    meshes.push(forest::ground(side));
-    let mut instances = forest::instances(42, n, side, 3);
-    instances.push(Instance::new(&Affine3A::IDENTITY, 3).unwrap());
-    let eye = Vec3::new(side / 2.0, 1.7, side / 2.0);
-    let coherent = forest::camera_rays(1000, 1000, eye, eye + Vec3::new(1.0, 0.05, 0.3), 60.0);
-    let random = forest::shuffled(&coherent, 7);
+    let f = forest::bench_forest(n);
+    let (coherent, random) = forest::bench_rays(f.side);
+    let (meshes, instances) = (f.meshes, f.instances);
     let blas: Vec<Blas> = meshes
         .iter()
         .map(|m| Blas::build(&m.positions, &m.triangles))

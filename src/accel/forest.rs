@@ -154,3 +154,43 @@ pub fn shuffled(rays: &[Ray], seed: u64) -> Vec<Ray> {
     }
     out
 }
+
+/// The issue-5 traversal forest: the three trees of 6.0k, 11.7k and 17.8k
+/// triangles, `n` instances at 0.1 per m^2 (random yaw and scale, seed 42)
+/// on a square of side `sqrt(n / 0.1)`, and a ground quad as the last
+/// instance. The probe, the criterion bench and the Embree dump all use it,
+/// so their figures are on the same scene.
+pub struct BenchForest {
+    pub side: f32,
+    /// Tree meshes, then the ground.
+    pub meshes: Vec<Mesh>,
+    pub instances: Vec<Instance>,
+}
+
+/// See [`BenchForest`].
+pub fn bench_forest(n: usize) -> BenchForest {
+    let side = (n as f32 / 0.1).sqrt();
+    let mut meshes: Vec<Mesh> = [6000, 11_700, 17_800]
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| tree(i as u64 + 1, t))
+        .collect();
+    meshes.push(ground(side));
+    let mut instances = instances(42, n, side, 3);
+    instances.push(Instance::new(&Affine3A::IDENTITY, 3).expect("the identity is invertible"));
+    BenchForest {
+        side,
+        meshes,
+        instances,
+    }
+}
+
+/// The bench's 1000 x 1000 pinhole rays over a forest of side `side`, from
+/// eye height at the centre (60 degree fov), as (coherent scanline order,
+/// shuffled with seed 7).
+pub fn bench_rays(side: f32) -> (Vec<Ray>, Vec<Ray>) {
+    let eye = Vec3::new(side / 2.0, 1.7, side / 2.0);
+    let coherent = camera_rays(1000, 1000, eye, eye + Vec3::new(1.0, 0.05, 0.3), 60.0);
+    let random = shuffled(&coherent, 7);
+    (coherent, random)
+}
