@@ -5,6 +5,11 @@
 //! `cargo run --release --example traversal_probe -- [instances] [configs..]`
 //! configs: ref scalar avx2 any counts fast balanced high leaf1 leaf2 blas4
 //! (counts: work per ray; fast/balanced/high: the TLAS qualities)
+//!
+//! `SYLVA_PROBE_RAYS=k` traces only the first k rays of each order. Under
+//! `valgrind --tool=callgrind` (build with `RUSTFLAGS="-C target-cpu=haswell"`:
+//! valgrind has no AVX-512) that gives instructions per ray, a figure the
+//! machine's load does not move.
 
 use std::time::Instant;
 
@@ -33,7 +38,16 @@ fn main() {
     let configs: Vec<String> = args.collect();
     let want = |c: &str| configs.is_empty() || configs.iter().any(|x| x == c);
     let f = forest::bench_forest(n);
-    let (coherent, random) = forest::bench_rays(f.side);
+    let (mut coherent, mut random) = forest::bench_rays(f.side);
+    // SYLVA_PROBE_RAYS=k keeps the first k rays of each order (for runs
+    // under valgrind, which counts instructions instead of timing them).
+    if let Some(k) = std::env::var("SYLVA_PROBE_RAYS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
+        coherent.truncate(k);
+        random.truncate(k);
+    }
     let (meshes, instances) = (f.meshes, f.instances);
     let blas: Vec<Blas> = meshes
         .iter()

@@ -157,7 +157,7 @@ impl Instance {
 }
 
 /// A world point through stored rows `[m00 m01 m02 m03, m10 .., m20 ..]`
-/// (instance space); shared by [`Instance`] and the scene's stored rows.
+/// (instance space).
 #[inline(always)]
 pub(crate) fn rows_point(r: &[f32; 12], p: Vec3A) -> Vec3A {
     rows_vector(r, p) + Vec3A::new(r[3], r[7], r[11])

@@ -9,8 +9,8 @@
 //! transform; its BLAS root node then tests the instance's own box in
 //! instance space (tighter than its world AABB).
 //!
-//! Instances are stored as two arrays: the 48-byte instance-from-world rows
-//! (16-byte aligned, what traversal reads) and a `u16` BLAS index each, so
+//! Instances are stored as two arrays: the 48-byte instance-from-world
+//! matrix by columns (16-byte aligned, what traversal reads) and a `u16` BLAS index each, so
 //! a record is 50 bytes; with the TLAS nodes and its index array a forest
 //! takes about 62 bytes per instance all in.
 
@@ -23,7 +23,7 @@ use obvhs::ploc::PlocBuilder;
 use obvhs::{BvhBuildParams, aabb::Aabb, ray::Ray};
 use rayon::prelude::*;
 
-use super::traverse::{Counting, Entry, Isa, RayK, Scalar, TraversalCounts, walk};
+use super::traverse::{Counting, Entry, Isa, PUSH_SLACK, RayK, Scalar, TraversalCounts, walk};
 use super::wide::{self, INLINE_STACK, Wide, leaf_range};
 use super::{Blas, Hit, Instance};
 use crate::geometry::primitives::Analytic;
@@ -147,7 +147,7 @@ impl TlasOptions {
 /// Bytes and counts of a built [`Scene`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct MemoryReport {
-    /// Instance records (48-byte rows plus a 2-byte BLAS index each).
+    /// Instance records (a 48-byte matrix plus a 2-byte BLAS index each).
     pub instance_bytes: usize,
     /// TLAS nodes and its instance-index array.
     pub tlas_bytes: usize,
@@ -186,8 +186,8 @@ impl MemoryReport {
 /// can never be hit); [`Scene::skipped_instances`] counts them.
 pub struct Scene {
     blas: Vec<Blas>,
-    /// instance_from_world rows per instance (what traversal reads).
-    rows: Vec<Rows>,
+    /// instance_from_world per instance, by columns (what traversal reads).
+    cols: Vec<Cols>,
     /// BLAS index per instance.
     blas_ids: Vec<u16>,
     analytic: Vec<Analytic>,
@@ -248,7 +248,10 @@ impl Scene {
             })
             .collect();
         // The stored form, before the build's temporaries (lower peak memory).
-        let rows: Vec<Rows> = instances.par_iter().map(|i| Rows(*i.rows())).collect();
+        let cols: Vec<Cols> = instances
+            .par_iter()
+            .map(|i| Cols::from_rows(i.rows()))
+            .collect();
         let blas_ids: Vec<u16> = instances
             .iter()
             .map(|i| i.blas().min(u16::MAX as u32) as u16)
@@ -281,7 +284,7 @@ impl Scene {
         let blas_stack = blas.iter().map(|b| b.wide.stack_needed).max().unwrap_or(0);
         Scene {
             blas,
-            rows,
+            cols,
             blas_ids,
             analytic,
             analytic_boxes,
@@ -433,10 +436,11 @@ impl Scene {
             walk::<I, _, false>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
                 let (first, count) = leaf_range(leaf);
                 for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
-                    let m = &self.rows[id as usize];
+                    let m = &self.cols[id as usize];
                     let blas = &self.blas[self.blas_ids[id as usize] as usize];
                     I::entered();
-                    let mut lr = RayK::new(m.point(r.o), m.vector(r.d), r.tmin, r.tmax);
+                    let (lo, ld) = m.ray(r.o, r.d);
+                    let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
                     let mut best = None;
                     walk::<I, _, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
                         let (first, count) = leaf_range(leaf);
@@ -484,9 +488,10 @@ impl Scene {
             walk::<I, _, true>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
                 let (first, count) = leaf_range(leaf);
                 for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
-                    let m = &self.rows[id as usize];
+                    let m = &self.cols[id as usize];
                     let blas = &self.blas[self.blas_ids[id as usize] as usize];
-                    let mut lr = RayK::new(m.point(r.o), m.vector(r.d), r.tmin, r.tmax);
+                    let (lo, ld) = m.ray(r.o, r.d);
+                    let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
                     walk::<I, _, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
                         let (first, count) = leaf_range(leaf);
                         for b in &blas.tris[first as usize..(first + count) as usize] {
@@ -513,16 +518,19 @@ impl Scene {
     /// When `i >= self.instance_count()`.
     #[inline]
     pub fn instance(&self, i: u32) -> Instance {
-        Instance::from_parts(self.rows[i as usize].0, self.blas_ids[i as usize] as u32)
+        Instance::from_parts(
+            self.cols[i as usize].rows(),
+            self.blas_ids[i as usize] as u32,
+        )
     }
 
     pub fn instance_count(&self) -> usize {
-        self.rows.len()
+        self.cols.len()
     }
 
     /// Every instance, in order.
     pub fn instances(&self) -> impl ExactSizeIterator<Item = Instance> + '_ {
-        (0..self.rows.len() as u32).map(|i| self.instance(i))
+        (0..self.cols.len() as u32).map(|i| self.instance(i))
     }
 
     pub fn blas(&self, i: u32) -> &Blas {
@@ -565,14 +573,14 @@ impl Scene {
             .map(|(&n, b)| n * b.triangle_count() as u64)
             .sum();
         MemoryReport {
-            instance_bytes: self.rows.len() * (std::mem::size_of::<Rows>() + 2),
+            instance_bytes: self.cols.len() * (std::mem::size_of::<Cols>() + 2),
             tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<wide::Node>()
                 + self.tlas_ids.len() * 4,
             blas_node_bytes: self.blas.iter().map(|b| b.node_bytes()).sum(),
             blas_triangle_bytes: self.blas.iter().map(|b| b.triangle_bytes()).sum(),
             analytic_bytes: self.analytic.len()
                 * (std::mem::size_of::<Analytic>() + std::mem::size_of::<Aabb>()),
-            instances: self.rows.len(),
+            instances: self.cols.len(),
             unique_triangles: self.blas.iter().map(|b| b.triangle_count() as u64).sum(),
             effective_triangles: effective,
         }
@@ -618,6 +626,7 @@ fn stack<'a>(
     heap: &'a mut Vec<MaybeUninit<Entry>>,
     needed: usize,
 ) -> &'a mut [MaybeUninit<Entry>] {
+    let needed = needed + PUSH_SLACK;
     if needed <= inline.len() {
         inline
     } else {
@@ -637,24 +646,81 @@ fn detect_avx2() -> bool {
     }
 }
 
-/// instance_from_world as three rows `[m00 m01 m02 m03]`, 16-byte aligned.
+/// instance_from_world by columns, 16-byte aligned:
+/// `[c0x c0y c0z c1x | c1y c1z c2x c2y | c2z tx ty tz]` for the 3x3 block's
+/// columns c0..c2 and the translation t. A point goes to instance space as
+/// `c0*x + c1*y + c2*z + t`: four 16-byte loads (the fourth lane of each is
+/// the next column's first entry, ignored), one shuffle and six SIMD
+/// operations. Stored as rows it took 12 scalar loads and 8 shuffles; per
+/// entered instance that was about 30 instructions of the 170 spent
+/// entering it (valgrind, see examples/traversal_probe).
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
-struct Rows([f32; 12]);
+struct Cols([f32; 12]);
 
-const _: () = assert!(std::mem::size_of::<Rows>() == 48);
+const _: () = assert!(std::mem::size_of::<Cols>() == 48);
 
-impl Rows {
-    /// A world point in instance space.
-    #[inline(always)]
-    fn point(&self, p: Vec3A) -> Vec3A {
-        super::instance::rows_point(&self.0, p)
+impl Cols {
+    fn from_rows(r: &[f32; 12]) -> Cols {
+        Cols([
+            r[0], r[4], r[8], r[1], r[5], r[9], r[2], r[6], r[10], r[3], r[7], r[11],
+        ])
     }
 
-    /// A world direction in instance space (not normalised).
+    fn rows(&self) -> [f32; 12] {
+        let c = &self.0;
+        [
+            c[0], c[3], c[6], c[9], c[1], c[4], c[7], c[10], c[2], c[5], c[8], c[11],
+        ]
+    }
+
+    /// The three columns of the 3x3 block (lane 3 unspecified).
     #[inline(always)]
-    fn vector(&self, d: Vec3A) -> Vec3A {
-        super::instance::rows_vector(&self.0, d)
+    fn linear(&self) -> [Vec3A; 3] {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: each 16-byte load lies inside the 48-byte record.
+        unsafe {
+            use std::arch::x86_64::_mm_loadu_ps;
+            let p = self.0.as_ptr();
+            [
+                Vec3A::from(_mm_loadu_ps(p)),
+                Vec3A::from(_mm_loadu_ps(p.add(3))),
+                Vec3A::from(_mm_loadu_ps(p.add(6))),
+            ]
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let c = &self.0;
+            [
+                Vec3A::new(c[0], c[1], c[2]),
+                Vec3A::new(c[3], c[4], c[5]),
+                Vec3A::new(c[6], c[7], c[8]),
+            ]
+        }
+    }
+
+    /// The translation column.
+    #[inline(always)]
+    fn translation(&self) -> Vec3A {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an aligned load of the record's last 16 bytes.
+        unsafe {
+            use std::arch::x86_64::{_mm_load_ps, _mm_shuffle_ps};
+            let v = _mm_load_ps(self.0.as_ptr().add(8));
+            Vec3A::from(_mm_shuffle_ps::<0b11_11_10_01>(v, v))
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Vec3A::new(self.0[9], self.0[10], self.0[11])
+    }
+
+    /// A world ray's origin and direction in instance space (the direction
+    /// not normalised, so t carries across).
+    #[inline(always)]
+    fn ray(&self, o: Vec3A, d: Vec3A) -> (Vec3A, Vec3A) {
+        let [c0, c1, c2] = self.linear();
+        let lo = c0 * o.x + c1 * o.y + c2 * o.z + self.translation();
+        let ld = c0 * d.x + c1 * d.y + c2 * d.z;
+        (lo, ld)
     }
 }
 

@@ -41,8 +41,6 @@ pub(crate) struct RayK {
     pub inv: Vec3A,
     /// `o * inv`, for the one-FMA slab test of full-precision nodes.
     pub oinv: Vec3A,
-    /// Plane index (2*axis + 0 for lo, +1 for hi) of the near plane per axis.
-    pub near: [usize; 3],
     pub tmin: f32,
     pub tmax: f32,
 }
@@ -55,13 +53,11 @@ impl RayK {
         let small = d.abs().cmple(Vec3A::splat(f32::EPSILON));
         let big = Vec3A::splat(1.0 / f32::EPSILON).copysign(d);
         let inv = Vec3A::select(small, big, d.recip());
-        let neg = inv.is_negative_bitmask() as usize;
         RayK {
             o,
             d,
             inv,
             oinv: o * inv,
-            near: [neg & 1, 2 + ((neg >> 1) & 1), 4 + ((neg >> 2) & 1)],
             tmin,
             tmax,
         }
@@ -70,6 +66,7 @@ impl RayK {
 
 /// A pending subtree and its entry distance.
 #[derive(Clone, Copy, Debug)]
+#[repr(C)]
 pub(crate) struct Entry {
     pub r: u32,
     pub t: f32,
@@ -106,7 +103,56 @@ pub(crate) trait Isa {
     /// Called once per instance a ray enters (a no-op but for [`Counting`]).
     #[inline(always)]
     fn entered() {}
+
+    /// For a node test that entered three or more children (`mask`, with
+    /// the sort `keys` of [`Isa::node`]): writes all of them but the
+    /// nearest to `stack[sp..]`, farthest first, and returns the nearest's
+    /// reference and the new stack size. This portable version is an
+    /// insertion sort.
+    ///
+    /// # Safety
+    /// The instruction set must be available; `stack` must have room for
+    /// `sp + PUSH_SLACK` entries.
+    #[inline(always)]
+    unsafe fn push_sorted(
+        mask: u32,
+        keys: &[u32; 8],
+        child: &[u32; 8],
+        stack: *mut Entry,
+        mut sp: usize,
+    ) -> (u32, usize) {
+        let mut sorted = [0u32; 8];
+        let mut n = 0;
+        let mut m = mask;
+        while m != 0 {
+            let key = keys[m.trailing_zeros() as usize];
+            m &= m - 1;
+            let mut j = n;
+            while j > 0 && sorted[j - 1] > key {
+                sorted[j] = sorted[j - 1];
+                j -= 1;
+            }
+            sorted[j] = key;
+            n += 1;
+        }
+        for &key in sorted[1..n].iter().rev() {
+            // SAFETY: sp stays below the room the caller guarantees.
+            unsafe {
+                stack.add(sp).write(Entry {
+                    r: child[(key & 7) as usize],
+                    t: f32::from_bits(key & !7),
+                })
+            };
+            sp += 1;
+        }
+        (child[(sorted[0] & 7) as usize], sp)
+    }
 }
+
+/// Stack entries beyond the tree's `stack_needed` that traversal may write
+/// (the AVX2 [`Isa::push_sorted`] stores 8 entries at once, of which only
+/// the first `n - 1` count).
+pub(crate) const PUSH_SLACK: usize = 8;
 
 /// Work done by traversal, summed over the rays of
 /// [`Scene::intersect_counted`](super::Scene::intersect_counted).
@@ -210,6 +256,16 @@ impl<I: Isa> Isa for Counting<I> {
     fn entered() {
         Self::bump(|c| c.instances += 1);
     }
+    #[inline(always)]
+    unsafe fn push_sorted(
+        mask: u32,
+        keys: &[u32; 8],
+        child: &[u32; 8],
+        stack: *mut Entry,
+        sp: usize,
+    ) -> (u32, usize) {
+        unsafe { I::push_sorted(mask, keys, child, stack, sp) }
+    }
 }
 
 /// Portable tests, lane by lane (the compiler vectorises some of it).
@@ -231,10 +287,10 @@ impl Isa for Scalar {
             let mut tn = r.tmin;
             let mut tf = f32::INFINITY;
             for axis in 0..3 {
-                let near = n.q[r.near[axis]][k] as f32 * a[axis] + b[axis];
-                let far = n.q[r.near[axis] ^ 1][k] as f32 * a[axis] + b[axis];
-                tn = tn.max(near);
-                tf = tf.min(far);
+                let t0 = n.q[2 * axis][k] as f32 * a[axis] + b[axis];
+                let t1 = n.q[2 * axis + 1][k] as f32 * a[axis] + b[axis];
+                tn = tn.max(t0.min(t1));
+                tf = tf.min(t0.max(t1));
             }
             tf = (tf * ROBUST).min(r.tmax);
             keys[k] = (tn.max(0.0).to_bits() & !7) | k as u32;
@@ -251,14 +307,14 @@ impl Isa for Scalar {
             let mut tn = r.tmin;
             let mut tf = f32::INFINITY;
             for axis in 0..3 {
-                let near = n.b[r.near[axis]][k].mul_add(r.inv[axis], -r.oinv[axis]);
-                let far = n.b[r.near[axis] ^ 1][k].mul_add(r.inv[axis], -r.oinv[axis]);
-                tn = tn.max(near);
-                tf = tf.min(far);
+                let t0 = n.b[2 * axis][k].mul_add(r.inv[axis], -r.oinv[axis]);
+                let t1 = n.b[2 * axis + 1][k].mul_add(r.inv[axis], -r.oinv[axis]);
+                tn = tn.max(t0.min(t1));
+                tf = tf.min(t0.max(t1));
             }
             tf = (tf * ROBUST).min(r.tmax);
             keys[k] = (tn.max(0.0).to_bits() & !7) | k as u32;
-            mask |= ((tn <= tf) as u32) << k;
+            mask |= ((tn <= tf && n.child[k] != u32::MAX) as u32) << k;
         }
         (mask, keys)
     }
@@ -317,7 +373,7 @@ pub(crate) use avx2::Avx2;
 mod avx2 {
     use std::arch::x86_64::*;
 
-    use super::{EDGE_SLACK, Isa, ROBUST, RayK, Tri4};
+    use super::{EDGE_SLACK, Entry, Isa, ROBUST, RayK, Tri4};
     use crate::accel::wide::{Node, NodeF};
 
     /// AVX2 + FMA: 8 child boxes in one 256-bit register per plane, 4
@@ -325,11 +381,17 @@ mod avx2 {
     pub(crate) struct Avx2;
 
     /// Slab distances to (entered mask, sort keys): see [`Isa::node`].
+    /// `lo` and `hi` are the distances to each axis's low and high planes;
+    /// the nearer of each pair is the entry, so no per-ray plane choice.
     #[inline(always)]
-    unsafe fn finish(r: &RayK, near: [__m256; 3], far: [__m256; 3]) -> (u32, [u32; 8]) {
+    unsafe fn finish(r: &RayK, lo: [__m256; 3], hi: [__m256; 3]) -> (u32, [u32; 8]) {
         unsafe {
-            let [nx, ny, nz] = near;
-            let [fx, fy, fz] = far;
+            let nx = _mm256_min_ps(lo[0], hi[0]);
+            let ny = _mm256_min_ps(lo[1], hi[1]);
+            let nz = _mm256_min_ps(lo[2], hi[2]);
+            let fx = _mm256_max_ps(lo[0], hi[0]);
+            let fy = _mm256_max_ps(lo[1], hi[1]);
+            let fz = _mm256_max_ps(lo[2], hi[2]);
             let tn = _mm256_max_ps(
                 _mm256_max_ps(nx, ny),
                 _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
@@ -381,13 +443,13 @@ mod avx2 {
                         base.add(p * 8) as *const __m128i
                     )))
                 };
-                let nx = _mm256_fmadd_ps(plane(r.near[0]), ax, bx);
-                let ny = _mm256_fmadd_ps(plane(r.near[1]), ay, by);
-                let nz = _mm256_fmadd_ps(plane(r.near[2]), az, bz);
-                let fx = _mm256_fmadd_ps(plane(r.near[0] ^ 1), ax, bx);
-                let fy = _mm256_fmadd_ps(plane(r.near[1] ^ 1), ay, by);
-                let fz = _mm256_fmadd_ps(plane(r.near[2] ^ 1), az, bz);
-                let (mask, keys) = finish(r, [nx, ny, nz], [fx, fy, fz]);
+                let x0 = _mm256_fmadd_ps(plane(0), ax, bx);
+                let x1 = _mm256_fmadd_ps(plane(1), ax, bx);
+                let y0 = _mm256_fmadd_ps(plane(2), ay, by);
+                let y1 = _mm256_fmadd_ps(plane(3), ay, by);
+                let z0 = _mm256_fmadd_ps(plane(4), az, bz);
+                let z1 = _mm256_fmadd_ps(plane(5), az, bz);
+                let (mask, keys) = finish(r, [x0, y0, z0], [x1, y1, z1]);
                 (mask & n.valid as u32, keys)
             }
         }
@@ -404,13 +466,21 @@ mod avx2 {
                 let oy = _mm256_broadcastss_ps(_mm_movehdup_ps(oinv));
                 let oz = _mm256_broadcastss_ps(_mm_movehl_ps(oinv, oinv));
                 let plane = |p: usize| _mm256_load_ps(n.b[p].as_ptr());
-                let nx = _mm256_fmsub_ps(plane(r.near[0]), ix, ox);
-                let ny = _mm256_fmsub_ps(plane(r.near[1]), iy, oy);
-                let nz = _mm256_fmsub_ps(plane(r.near[2]), iz, oz);
-                let fx = _mm256_fmsub_ps(plane(r.near[0] ^ 1), ix, ox);
-                let fy = _mm256_fmsub_ps(plane(r.near[1] ^ 1), iy, oy);
-                let fz = _mm256_fmsub_ps(plane(r.near[2] ^ 1), iz, oz);
-                finish(r, [nx, ny, nz], [fx, fy, fz])
+                let x0 = _mm256_fmsub_ps(plane(0), ix, ox);
+                let x1 = _mm256_fmsub_ps(plane(1), ix, ox);
+                let y0 = _mm256_fmsub_ps(plane(2), iy, oy);
+                let y1 = _mm256_fmsub_ps(plane(3), iy, oy);
+                let z0 = _mm256_fmsub_ps(plane(4), iz, oz);
+                let z1 = _mm256_fmsub_ps(plane(5), iz, oz);
+                let (mask, keys) = finish(r, [x0, y0, z0], [x1, y1, z1]);
+                // Unused slots (reference u32::MAX) have inverted boxes,
+                // which the min/max slab form would not reject by itself.
+                let unused = _mm256_cmpeq_epi32(
+                    _mm256_load_si256(n.child.as_ptr() as *const __m256i),
+                    _mm256_set1_epi32(-1),
+                );
+                let unused = _mm256_movemask_ps(_mm256_castsi256_ps(unused)) as u32;
+                (mask & !unused, keys)
             }
         }
 
@@ -470,6 +540,74 @@ mod avx2 {
                 (mask, t, u, v)
             }
         }
+
+        /// Batcher's odd-even merge network for 8 keys (19 compare-exchanges
+        /// in 6 layers, missed lanes keyed u32::MAX so they sort last), then
+        /// the pushes as two 32-byte stores: no data-dependent branch. The
+        /// insertion sort it replaces mispredicted about 20 times per ray
+        /// on the bench forest (valgrind's branch simulation).
+        #[inline(always)]
+        unsafe fn push_sorted(
+            mask: u32,
+            keys: &[u32; 8],
+            child: &[u32; 8],
+            stack: *mut Entry,
+            sp: usize,
+        ) -> (u32, usize) {
+            unsafe {
+                let k = _mm256_loadu_si256(keys.as_ptr() as *const __m256i);
+                let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+                let hit = _mm256_cmpeq_epi32(
+                    _mm256_and_si256(_mm256_set1_epi32(mask as i32), bits),
+                    bits,
+                );
+                let mut v = _mm256_or_si256(k, _mm256_andnot_si256(hit, _mm256_set1_epi32(-1)));
+                // Compare-exchange with the partner lanes in `p`: the lanes
+                // of `HI` take the larger key.
+                macro_rules! cx {
+                    ($p:expr, $hi:literal) => {{
+                        let p = $p;
+                        let lo = _mm256_min_epu32(v, p);
+                        let hi = _mm256_max_epu32(v, p);
+                        v = _mm256_blend_epi32::<$hi>(lo, hi);
+                    }};
+                }
+                cx!(_mm256_shuffle_epi32::<0b10_11_00_01>(v), 0b1010_1010); // (0,1)(2,3)(4,5)(6,7)
+                cx!(_mm256_shuffle_epi32::<0b01_00_11_10>(v), 0b1100_1100); // (0,2)(1,3)(4,6)(5,7)
+                cx!(_mm256_shuffle_epi32::<0b11_01_10_00>(v), 0b0100_0100); // (1,2)(5,6)
+                cx!(_mm256_permute2x128_si256::<0x01>(v, v), 0b1111_0000); // (0,4)(1,5)(2,6)(3,7)
+                cx!(
+                    _mm256_permutevar8x32_epi32(v, _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7)),
+                    0b0011_0000
+                ); // (2,4)(3,5)
+                cx!(
+                    _mm256_permutevar8x32_epi32(v, _mm256_setr_epi32(0, 2, 1, 4, 3, 6, 5, 7)),
+                    0b0101_0100
+                ); // (1,2)(3,4)(5,6)
+                let n = mask.count_ones() as i32;
+                // Lane j gets sorted key n-1-j: the farthest first.
+                let rev = _mm256_and_si256(
+                    _mm256_sub_epi32(
+                        _mm256_set1_epi32(n - 1),
+                        _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+                    ),
+                    _mm256_set1_epi32(7),
+                );
+                let rk = _mm256_permutevar8x32_epi32(v, rev);
+                let refs = _mm256_permutevar8x32_epi32(
+                    _mm256_loadu_si256(child.as_ptr() as *const __m256i),
+                    _mm256_and_si256(rk, _mm256_set1_epi32(7)),
+                );
+                let t = _mm256_and_si256(rk, _mm256_set1_epi32(!7));
+                let lo = _mm256_unpacklo_epi32(refs, t);
+                let hi = _mm256_unpackhi_epi32(refs, t);
+                let out = stack.add(sp) as *mut __m256i;
+                _mm256_storeu_si256(out, _mm256_permute2x128_si256::<0x20>(lo, hi));
+                _mm256_storeu_si256(out.add(1), _mm256_permute2x128_si256::<0x31>(lo, hi));
+                let first = _mm256_cvtsi256_si32(v) as u32;
+                (child[(first & 7) as usize], sp + n as usize - 1)
+            }
+        }
     }
 }
 
@@ -479,6 +617,7 @@ pub(crate) trait TestNode {
     /// `I` must be available.
     unsafe fn test<I: Isa>(&self, r: &RayK) -> (u32, [u32; 8]);
     fn child(&self, k: usize) -> u32;
+    fn children(&self) -> &[u32; 8];
 }
 
 impl TestNode for Node {
@@ -489,6 +628,10 @@ impl TestNode for Node {
     #[inline(always)]
     fn child(&self, k: usize) -> u32 {
         self.child[k]
+    }
+    #[inline(always)]
+    fn children(&self) -> &[u32; 8] {
+        &self.child
     }
 }
 
@@ -501,6 +644,10 @@ impl TestNode for NodeF {
     fn child(&self, k: usize) -> u32 {
         self.child[k]
     }
+    #[inline(always)]
+    fn children(&self) -> &[u32; 8] {
+        &self.child
+    }
 }
 
 /// Ordered depth-first traversal from the root (node 0, which must exist).
@@ -511,7 +658,8 @@ impl TestNode for NodeF {
 /// forest; for closest hits the same shortcut was 13% slower).
 ///
 /// # Safety
-/// `I` must be available; `stack` must hold the tree's `stack_needed` entries.
+/// `I` must be available; `stack` must hold the tree's `stack_needed`
+/// entries plus [`PUSH_SLACK`].
 #[inline(always)]
 pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
     nodes: &[N],
@@ -563,29 +711,19 @@ pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
                     cur = node.child(near);
                     continue;
                 }
-                // More: insertion-sort the keys, push farthest first.
-                let mut sorted = [0u32; 8];
-                let mut n = 0;
-                let mut m = mask;
-                while m != 0 {
-                    let key = keys[m.trailing_zeros() as usize];
-                    m &= m - 1;
-                    let mut j = n;
-                    while j > 0 && sorted[j - 1] > key {
-                        sorted[j] = sorted[j - 1];
-                        j -= 1;
-                    }
-                    sorted[j] = key;
-                    n += 1;
-                }
-                for &key in sorted[1..n].iter().rev() {
-                    stack[sp].write(Entry {
-                        r: node.child((key & 7) as usize),
-                        t: f32::from_bits(key & !7),
-                    });
-                    sp += 1;
-                }
-                cur = node.child((sorted[0] & 7) as usize);
+                // More: sorted by the instruction set, pushed farthest first.
+                debug_assert!(sp + PUSH_SLACK <= stack.len());
+                let (c, nsp) = unsafe {
+                    I::push_sorted(
+                        mask,
+                        &keys,
+                        node.children(),
+                        stack.as_mut_ptr() as *mut Entry,
+                        sp,
+                    )
+                };
+                sp = nsp;
+                cur = c;
                 continue;
             }
         } else if leaf(cur, ray) {
@@ -614,6 +752,50 @@ mod tests {
 
     fn rnd(r: &mut rand_pcg::Pcg64Mcg) -> f32 {
         r.random_range(-1.0..1.0)
+    }
+
+    #[test]
+    fn avx2_push_sorted_matches_insertion_sort() {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            return;
+        }
+        let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+        let child: [u32; 8] = std::array::from_fn(|k| 100 + k as u32);
+        // Every mask of 3+ children, each with random (and some equal)
+        // distances; keys as Isa::node makes them.
+        for mask in (0u32..256).filter(|m| m.count_ones() >= 3) {
+            for _ in 0..50 {
+                let keys: [u32; 8] = std::array::from_fn(|k| {
+                    let t: f32 = if r.random_range(0..4) == 0 {
+                        1.0
+                    } else {
+                        r.random_range(0.0..100.0)
+                    };
+                    (t.to_bits() & !7) | k as u32
+                });
+                let mut a = [MaybeUninit::<Entry>::uninit(); 2 + PUSH_SLACK];
+                let mut b = [MaybeUninit::<Entry>::uninit(); 2 + PUSH_SLACK];
+                let (fa, sa) = unsafe {
+                    Scalar::push_sorted(mask, &keys, &child, a.as_mut_ptr() as *mut Entry, 2)
+                };
+                let (fb, sb) = unsafe {
+                    Avx2::push_sorted(mask, &keys, &child, b.as_mut_ptr() as *mut Entry, 2)
+                };
+                assert_eq!((fa, sa), (fb, sb), "mask {mask:08b}");
+                assert_eq!(sa, 2 + mask.count_ones() as usize - 1);
+                let mut last = f32::INFINITY;
+                for j in 2..sa {
+                    let (x, y) = unsafe { (a[j].assume_init(), b[j].assume_init()) };
+                    assert_eq!(
+                        (x.r, x.t.to_bits()),
+                        (y.r, y.t.to_bits()),
+                        "mask {mask:08b}"
+                    );
+                    assert!(mask & (1 << (x.r - 100)) != 0 && x.t <= last);
+                    last = x.t;
+                }
+            }
+        }
     }
 
     #[test]
@@ -660,6 +842,7 @@ mod tests {
             let mut nf = <NodeF as crate::accel::wide::WideNode>::empty();
             for k in (0..8).filter(|k| n.valid & (1 << k) != 0) {
                 let b = n.child_box(k);
+                nf.child[k] = k as u32;
                 for a in 0..3 {
                     nf.b[2 * a][k] = b.min[a];
                     nf.b[2 * a + 1][k] = b.max[a];
