@@ -65,6 +65,7 @@ fn traversal(c: &mut Criterion) {
                 ..preset
             },
             fill_nodes_first: fill,
+            sah_above: usize::MAX,
         };
         Scene::build_with(blas.clone(), f.instances.clone(), vec![], options)
     };
@@ -74,7 +75,7 @@ fn traversal(c: &mut Criterion) {
         blas.clone(),
         f.instances.clone(),
         vec![],
-        TlasOptions::for_instances(usize::MAX),
+        TlasOptions::with_quality(sylva::accel::TlasQuality::Fast),
     );
     let wide4 = Scene::build(blas.clone(), f.instances.clone(), vec![]);
     let m = wide4.memory();

@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use sylva::accel::{Blas, Instance, LARGE_TLAS, Ray, Scene, TlasOptions, forest};
+use sylva::accel::{Blas, Instance, Ray, Scene, forest};
 use sylva::bench::trace::{Mode, TraceOutput, parse_rays, trace_rays, write_hits, write_rays};
 
 /// A `kB` field of /proc/self/status, in bytes (0 where unavailable).
@@ -189,35 +189,6 @@ fn main() -> anyhow::Result<()> {
             out.hits
         ));
         write_hits(&dir.join(format!("sylva_{name}.bin")), &out.t)?;
-    }
-    // Above LARGE_TLAS instances Scene::build picks a very fast TLAS build
-    // (slower traversal); also time the quality TLAS it uses below that.
-    if n + 1 > LARGE_TLAS {
-        let blas: Vec<Blas> = (0..meshes.len() as u32)
-            .map(|i| scene.blas(i).clone())
-            .collect();
-        let instances = scene.instances().collect::<Vec<_>>();
-        drop(scene);
-        let t = Instant::now();
-        let q = Scene::build_with(blas, instances, vec![], TlasOptions::default());
-        let q_s = t.elapsed().as_secs_f64();
-        println!(
-            "sylva quality TLAS (TlasOptions::default): build {q_s:.3} s, {:.1} B/instance",
-            q.memory().bytes_per_instance()
-        );
-        report.push_str(&format!("quality_tlas_build_s {q_s:.4}\n"));
-        for name in ["random", "coherent"] {
-            let path = dir.join(format!("rays_{name}.bin"));
-            let bytes =
-                std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-            let (mrays, mrays_cpu, _) = time_trace(&q, &parse_rays(&bytes));
-            println!(
-                "sylva quality {name:>8}: {mrays:6.3} Mrays/s wall, {mrays_cpu:6.3} per 2 CPU-s"
-            );
-            report.push_str(&format!(
-                "quality_mrays_{name} {mrays:.4}\nquality_mrays_cpu_{name} {mrays_cpu:.4}\n"
-            ));
-        }
     }
     write_file(&dir.join("sylva.txt"), report.as_bytes())?;
     println!("wrote {}", dir.display());

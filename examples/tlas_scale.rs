@@ -15,7 +15,7 @@ fn main() {
         .unwrap_or(1_000_000);
     let preset = std::env::args().nth(2).unwrap_or_default();
     let leaf: Option<u32> = std::env::args().nth(3).and_then(|a| a.parse().ok());
-    let mut options = sylva::accel::TlasOptions::for_instances(n + 1);
+    let mut options = sylva::accel::TlasOptions::default();
     match preset.as_str() {
         "veryfast" => {
             options.build = obvhs::BvhBuildParams {
@@ -48,6 +48,7 @@ fn main() {
                 ..obvhs::BvhBuildParams::slow_build()
             }
         }
+        "ploc" => options.sah_above = usize::MAX,
         _ => {}
     }
     if let Some(l) = leaf {

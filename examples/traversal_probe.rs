@@ -3,8 +3,9 @@
 //! /proc/self/stat), times 2 for "2 threads if they had the cores".
 //!
 //! `cargo run --release --example traversal_probe -- [instances] [configs..]`
-//! configs: ref scalar avx2 any counts fast balanced high leaf1 leaf2 blas4
-//! (counts: work per ray; fast/balanced/high: the TLAS qualities)
+//! configs: ref scalar avx2 any counts fast balanced high ploc sah leaf1 leaf2 blas4
+//! (counts: work per ray; fast/balanced/high: the TLAS qualities; ploc/sah:
+//! the two TLAS builders at any size)
 //!
 //! `SYLVA_PROBE_RAYS=k` traces only the first k rays of each order. Under
 //! `valgrind --tool=callgrind` (build with `RUSTFLAGS="-C target-cpu=haswell"`:
@@ -132,6 +133,16 @@ fn main() {
     ] {
         if want(name) {
             tlas_run(name, sylva::accel::TlasOptions::with_quality(q));
+        }
+    }
+    // PLOC (obvhs) against SAH (accel::sah) at any size, same other settings.
+    for (name, sah_above) in [("ploc", usize::MAX), ("sah", 0)] {
+        if want(name) {
+            let o = sylva::accel::TlasOptions {
+                sah_above,
+                ..Default::default()
+            };
+            tlas_run(name, o);
         }
     }
     for k in [1u32, 2, 3, 4] {

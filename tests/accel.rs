@@ -626,17 +626,10 @@ fn traversal_counts_follow_the_work_done() {
 
 #[test]
 fn tlas_qualities_give_the_same_hits() {
-    use sylva::accel::{LARGE_TLAS, TlasOptions, TlasQuality};
-    // The automatic choice follows the documented thresholds.
-    assert_eq!(TlasQuality::for_instances(10), TlasQuality::Balanced);
-    assert_eq!(
-        TlasQuality::for_instances(LARGE_TLAS),
-        TlasQuality::Balanced
-    );
-    assert_eq!(
-        TlasQuality::for_instances(LARGE_TLAS + 1),
-        TlasQuality::Fast
-    );
+    use sylva::accel::{SAH_MIN_INSTANCES, TlasOptions, TlasQuality};
+    // Fast builds with SAH at every size, the others above the threshold.
+    assert_eq!(TlasOptions::with_quality(TlasQuality::Fast).sah_above, 0);
+    assert_eq!(TlasOptions::default().sah_above, SAH_MIN_INSTANCES);
     assert_eq!(TlasQuality::from_name("high"), Some(TlasQuality::High));
     assert_eq!(TlasQuality::from_name("best"), None);
     // Three builds of one instance set: different trees, the same answers.

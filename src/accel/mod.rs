@@ -37,6 +37,7 @@ mod blas;
 pub mod forest;
 mod instance;
 pub mod reference;
+mod sah;
 mod scene;
 mod traverse;
 mod wide;
@@ -45,7 +46,7 @@ pub use blas::{Blas, HIGH_QUALITY_TRIANGLES};
 pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
 pub use scene::{
-    LARGE_TLAS, MAX_BLAS, MemoryReport, Scene, TLAS_LEAF_INSTANCES, TlasOptions, TlasQuality,
+    MAX_BLAS, MemoryReport, SAH_MIN_INSTANCES, Scene, TLAS_LEAF_INSTANCES, TlasOptions, TlasQuality,
 };
 pub use traverse::TraversalCounts;
 

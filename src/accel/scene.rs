@@ -42,23 +42,26 @@ pub const TLAS_LEAF_INSTANCES: u32 = 3;
 /// Most BLAS a scene can hold (the per-instance index is a `u16`).
 pub const MAX_BLAS: usize = u16::MAX as usize;
 
-/// Up to this many instances [`TlasQuality::for_instances`] picks
-/// [`TlasQuality::Balanced`], above it [`TlasQuality::Fast`] (so that 10^7
-/// instances build in seconds). At 10^6 `Balanced` traces 1.15-1.2x faster
-/// than `Fast` for 1.0 s of build instead of 0.5 s.
-pub const LARGE_TLAS: usize = 1 << 21;
+/// Above this many instances [`TlasQuality::Balanced`] and
+/// [`TlasQuality::High`] build the TLAS top-down with binned SAH
+/// (`accel::sah`) instead of obvhs's PLOC. On the bench forest PLOC's tree
+/// traces about 5% faster at 10^5 instances, SAH's 1.2x faster at 3 x 10^5,
+/// 1.5x at 10^6 and 1.9x at 10^7 (where it also builds in the same time
+/// with a 25% lower peak).
+pub const SAH_MIN_INSTANCES: usize = 1 << 17;
 
 /// How much build time the TLAS may spend for traversal speed. Measured on
-/// the bench forest (examples/traversal_probe, random / coherent order):
+/// the bench forest (examples/traversal_probe, Mrays/s on 2 threads, random
+/// / coherent order, fourth session):
 ///
-/// | quality | obvhs preset | 10^5: build, Mrays/s | 10^6: build, Mrays/s |
+/// | quality | build | 10^5: build, Mrays/s | 10^6: build, Mrays/s |
 /// |---|---|---|---|
-/// | `High` | slow, reinsertion over the whole tree | 0.17 s, 1.45-1.69 / 1.67-2.41 | 3.6 s, 1.46 / 2.04 |
-/// | `Balanced` | slow (PLOC distance 24, reinsertion ratio 0.2) | 0.07 s, 1.55-1.80 / 2.29-2.47 | 1.0 s, 1.12 / 1.67 |
-/// | `Fast` | very fast with PLOC distance 14 | 0.04 s, 1.24 / 1.76 | 0.47 s, 0.98 / 1.41 |
+/// | `High` | PLOC, obvhs slow preset, reinsertion over the whole tree; SAH above [`SAH_MIN_INSTANCES`] | 0.17 s, as `Balanced` within noise | as `Balanced` (PLOC with full reinsertion: 4.6 s, 1.38 / 1.91) |
+/// | `Balanced` | PLOC, obvhs slow preset (PLOC distance 24, reinsertion ratio 0.2); SAH above [`SAH_MIN_INSTANCES`] | 0.08 s, 1.67 / 2.23 | 0.51 s, 1.73 / 2.29 (PLOC: 1.19 s, 1.10 / 1.59) |
+/// | `Fast` | SAH at every size | 0.06 s, 1.63 / 2.16 | as `Balanced` |
 ///
-/// So `High` pays at 10^6 (1.3x faster rays for 2.6 s more build) but not
-/// at 10^5 (the same within noise), and is only used when asked for.
+/// Reinsertion after the SAH build was measured too: ratio 0.2 changed
+/// nothing at 10^6 for 0.2 s more, ratio 1.0 made rays 10-20% slower.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TlasQuality {
     Fast,
@@ -67,17 +70,6 @@ pub enum TlasQuality {
 }
 
 impl TlasQuality {
-    /// What [`Scene::build`] uses: `Balanced` up to [`LARGE_TLAS`]
-    /// instances, then `Fast` (10^6 instances from a file reach the first
-    /// pixel in under 3 s; 10^7 build in about 5 s).
-    pub fn for_instances(n: usize) -> TlasQuality {
-        if n <= LARGE_TLAS {
-            TlasQuality::Balanced
-        } else {
-            TlasQuality::Fast
-        }
-    }
-
     /// Parses `fast`, `balanced` or `high`.
     pub fn from_name(name: &str) -> Option<TlasQuality> {
         match name {
@@ -101,6 +93,10 @@ pub struct TlasOptions {
     /// bytes (63 per instance) but about 30% slower traversal, so it is off
     /// by default and kept for comparison (examples/traversal_probe).
     pub fill_nodes_first: bool,
+    /// With more instances than this, the binary tree is built top-down
+    /// with binned SAH (`accel::sah`, no reinsertion after it) instead of
+    /// with obvhs's PLOC and reinsertion (`build`); `usize::MAX` never.
+    pub sah_above: usize,
 }
 
 impl Default for TlasOptions {
@@ -118,29 +114,22 @@ impl TlasOptions {
             pre_split: false,
             ..BvhBuildParams::slow_build()
         };
-        let build = match q {
-            TlasQuality::High => BvhBuildParams {
-                reinsertion_batch_ratio: 1.0,
-                ..slow
-            },
-            TlasQuality::Balanced => slow,
-            TlasQuality::Fast => BvhBuildParams {
-                max_prims_per_leaf: TLAS_LEAF_INSTANCES,
-                ploc_search_distance: obvhs::ploc::PlocSearchDistance::Medium,
-                search_depth_threshold: 2,
-                ..BvhBuildParams::very_fast_build()
-            },
+        let (build, sah_above) = match q {
+            TlasQuality::High => (
+                BvhBuildParams {
+                    reinsertion_batch_ratio: 1.0,
+                    ..slow
+                },
+                SAH_MIN_INSTANCES,
+            ),
+            TlasQuality::Balanced => (slow, SAH_MIN_INSTANCES),
+            TlasQuality::Fast => (slow, 0),
         };
         TlasOptions {
             build,
             fill_nodes_first: false,
+            sah_above,
         }
-    }
-
-    /// What [`Scene::build`] uses for `n` instances
-    /// ([`TlasQuality::for_instances`]).
-    pub fn for_instances(n: usize) -> TlasOptions {
-        TlasOptions::with_quality(TlasQuality::for_instances(n))
     }
 }
 
@@ -204,8 +193,7 @@ pub struct Scene {
 
 impl Scene {
     pub fn build(blas: Vec<Blas>, instances: Vec<Instance>, analytic: Vec<Analytic>) -> Scene {
-        let options = TlasOptions::for_instances(instances.len());
-        Self::build_with(blas, instances, analytic, options)
+        Self::build_with(blas, instances, analytic, TlasOptions::default())
     }
 
     /// The balanced TLAS options ([`TlasOptions::default`]).
@@ -266,8 +254,13 @@ impl Scene {
             (Wide::default(), Vec::new())
         } else {
             let group = params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS);
-            let mut bvh = ploc_from_leaves(leaves, &params);
-            ReinsertionOptimizer::default().run(&mut bvh, params.reinsertion_batch_ratio, None);
+            let bvh = if leaves.len() > options.sah_above {
+                super::sah::build(leaves)
+            } else {
+                let mut bvh = ploc_from_leaves(leaves, &params);
+                ReinsertionOptimizer::default().run(&mut bvh, params.reinsertion_batch_ratio, None);
+                bvh
+            };
             // Leaves hold instance ids already (primitive_indices).
             wide::widen(&bvh, self_fill, group, |prims, out: &mut Vec<u32>| {
                 let first = out.len() as u32;

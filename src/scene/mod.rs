@@ -554,9 +554,7 @@ pub fn build(
             ),
         });
     }
-    let tlas = overrides
-        .tlas
-        .unwrap_or(accel::TlasQuality::for_instances(instances.len()));
+    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
     let accel = accel::Scene::build_with(
         blases,
         instances,

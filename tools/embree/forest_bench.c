@@ -26,7 +26,10 @@
 #include <time.h>
 
 #define CHUNK 1024
-#define THREADS 2
+#define MAX_THREADS 64
+/* Tracing threads: 2, or FOREST_BENCH_THREADS (tools/embree/pinned.sh runs
+ * one thread pinned beside a one-thread Sylva run on the other core). */
+static int THREADS = 2;
 #define RUNS 5
 
 static void die(const char *msg, const char *path) {
@@ -133,7 +136,7 @@ static void *worker(void *arg) {
 
 static double trace(RTCScene scene, const float *rays, float *t, size_t count) {
     struct job j = {scene, rays, t, count, 0};
-    pthread_t th[THREADS];
+    pthread_t th[MAX_THREADS];
     double t0 = now();
     for (int k = 0; k < THREADS; k++) pthread_create(&th[k], NULL, worker, &j);
     for (int k = 0; k < THREADS; k++) pthread_join(th[k], NULL);
@@ -148,6 +151,8 @@ static int cmp_double(const void *a, const void *b) {
 int main(int argc, char **argv) {
     if (argc < 2) die("usage: forest_bench DIR [robust 0|1] [high|medium]", NULL);
     const char *dir = argv[1];
+    const char *threads = getenv("FOREST_BENCH_THREADS");
+    if (threads && atoi(threads) >= 1 && atoi(threads) <= MAX_THREADS) THREADS = atoi(threads);
     int robust = argc > 2 ? atoi(argv[2]) : 0;
     int top_medium = argc > 3 && strcmp(argv[3], "medium") == 0;
 
