@@ -4,20 +4,27 @@
 //! wide conversion take it as they take a PLOC tree.
 //!
 //! Each split tries 32 bins on all three centroid axes and keeps the plane
-//! with the least `area(L) * n(L) + area(R) * n(R)` (sets of at most 64
-//! items try every plane between sorted centroids); leaves hold one item.
+//! with the least `area(L) * n(L) + area(R) * n(R)`; sets of at most 64
+//! items are sorted along their longest centroid axis and split at the best
+//! plane between neighbours. Leaves hold one item.
 //! Subtrees are built in parallel (rayon) into disjoint node ranges, so the
 //! tree is the same whatever the thread count.
 
+use glam::Vec3A;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::{Bvh2, node::Bvh2Node};
 
 const BINS: usize = 32;
-/// Subtrees of at most this many items are split by a full sweep over
-/// every plane between sorted centroids instead of by bins.
-const SWEEP: usize = 64;
 /// Subtrees at least this large are split off to another rayon task.
 const PARALLEL: usize = 4096;
+/// Sets of at most this many items are split along their longest centroid
+/// axis by a sweep over the sorted items: binning's fixed cost (three sets
+/// of 32 bins to clear and sweep) was most of the 10^7 build, spent on the
+/// millions of nodes near the leaves (6.2 s with bins all the way down,
+/// 5.0-5.3 s from 16 items, 4.7 s from 64; the same per-ray work).
+const SMALL: usize = 64;
+/// Sets at least this large are binned in parallel chunks.
+const PARALLEL_BINNING: usize = 1 << 16;
 
 /// A BVH whose leaf `k` (in `primitive_indices` order) is one of `leaves`
 /// (`first_index` = the item's id, kept in `primitive_indices`).
@@ -29,7 +36,8 @@ pub(crate) fn build(mut leaves: Vec<Bvh2Node>) -> Bvh2 {
     }
     let mut nodes = vec![Bvh2Node::new(Aabb::INVALID, 0, 0); 2 * n - 1];
     let (root, rest) = nodes.split_at_mut(1);
-    let (node, depth) = subtree(&mut leaves, rest, 1, 0);
+    let cb = centre_bounds(&leaves);
+    let (node, depth) = subtree(&mut leaves, cb, rest, 1, 0);
     root[0] = node;
     bvh.primitive_indices = leaves.iter().map(|l| l.first_index).collect();
     bvh.nodes = nodes;
@@ -37,11 +45,13 @@ pub(crate) fn build(mut leaves: Vec<Bvh2Node>) -> Bvh2 {
     bvh
 }
 
-/// Builds over `items` (global item offset `lo`), writing the subtree's
-/// nodes below its root to `out` (global node indices `base..`, length
-/// `2 * (items.len() - 1)`). Returns the subtree's root node and depth.
+/// Builds over `items` (centroid bounds `cb`, global item offset `lo`),
+/// writing the subtree's nodes below its root to `out` (global node indices
+/// `base..`, length `2 * (items.len() - 1)`). Returns the subtree's root
+/// node and depth.
 fn subtree(
     items: &mut [Bvh2Node],
+    cb: Aabb,
     out: &mut [Bvh2Node],
     base: usize,
     lo: usize,
@@ -50,20 +60,20 @@ fn subtree(
     if m == 1 {
         return (Bvh2Node::new(items[0].aabb, 1, lo as u32), 1);
     }
-    let left = split(items);
+    let (left, cl, cr) = split(items, cb);
     let (l_items, r_items) = items.split_at_mut(left);
     let (pair, rest) = out.split_at_mut(2);
     let (l_out, r_out) = rest.split_at_mut(2 * (left - 1));
     let (l_base, r_base) = (base + 2, base + 2 + 2 * (left - 1));
     let ((l, dl), (r, dr)) = if m >= PARALLEL {
         rayon::join(
-            || subtree(l_items, l_out, l_base, lo),
-            || subtree(r_items, r_out, r_base, lo + left),
+            || subtree(l_items, cl, l_out, l_base, lo),
+            || subtree(r_items, cr, r_out, r_base, lo + left),
         )
     } else {
         (
-            subtree(l_items, l_out, l_base, lo),
-            subtree(r_items, r_out, r_base, lo + left),
+            subtree(l_items, cl, l_out, l_base, lo),
+            subtree(r_items, cr, r_out, r_base, lo + left),
         )
     };
     let aabb = l.aabb.union(&r.aabb);
@@ -72,48 +82,137 @@ fn subtree(
     (Bvh2Node::new(aabb, 0, base as u32), 1 + dl.max(dr))
 }
 
-/// Partitions `items` by the best binned SAH plane and returns the size of
-/// the left part (1..len). Falls back to the median by index when all
-/// centroids coincide.
-fn split(items: &mut [Bvh2Node]) -> usize {
-    let m = items.len();
-    if m <= SWEEP {
-        return sweep(items);
+/// Item counts and boxes per bin, for the three axes at once.
+#[derive(Clone, Copy)]
+struct Bins {
+    counts: [[u32; BINS]; 3],
+    boxes: [[Aabb; BINS]; 3],
+}
+
+impl Bins {
+    fn new() -> Bins {
+        Bins {
+            counts: [[0; BINS]; 3],
+            boxes: [[Aabb::INVALID; BINS]; 3],
+        }
     }
-    let cb = items.iter().fold(Aabb::INVALID, |mut a, it| {
-        a.extend(it.aabb.center());
-        a
-    });
+
+    /// Bins `items` by centroid (one pass: each centroid once, all axes).
+    fn fill(&mut self, items: &[Bvh2Node], min: Vec3A, scale: Vec3A) {
+        for it in items {
+            let b = bin3(it, min, scale);
+            for (axis, &k) in b.iter().enumerate() {
+                self.counts[axis][k] += 1;
+                self.boxes[axis][k] = self.boxes[axis][k].union(&it.aabb);
+            }
+        }
+    }
+
+    fn merge(mut self, o: &Bins) -> Bins {
+        for axis in 0..3 {
+            for k in 0..BINS {
+                self.counts[axis][k] += o.counts[axis][k];
+                self.boxes[axis][k] = self.boxes[axis][k].union(&o.boxes[axis][k]);
+            }
+        }
+        self
+    }
+}
+
+/// An item's bin on each axis.
+#[inline(always)]
+fn bin3(it: &Bvh2Node, min: Vec3A, scale: Vec3A) -> [usize; 3] {
+    let f = (it.aabb.center() - min) * scale;
+    [
+        (f.x as usize).min(BINS - 1),
+        (f.y as usize).min(BINS - 1),
+        (f.z as usize).min(BINS - 1),
+    ]
+}
+
+/// The bounds of the items' centroids.
+fn centre_bounds(items: &[Bvh2Node]) -> Aabb {
+    let f = |c: &[Bvh2Node]| {
+        c.iter().fold(Aabb::INVALID, |mut a, it| {
+            a.extend(it.aabb.center());
+            a
+        })
+    };
+    if items.len() >= PARALLEL_BINNING {
+        use rayon::prelude::*;
+        items
+            .par_chunks(PARALLEL_BINNING / 2)
+            .map(f)
+            .reduce(|| Aabb::INVALID, |a, b| a.union(&b))
+    } else {
+        f(items)
+    }
+}
+
+/// Partitions `items` (centroid bounds `cb`) by the best binned SAH plane
+/// and returns the size of the left part (1..len) and both parts'
+/// centroid bounds (gathered while partitioning, so no extra pass). Falls
+/// back to the median by index when all centroids coincide. Large sets are
+/// binned in parallel chunks (the sums are exact integer counts and box
+/// unions, so the result does not depend on the chunking).
+fn split(items: &mut [Bvh2Node], cb: Aabb) -> (usize, Aabb, Aabb) {
+    let m = items.len();
+    if m <= SMALL {
+        return split_small(items, cb);
+    }
     let ext = cb.max - cb.min;
+    // Flat (or NaN) extent: nothing to split on that axis (scale 0 puts
+    // every item in bin 0, and no plane is tried).
+    let flat = |e: f32| e.is_nan() || e <= 0.0;
+    let scale = Vec3A::new(
+        if flat(ext.x) {
+            0.0
+        } else {
+            BINS as f32 / ext.x
+        },
+        if flat(ext.y) {
+            0.0
+        } else {
+            BINS as f32 / ext.y
+        },
+        if flat(ext.z) {
+            0.0
+        } else {
+            BINS as f32 / ext.z
+        },
+    );
+    let bins = if m >= PARALLEL_BINNING {
+        use rayon::prelude::*;
+        items
+            .par_chunks(PARALLEL_BINNING / 2)
+            .map(|c| {
+                let mut b = Bins::new();
+                b.fill(c, cb.min, scale);
+                b
+            })
+            .reduce(Bins::new, |a, b| a.merge(&b))
+    } else {
+        let mut b = Bins::new();
+        b.fill(items, cb.min, scale);
+        b
+    };
     let mut best = (f32::INFINITY, 0usize, 0usize); // cost, axis, bins left of the plane
     for axis in 0..3 {
-        // Flat (or NaN) extent: nothing to split on this axis.
-        if ext[axis].is_nan() || ext[axis] <= 0.0 {
+        if flat(ext[axis]) {
             continue;
         }
-        let scale = BINS as f32 / ext[axis];
-        let bin = |it: &Bvh2Node| {
-            (((it.aabb.center()[axis] - cb.min[axis]) * scale) as usize).min(BINS - 1)
-        };
-        let mut counts = [0usize; BINS];
-        let mut boxes = [Aabb::INVALID; BINS];
-        for it in items.iter() {
-            let b = bin(it);
-            counts[b] += 1;
-            boxes[b] = boxes[b].union(&it.aabb);
-        }
+        let (counts, boxes) = (&bins.counts[axis], &bins.boxes[axis]);
         // Right-to-left sweep, then left-to-right with the cost per plane.
         let mut right_area = [0.0f32; BINS];
-        let (mut acc, mut _n) = (Aabb::INVALID, 0usize);
+        let mut acc = Aabb::INVALID;
         for k in (1..BINS).rev() {
             acc = acc.union(&boxes[k]);
-            _n += counts[k];
             right_area[k] = acc.half_area();
         }
         let (mut acc, mut nl) = (Aabb::INVALID, 0usize);
         for k in 1..BINS {
             acc = acc.union(&boxes[k - 1]);
-            nl += counts[k - 1];
+            nl += counts[k - 1] as usize;
             if nl == 0 || nl == m {
                 continue;
             }
@@ -124,57 +223,58 @@ fn split(items: &mut [Bvh2Node]) -> usize {
         }
     }
     if !best.0.is_finite() {
-        return m / 2;
+        let h = m / 2;
+        return (h, centre_bounds(&items[..h]), centre_bounds(&items[h..]));
     }
     let (_, axis, k) = best;
-    let scale = BINS as f32 / ext[axis];
-    let goes_left = |it: &Bvh2Node| {
-        ((((it.aabb.center()[axis] - cb.min[axis]) * scale) as usize).min(BINS - 1)) < k
-    };
-    // In-place partition (Hoare style).
+    // In-place partition (Hoare style), with each side's centroid bounds.
     let (mut i, mut j) = (0usize, m);
+    let (mut cl, mut cr) = (Aabb::INVALID, Aabb::INVALID);
     while i < j {
-        if goes_left(&items[i]) {
+        let c = items[i].aabb.center();
+        if bin3(&items[i], cb.min, scale)[axis] < k {
+            cl.extend(c);
             i += 1;
         } else {
+            cr.extend(c);
             j -= 1;
             items.swap(i, j);
         }
     }
-    i.clamp(1, m - 1)
+    (i, cl, cr)
 }
 
-/// The exact SAH split of a small set: on each axis, sorted by centroid,
-/// every plane between neighbours. Leaves `items` in the chosen order.
-fn sweep(items: &mut [Bvh2Node]) -> usize {
+/// [`split`] for at most [`SMALL`] items: sorted along the longest centroid
+/// axis, the plane between neighbours with the least SAH cost.
+fn split_small(items: &mut [Bvh2Node], cb: Aabb) -> (usize, Aabb, Aabb) {
     let m = items.len();
-    let mut best = (f32::INFINITY, 0usize, m / 2);
-    let mut right = [0.0f32; SWEEP];
-    for axis in 0..3 {
-        items.sort_by(|a, b| a.aabb.center()[axis].total_cmp(&b.aabb.center()[axis]));
-        let mut acc = Aabb::INVALID;
-        for k in (1..m).rev() {
-            acc = acc.union(&items[k].aabb);
-            right[k] = acc.half_area();
-        }
-        let mut acc = Aabb::INVALID;
-        for k in 1..m {
-            acc = acc.union(&items[k - 1].aabb);
-            let cost = acc.half_area() * k as f32 + right[k] * (m - k) as f32;
-            if cost < best.0 {
-                best = (cost, axis, k);
-            }
+    let axis = cb.largest_axis();
+    items.sort_unstable_by(|a, b| {
+        a.aabb.center()[axis]
+            .total_cmp(&b.aabb.center()[axis])
+            .then(a.first_index.cmp(&b.first_index))
+    });
+    let mut right = [0.0f32; SMALL];
+    let mut acc = Aabb::INVALID;
+    for k in (1..m).rev() {
+        acc = acc.union(&items[k].aabb);
+        right[k] = acc.half_area();
+    }
+    let (mut best, mut at) = (f32::INFINITY, m / 2);
+    let mut acc = Aabb::INVALID;
+    for k in 1..m {
+        acc = acc.union(&items[k - 1].aabb);
+        let cost = acc.half_area() * k as f32 + right[k] * (m - k) as f32;
+        if cost < best {
+            (best, at) = (cost, k);
         }
     }
-    let (_, axis, k) = best;
-    items.sort_by(|a, b| a.aabb.center()[axis].total_cmp(&b.aabb.center()[axis]));
-    k
+    (at, centre_bounds(&items[..at]), centre_bounds(&items[at..]))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::Vec3A;
     use rand::{RngExt, SeedableRng};
 
     /// Every item in exactly one leaf, every box the union of its children's,
