@@ -282,7 +282,8 @@ mod tests {
     #[test]
     fn sah_tree_is_well_formed_and_deterministic() {
         let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(3);
-        for n in [1usize, 2, 3, 65, 1000, 20_000] {
+        // 100,000 also takes the parallel binning path (from 65,536).
+        for n in [1usize, 2, 3, 65, 1000, 20_000, 100_000] {
             let leaves: Vec<Bvh2Node> = (0..n)
                 .map(|i| {
                     let c = Vec3A::new(
