@@ -6,15 +6,14 @@
 //! per leaf). A binary tree with one instance per leaf comes first: from
 //! obvhs (PLOC and reinsertion, no collapse) up to [`SAH_MIN_INSTANCES`],
 //! from `accel::sah` (top-down binned SAH) above; `wide::widen` then turns
-//! every subtree of at most that many instances into one leaf. Entering an instance costs a ray
-//! transform; its BLAS root node then tests the instance's own box in
-//! instance space (tighter than its world AABB).
+//! every subtree of at most that many instances into one leaf. Entering an
+//! instance costs a ray transform; its BLAS root node then tests the
+//! instance's own box in instance space (tighter than its world AABB).
 //!
 //! Instances are stored as two arrays: the 48-byte instance-from-world
 //! matrix by columns (16-byte aligned, what traversal reads) and a `u16`
-//! BLAS index each, so
-//! a record is 50 bytes; with the TLAS nodes and its index array a forest
-//! takes about 62 bytes per instance all in.
+//! BLAS index each, so a record is 50 bytes; with the TLAS nodes and its
+//! index array a forest takes about 62 bytes per instance all in.
 
 use std::mem::MaybeUninit;
 

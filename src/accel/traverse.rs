@@ -11,7 +11,8 @@
 //! distance, the nearest is visited next and the rest are pushed farthest
 //! first with their distance, so closest-hit traversal drops stack entries
 //! beyond the current hit. The stack is a caller-provided slice sized from
-//! the tree depth (see `Wide::stack_needed`): no allocation, no overflow.
+//! the tree depth (see `Wide::stack_needed`, plus [`PUSH_SLACK`]): no
+//! allocation, no overflow.
 
 use std::mem::MaybeUninit;
 

@@ -36,9 +36,11 @@ pub struct RenderArgs {
     /// error (`[lod] pixel_error`), `off` renders everything at full detail.
     #[arg(long, value_parser = ["on", "off"])]
     pub lod: Option<String>,
-    /// TLAS build quality: `high` (reinsertion over the whole tree: 1.3x
-    /// faster rays at 10^6 instances for 3.5x the build time), `balanced`
-    /// or `fast`. Default: balanced up to 2^21 instances, fast above.
+    /// TLAS build quality. `balanced` (the default): obvhs's PLOC up to
+    /// 2^17 instances, top-down binned SAH above. `high`: PLOC with
+    /// reinsertion over the whole tree up to 2^17 (about 2x the build time,
+    /// rays as fast within noise on a forest), SAH above. `fast`: SAH at
+    /// every size.
     #[arg(long, value_parser = ["fast", "balanced", "high"])]
     pub tlas: Option<String>,
     /// Print nothing but errors.
