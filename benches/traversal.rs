@@ -71,6 +71,8 @@ fn traversal(c: &mut Criterion) {
     };
     let fast1 = with(obvhs::BvhBuildParams::fast_build(), 1, false);
     let slow1 = with(obvhs::BvhBuildParams::slow_build(), 1, false);
+    // `--tlas fast`: the SAH TLAS at any size (what instance counts above
+    // 2^17 get by default).
     let large = Scene::build_with(
         blas.clone(),
         f.instances.clone(),
@@ -80,7 +82,7 @@ fn traversal(c: &mut Criterion) {
     let wide4 = Scene::build(blas.clone(), f.instances.clone(), vec![]);
     let m = wide4.memory();
     eprintln!(
-        "forest: {} instances, {} unique / {} effective triangles, avx2 {}; B/instance (record + TLAS): default {:.1}, fast leaf1 {:.1}, slow leaf1 {:.1}, large preset {:.1}",
+        "forest: {} instances, {} unique / {} effective triangles, avx2 {}; B/instance (record + TLAS): default {:.1}, fast leaf1 {:.1}, slow leaf1 {:.1}, SAH TLAS {:.1}",
         m.instances,
         m.unique_triangles,
         m.effective_triangles,
