@@ -1,6 +1,8 @@
 //! TLAS build time and bytes per instance for a forest of N instances.
 //!
-//! `cargo run --release --example tlas_scale -- 10000000 [fast|medium|slow] [leaf]`
+//! `cargo run --release --example tlas_scale -- 10000000 [ploc|veryfast|fastest|fast|medium|slow] [leaf]`
+//! (no preset: `TlasOptions::default()`, SAH above 2^17 instances; a preset
+//! name: obvhs's PLOC with that preset at any size)
 //! (peak RSS: prefix with `/usr/bin/time -v`).
 
 use std::time::Instant;
@@ -16,40 +18,24 @@ fn main() {
     let preset = std::env::args().nth(2).unwrap_or_default();
     let leaf: Option<u32> = std::env::args().nth(3).and_then(|a| a.parse().ok());
     let mut options = sylva::accel::TlasOptions::default();
-    match preset.as_str() {
-        "veryfast" => {
-            options.build = obvhs::BvhBuildParams {
-                max_prims_per_leaf: options.build.max_prims_per_leaf,
-                ..obvhs::BvhBuildParams::very_fast_build()
-            }
-        }
-        "fastest" => {
-            options.build = obvhs::BvhBuildParams {
-                max_prims_per_leaf: options.build.max_prims_per_leaf,
-                ..obvhs::BvhBuildParams::fastest_build()
-            }
-        }
-        "fast" => {
-            options.build = obvhs::BvhBuildParams {
-                max_prims_per_leaf: options.build.max_prims_per_leaf,
-                ..obvhs::BvhBuildParams::fast_build()
-            }
-        }
-        "medium" => {
-            options.build = obvhs::BvhBuildParams {
-                max_prims_per_leaf: options.build.max_prims_per_leaf,
-                ..obvhs::BvhBuildParams::medium_build()
-            }
-        }
-        "slow" => {
-            options.build = obvhs::BvhBuildParams {
-                max_prims_per_leaf: options.build.max_prims_per_leaf,
-                pre_split: false,
-                ..obvhs::BvhBuildParams::slow_build()
-            }
-        }
-        "ploc" => options.sah_above = usize::MAX,
-        _ => {}
+    // An obvhs preset name builds with PLOC at any size (by default counts
+    // above 2^17 get the SAH build); `ploc` keeps the default preset.
+    let ploc = match preset.as_str() {
+        "veryfast" => Some(obvhs::BvhBuildParams::very_fast_build()),
+        "fastest" => Some(obvhs::BvhBuildParams::fastest_build()),
+        "fast" => Some(obvhs::BvhBuildParams::fast_build()),
+        "medium" => Some(obvhs::BvhBuildParams::medium_build()),
+        "slow" => Some(obvhs::BvhBuildParams::slow_build()),
+        "ploc" => Some(options.build),
+        _ => None,
+    };
+    if let Some(p) = ploc {
+        options.build = obvhs::BvhBuildParams {
+            max_prims_per_leaf: options.build.max_prims_per_leaf,
+            pre_split: false,
+            ..p
+        };
+        options.sah_above = usize::MAX;
     }
     if let Some(l) = leaf {
         options.build.max_prims_per_leaf = l;

@@ -225,7 +225,7 @@ pub struct Overrides {
     pub height: Option<u32>,
     /// `Some(false)`: every instance at full detail (`--lod off`).
     pub lod: Option<bool>,
-    /// TLAS build quality (`--tlas`); `None`: chosen by instance count.
+    /// TLAS build quality (`--tlas`); `None`: balanced.
     pub tlas: Option<accel::TlasQuality>,
 }
 
