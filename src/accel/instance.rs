@@ -160,13 +160,27 @@ impl Instance {
 /// (instance space).
 #[inline(always)]
 pub(crate) fn rows_point(r: &[f32; 12], p: Vec3A) -> Vec3A {
-    rows_vector(r, p) + Vec3A::new(r[3], r[7], r[11])
+    let t = Vec3A::new(r[3], r[7], r[11]);
+    let [c0, c1, c2] = rows_columns(r);
+    c0.mul_add(
+        Vec3A::splat(p.x),
+        c1.mul_add(Vec3A::splat(p.y), c2.mul_add(Vec3A::splat(p.z), t)),
+    )
+}
+
+/// The 3x3 block's columns.
+#[inline(always)]
+fn rows_columns(r: &[f32; 12]) -> [Vec3A; 3] {
+    [
+        Vec3A::new(r[0], r[4], r[8]),
+        Vec3A::new(r[1], r[5], r[9]),
+        Vec3A::new(r[2], r[6], r[10]),
+    ]
 }
 
 /// A world direction through stored rows (not normalised: local t == world t).
 #[inline(always)]
 pub(crate) fn rows_vector(r: &[f32; 12], d: Vec3A) -> Vec3A {
-    Vec3A::new(r[0], r[4], r[8]) * d.x
-        + Vec3A::new(r[1], r[5], r[9]) * d.y
-        + Vec3A::new(r[2], r[6], r[10]) * d.z
+    let [c0, c1, c2] = rows_columns(r);
+    c0.mul_add(Vec3A::splat(d.x), c1.mul_add(Vec3A::splat(d.y), c2 * d.z))
 }

@@ -712,8 +712,10 @@ impl Cols {
     #[inline(always)]
     fn ray(&self, o: Vec3A, d: Vec3A) -> (Vec3A, Vec3A) {
         let [c0, c1, c2] = self.linear();
-        let lo = c0 * o.x + c1 * o.y + c2 * o.z + self.translation();
-        let ld = c0 * d.x + c1 * d.y + c2 * d.z;
+        let (x, y, z) = (Vec3A::splat(o.x), Vec3A::splat(o.y), Vec3A::splat(o.z));
+        let lo = c0.mul_add(x, c1.mul_add(y, c2.mul_add(z, self.translation())));
+        let (x, y, z) = (Vec3A::splat(d.x), Vec3A::splat(d.y), Vec3A::splat(d.z));
+        let ld = c0.mul_add(x, c1.mul_add(y, c2 * z));
         (lo, ld)
     }
 }

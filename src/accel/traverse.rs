@@ -79,8 +79,17 @@ pub(crate) struct Entry {
 const EDGE_SLACK: f32 = 1.0 / (1 << 20) as f32;
 
 /// Slack on box exit distances so that rounding never culls a box the ray
-/// touches (Ize 2013: a few ulps).
-const ROBUST: f32 = 1.0 + 4.0 * f32::EPSILON;
+/// touches (Ize 2013: a few ulps): 8 ulps added to the exit distance's bits,
+/// at least the factor 1 + 4 eps for any positive distance. An integer add
+/// (1 cycle) where a multiply took 4 on the node test's critical path.
+const ROBUST_ULPS: u32 = 8;
+
+/// `t` raised by [`ROBUST_ULPS`] (for `t >= 0`; a negative exit distance
+/// moves further from zero, as a factor above 1 would move it).
+#[inline(always)]
+fn robust(t: f32) -> f32 {
+    f32::from_bits(t.to_bits().wrapping_add(ROBUST_ULPS))
+}
 
 /// How 8 quantised child boxes and 4 triangles are tested.
 pub(crate) trait Isa {
@@ -293,9 +302,8 @@ impl Isa for Scalar {
                 tn = tn.max(t0.min(t1));
                 tf = tf.min(t0.max(t1));
             }
-            tf = (tf * ROBUST).min(r.tmax);
             keys[k] = (tn.max(0.0).to_bits() & !7) | k as u32;
-            mask |= ((tn <= tf) as u32) << k;
+            mask |= ((tn <= robust(tf) && tn <= r.tmax) as u32) << k;
         }
         (mask & n.valid as u32, keys)
     }
@@ -313,9 +321,8 @@ impl Isa for Scalar {
                 tn = tn.max(t0.min(t1));
                 tf = tf.min(t0.max(t1));
             }
-            tf = (tf * ROBUST).min(r.tmax);
             keys[k] = (tn.max(0.0).to_bits() & !7) | k as u32;
-            mask |= ((tn <= tf && n.child[k] != u32::MAX) as u32) << k;
+            mask |= ((tn <= robust(tf) && tn <= r.tmax && n.child[k] != u32::MAX) as u32) << k;
         }
         (mask, keys)
     }
@@ -374,7 +381,7 @@ pub(crate) use avx2::Avx2;
 mod avx2 {
     use std::arch::x86_64::*;
 
-    use super::{EDGE_SLACK, Entry, Isa, ROBUST, RayK, Tri4};
+    use super::{EDGE_SLACK, Entry, Isa, ROBUST_ULPS, RayK, Tri4};
     use crate::accel::wide::{Node, NodeF};
 
     /// AVX2 + FMA: 8 child boxes in one 256-bit register per plane, 4
@@ -397,14 +404,17 @@ mod avx2 {
                 _mm256_max_ps(nx, ny),
                 _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
             );
-            let tf = _mm256_min_ps(
-                _mm256_mul_ps(
-                    _mm256_min_ps(_mm256_min_ps(fx, fy), fz),
-                    _mm256_set1_ps(ROBUST),
-                ),
-                _mm256_set1_ps(r.tmax),
+            // Exit distance plus ROBUST_ULPS by an integer add; tmax in a
+            // second compare beside it, off the exit chain.
+            let tf = _mm256_castsi256_ps(_mm256_add_epi32(
+                _mm256_castps_si256(_mm256_min_ps(_mm256_min_ps(fx, fy), fz)),
+                _mm256_set1_epi32(ROBUST_ULPS as i32),
+            ));
+            let inside = _mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf),
+                _mm256_cmp_ps::<_CMP_LE_OQ>(tn, _mm256_set1_ps(r.tmax)),
             );
-            let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf)) as u32;
+            let mask = _mm256_movemask_ps(inside) as u32;
             let key = _mm256_or_si256(
                 _mm256_and_si256(
                     _mm256_castps_si256(_mm256_max_ps(tn, _mm256_setzero_ps())),

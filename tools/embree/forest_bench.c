@@ -163,7 +163,13 @@ int main(int argc, char **argv) {
     size_t ninst = ilen / 52;
 
     long long rss0 = status_bytes("VmRSS");
-    RTCDevice dev = rtcNewDevice("threads=2,set_affinity=0");
+    /* FOREST_BENCH_ISA (sse4.2, avx, avx2, avx512) caps Embree's kernels;
+       unset, Embree picks the best the CPU has (AVX-512 here). */
+    char config[128];
+    const char *isa = getenv("FOREST_BENCH_ISA");
+    snprintf(config, sizeof config, "threads=2,set_affinity=0%s%s", isa ? ",max_isa=" : "",
+             isa ? isa : "");
+    RTCDevice dev = rtcNewDevice(config);
     if (!dev) die("rtcNewDevice failed", NULL);
     rtcSetDeviceErrorFunction(dev, on_error, NULL);
     rtcSetDeviceMemoryMonitorFunction(dev, monitor, NULL);
@@ -195,7 +201,11 @@ int main(int argc, char **argv) {
         rtcCommitGeometry(g);
         proto[m] = rtcNewScene(dev);
         rtcSetSceneFlags(proto[m], flags);
-        rtcSetSceneBuildQuality(proto[m], RTC_BUILD_QUALITY_HIGH);
+        /* FOREST_BENCH_BLAS=medium: no spatial splits in the prototypes. */
+        const char *bq = getenv("FOREST_BENCH_BLAS");
+        rtcSetSceneBuildQuality(proto[m], bq && strcmp(bq, "medium") == 0
+                                              ? RTC_BUILD_QUALITY_MEDIUM
+                                              : RTC_BUILD_QUALITY_HIGH);
         rtcAttachGeometry(proto[m], g);
         rtcReleaseGeometry(g);
         rtcCommitScene(proto[m]);
