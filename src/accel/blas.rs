@@ -2,7 +2,8 @@
 //! 8-wide layout of `wide.rs` with full-precision child boxes (`NodeF`:
 //! measured faster than the quantised TLAS layout here, for a few hundred
 //! kilobytes per prototype) and leaves of up to two blocks of four
-//! triangles (`Tri4`, precomputed edges in SoA).
+//! triangles (`Tri4`, precomputed edges in SoA), tested together in one
+//! 8-lane pass (`Isa::tri8`; a zero padding block follows the last).
 use std::time::Duration;
 
 use glam::Vec3;
@@ -127,12 +128,25 @@ impl Blas {
                 wide::leaf_ref(first, tris.len() as u32 - first)
             })
         };
+        // A block after the last, never hit (all zero): `pair` of a leaf's
+        // last block reads it.
+        let mut tris = tris;
+        if !tris.is_empty() {
+            tris.push(Tri4::default());
+        }
         Blas {
             wide,
             tris,
             bounds,
             triangle_count: triangles.len(),
         }
+    }
+
+    /// Blocks `j` and `j + 1` (the second may be the padding block).
+    #[inline(always)]
+    pub(crate) fn pair(&self, j: u32) -> &[Tri4; 2] {
+        let j = j as usize;
+        self.tris[j..j + 2].try_into().expect("two blocks")
     }
 
     /// Bounds of the triangles that can be hit (`Aabb::INVALID` when none).

@@ -438,14 +438,15 @@ impl Scene {
                     let mut best = None;
                     walk::<I, _, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
                         let (first, count) = leaf_range(leaf);
-                        for b in &blas.tris[first as usize..(first + count) as usize] {
-                            let (mut mask, t, u, v) = I::tri4(b, lr);
+                        for j in (first..first + count).step_by(2) {
+                            let pair = blas.pair(j);
+                            let (mut mask, t, u, v) = I::tri8(pair, j + 1 < first + count, lr);
                             while mask != 0 {
                                 let k = mask.trailing_zeros() as usize;
                                 mask &= mask - 1;
                                 if t[k] <= lr.tmax {
                                     lr.tmax = t[k];
-                                    best = Some((t[k], u[k], v[k], b.id[k]));
+                                    best = Some((t[k], u[k], v[k], pair[k >> 2].id[k & 3]));
                                 }
                             }
                         }
@@ -488,8 +489,8 @@ impl Scene {
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
                     walk::<I, _, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
                         let (first, count) = leaf_range(leaf);
-                        for b in &blas.tris[first as usize..(first + count) as usize] {
-                            if I::tri4(b, lr).0 != 0 {
+                        for j in (first..first + count).step_by(2) {
+                            if I::tri8(blas.pair(j), j + 1 < first + count, lr).0 != 0 {
                                 found = true;
                                 return true;
                             }

@@ -110,6 +110,26 @@ pub(crate) trait Isa {
     /// # Safety
     /// The instruction set must be available.
     unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]);
+    /// Two blocks at once, lanes 0..4 from `b[0]` and 4..8 from `b[1]`;
+    /// without `both`, `b[1]` is not a block of the leaf and its lanes are
+    /// never set (a BLAS leaf holds one or two blocks, and a padding block
+    /// follows the last, so `b[1]` always exists). One test instead of a
+    /// loop whose exit the branch predictor missed about 3 times per ray.
+    ///
+    /// # Safety
+    /// The instruction set must be available.
+    #[inline(always)]
+    unsafe fn tri8(b: &[Tri4; 2], both: bool, r: &RayK) -> (u32, [f32; 8], [f32; 8], [f32; 8]) {
+        let (m0, t0, u0, v0) = unsafe { Self::tri4(&b[0], r) };
+        let (m1, t1, u1, v1) = if both {
+            unsafe { Self::tri4(&b[1], r) }
+        } else {
+            (0, [0.0; 4], [0.0; 4], [0.0; 4])
+        };
+        let cat =
+            |a: [f32; 4], b: [f32; 4]| std::array::from_fn(|k| if k < 4 { a[k] } else { b[k - 4] });
+        (m0 | (m1 << 4), cat(t0, t1), cat(u0, u1), cat(v0, v1))
+    }
     /// Called once per instance a ray enters (a no-op but for [`Counting`]).
     #[inline(always)]
     fn entered() {}
@@ -262,6 +282,11 @@ impl<I: Isa> Isa for Counting<I> {
     unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
         Self::bump(|c| c.tri4 += 1);
         unsafe { I::tri4(b, r) }
+    }
+    #[inline(always)]
+    unsafe fn tri8(b: &[Tri4; 2], both: bool, r: &RayK) -> (u32, [f32; 8], [f32; 8], [f32; 8]) {
+        Self::bump(|c| c.tri4 += 1 + both as u64);
+        unsafe { I::tri8(b, both, r) }
     }
     fn entered() {
         Self::bump(|c| c.instances += 1);
@@ -548,6 +573,73 @@ mod avx2 {
                     _mm_storeu_ps(u.as_mut_ptr(), _mm_mul_ps(uu, inv));
                     _mm_storeu_ps(v.as_mut_ptr(), _mm_mul_ps(vv, inv));
                 }
+                (mask, t, u, v)
+            }
+        }
+
+        /// [`Isa::tri8`]: the Möller-Trumbore test of `tri4` on 256-bit
+        /// lanes, each of the nine rows loaded from both blocks at once.
+        #[inline(always)]
+        unsafe fn tri8(b: &[Tri4; 2], both: bool, r: &RayK) -> (u32, [f32; 8], [f32; 8], [f32; 8]) {
+            unsafe {
+                let ld =
+                    |lo: &[f32; 4], hi: &[f32; 4]| _mm256_loadu2_m128(hi.as_ptr(), lo.as_ptr());
+                let [b0, b1] = b;
+                let dx = _mm256_set1_ps(r.d.x);
+                let dy = _mm256_set1_ps(r.d.y);
+                let dz = _mm256_set1_ps(r.d.z);
+                let e1x = ld(&b0.e1[0], &b1.e1[0]);
+                let e1y = ld(&b0.e1[1], &b1.e1[1]);
+                let e1z = ld(&b0.e1[2], &b1.e1[2]);
+                let e2x = ld(&b0.e2[0], &b1.e2[0]);
+                let e2y = ld(&b0.e2[1], &b1.e2[1]);
+                let e2z = ld(&b0.e2[2], &b1.e2[2]);
+                let px = _mm256_fmsub_ps(dy, e2z, _mm256_mul_ps(dz, e2y));
+                let py = _mm256_fmsub_ps(dz, e2x, _mm256_mul_ps(dx, e2z));
+                let pz = _mm256_fmsub_ps(dx, e2y, _mm256_mul_ps(dy, e2x));
+                let det =
+                    _mm256_fmadd_ps(e1x, px, _mm256_fmadd_ps(e1y, py, _mm256_mul_ps(e1z, pz)));
+                let sx = _mm256_sub_ps(_mm256_set1_ps(r.o.x), ld(&b0.v0[0], &b1.v0[0]));
+                let sy = _mm256_sub_ps(_mm256_set1_ps(r.o.y), ld(&b0.v0[1], &b1.v0[1]));
+                let sz = _mm256_sub_ps(_mm256_set1_ps(r.o.z), ld(&b0.v0[2], &b1.v0[2]));
+                let uu = _mm256_fmadd_ps(sx, px, _mm256_fmadd_ps(sy, py, _mm256_mul_ps(sz, pz)));
+                let qx = _mm256_fmsub_ps(sy, e1z, _mm256_mul_ps(sz, e1y));
+                let qy = _mm256_fmsub_ps(sz, e1x, _mm256_mul_ps(sx, e1z));
+                let qz = _mm256_fmsub_ps(sx, e1y, _mm256_mul_ps(sy, e1x));
+                let vv = _mm256_fmadd_ps(dx, qx, _mm256_fmadd_ps(dy, qy, _mm256_mul_ps(dz, qz)));
+                let tt = _mm256_fmadd_ps(e2x, qx, _mm256_fmadd_ps(e2y, qy, _mm256_mul_ps(e2z, qz)));
+                let sign = _mm256_and_ps(det, _mm256_set1_ps(-0.0));
+                let ad = _mm256_xor_ps(det, sign);
+                let uu = _mm256_xor_ps(uu, sign);
+                let vv = _mm256_xor_ps(vv, sign);
+                let tt = _mm256_xor_ps(tt, sign);
+                let zero = _mm256_setzero_ps();
+                let slack = _mm256_mul_ps(ad, _mm256_set1_ps(EDGE_SLACK));
+                let neg_slack = _mm256_sub_ps(zero, slack);
+                let mut ok = _mm256_cmp_ps::<_CMP_GT_OQ>(ad, zero);
+                ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_GE_OQ>(uu, neg_slack));
+                ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_GE_OQ>(vv, neg_slack));
+                ok = _mm256_and_ps(
+                    ok,
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_add_ps(uu, vv), _mm256_add_ps(ad, slack)),
+                );
+                ok = _mm256_and_ps(
+                    ok,
+                    _mm256_cmp_ps::<_CMP_GE_OQ>(tt, _mm256_mul_ps(ad, _mm256_set1_ps(r.tmin))),
+                );
+                ok = _mm256_and_ps(
+                    ok,
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(tt, _mm256_mul_ps(ad, _mm256_set1_ps(r.tmax))),
+                );
+                let lanes = if both { 0xff } else { 0x0f };
+                let mask = _mm256_movemask_ps(ok) as u32 & lanes;
+                // No branch on the mask: the division is cheap beside a
+                // mispredict, and the caller branches on the mask anyway.
+                let inv = _mm256_div_ps(_mm256_set1_ps(1.0), ad);
+                let (mut t, mut u, mut v) = ([0.0f32; 8], [0.0f32; 8], [0.0f32; 8]);
+                _mm256_storeu_ps(t.as_mut_ptr(), _mm256_mul_ps(tt, inv));
+                _mm256_storeu_ps(u.as_mut_ptr(), _mm256_mul_ps(uu, inv));
+                _mm256_storeu_ps(v.as_mut_ptr(), _mm256_mul_ps(vv, inv));
                 (mask, t, u, v)
             }
         }
@@ -917,6 +1009,31 @@ mod tests {
                 }
             }
             tri_hits += ms.count_ones();
+            // Two blocks at once: the same lanes as tri4 for each block,
+            // none from the second without `both`.
+            let mut other = b;
+            other.v0[0] = [b.v0[0][1], b.v0[0][0], b.v0[0][3], b.v0[0][2]];
+            let pair = [b, other];
+            let (m1, ..) = unsafe { Scalar::tri4(&other, &ray) };
+            let (_, ta1, ua1, va1) = unsafe { Avx2::tri4(&other, &ray) };
+            for both in [false, true] {
+                let (m8s, ..) = unsafe { Scalar::tri8(&pair, both, &ray) };
+                let (m8a, t8, u8, v8) = unsafe { Avx2::tri8(&pair, both, &ray) };
+                assert_eq!(m8s, ms | if both { m1 << 4 } else { 0 });
+                assert_eq!(m8s, m8a, "tri8 masks differ");
+                // The same operations as tri4 on wider lanes: the same bits.
+                for k in (0..8).filter(|k| m8a & (1 << k) != 0) {
+                    let (t, u, v) = if k < 4 {
+                        (ta[k], ua[k], va[k])
+                    } else {
+                        (ta1[k - 4], ua1[k - 4], va1[k - 4])
+                    };
+                    assert_eq!(
+                        (t.to_bits(), u.to_bits(), v.to_bits()),
+                        (t8[k].to_bits(), u8[k].to_bits(), v8[k].to_bits())
+                    );
+                }
+            }
         }
         assert!(
             node_hits > 1000 && tri_hits > 1000,
