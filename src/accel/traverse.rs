@@ -520,65 +520,18 @@ mod avx2 {
             }
         }
 
+        /// Through [`Isa::tri8`] with a zero second block (traversal
+        /// always tests leaves with `tri8`; this is for the trait and tests).
         #[inline(always)]
         unsafe fn tri4(b: &Tri4, r: &RayK) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
-            unsafe {
-                let ld = |a: &[f32; 4]| _mm_load_ps(a.as_ptr());
-                let dx = _mm_set1_ps(r.d.x);
-                let dy = _mm_set1_ps(r.d.y);
-                let dz = _mm_set1_ps(r.d.z);
-                let (e1x, e1y, e1z) = (ld(&b.e1[0]), ld(&b.e1[1]), ld(&b.e1[2]));
-                let (e2x, e2y, e2z) = (ld(&b.e2[0]), ld(&b.e2[1]), ld(&b.e2[2]));
-                let px = _mm_fmsub_ps(dy, e2z, _mm_mul_ps(dz, e2y));
-                let py = _mm_fmsub_ps(dz, e2x, _mm_mul_ps(dx, e2z));
-                let pz = _mm_fmsub_ps(dx, e2y, _mm_mul_ps(dy, e2x));
-                let det = _mm_fmadd_ps(e1x, px, _mm_fmadd_ps(e1y, py, _mm_mul_ps(e1z, pz)));
-                let sx = _mm_sub_ps(_mm_set1_ps(r.o.x), ld(&b.v0[0]));
-                let sy = _mm_sub_ps(_mm_set1_ps(r.o.y), ld(&b.v0[1]));
-                let sz = _mm_sub_ps(_mm_set1_ps(r.o.z), ld(&b.v0[2]));
-                let uu = _mm_fmadd_ps(sx, px, _mm_fmadd_ps(sy, py, _mm_mul_ps(sz, pz)));
-                let qx = _mm_fmsub_ps(sy, e1z, _mm_mul_ps(sz, e1y));
-                let qy = _mm_fmsub_ps(sz, e1x, _mm_mul_ps(sx, e1z));
-                let qz = _mm_fmsub_ps(sx, e1y, _mm_mul_ps(sy, e1x));
-                let vv = _mm_fmadd_ps(dx, qx, _mm_fmadd_ps(dy, qy, _mm_mul_ps(dz, qz)));
-                let tt = _mm_fmadd_ps(e2x, qx, _mm_fmadd_ps(e2y, qy, _mm_mul_ps(e2z, qz)));
-                let sign = _mm_and_ps(det, _mm_set1_ps(-0.0));
-                let ad = _mm_xor_ps(det, sign);
-                let uu = _mm_xor_ps(uu, sign);
-                let vv = _mm_xor_ps(vv, sign);
-                let tt = _mm_xor_ps(tt, sign);
-                let zero = _mm_setzero_ps();
-                let slack = _mm_mul_ps(ad, _mm_set1_ps(EDGE_SLACK));
-                let neg_slack = _mm_sub_ps(zero, slack);
-                let mut ok = _mm_cmp_ps::<_CMP_GT_OQ>(ad, zero);
-                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_GE_OQ>(uu, neg_slack));
-                ok = _mm_and_ps(ok, _mm_cmp_ps::<_CMP_GE_OQ>(vv, neg_slack));
-                ok = _mm_and_ps(
-                    ok,
-                    _mm_cmp_ps::<_CMP_LE_OQ>(_mm_add_ps(uu, vv), _mm_add_ps(ad, slack)),
-                );
-                ok = _mm_and_ps(
-                    ok,
-                    _mm_cmp_ps::<_CMP_GE_OQ>(tt, _mm_mul_ps(ad, _mm_set1_ps(r.tmin))),
-                );
-                ok = _mm_and_ps(
-                    ok,
-                    _mm_cmp_ps::<_CMP_LE_OQ>(tt, _mm_mul_ps(ad, _mm_set1_ps(r.tmax))),
-                );
-                let mask = _mm_movemask_ps(ok) as u32;
-                let (mut t, mut u, mut v) = ([0.0f32; 4], [0.0f32; 4], [0.0f32; 4]);
-                if mask != 0 {
-                    let inv = _mm_div_ps(_mm_set1_ps(1.0), ad);
-                    _mm_storeu_ps(t.as_mut_ptr(), _mm_mul_ps(tt, inv));
-                    _mm_storeu_ps(u.as_mut_ptr(), _mm_mul_ps(uu, inv));
-                    _mm_storeu_ps(v.as_mut_ptr(), _mm_mul_ps(vv, inv));
-                }
-                (mask, t, u, v)
-            }
+            let (mask, t, u, v) = unsafe { Self::tri8(&[*b, Tri4::default()], false, r) };
+            let lo = |a: [f32; 8]| std::array::from_fn(|k| a[k]);
+            (mask, lo(t), lo(u), lo(v))
         }
 
-        /// [`Isa::tri8`]: the Möller-Trumbore test of `tri4` on 256-bit
-        /// lanes, each of the nine rows loaded from both blocks at once.
+        /// [`Isa::tri8`]: Möller-Trumbore on 256-bit lanes, each of the nine
+        /// rows loaded from both blocks at once; hits compared in det-scaled
+        /// space, as in [`Scalar`], with one division.
         #[inline(always)]
         unsafe fn tri8(b: &[Tri4; 2], both: bool, r: &RayK) -> (u32, [f32; 8], [f32; 8], [f32; 8]) {
             unsafe {
@@ -1021,7 +974,7 @@ mod tests {
                 let (m8a, t8, u8, v8) = unsafe { Avx2::tri8(&pair, both, &ray) };
                 assert_eq!(m8s, ms | if both { m1 << 4 } else { 0 });
                 assert_eq!(m8s, m8a, "tri8 masks differ");
-                // The same operations as tri4 on wider lanes: the same bits.
+                // Lanes 4..8 give the bits lanes 0..4 give for the same block.
                 for k in (0..8).filter(|k| m8a & (1 << k) != 0) {
                     let (t, u, v) = if k < 4 {
                         (ta[k], ua[k], va[k])
