@@ -11,6 +11,9 @@
  * hit distances agree with Sylva's ray for ray.
  *
  * usage: forest_bench DIR [robust 0|1] [top quality: high|medium]
+ * Environment: FOREST_BENCH_THREADS (default 2), FOREST_BENCH_ISA (cap
+ * Embree's kernels, e.g. avx2; unset, the best the CPU has) and
+ * FOREST_BENCH_BLAS=medium (prototypes without spatial splits).
  * Run by hand only (tools/embree/run.sh); nothing in CI uses it.
  */
 #define _GNU_SOURCE
