@@ -2,10 +2,12 @@
 """Pinhole camera rays in the `sylva trace` format (raw little-endian f32,
 six per ray: origin xyz, direction xyz), in a fixed random order.
 
-    tools/camera_rays.py EYE_X EYE_Y EYE_Z AT_X AT_Y AT_Z FOV_DEG W H OUT.f32
+    tools/camera_rays.py EYE_X EYE_Y EYE_Z AT_X AT_Y AT_Z FOV_DEG W H OUT.f32 [--scanline]
 
 The camera has y up and a vertical field of view, as in scene files; the
-rays are shuffled with a fixed seed so that runs are comparable.
+rays are shuffled with a fixed seed so that runs are comparable, or with
+--scanline left in scanline order (neighbouring rays are adjacent pixels,
+which `sylva trace` traces two at a time).
 """
 import math
 import random
@@ -15,7 +17,8 @@ import sys
 
 def main() -> None:
     a = sys.argv[1:]
-    if len(a) != 10:
+    scanline = a[10:] == ["--scanline"]
+    if len(a) != 10 + scanline:
         sys.exit(__doc__)
     eye = [float(x) for x in a[0:3]]
     at = [float(x) for x in a[3:6]]
@@ -30,7 +33,8 @@ def main() -> None:
     th = math.tan(math.radians(fov) / 2)
     tw = th * w / h
     order = list(range(w * h))
-    random.Random(7).shuffle(order)
+    if not scanline:
+        random.Random(7).shuffle(order)
     with open(out, "wb") as o:
         for i in order:
             x, y = i % w, i // w
