@@ -273,6 +273,28 @@ pub(crate) fn widen<N: WideNode, T: Send>(
     group: u32,
     emit_leaf: impl Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
 ) -> (Wide<N>, Vec<T>) {
+    widen_with(bvh, fill_first, group, None, emit_leaf)
+}
+
+/// [`widen`] with the wide nodes' children and the leaves chosen by the
+/// SAH-optimal collapse of [`SahCollapse`] (subtrees of at most
+/// `max_leaf` primitives may become leaves).
+pub(crate) fn widen_sah<N: WideNode, T: Send>(
+    bvh: &Bvh2,
+    max_leaf: u32,
+    emit_leaf: impl Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
+) -> (Wide<N>, Vec<T>) {
+    let dp = (!bvh.nodes.is_empty()).then(|| SahCollapse::new(bvh, max_leaf));
+    widen_with(bvh, false, 0, dp.as_ref(), emit_leaf)
+}
+
+fn widen_with<N: WideNode, T: Send>(
+    bvh: &Bvh2,
+    fill_first: bool,
+    group: u32,
+    dp: Option<&SahCollapse>,
+    emit_leaf: impl Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
+) -> (Wide<N>, Vec<T>) {
     if bvh.nodes.is_empty() {
         return (Wide::default(), Vec::new());
     }
@@ -284,6 +306,7 @@ pub(crate) fn widen<N: WideNode, T: Send>(
         counts: &counts,
         below: &below,
         group,
+        dp,
         emit: &emit_leaf,
     };
     let part = cx.part_par(0, 0);
@@ -318,6 +341,7 @@ struct Cx<'a, F> {
     /// with `fill_first`).
     below: &'a [u8],
     group: u32,
+    dp: Option<&'a SahCollapse>,
     emit: &'a F,
 }
 
@@ -327,6 +351,7 @@ impl<F> Cx<'_, F> {
     fn is_wide_leaf(&self, c: u32) -> bool {
         self.bvh.nodes[c as usize].is_leaf()
             || (self.group > 0 && (self.counts[c as usize] as u32) <= self.group)
+            || self.dp.is_some_and(|d| d.leaf[c as usize])
     }
 
     /// Emits binary node `c` (a wide leaf) into `items`.
@@ -374,6 +399,11 @@ impl<F> Cx<'_, F> {
         let root = &bvh.nodes[b as usize];
         if self.is_wide_leaf(b) {
             kids.push(b);
+        } else if let Some(dp) = self.dp {
+            let root = &bvh.nodes[b as usize];
+            let k = dp.choice[b as usize][WIDTH] as usize;
+            dp.expand(bvh, root.first_index, k, kids);
+            dp.expand(bvh, root.first_index + 1, WIDTH - k, kids);
         } else if self.fill_first {
             // Gather the children through merged binary nodes.
             todo.clear();
@@ -673,6 +703,118 @@ fn post_order_par(bvh: &Bvh2, v: u32, depth: usize, f: &(impl Fn(u32) + Sync)) {
     }
 }
 
+/// SAH-optimal collapse of a binary tree into 8-wide nodes (after Ylitie,
+/// Karras and Laine 2017, "Efficient incoherent ray traversal on GPUs
+/// through compressed wide BVHs"): bottom up, the least SAH cost of each
+/// binary subtree as at most j roots (j = 1..8) of its parent's wide node,
+/// where a root is a leaf (at most `max_leaf` primitives, cost = area) or a
+/// wide node (cost = area plus its best 8 roots). The greedy top-down
+/// conversion opens the child of largest area instead.
+pub(crate) struct SahCollapse {
+    /// Whether the subtree is a leaf when it is a single root.
+    leaf: Vec<bool>,
+    /// Per subtree and j = 0..=8: for j >= 2, 0 when at most j-1 roots are
+    /// as cheap, else the roots given to the left child (the rest go right).
+    /// For a wide node at this subtree, `choice[n][8]` splits its 8 slots.
+    choice: Vec<[u8; WIDTH + 1]>,
+}
+
+/// SAH weights: a wide node test and a leaf test (one or two blocks of four
+/// triangles in one pass) cost about the same.
+const SAH_NODE: f32 = 1.0;
+const SAH_LEAF: f32 = 1.0;
+
+impl SahCollapse {
+    fn new(bvh: &Bvh2, max_leaf: u32) -> SahCollapse {
+        let n = bvh.nodes.len();
+        let mut cost = vec![[f32::INFINITY; WIDTH + 1]; n];
+        let mut prims = vec![0u32; n];
+        let mut leaf = vec![false; n];
+        let mut choice = vec![[0u8; WIDTH + 1]; n];
+        // Post-order without recursion: children before parents.
+        let mut order = Vec::with_capacity(n);
+        let mut todo = vec![0u32];
+        while let Some(v) = todo.pop() {
+            order.push(v);
+            let node = &bvh.nodes[v as usize];
+            if !node.is_leaf() {
+                todo.push(node.first_index);
+                todo.push(node.first_index + 1);
+            }
+        }
+        for &v in order.iter().rev() {
+            let v = v as usize;
+            let node = &bvh.nodes[v];
+            let area = node.aabb().half_area().max(0.0);
+            if node.is_leaf() {
+                prims[v] = node.prim_count;
+                leaf[v] = true;
+                cost[v] = [area * SAH_LEAF; WIDTH + 1];
+                continue;
+            }
+            let (l, r) = (node.first_index as usize, node.first_index as usize + 1);
+            prims[v] = prims[l] + prims[r];
+            // Best split of j roots between the children, j = 2..=8.
+            let mut dist = [f32::INFINITY; WIDTH + 1];
+            for j in 2..=WIDTH {
+                for k in 1..j {
+                    let c = cost[l][k] + cost[r][j - k];
+                    if c < dist[j] {
+                        dist[j] = c;
+                        choice[v][j] = k as u8;
+                    }
+                }
+            }
+            let as_node = area * SAH_NODE + dist[WIDTH];
+            let as_leaf = if prims[v] <= max_leaf {
+                area * SAH_LEAF
+            } else {
+                f32::INFINITY
+            };
+            leaf[v] = as_leaf <= as_node;
+            cost[v][1] = as_leaf.min(as_node);
+            for j in 2..=WIDTH {
+                if cost[v][j - 1] <= dist[j] {
+                    cost[v][j] = cost[v][j - 1];
+                    // The wide node's own split is kept in choice[v][WIDTH]
+                    // (expand reads only j < WIDTH here, or the root's 8).
+                    if j < WIDTH {
+                        choice[v][j] = 0;
+                    }
+                } else {
+                    cost[v][j] = dist[j];
+                }
+            }
+            // cost[v][8] may be cost[v][7]; the node's children always
+            // use the best split of 8 slots: choice[v][8] keeps it.
+        }
+        // The root is a wide node whatever its cost as a leaf.
+        leaf[0] = bvh.nodes[0].is_leaf();
+        SahCollapse { leaf, choice }
+    }
+
+    /// Appends the roots subtree `c` becomes with at most `j` slots.
+    fn expand(&self, bvh: &Bvh2, c: u32, j: usize, out: &mut Vec<u32>) {
+        let node = &bvh.nodes[c as usize];
+        if j <= 1 || node.is_leaf() {
+            out.push(c);
+            return;
+        }
+        // The fewest slots as cheap as j.
+        let mut j = j;
+        while j >= 2 && self.choice[c as usize][j] == 0 {
+            j -= 1;
+        }
+        if j <= 1 {
+            out.push(c);
+            return;
+        }
+        let k = self.choice[c as usize][j] as usize;
+        self.expand(bvh, node.first_index, k, out);
+        self.expand(bvh, node.first_index + 1, j - k, out);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -713,5 +855,89 @@ mod tests {
             assert_eq!(leaf_range(r), (f, c));
         }
         assert!(!is_leaf(7));
+    }
+
+    /// SAH cost of a wide tree in the collapse's model: each node's area
+    /// times `SAH_NODE`, each leaf's times `SAH_LEAF` (areas from the
+    /// parent's child boxes; the root's from the union of its children).
+    fn sah(w: &Wide<NodeF>) -> f64 {
+        let root = &w.nodes[0];
+        let all = (0..WIDTH).fold(Aabb::INVALID, |a, k| {
+            if root.child[k] == u32::MAX {
+                a
+            } else {
+                a.union(&root.child_box(k))
+            }
+        });
+        let mut cost = all.half_area() as f64 * SAH_NODE as f64;
+        for n in &w.nodes {
+            for k in (0..WIDTH).filter(|&k| n.child[k] != u32::MAX) {
+                let a = n.child_box(k).half_area() as f64;
+                cost += a * if is_leaf(n.child[k]) {
+                    SAH_LEAF
+                } else {
+                    SAH_NODE
+                } as f64;
+            }
+        }
+        cost
+    }
+
+    #[test]
+    fn sah_collapse_is_no_worse_than_the_greedy_one_and_keeps_every_primitive() {
+        use obvhs::{BvhBuildParams, bvh2::builder::build_bvh2};
+        use rand::{RngExt, SeedableRng};
+        let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        for (n, leaf) in [(2000, 8), (700, 4), (5, 8), (1, 8)] {
+            // Clustered boxes of mixed sizes, as foliage and branches are.
+            let boxes: Vec<Aabb> = (0..n)
+                .map(|i| {
+                    let c = Vec3A::new((i % 7) as f32 * 10.0, 0.0, (i % 5) as f32 * 8.0)
+                        + Vec3A::new(
+                            r.random_range(-3.0..3.0),
+                            r.random_range(0.0..9.0),
+                            r.random_range(-3.0..3.0),
+                        );
+                    let e = Vec3A::new(
+                        r.random_range(0.01..1.0),
+                        r.random_range(0.01..2.0),
+                        r.random_range(0.01..0.3),
+                    );
+                    Aabb::new(c - e, c + e)
+                })
+                .collect();
+            let params = BvhBuildParams {
+                max_prims_per_leaf: leaf,
+                ..BvhBuildParams::medium_build()
+            };
+            let bvh = build_bvh2(&boxes, params, &mut Default::default());
+            let emit = |p: &[u32], out: &mut Vec<u32>| {
+                let first = out.len() as u32;
+                out.extend_from_slice(p);
+                leaf_ref(first, p.len() as u32)
+            };
+            let (greedy, gp): (Wide<NodeF>, _) = widen(&bvh, false, 0, emit);
+            let (dp, dpp): (Wide<NodeF>, _) = widen_sah(&bvh, leaf, emit);
+            let (g, d) = (sah(&greedy), sah(&dp));
+            assert!(
+                d <= g * (1.0 + 1e-5),
+                "{n} boxes: SAH collapse {d} > greedy {g}"
+            );
+            // The same primitives, each once, in leaves of at most `leaf`.
+            let (mut gp, mut dpp) = (gp, dpp);
+            gp.sort_unstable();
+            dpp.sort_unstable();
+            assert_eq!(gp, dpp);
+            assert_eq!(dpp, (0..n as u32).collect::<Vec<_>>());
+            for node in &dp.nodes {
+                for k in (0..WIDTH).filter(|&k| is_leaf(node.child[k]) && node.child[k] != u32::MAX)
+                {
+                    assert!(leaf_range(node.child[k]).1 <= leaf);
+                }
+            }
+            if n == 2000 {
+                assert!(d < g * 0.999, "no gain: {d} vs {g}");
+            }
+        }
     }
 }
