@@ -713,9 +713,10 @@ fn post_order_par(bvh: &Bvh2, v: u32, depth: usize, f: &(impl Fn(u32) + Sync)) {
 pub(crate) struct SahCollapse {
     /// Whether the subtree is a leaf when it is a single root.
     leaf: Vec<bool>,
-    /// Per subtree and j = 0..=8: for j >= 2, 0 when at most j-1 roots are
-    /// as cheap, else the roots given to the left child (the rest go right).
-    /// For a wide node at this subtree, `choice[n][8]` splits its 8 slots.
+    /// Per subtree and j roots: for 2 <= j < 8, 0 when j-1 roots are as
+    /// cheap, else the roots given to the left child (the rest go right).
+    /// `choice[n][8]` is always the best 8-way split, the one a wide node
+    /// at `n` uses (a parent gives each child at most 7 roots).
     choice: Vec<[u8; WIDTH + 1]>,
 }
 
@@ -776,8 +777,6 @@ impl SahCollapse {
             for j in 2..=WIDTH {
                 if cost[v][j - 1] <= dist[j] {
                     cost[v][j] = cost[v][j - 1];
-                    // The wide node's own split is kept in choice[v][WIDTH]
-                    // (expand reads only j < WIDTH here, or the root's 8).
                     if j < WIDTH {
                         choice[v][j] = 0;
                     }
@@ -785,15 +784,14 @@ impl SahCollapse {
                     cost[v][j] = dist[j];
                 }
             }
-            // cost[v][8] may be cost[v][7]; the node's children always
-            // use the best split of 8 slots: choice[v][8] keeps it.
         }
         // The root is a wide node whatever its cost as a leaf.
         leaf[0] = bvh.nodes[0].is_leaf();
         SahCollapse { leaf, choice }
     }
 
-    /// Appends the roots subtree `c` becomes with at most `j` slots.
+    /// Appends the roots subtree `c` becomes with at most `j` (< 8) slots;
+    /// the recursion is at most `j` deep.
     fn expand(&self, bvh: &Bvh2, c: u32, j: usize, out: &mut Vec<u32>) {
         let node = &bvh.nodes[c as usize];
         if j <= 1 || node.is_leaf() {
