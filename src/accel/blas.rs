@@ -30,6 +30,12 @@ pub struct Blas {
 /// Triangles per leaf at most (two `Tri4` blocks).
 const MAX_LEAF_TRIS: u32 = 8;
 
+/// Most triangles of a BLAS whose wide nodes come from the SAH-optimal
+/// collapse (`wide::widen_sah`); larger meshes take the greedy one. The
+/// collapse keeps about 54 bytes per binary node while it runs: about
+/// 100 MB at this size, against a few MB for the plant prototypes.
+pub const SAH_COLLAPSE_MAX_TRIANGLES: usize = 1 << 22;
+
 /// Most triangles over a scene's BLAS for which [`Blas::params_for`] picks
 /// the very slow preset.
 pub const HIGH_QUALITY_TRIANGLES: usize = 1 << 20;
@@ -112,7 +118,7 @@ impl Blas {
             } else {
                 build_bvh2(&boxes, params, &mut Duration::default())
             };
-            wide::widen_sah(&bvh, MAX_LEAF_TRIS, |prims, tris: &mut Vec<Tri4>| {
+            let emit = |prims: &[u32], tris: &mut Vec<Tri4>| {
                 let first = tris.len() as u32;
                 for chunk in prims.chunks(4) {
                     let mut b = Tri4::default();
@@ -129,7 +135,12 @@ impl Blas {
                     tris.push(b);
                 }
                 wide::leaf_ref(first, tris.len() as u32 - first)
-            })
+            };
+            if boxes.len() <= SAH_COLLAPSE_MAX_TRIANGLES {
+                wide::widen_sah(&bvh, MAX_LEAF_TRIS, emit)
+            } else {
+                wide::widen(&bvh, false, 0, emit)
+            }
         };
         // A block after the last, never hit (all zero): `pair` of a leaf's
         // last block reads it.
