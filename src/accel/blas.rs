@@ -98,7 +98,7 @@ impl Blas {
             boxes.push(b);
         }
         let bounds = boxes.iter().fold(Aabb::INVALID, |a, b| a.union(b));
-        let (wide, tris) = if boxes.is_empty() {
+        let (wide, mut tris) = if boxes.is_empty() {
             (Wide::default(), Vec::new())
         } else {
             let params = BvhBuildParams {
@@ -144,7 +144,6 @@ impl Blas {
         };
         // A block after the last, never hit (all zero): `pair` of a leaf's
         // last block reads it.
-        let mut tris = tris;
         if !tris.is_empty() {
             tris.push(Tri4::default());
         }
@@ -156,11 +155,19 @@ impl Blas {
         }
     }
 
-    /// Blocks `j` and `j + 1` (the second may be the padding block).
+    /// A leaf's blocks as `Isa::tri8` takes them: (blocks j and j + 1,
+    /// whether j + 1 is the leaf's too), for j = first, first + 2, ... (one
+    /// pair for the one or two blocks of a leaf; j + 1 may be the padding).
     #[inline(always)]
-    pub(crate) fn pair(&self, j: u32) -> &[Tri4; 2] {
-        let j = j as usize;
-        self.tris[j..j + 2].try_into().expect("two blocks")
+    pub(crate) fn leaf_pairs(&self, leaf: u32) -> impl Iterator<Item = (&[Tri4; 2], bool)> {
+        let (first, count) = wide::leaf_range(leaf);
+        let end = first + count;
+        (first..end).step_by(2).map(move |j| {
+            let pair = self.tris[j as usize..j as usize + 2]
+                .try_into()
+                .expect("two blocks");
+            (pair, j + 1 < end)
+        })
     }
 
     /// Bounds of the triangles that can be hit (`Aabb::INVALID` when none).

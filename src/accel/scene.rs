@@ -437,10 +437,8 @@ impl Scene {
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
                     let mut best = None;
                     walk::<I, _, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
-                        let (first, count) = leaf_range(leaf);
-                        for j in (first..first + count).step_by(2) {
-                            let pair = blas.pair(j);
-                            let (mut mask, t, u, v) = I::tri8(pair, j + 1 < first + count, lr);
+                        for (pair, both) in blas.leaf_pairs(leaf) {
+                            let (mut mask, t, u, v) = I::tri8(pair, both, lr);
                             while mask != 0 {
                                 let k = mask.trailing_zeros() as usize;
                                 mask &= mask - 1;
@@ -488,9 +486,8 @@ impl Scene {
                     let (lo, ld) = m.ray(r.o, r.d);
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
                     walk::<I, _, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
-                        let (first, count) = leaf_range(leaf);
-                        for j in (first..first + count).step_by(2) {
-                            if I::tri8(blas.pair(j), j + 1 < first + count, lr).0 != 0 {
+                        for (pair, both) in blas.leaf_pairs(leaf) {
+                            if I::tri8(pair, both, lr).0 != 0 {
                                 found = true;
                                 return true;
                             }

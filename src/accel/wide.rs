@@ -298,7 +298,11 @@ fn widen_with<N: WideNode, T: Send>(
     if bvh.nodes.is_empty() {
         return (Wide::default(), Vec::new());
     }
-    let (counts, below, slots) = bottom_up(bvh, fill_first, group);
+    // The SAH collapse decides the children itself: no greedy counts.
+    let (counts, below, slots) = match dp {
+        Some(_) => Default::default(),
+        None => bottom_up(bvh, fill_first, group),
+    };
     let cx = Cx {
         bvh,
         fill_first,
@@ -400,7 +404,6 @@ impl<F> Cx<'_, F> {
         if self.is_wide_leaf(b) {
             kids.push(b);
         } else if let Some(dp) = self.dp {
-            let root = &bvh.nodes[b as usize];
             let k = dp.choice[b as usize][WIDTH] as usize;
             dp.expand(bvh, root.first_index, k, kids);
             dp.expand(bvh, root.first_index + 1, WIDTH - k, kids);
