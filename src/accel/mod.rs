@@ -12,12 +12,16 @@
 //! normalised, so a hit distance in instance space is the world distance in
 //! units of the world direction.
 //!
-//! Both levels are built with obvhs (PLOC, reinsertion, SAH leaf collapse)
-//! and then converted to our own layout (`wide.rs`): 8-wide nodes of 96
-//! bytes with child boxes quantised to 8 bits per plane, tested all at once
-//! with AVX2 + FMA (`traverse.rs`, detected once at build, portable fallback
-//! otherwise), BLAS leaves of up to two blocks of 4 triangles in SoA
-//! (precomputed-edge Möller–Trumbore), TLAS leaves of up to 6 instance
+//! Binary trees come from obvhs (for a BLAS its very slow preset: PLOC,
+//! reinsertion, spatial pre-splits; for the TLAS PLOC up to 2^17 instances)
+//! or, for larger TLAS, from our binned SAH builder (`sah.rs`). Both are
+//! then converted to our own 8-wide layout (`wide.rs`): 224-byte
+//! full-precision BLAS nodes chosen by an SAH-optimal collapse, 104-byte
+//! TLAS nodes with child boxes quantised to 8 bits per plane, each node's
+//! eight boxes tested at once with AVX2 + FMA (`traverse.rs`, detected once
+//! at build, portable fallback otherwise), BLAS leaves of up to two blocks
+//! of 4 triangles in SoA tested in one 8-lane pass (precomputed-edge
+//! Möller–Trumbore), TLAS leaves of up to 3 instance
 //! indices. Traversal is ordered (children sorted by entry distance) with a
 //! stack sized from the tree depth. [`reference`] keeps obvhs's own closure
 //! traversal for comparison; [`forest`] makes the synthetic forest the

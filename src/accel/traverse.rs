@@ -313,7 +313,7 @@ impl Isa for Scalar {
         let mut a = [0.0f32; 3];
         let mut b = [0.0f32; 3];
         for axis in 0..3 {
-            a[axis] = super::wide::exp2i(n.exp[axis]) * r.inv[axis];
+            a[axis] = n.scale[axis] * r.inv[axis];
             b[axis] = (n.origin[axis] - r.o[axis]) * r.inv[axis];
         }
         let mut keys = [0u32; 8];
@@ -330,7 +330,7 @@ impl Isa for Scalar {
             keys[k] = (tn.max(0.0).to_bits() & !7) | k as u32;
             mask |= ((tn <= robust(tf) && tn <= r.tmax) as u32) << k;
         }
-        (mask & n.valid as u32, keys)
+        (mask & n.valid() as u32, keys)
     }
 
     #[inline(always)]
@@ -453,26 +453,46 @@ mod avx2 {
         }
     }
 
+    /// The ray's inverse direction and `o * inv`, each axis on all 8 lanes.
+    #[inline(always)]
+    unsafe fn lanes(r: &RayK) -> ([__m256; 3], [__m256; 3]) {
+        unsafe {
+            let inv: __m128 = r.inv.into();
+            let oinv: __m128 = r.oinv.into();
+            let axes = |v: __m128| {
+                [
+                    _mm256_broadcastss_ps(v),
+                    _mm256_broadcastss_ps(_mm_movehdup_ps(v)),
+                    _mm256_broadcastss_ps(_mm_movehl_ps(v, v)),
+                ]
+            };
+            (axes(inv), axes(oinv))
+        }
+    }
+
+    /// Bit k set when child slot k is unused (reference `u32::MAX`).
+    #[inline(always)]
+    unsafe fn unused(child: &[u32; 8]) -> u32 {
+        unsafe {
+            let c = _mm256_loadu_si256(child.as_ptr() as *const __m256i);
+            let eq = _mm256_cmpeq_epi32(c, _mm256_set1_epi32(-1));
+            _mm256_movemask_ps(_mm256_castsi256_ps(eq)) as u32
+        }
+    }
+
     impl Isa for Avx2 {
         #[inline(always)]
         unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
             unsafe {
-                // Header: origin in lanes 0..3, exponents and valid bits in lane 3.
-                let hdr = _mm_loadu_ps(n.origin.as_ptr());
-                let e = _mm_cvtepi8_epi32(_mm_srli_si128::<12>(_mm_castps_si128(hdr)));
-                let scale =
-                    _mm_castsi128_ps(_mm_slli_epi32::<23>(_mm_add_epi32(e, _mm_set1_epi32(127))));
-                let inv: __m128 = r.inv.into();
-                let o: __m128 = r.o.into();
-                // origin + q*s - o, times inv  ==  q*(s*inv) + (origin-o)*inv
-                let a4 = _mm_mul_ps(scale, inv);
-                let b4 = _mm_mul_ps(_mm_sub_ps(hdr, o), inv);
-                let ax = _mm256_broadcastss_ps(a4);
-                let ay = _mm256_broadcastss_ps(_mm_movehdup_ps(a4));
-                let az = _mm256_broadcastss_ps(_mm_movehl_ps(a4, a4));
-                let bx = _mm256_broadcastss_ps(b4);
-                let by = _mm256_broadcastss_ps(_mm_movehdup_ps(b4));
-                let bz = _mm256_broadcastss_ps(_mm_movehl_ps(b4, b4));
+                let ([ix, iy, iz], [ox, oy, oz]) = lanes(r);
+                // origin + q*s - o, times inv  ==  q*(s*inv) + origin*inv - o*inv:
+                // the node's floats broadcast straight from memory.
+                let ax = _mm256_mul_ps(_mm256_broadcast_ss(&n.scale[0]), ix);
+                let ay = _mm256_mul_ps(_mm256_broadcast_ss(&n.scale[1]), iy);
+                let az = _mm256_mul_ps(_mm256_broadcast_ss(&n.scale[2]), iz);
+                let bx = _mm256_fmsub_ps(_mm256_broadcast_ss(&n.origin[0]), ix, ox);
+                let by = _mm256_fmsub_ps(_mm256_broadcast_ss(&n.origin[1]), iy, oy);
+                let bz = _mm256_fmsub_ps(_mm256_broadcast_ss(&n.origin[2]), iz, oz);
                 let base = n.q.as_ptr() as *const u8;
                 let plane = |p: usize| {
                     _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(
@@ -486,21 +506,14 @@ mod avx2 {
                 let z0 = _mm256_fmadd_ps(plane(4), az, bz);
                 let z1 = _mm256_fmadd_ps(plane(5), az, bz);
                 let (mask, keys) = finish(r, [x0, y0, z0], [x1, y1, z1]);
-                (mask & n.valid as u32, keys)
+                (mask & !unused(&n.child), keys)
             }
         }
 
         #[inline(always)]
         unsafe fn node_f(n: &NodeF, r: &RayK) -> (u32, [u32; 8]) {
             unsafe {
-                let inv: __m128 = r.inv.into();
-                let oinv: __m128 = r.oinv.into();
-                let ix = _mm256_broadcastss_ps(inv);
-                let iy = _mm256_broadcastss_ps(_mm_movehdup_ps(inv));
-                let iz = _mm256_broadcastss_ps(_mm_movehl_ps(inv, inv));
-                let ox = _mm256_broadcastss_ps(oinv);
-                let oy = _mm256_broadcastss_ps(_mm_movehdup_ps(oinv));
-                let oz = _mm256_broadcastss_ps(_mm_movehl_ps(oinv, oinv));
+                let ([ix, iy, iz], [ox, oy, oz]) = lanes(r);
                 let plane = |p: usize| _mm256_load_ps(n.b[p].as_ptr());
                 let x0 = _mm256_fmsub_ps(plane(0), ix, ox);
                 let x1 = _mm256_fmsub_ps(plane(1), ix, ox);
@@ -509,14 +522,9 @@ mod avx2 {
                 let z0 = _mm256_fmsub_ps(plane(4), iz, oz);
                 let z1 = _mm256_fmsub_ps(plane(5), iz, oz);
                 let (mask, keys) = finish(r, [x0, y0, z0], [x1, y1, z1]);
-                // Unused slots (reference u32::MAX) have inverted boxes,
-                // which the min/max slab form would not reject by itself.
-                let unused = _mm256_cmpeq_epi32(
-                    _mm256_load_si256(n.child.as_ptr() as *const __m256i),
-                    _mm256_set1_epi32(-1),
-                );
-                let unused = _mm256_movemask_ps(_mm256_castsi256_ps(unused)) as u32;
-                (mask & !unused, keys)
+                // Unused slots have inverted boxes, which the min/max slab
+                // form would not reject by itself.
+                (mask & !unused(&n.child), keys)
             }
         }
 
@@ -864,10 +872,15 @@ mod tests {
         for _ in 0..20000 {
             let mut n = Node {
                 origin: [rnd(&mut r), rnd(&mut r), rnd(&mut r)],
-                exp: [-6, -7, -5],
-                valid: r.random_range(0..=255u32) as u8,
+                scale: [1.0 / 64.0, 1.0 / 128.0, 1.0 / 32.0],
                 q: [[0; 8]; 6],
-                child: [0; 8],
+                child: std::array::from_fn(|_| {
+                    if r.random_range(0..4) == 0 {
+                        u32::MAX
+                    } else {
+                        0
+                    }
+                }),
             };
             for k in 0..8 {
                 for a in 0..3 {
@@ -896,7 +909,7 @@ mod tests {
             // the quantised test (tiny boxes may differ by the rounding of
             // the two slab formulas; these are not tiny).
             let mut nf = <NodeF as crate::accel::wide::WideNode>::empty();
-            for k in (0..8).filter(|k| n.valid & (1 << k) != 0) {
+            for k in (0..8).filter(|k| n.valid() & (1 << k) != 0) {
                 let b = n.child_box(k);
                 nf.child[k] = k as u32;
                 for a in 0..3 {

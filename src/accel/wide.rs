@@ -1,21 +1,28 @@
 //! The wide BVH layout both levels are traversed in.
 //!
-//! obvhs builds a binary BVH (PLOC, reinsertion, SAH leaf collapse); we then
-//! collapse it into 8-wide nodes (repeatedly opening the child with the
-//! largest surface area) and quantise each node's child boxes to 8 bits per
+//! A binary BVH (obvhs, or `sah.rs` for a large TLAS) is collapsed into
+//! 8-wide nodes: for a BLAS by an SAH-optimal dynamic program
+//! ([`widen_sah`]), for the TLAS by repeatedly opening the child with the
+//! largest surface area ([`widen`]). BLAS nodes keep full-precision boxes
+//! ([`NodeF`]); TLAS nodes ([`Node`]) quantise each child box to 8 bits per
 //! plane against the node's own box, with a power-of-two step per axis.
-//! One node is 96 bytes, 32-byte aligned, so it always spans two cache lines:
+//! One node is 104 bytes, 8-byte aligned; the 72 bytes the box test reads
+//! come first and span at most two cache lines:
 //!
 //! | bytes | field |
 //! |---|---|
 //! | 0..12 | `origin`: the node box's minimum corner (f32 x3) |
-//! | 12..15 | `exp`: per-axis step `2^exp` (i8 x3) |
-//! | 15 | `valid`: bit k set when child slot k is used |
-//! | 16..64 | `q[plane][child]`: planes lo_x hi_x lo_y hi_y lo_z hi_z (u8 x8 each) |
-//! | 64..96 | `child[k]`: a [`ChildRef`] |
+//! | 12..24 | `scale`: per-axis step, a power of two (f32 x3) |
+//! | 24..72 | `q[plane][child]`: planes lo_x hi_x lo_y hi_y lo_z hi_z (u8 x8 each) |
+//! | 72..104 | `child[k]`: a [`ChildRef`], `u32::MAX` for an unused slot |
 //!
-//! Quantised boxes are conservative: `origin + q_lo*2^exp <= min` and
-//! `origin + q_hi*2^exp >= max` hold in f32.
+//! The step is stored as a float, not as an exponent byte: the test then
+//! broadcasts it straight from memory, where decoding an exponent put four
+//! more instructions on the path from the node's load to its child mask
+//! (1.04-1.05x on the bench forest for 0.8 more bytes per instance).
+//!
+//! Quantised boxes are conservative: `origin + q_lo*scale <= min` and
+//! `origin + q_hi*scale >= max` hold in f32.
 //!
 //! A child reference is a `u32`: bit 31 clear is an inner node index; bit
 //! 31 set is a leaf with bits 28..31 = count-1 (1..=8) and bits 0..28 = the
@@ -33,16 +40,29 @@ pub(crate) const MAX_FIRST: u32 = (1 << 28) - 1;
 pub(crate) const INLINE_STACK: usize = 256;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[repr(C, align(32))]
+#[repr(C, align(8))]
 pub(crate) struct Node {
     pub origin: [f32; 3],
-    pub exp: [i8; 3],
-    pub valid: u8,
+    /// Per-axis step, a power of two.
+    pub scale: [f32; 3],
     pub q: [[u8; WIDTH]; 6],
+    /// `u32::MAX` for an unused slot.
     pub child: [u32; WIDTH],
 }
 
-const _: () = assert!(std::mem::size_of::<Node>() == 96);
+const _: () = assert!(std::mem::size_of::<Node>() == 104);
+
+impl Node {
+    /// Bit k set when child slot k is used.
+    #[inline(always)]
+    pub fn valid(&self) -> u8 {
+        let mut v = 0;
+        for (k, &c) in self.child.iter().enumerate() {
+            v |= ((c != u32::MAX) as u8) << k;
+        }
+        v
+    }
+}
 
 #[inline(always)]
 pub(crate) fn is_leaf(r: u32) -> bool {
@@ -104,7 +124,7 @@ impl WideNode for Node {
         Node::quantise(children)
     }
     fn valid(&self) -> u8 {
-        self.valid
+        Node::valid(self)
     }
     fn child_mut(&mut self, k: usize) -> &mut u32 {
         &mut self.child[k]
@@ -182,8 +202,7 @@ impl Node {
         }
         Node {
             origin: [0.0; 3],
-            exp: [0; 3],
-            valid: 0,
+            scale: [0.0; 3],
             q,
             child: [u32::MAX; WIDTH],
         }
@@ -209,8 +228,8 @@ impl Node {
                 e += 1;
             }
             n.origin[axis] = lo;
-            n.exp[axis] = e as i8;
             let s = exp2i(e as i8);
+            n.scale[axis] = s;
             let inv_s = 1.0 / s; // exact: a power of two
             for (k, (b, _)) in children.iter().enumerate() {
                 let mut ql = ((b.min[axis] - lo) * inv_s).floor().clamp(0.0, 255.0) as u32;
@@ -228,7 +247,6 @@ impl Node {
         }
         for (k, (_, r)) in children.iter().enumerate() {
             n.child[k] = *r;
-            n.valid |= 1 << k;
         }
         n
     }
@@ -237,7 +255,7 @@ impl Node {
     pub fn child_box(&self, k: usize) -> Aabb {
         let mut b = Aabb::INVALID;
         for axis in 0..3 {
-            let s = exp2i(self.exp[axis]);
+            let s = self.scale[axis];
             b.min[axis] = self.origin[axis] + self.q[2 * axis][k] as f32 * s;
             b.max[axis] = self.origin[axis] + self.q[2 * axis + 1][k] as f32 * s;
         }
@@ -832,7 +850,7 @@ mod tests {
             kids.push((Aabb::new(min, max), k));
         }
         let n = Node::quantise(&kids);
-        assert_eq!(n.valid, 0xff);
+        assert_eq!(n.valid(), 0xff);
         for (k, (b, r)) in kids.iter().enumerate() {
             let q = n.child_box(k);
             assert!(
@@ -845,7 +863,7 @@ mod tests {
             assert_eq!(n.child[k], *r);
         }
         let partial = Node::quantise(&kids[..3]);
-        assert_eq!(partial.valid, 0b111);
+        assert_eq!(partial.valid(), 0b111);
     }
 
     #[test]
