@@ -13,7 +13,7 @@
 //! Instances are stored as two arrays: the 48-byte instance-from-world
 //! matrix by columns (16-byte aligned, what traversal reads) and a `u16`
 //! BLAS index each, so a record is 50 bytes; with the TLAS nodes and its
-//! index array a forest takes about 62 bytes per instance all in.
+//! index array a forest takes 62-64 bytes per instance all in.
 
 use std::mem::MaybeUninit;
 
@@ -30,11 +30,12 @@ use super::{Blas, Hit, Instance};
 use crate::geometry::primitives::Analytic;
 
 /// Instances per TLAS leaf at most. obvhs's PLOC pairs instances first,
-/// so on a uniform forest three gives the same tree as two (63 bytes per
+/// so on a uniform forest three gives the same tree as two (64 bytes per
 /// instance, as fast as one instance per leaf); where sizes mix (grass
 /// tufts beside trees) it also takes the subtrees of three that two would
-/// split into a pair and a single leaf: the stress ecosystem goes from
-/// 65.1 to 61.8 bytes per instance, the default forest from 65.6 to 62.5.
+/// split into a pair and a single leaf: the stress ecosystem went from
+/// 65.1 to 61.8 bytes per instance, the default forest from 65.6 to 62.5
+/// (with 96-byte nodes; the 104-byte ones add about 0.8).
 /// Four (pairs of pairs) traced 1.8x slower on the bench sweep at 10^6;
 /// obvhs's SAH collapse to six (the first layout) entered twice as many
 /// instances per ray.
