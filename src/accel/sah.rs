@@ -10,6 +10,8 @@
 //! Subtrees are built in parallel (rayon) into disjoint node ranges, so the
 //! tree is the same whatever the thread count.
 
+use std::mem::MaybeUninit;
+
 use glam::Vec3A;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::{Bvh2, node::Bvh2Node};
@@ -34,13 +36,30 @@ pub(crate) fn build(mut leaves: Vec<Bvh2Node>) -> Bvh2 {
     if n == 0 {
         return bvh;
     }
-    let mut nodes = vec![Bvh2Node::new(Aabb::INVALID, 0, 0); 2 * n - 1];
+    // Uninitialised: every slot is written exactly once below (the root
+    // here, each inner node's two children by `subtree`), so filling it
+    // first would only add a serial pass over 2n nodes (640 MB at 10^7
+    // instances, each page faulted in by one thread).
+    let mut nodes: Vec<MaybeUninit<Bvh2Node>> = Vec::with_capacity(2 * n - 1);
+    // SAFETY: MaybeUninit needs no initialisation; the capacity is there.
+    unsafe { nodes.set_len(2 * n - 1) };
     let (root, rest) = nodes.split_at_mut(1);
     let cb = centre_bounds(&leaves);
     let (node, depth) = subtree(&mut leaves, cb, rest, 1, 0);
-    root[0] = node;
+    root[0].write(node);
     bvh.primitive_indices = leaves.iter().map(|l| l.first_index).collect();
-    bvh.nodes = nodes;
+    let mut nodes = std::mem::ManuallyDrop::new(nodes);
+    // SAFETY: all 2n - 1 slots are initialised (see above; `subtree` writes
+    // the 2(m - 1) nodes of every m-item subtree), and MaybeUninit<T> has
+    // T's layout, so the buffer is a valid Vec<Bvh2Node> of the same
+    // length and capacity.
+    bvh.nodes = unsafe {
+        Vec::from_raw_parts(
+            nodes.as_mut_ptr() as *mut Bvh2Node,
+            nodes.len(),
+            nodes.capacity(),
+        )
+    };
     bvh.max_depth = depth.max(obvhs::bvh2::DEFAULT_MAX_STACK_DEPTH);
     bvh
 }
@@ -52,7 +71,7 @@ pub(crate) fn build(mut leaves: Vec<Bvh2Node>) -> Bvh2 {
 fn subtree(
     items: &mut [Bvh2Node],
     cb: Aabb,
-    out: &mut [Bvh2Node],
+    out: &mut [MaybeUninit<Bvh2Node>],
     base: usize,
     lo: usize,
 ) -> (Bvh2Node, usize) {
@@ -77,8 +96,8 @@ fn subtree(
         )
     };
     let aabb = l.aabb.union(&r.aabb);
-    pair[0] = l;
-    pair[1] = r;
+    pair[0].write(l);
+    pair[1].write(r);
     (Bvh2Node::new(aabb, 0, base as u32), 1 + dl.max(dr))
 }
 

@@ -249,9 +249,16 @@ impl Scene {
         drop(instances);
         // Instances that can never be hit are left out.
         let count = leaves.len();
-        leaves.retain(|n| n.aabb.min.x <= n.aabb.max.x);
+        let hittable = |n: &Bvh2Node| n.aabb.min.x <= n.aabb.max.x;
+        if !leaves.par_iter().all(hittable) {
+            leaves.retain(hittable);
+        }
         let skipped = count - leaves.len();
-        let bounds = leaves.iter().fold(Aabb::INVALID, |a, n| a.union(&n.aabb));
+        // Min and max only: the same box for any split of the work.
+        let bounds = leaves
+            .par_iter()
+            .map(|n| n.aabb)
+            .reduce(|| Aabb::INVALID, |a, b| a.union(&b));
         let (tlas, tlas_ids) = if leaves.is_empty() {
             (Wide::default(), Vec::new())
         } else {
