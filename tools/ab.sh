@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # A/B timing of two builds on this shared 2-core VM, by hand (CI never runs it).
 #
-#   tools/ab.sh probe  OLD NEW [rounds] [instances]   # examples/traversal_probe binaries
+#   tools/ab.sh probe  OLD NEW [rounds] [instances]   # examples/traversal_probe binaries,
+#                                                     # each BIN or BIN:CONFIG (default avx2;
+#                                                     # e.g. fast, balanced, high)
 #   tools/ab.sh render OLD NEW [rounds]               # benches/render binaries (--bench)
 #
 # Each core runs the two binaries one after the other, one thread each, core 0
@@ -23,10 +25,12 @@ new=$3
 rounds=${4:-6}
 n=${5:-100000}
 out=$(mktemp -d)
-one() { # core binary -> prints "order value" lines
+one() { # core binary[:config] -> prints "order value" lines
     if [ "$mode" = probe ]; then
-        RAYON_NUM_THREADS=1 taskset -c "$1" "$2" "$n" avx2 2>&1 |
-            grep -E "avx2 +(random|coherent)" | awk '{sub(":", "", $2); print $2, $3}'
+        local bin=${2%%:*} cfg=avx2
+        [ "$bin" = "$2" ] || cfg=${2#*:}
+        RAYON_NUM_THREADS=1 taskset -c "$1" "$bin" "$n" "$cfg" 2>&1 |
+            grep -E "^ *$cfg +(random|coherent)" | awk '{sub(":", "", $2); print $2, $3}'
     else
         SYLVA_RENDER_DIV=${SYLVA_RENDER_DIV:-2} RAYON_NUM_THREADS=1 taskset -c "$1" "$2" --bench 2>&1 |
             grep -oE "[0-9.]+ CPU-s per M" | head -1 | awk '{print "render", 1 / $1}'
