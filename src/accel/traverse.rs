@@ -486,7 +486,12 @@ mod avx2 {
             unsafe {
                 let ([ix, iy, iz], [ox, oy, oz]) = lanes(r);
                 // origin + q*s - o, times inv  ==  q*(s*inv) + origin*inv - o*inv:
-                // the node's floats broadcast straight from memory.
+                // the node's floats broadcast straight from memory. The
+                // offset now rounds relative to |o * inv| rather than to the
+                // distance (an ulp or two of the ray origin's coordinates);
+                // the instance boxes under these nodes are padded by at least
+                // 4 ulps of their coordinates (`scene::transform_box`), so
+                // that rounding never culls a box the ray touches.
                 let ax = _mm256_mul_ps(_mm256_broadcast_ss(&n.scale[0]), ix);
                 let ay = _mm256_mul_ps(_mm256_broadcast_ss(&n.scale[1]), iy);
                 let az = _mm256_mul_ps(_mm256_broadcast_ss(&n.scale[2]), iz);

@@ -19,7 +19,7 @@
 //! The step is stored as a float, not as an exponent byte: the test then
 //! broadcasts it straight from memory, where decoding an exponent put four
 //! more instructions on the path from the node's load to its child mask
-//! (1.04-1.05x on the bench forest for 0.8 more bytes per instance).
+//! (1.01-1.05x on the bench forest for 0.8 more bytes per instance).
 //!
 //! Quantised boxes are conservative: `origin + q_lo*scale <= min` and
 //! `origin + q_hi*scale >= max` hold in f32.
