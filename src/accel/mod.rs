@@ -50,7 +50,8 @@ pub use blas::{Blas, HIGH_QUALITY_TRIANGLES};
 pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
 pub use scene::{
-    MAX_BLAS, MemoryReport, SAH_MIN_INSTANCES, Scene, TLAS_LEAF_INSTANCES, TlasOptions, TlasQuality,
+    MAX_BLAS, MAX_INSTANCES, MemoryReport, SAH_MIN_INSTANCES, Scene, TLAS_LEAF_INSTANCES,
+    TlasOptions, TlasQuality,
 };
 pub use traverse::TraversalCounts;
 

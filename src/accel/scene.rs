@@ -44,6 +44,11 @@ pub const TLAS_LEAF_INSTANCES: u32 = 3;
 /// Most BLAS a scene can hold (the per-instance index is a `u16`).
 pub const MAX_BLAS: usize = u16::MAX as usize;
 
+/// Most instances a scene can hold: TLAS leaf references address
+/// 2^28 - 1 slots of the instance-index array (about 17 GB of records and
+/// TLAS at that count).
+pub const MAX_INSTANCES: usize = wide::MAX_FIRST as usize;
+
 /// Above this many instances [`TlasQuality::Balanced`] and
 /// [`TlasQuality::High`] build the TLAS top-down with binned SAH
 /// (`accel::sah`) instead of obvhs's PLOC. On the bench forest PLOC's tree
@@ -206,8 +211,8 @@ impl Scene {
     /// Builds with explicit TLAS options.
     ///
     /// # Panics
-    /// With more than [`MAX_BLAS`] BLAS (the scene builder reports that as
-    /// an error first).
+    /// With more than [`MAX_BLAS`] BLAS or [`MAX_INSTANCES`] instances (the
+    /// scene builder reports both as errors first).
     pub fn build_with(
         blas: Vec<Blas>,
         instances: Vec<Instance>,
@@ -215,6 +220,10 @@ impl Scene {
         options: TlasOptions,
     ) -> Scene {
         assert!(blas.len() <= MAX_BLAS, "more than {MAX_BLAS} BLAS");
+        assert!(
+            instances.len() <= MAX_INSTANCES,
+            "more than {MAX_INSTANCES} instances"
+        );
         let (params, self_fill) = (options.build, options.fill_nodes_first);
         // PLOC's leaf nodes straight from the instances, in parallel: world
         // boxes from the BLAS root's child boxes (tight under rotation), the
@@ -278,8 +287,8 @@ impl Scene {
             })
         };
         assert!(
-            tlas_ids.len() <= wide::MAX_FIRST as usize,
-            "more than 2^28 instances"
+            tlas_ids.len() <= MAX_INSTANCES,
+            "more than {MAX_INSTANCES} instances"
         );
         let analytic_boxes: Vec<Aabb> = analytic.iter().map(|a| a.aabb()).collect();
         let bounds = analytic_boxes.iter().fold(bounds, |a, b| a.union(b));

@@ -544,16 +544,7 @@ pub fn build(
     }
 
     lap(&mut report, "level of detail and BLAS");
-    if blases.len() > accel::MAX_BLAS {
-        return Err(SceneError::Invalid {
-            path: scene.path.clone(),
-            message: format!(
-                "{} prototype meshes and LOD levels; at most {} fit (fewer [[mesh]] tables, species variants or [lod] levels)",
-                blases.len(),
-                accel::MAX_BLAS
-            ),
-        });
-    }
+    check_counts(&scene.path, blases.len(), instances.len())?;
     let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
     let accel = accel::Scene::build_with(
         blases,
@@ -670,5 +661,54 @@ impl TransformDesc {
             Some(Scale::Axes(a)) => Vec3::from(a),
         };
         Ok(Affine3A::from_scale_rotation_translation(s, rot, t))
+    }
+}
+
+/// What the acceleration structure can hold: at most [`accel::MAX_BLAS`]
+/// prototype levels and [`accel::MAX_INSTANCES`] instances.
+fn check_counts(path: &Path, blases: usize, instances: usize) -> Result<(), SceneError> {
+    let message = if blases > accel::MAX_BLAS {
+        format!(
+            "{blases} prototype meshes and LOD levels; at most {} fit (fewer [[mesh]] tables, species variants or [lod] levels)",
+            accel::MAX_BLAS
+        )
+    } else if instances > accel::MAX_INSTANCES {
+        format!(
+            "{instances} instances; a scene holds at most {} (fewer or smaller [[instances]] sets, a smaller terrain or a lower density)",
+            accel::MAX_INSTANCES
+        )
+    } else {
+        return Ok(());
+    };
+    Err(SceneError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_beyond_the_acceleration_structure_are_errors_naming_the_file() {
+        let path = Path::new("ecosystems/huge.toml");
+        assert!(check_counts(path, accel::MAX_BLAS, accel::MAX_INSTANCES).is_ok());
+        let e = check_counts(path, accel::MAX_BLAS + 1, 10)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("ecosystems/huge.toml: 65536 prototype meshes"),
+            "{e}"
+        );
+        let e = check_counts(path, 3, accel::MAX_INSTANCES + 1)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with(
+                "ecosystems/huge.toml: 268435456 instances; a scene holds at most 268435455"
+            ),
+            "{e}"
+        );
     }
 }
