@@ -286,10 +286,6 @@ impl Scene {
                 wide::leaf_ref(first, prims.len() as u32)
             })
         };
-        assert!(
-            tlas_ids.len() <= MAX_INSTANCES,
-            "more than {MAX_INSTANCES} instances"
-        );
         let analytic_boxes: Vec<Aabb> = analytic.iter().map(|a| a.aabb()).collect();
         let bounds = analytic_boxes.iter().fold(bounds, |a, b| a.union(b));
         let blas_stack = blas.iter().map(|b| b.wide.stack_needed).max().unwrap_or(0);

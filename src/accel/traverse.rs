@@ -347,9 +347,9 @@ impl Isa for Scalar {
                 tf = tf.min(t0.max(t1));
             }
             keys[k] = (tn.max(0.0).to_bits() & !7) | k as u32;
-            mask |= ((tn <= robust(tf) && tn <= r.tmax && n.child[k] != u32::MAX) as u32) << k;
+            mask |= ((tn <= robust(tf) && tn <= r.tmax) as u32) << k;
         }
-        (mask, keys)
+        (mask & super::wide::used_slots(&n.child) as u32, keys)
     }
 
     #[inline(always)]

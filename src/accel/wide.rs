@@ -56,12 +56,19 @@ impl Node {
     /// Bit k set when child slot k is used.
     #[inline(always)]
     pub fn valid(&self) -> u8 {
-        let mut v = 0;
-        for (k, &c) in self.child.iter().enumerate() {
-            v |= ((c != u32::MAX) as u8) << k;
-        }
-        v
+        used_slots(&self.child)
     }
+}
+
+/// Bit k set when child reference k is not `u32::MAX`, the unused-slot
+/// mark of both node layouts.
+#[inline(always)]
+pub(crate) fn used_slots(child: &[u32; WIDTH]) -> u8 {
+    let mut v = 0;
+    for (k, &c) in child.iter().enumerate() {
+        v |= ((c != u32::MAX) as u8) << k;
+    }
+    v
 }
 
 #[inline(always)]
@@ -174,11 +181,7 @@ impl WideNode for NodeF {
         n
     }
     fn valid(&self) -> u8 {
-        let mut v = 0;
-        for k in 0..WIDTH {
-            v |= ((self.b[0][k] <= self.b[1][k]) as u8) << k;
-        }
-        v
+        used_slots(&self.child)
     }
     fn child_mut(&mut self, k: usize) -> &mut u32 {
         &mut self.child[k]
