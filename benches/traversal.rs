@@ -4,7 +4,9 @@
 //! hit, rayon on 2 threads. Compares obvhs's closure traversal (the
 //! baseline of OBVHS.md section 8) with our wide layout, step by step.
 //!
-//! `cargo bench --bench traversal` (criterion prints Melem/s = Mrays/s).
+//! `cargo bench --bench traversal` (criterion prints Melem/s = Mrays/s);
+//! `SYLVA_BENCH_EYE=0.37,0.41` moves the eye off the centre of the square
+//! (`sylva::accel::forest::bench_eye`).
 
 use std::time::Duration;
 
@@ -66,23 +68,27 @@ fn traversal(c: &mut Criterion) {
             },
             fill_nodes_first: fill,
             sah_above: usize::MAX,
+            ..TlasOptions::default()
         };
         Scene::build_with(blas.clone(), f.instances.clone(), vec![], options)
     };
     let fast1 = with(obvhs::BvhBuildParams::fast_build(), 1, false);
     let slow1 = with(obvhs::BvhBuildParams::slow_build(), 1, false);
-    // `--tlas fast`: the SAH TLAS at any size (what instance counts above
-    // 2^17 get by default).
-    let large = Scene::build_with(
+    // The PLOC TLAS of the default up to 2^17 instances until the sixth
+    // session (the default is SAH at every size now).
+    let ploc = Scene::build_with(
         blas.clone(),
         f.instances.clone(),
         vec![],
-        TlasOptions::with_quality(sylva::accel::TlasQuality::Fast),
+        TlasOptions {
+            sah_above: usize::MAX,
+            ..TlasOptions::default()
+        },
     );
     let wide4 = Scene::build(blas.clone(), f.instances.clone(), vec![]);
     let m = wide4.memory();
     eprintln!(
-        "forest: {} instances, {} unique / {} effective triangles, avx2 {}; B/instance (record + TLAS): default {:.1}, fast leaf1 {:.1}, slow leaf1 {:.1}, SAH TLAS {:.1}",
+        "forest: {} instances, {} unique / {} effective triangles, avx2 {}; B/instance (record + TLAS): default {:.1}, fast leaf1 {:.1}, slow leaf1 {:.1}, PLOC TLAS {:.1}",
         m.instances,
         m.unique_triangles,
         m.effective_triangles,
@@ -90,7 +96,7 @@ fn traversal(c: &mut Criterion) {
         m.bytes_per_instance(),
         fast1.memory().bytes_per_instance(),
         slow1.memory().bytes_per_instance(),
-        large.memory().bytes_per_instance(),
+        ploc.memory().bytes_per_instance(),
     );
     let hits = pool.install(|| count(&coherent, |r| wide4.intersect(r).is_hit()));
     let ref_hits = pool.install(|| count(&coherent, |r| reference.intersect(r).is_hit()));
@@ -119,9 +125,7 @@ fn traversal(c: &mut Criterion) {
             slow1.intersect(r).is_hit()
         });
         run("b4_wide_avx2_default", &|r| wide4.intersect(r).is_hit());
-        run("b5_wide_avx2_large_preset", &|r| {
-            large.intersect(r).is_hit()
-        });
+        run("b5_wide_avx2_ploc_tlas", &|r| ploc.intersect(r).is_hit());
         run("c_wide_avx2_anyhit_default", &|r| wide4.occluded(r));
     }
     g.finish();

@@ -627,12 +627,19 @@ fn traversal_counts_follow_the_work_done() {
 #[test]
 fn tlas_qualities_give_the_same_hits() {
     use sylva::accel::{SAH_MIN_INSTANCES, TlasOptions, TlasQuality};
-    // Fast builds with SAH at every size, the others above the threshold.
-    assert_eq!(TlasOptions::with_quality(TlasQuality::Fast).sah_above, 0);
-    assert_eq!(TlasOptions::default().sah_above, SAH_MIN_INSTANCES);
+    // Fast and Balanced build with SAH at every size (Fast on a smaller
+    // sample), High with PLOC up to the threshold.
+    let fast = TlasOptions::with_quality(TlasQuality::Fast);
+    assert_eq!((fast.sah_above, TlasOptions::default().sah_above), (0, 0));
+    assert!(fast.sah_sample < TlasOptions::default().sah_sample);
+    assert_eq!(
+        TlasOptions::with_quality(TlasQuality::High).sah_above,
+        SAH_MIN_INSTANCES
+    );
     assert_eq!(TlasQuality::from_name("high"), Some(TlasQuality::High));
     assert_eq!(TlasQuality::from_name("best"), None);
-    // Three builds of one instance set: different trees, the same answers.
+    // Three builds of one instance set (PLOC; SAH binning every instance;
+    // SAH binning samples of 16 to 32): different trees, the same answers.
     let mut rng = Pcg64Mcg::seed_from_u64(9);
     let meshes: Vec<_> = (0..2)
         .map(|i| random_mesh(&mut rng, 150 + 100 * i, 0.15))
@@ -641,17 +648,18 @@ fn tlas_qualities_give_the_same_hits() {
     let instances: Vec<Instance> = (0..400)
         .map(|i| Instance::new(&random_affine(&mut rng, 6.0), (i % 2) as u32).unwrap())
         .collect();
-    let scenes: Vec<Scene> = [TlasQuality::Fast, TlasQuality::Balanced, TlasQuality::High]
-        .into_iter()
-        .map(|q| {
-            Scene::build_with(
-                blas.clone(),
-                instances.clone(),
-                vec![],
-                TlasOptions::with_quality(q),
-            )
-        })
-        .collect();
+    let sampled = TlasOptions {
+        sah_sample: 16,
+        ..fast
+    };
+    let scenes: Vec<Scene> = [
+        TlasOptions::with_quality(TlasQuality::High),
+        TlasOptions::default(),
+        sampled,
+    ]
+    .into_iter()
+    .map(|o| Scene::build_with(blas.clone(), instances.clone(), vec![], o))
+    .collect();
     let mut hits = 0;
     for _ in 0..2000 {
         let ray = random_ray(&mut rng, 6.0);

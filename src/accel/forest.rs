@@ -187,10 +187,35 @@ pub fn bench_forest(n: usize) -> BenchForest {
 
 /// The bench's 1000 x 1000 pinhole rays over a forest of side `side`, from
 /// eye height at the centre (60 degree fov), as (coherent scanline order,
-/// shuffled with seed 7).
+/// shuffled with seed 7). `SYLVA_BENCH_EYE=fx,fz` puts the eye at
+/// `(fx * side, 1.7, fz * side)` instead (see [`bench_eye`]).
 pub fn bench_rays(side: f32) -> (Vec<Ray>, Vec<Ray>) {
-    let eye = Vec3::new(side / 2.0, 1.7, side / 2.0);
+    let (fx, fz) = bench_eye();
+    let eye = Vec3::new(fx * side, 1.7, fz * side);
     let coherent = camera_rays(1000, 1000, eye, eye + Vec3::new(1.0, 0.05, 0.3), 60.0);
     let random = shuffled(&coherent, 7);
     (coherent, random)
+}
+
+/// Where the bench eye stands, as fractions of the square's side: (0.5,
+/// 0.5), or `SYLVA_BENCH_EYE=fx,fz`.
+///
+/// The centre is a hard place for any median-like TLAS build: the first
+/// split planes of a uniform square pass through it, so the trees nearest
+/// the eye sit in different subtrees at several levels and every ray
+/// descends into more of them. On the 10^5 forest, with the seventh
+/// session's SAH TLAS, a ray from the centre visits 19.8 TLAS nodes, one
+/// from (0.37, 0.41) 9.8. Figures from both places are in the README.
+pub fn bench_eye() -> (f32, f32) {
+    let parse = |v: String| -> Option<(f32, f32)> {
+        let (a, b) = v.split_once(',')?;
+        let (x, z) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
+        ((0.0..=1.0).contains(&x) && (0.0..=1.0).contains(&z)).then_some((x, z))
+    };
+    match std::env::var("SYLVA_BENCH_EYE") {
+        Ok(v) => parse(v.clone()).unwrap_or_else(|| {
+            panic!("SYLVA_BENCH_EYE={v}: expected two fractions in 0..1, like 0.37,0.41")
+        }),
+        Err(_) => (0.5, 0.5),
+    }
 }

@@ -6,7 +6,12 @@
 //! Each split tries 32 bins on all three centroid axes and keeps the plane
 //! with the least `area(L) * n(L) + area(R) * n(R)`; sets of at most 64
 //! items are sorted along their longest centroid axis and split at the best
-//! plane between neighbours. Leaves hold one item.
+//! plane between neighbours. Leaves hold one item. Sets of more than twice
+//! `sample` items are binned on an evenly strided sample of `sample` to
+//! `2 * sample` of them (the partition still places every item): on the
+//! bench forest at 10^6 instances a sample of 2^15 gives the same per-ray
+//! work as binning every item (TLAS nodes, instances, BLAS nodes and
+//! triangles per ray within 3%), and takes 0.4-0.5 s off the 10^7 build.
 //! Subtrees are built in parallel (rayon) into disjoint node ranges, so the
 //! tree is the same whatever the thread count.
 
@@ -25,12 +30,18 @@ const PARALLEL: usize = 4096;
 /// millions of nodes near the leaves (6.2 s with bins all the way down,
 /// 5.0-5.3 s from 16 items, 4.7 s from 64; the same per-ray work).
 const SMALL: usize = 64;
-/// Sets at least this large are binned in parallel chunks.
+/// The sample [`build`] bins large sets on by default (see the module doc).
+pub(crate) const SAMPLE: usize = 1 << 15;
+/// Sets at least this large are binned in parallel chunks (when not
+/// sampled).
 const PARALLEL_BINNING: usize = 1 << 16;
 
 /// A BVH whose leaf `k` (in `primitive_indices` order) is one of `leaves`
-/// (`first_index` = the item's id, kept in `primitive_indices`).
-pub(crate) fn build(mut leaves: Vec<Bvh2Node>) -> Bvh2 {
+/// (`first_index` = the item's id, kept in `primitive_indices`); sets of
+/// more than `2 * sample` items are binned on a sample (`usize::MAX`:
+/// never).
+pub(crate) fn build(mut leaves: Vec<Bvh2Node>, sample: usize) -> Bvh2 {
+    let sample = sample.max(1);
     let n = leaves.len();
     let mut bvh = Bvh2::default();
     if n == 0 {
@@ -45,7 +56,7 @@ pub(crate) fn build(mut leaves: Vec<Bvh2Node>) -> Bvh2 {
     unsafe { nodes.set_len(2 * n - 1) };
     let (root, rest) = nodes.split_at_mut(1);
     let cb = centre_bounds(&leaves);
-    let (node, depth) = subtree(&mut leaves, cb, rest, 1, 0);
+    let (node, depth) = subtree(&mut leaves, cb, rest, 1, 0, sample);
     root[0].write(node);
     bvh.primitive_indices = leaves.iter().map(|l| l.first_index).collect();
     let mut nodes = std::mem::ManuallyDrop::new(nodes);
@@ -74,25 +85,26 @@ fn subtree(
     out: &mut [MaybeUninit<Bvh2Node>],
     base: usize,
     lo: usize,
+    sample: usize,
 ) -> (Bvh2Node, usize) {
     let m = items.len();
     if m == 1 {
         return (Bvh2Node::new(items[0].aabb, 1, lo as u32), 1);
     }
-    let (left, cl, cr) = split(items, cb);
+    let (left, cl, cr) = split(items, cb, sample);
     let (l_items, r_items) = items.split_at_mut(left);
     let (pair, rest) = out.split_at_mut(2);
     let (l_out, r_out) = rest.split_at_mut(2 * (left - 1));
     let (l_base, r_base) = (base + 2, base + 2 + 2 * (left - 1));
     let ((l, dl), (r, dr)) = if m >= PARALLEL {
         rayon::join(
-            || subtree(l_items, cl, l_out, l_base, lo),
-            || subtree(r_items, cr, r_out, r_base, lo + left),
+            || subtree(l_items, cl, l_out, l_base, lo, sample),
+            || subtree(r_items, cr, r_out, r_base, lo + left, sample),
         )
     } else {
         (
-            subtree(l_items, cl, l_out, l_base, lo),
-            subtree(r_items, cr, r_out, r_base, lo + left),
+            subtree(l_items, cl, l_out, l_base, lo, sample),
+            subtree(r_items, cr, r_out, r_base, lo + left, sample),
         )
     };
     let aabb = l.aabb.union(&r.aabb);
@@ -116,9 +128,10 @@ impl Bins {
         }
     }
 
-    /// Bins `items` by centroid (one pass: each centroid once, all axes).
-    fn fill(&mut self, items: &[Bvh2Node], min: Vec3A, scale: Vec3A) {
-        for it in items {
+    /// Bins every `step`-th item of `items` from the first by centroid (one
+    /// pass: each centroid once, all axes).
+    fn fill(&mut self, items: &[Bvh2Node], step: usize, min: Vec3A, scale: Vec3A) {
+        for it in items.iter().step_by(step) {
             let b = bin3(it, min, scale);
             for (axis, &k) in b.iter().enumerate() {
                 self.counts[axis][k] += 1;
@@ -171,10 +184,12 @@ fn centre_bounds(items: &[Bvh2Node]) -> Aabb {
 /// Partitions `items` (centroid bounds `cb`) by the best binned SAH plane
 /// and returns the size of the left part (1..len) and both parts'
 /// centroid bounds (gathered while partitioning, so no extra pass). Falls
-/// back to the median by index when all centroids coincide. Large sets are
-/// binned in parallel chunks (the sums are exact integer counts and box
-/// unions, so the result does not depend on the chunking).
-fn split(items: &mut [Bvh2Node], cb: Aabb) -> (usize, Aabb, Aabb) {
+/// back to the median by index when all centroids coincide. Sets of more
+/// than `2 * sample` items are binned on every `len / sample`-th item;
+/// smaller ones of [`PARALLEL_BINNING`] or more in parallel chunks (the
+/// sums are exact integer counts and box unions, so neither depends on the
+/// thread count).
+fn split(items: &mut [Bvh2Node], cb: Aabb, sample: usize) -> (usize, Aabb, Aabb) {
     let m = items.len();
     if m <= SMALL {
         return split_small(items, cb);
@@ -200,19 +215,23 @@ fn split(items: &mut [Bvh2Node], cb: Aabb) -> (usize, Aabb, Aabb) {
             BINS as f32 / ext.z
         },
     );
-    let bins = if m >= PARALLEL_BINNING {
+    let step = (m / sample).max(1);
+    // The items binned: each nonempty bin holds at least one real item, so
+    // a plane with binned items on both sides leaves no side empty.
+    let binned = m.div_ceil(step);
+    let bins = if step == 1 && m >= PARALLEL_BINNING {
         use rayon::prelude::*;
         items
             .par_chunks(PARALLEL_BINNING / 2)
             .map(|c| {
                 let mut b = Bins::new();
-                b.fill(c, cb.min, scale);
+                b.fill(c, 1, cb.min, scale);
                 b
             })
             .reduce(Bins::new, |a, b| a.merge(&b))
     } else {
         let mut b = Bins::new();
-        b.fill(items, cb.min, scale);
+        b.fill(items, step, cb.min, scale);
         b
     };
     let mut best = (f32::INFINITY, 0usize, 0usize); // cost, axis, bins left of the plane
@@ -232,10 +251,10 @@ fn split(items: &mut [Bvh2Node], cb: Aabb) -> (usize, Aabb, Aabb) {
         for k in 1..BINS {
             acc = acc.union(&boxes[k - 1]);
             nl += counts[k - 1] as usize;
-            if nl == 0 || nl == m {
+            if nl == 0 || nl == binned {
                 continue;
             }
-            let cost = acc.half_area() * nl as f32 + right_area[k] * (m - nl) as f32;
+            let cost = acc.half_area() * nl as f32 + right_area[k] * (binned - nl) as f32;
             if cost < best.0 {
                 best = (cost, axis, k);
             }
@@ -296,12 +315,24 @@ mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
 
+    /// Sum of the inner nodes' surface areas over the root's.
+    fn sah_cost(b: &Bvh2) -> f64 {
+        let root = b.nodes[0].aabb.half_area() as f64;
+        b.nodes
+            .iter()
+            .filter(|n| !n.is_leaf())
+            .map(|n| n.aabb.half_area() as f64 / root)
+            .sum()
+    }
+
     /// Every item in exactly one leaf, every box the union of its children's,
     /// siblings adjacent, 2n - 1 nodes; and the same tree from 1 and 2 threads.
     #[test]
     fn sah_tree_is_well_formed_and_deterministic() {
         let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(3);
-        // 100,000 also takes the parallel binning path (from 65,536).
+        // 100,000 also takes the parallel binning path (from 65,536) when
+        // every item is binned.
+        let mut costs = Vec::new();
         for n in [1usize, 2, 3, 65, 1000, 20_000, 100_000] {
             let leaves: Vec<Bvh2Node> = (0..n)
                 .map(|i| {
@@ -319,37 +350,49 @@ mod tests {
                     Bvh2Node::new(Aabb::new(c - e, c + e), 1, (n - 1 - i) as u32)
                 })
                 .collect();
-            let bvh = build(leaves.clone());
-            assert_eq!(bvh.nodes.len(), 2 * n - 1);
-            let mut seen = vec![0u32; n];
-            let mut stack = vec![0usize];
-            while let Some(i) = stack.pop() {
-                let node = &bvh.nodes[i];
-                if node.is_leaf() {
-                    assert_eq!(node.prim_count, 1);
-                    let id = bvh.primitive_indices[node.first_index as usize] as usize;
-                    seen[id] += 1;
-                    assert_eq!(node.aabb, leaves[n - 1 - id].aabb);
-                } else {
-                    let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
-                    assert_eq!(node.aabb, bvh.nodes[a].aabb.union(&bvh.nodes[b].aabb));
-                    stack.extend([a, b]);
+            // Every item binned, and a small sample (sampled binning).
+            for sample in [usize::MAX, 1000] {
+                let bvh = build(leaves.clone(), sample);
+                assert_eq!(bvh.nodes.len(), 2 * n - 1);
+                let mut seen = vec![0u32; n];
+                let mut stack = vec![0usize];
+                while let Some(i) = stack.pop() {
+                    let node = &bvh.nodes[i];
+                    if node.is_leaf() {
+                        assert_eq!(node.prim_count, 1);
+                        let id = bvh.primitive_indices[node.first_index as usize] as usize;
+                        seen[id] += 1;
+                        assert_eq!(node.aabb, leaves[n - 1 - id].aabb);
+                    } else {
+                        let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
+                        assert_eq!(node.aabb, bvh.nodes[a].aabb.union(&bvh.nodes[b].aabb));
+                        stack.extend([a, b]);
+                    }
                 }
+                assert!(seen.iter().all(|&k| k == 1), "n = {n}");
+                let one = rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .build()
+                    .unwrap()
+                    .install(|| build(leaves.clone(), sample));
+                let key = |b: &Bvh2| -> Vec<(Aabb, u32, u32)> {
+                    b.nodes
+                        .iter()
+                        .map(|n| (n.aabb, n.prim_count, n.first_index))
+                        .collect()
+                };
+                assert_eq!(key(&one), key(&bvh));
+                assert_eq!(one.primitive_indices, bvh.primitive_indices);
+                costs.push(sah_cost(&bvh));
             }
-            assert!(seen.iter().all(|&k| k == 1), "n = {n}");
-            let one = rayon::ThreadPoolBuilder::new()
-                .num_threads(1)
-                .build()
-                .unwrap()
-                .install(|| build(leaves.clone()));
-            let key = |b: &Bvh2| -> Vec<(Aabb, u32, u32)> {
-                b.nodes
-                    .iter()
-                    .map(|n| (n.aabb, n.prim_count, n.first_index))
-                    .collect()
-            };
-            assert_eq!(key(&one), key(&bvh));
-            assert_eq!(one.primitive_indices, bvh.primitive_indices);
+            // The sample estimates the planes well: the tree's SAH cost
+            // (inner-node areas over the root's) is within 3% of binning
+            // every item.
+            let (exact, sampled) = (costs[costs.len() - 2], costs[costs.len() - 1]);
+            assert!(
+                sampled <= 1.03 * exact + 1e-3,
+                "n = {n}: SAH cost {sampled} sampled against {exact}"
+            );
         }
     }
 }

@@ -3,10 +3,10 @@
 //!
 //! The TLAS has the same 8-wide quantised layout as a BLAS; a leaf is a
 //! range of `tlas_ids` (instance indices, at most [`TLAS_LEAF_INSTANCES`]
-//! per leaf). A binary tree with one instance per leaf comes first: from
-//! obvhs (PLOC and reinsertion, no collapse) up to [`SAH_MIN_INSTANCES`],
-//! from `accel::sah` (top-down binned SAH) above; `wide::widen` then turns
-//! every subtree of at most that many instances into one leaf. Entering an
+//! per leaf). A binary tree with one instance per leaf comes first, from
+//! `accel::sah` (top-down binned SAH; [`TlasQuality::High`] takes obvhs's
+//! PLOC and reinsertion up to [`SAH_MIN_INSTANCES`]); `wide::widen` then
+//! turns every subtree of at most that many instances into one leaf. Entering an
 //! instance costs a ray transform; its BLAS root node then tests the
 //! instance's own box in instance space (tighter than its world AABB).
 //!
@@ -49,26 +49,41 @@ pub const MAX_BLAS: usize = u16::MAX as usize;
 /// TLAS at that count).
 pub const MAX_INSTANCES: usize = wide::MAX_FIRST as usize;
 
-/// Above this many instances [`TlasQuality::Balanced`] and
-/// [`TlasQuality::High`] build the TLAS top-down with binned SAH
-/// (`accel::sah`) instead of obvhs's PLOC. On the bench forest PLOC's tree
-/// traces about 5% faster at 10^5 instances, SAH's 1.2x faster at 3 x 10^5,
-/// 1.5x at 10^6 and 1.9x at 10^7 (where it also builds in the same time
-/// with a 25% lower peak).
+/// Above this many instances [`TlasQuality::High`] builds the TLAS
+/// top-down with binned SAH (`accel::sah`) instead of obvhs's PLOC (the
+/// other qualities use SAH at every size). On the bench forest (fourth
+/// session) the SAH tree traced 1.2x faster than PLOC's at 3 x 10^5, 1.5x
+/// at 10^6 and 1.9x at 10^7, where it also built in the same time with a
+/// 25% lower peak.
 pub const SAH_MIN_INSTANCES: usize = 1 << 17;
 
+/// The SAH sample of [`TlasQuality::Fast`]: on the 10^6 bench forest 13-25%
+/// more TLAS nodes per ray than the default 2^15 (the same instances and
+/// BLAS work), for about 0.25 s less at 10^7 instances.
+pub const FAST_SAMPLE: usize = 1 << 11;
+
 /// How much build time the TLAS may spend for traversal speed. Measured on
-/// the bench forest (examples/traversal_probe, Mrays/s on 2 threads, random
-/// / coherent order, fourth session):
+/// the bench forest (examples/traversal_probe, build time and Mrays/s on 2
+/// threads, random / coherent order, the first 300,000 rays from the eye
+/// at the centre and at (0.37, 0.41) of the square, `SYLVA_BENCH_EYE`;
+/// single runs of a noisy hour, seventh session, so about +-10%):
 ///
-/// | quality | build | 10^5: build, Mrays/s | 10^6: build, Mrays/s |
+/// | quality | build | 10^5: build; centre; (0.37, 0.41) | 10^6: build; centre; (0.37, 0.41) |
 /// |---|---|---|---|
-/// | `High` | PLOC, obvhs slow preset, reinsertion over the whole tree; SAH above [`SAH_MIN_INSTANCES`] | 0.17 s, as `Balanced` within noise | as `Balanced` (PLOC with full reinsertion: 4.6 s, 1.38 / 1.91) |
-/// | `Balanced` | PLOC, obvhs slow preset (PLOC distance 24, reinsertion ratio 0.2); SAH above [`SAH_MIN_INSTANCES`] | 0.08 s, 1.67 / 2.23 | 0.51 s, 1.73 / 2.29 (PLOC: 1.19 s, 1.10 / 1.59) |
-/// | `Fast` | SAH at every size | 0.06 s, 1.63 / 2.16 | as `Balanced` |
+/// | `High` | PLOC (obvhs slow preset) and reinsertion over the whole tree up to [`SAH_MIN_INSTANCES`], SAH above | 0.17-0.20 s; 2.05 / 2.20; 3.13 / 3.41 | 0.39-0.41 s; 1.79 / 1.97; 2.40 / 2.59 |
+/// | `Balanced` | SAH, binning samples of 2^15 | 0.04 s; 1.86 / 1.98; 3.00 / 3.86 | 0.45 s; 1.83 / 1.94; 2.58 / 2.79 |
+/// | `Fast` | SAH, binning samples of [`FAST_SAMPLE`] | 0.04 s; 1.89 / 2.04; 2.65 / 3.88 | 0.39-0.41 s; 2.03 / 2.26; 2.15 / 2.68 |
+/// | (`Balanced` to the sixth session: PLOC, reinsertion ratio 0.2, up to [`SAH_MIN_INSTANCES`]) | | 0.07-0.08 s; 1.83 / 1.85; 2.77 / 3.27 | 1.04-1.29 s (PLOC at 10^6); 1.36 / 1.28; 2.03 / 2.64 |
 ///
-/// Reinsertion after the SAH build was measured too: ratio 0.2 changed
-/// nothing at 10^6 for 0.2 s more, ratio 1.0 made rays 10-20% slower.
+/// Per ray at 10^5, the SAH tree visits 15-26% fewer TLAS nodes than the
+/// PLOC one and enters 2-7% fewer instances (19.8 against 23.3 nodes from
+/// the centre, 9.8 against 13.2 from (0.37, 0.41)). From the centre the
+/// first split planes pass through the eye, which makes any of these trees
+/// slower there and the ranking between them partly luck (at 10^6 `Fast`'s
+/// coarser planes happened to miss the eye); off the centre they rank as
+/// their build effort. Reinsertion after the SAH build (fourth session):
+/// ratio 0.2 changed nothing at 10^6 for 0.2 s more, ratio 1.0 made rays
+/// 10-20% slower.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TlasQuality {
     Fast,
@@ -104,6 +119,10 @@ pub struct TlasOptions {
     /// with binned SAH (`accel::sah`, no reinsertion after it) instead of
     /// with obvhs's PLOC and reinsertion (`build`); `usize::MAX` never.
     pub sah_above: usize,
+    /// The SAH build bins sets of more than twice this many instances on
+    /// an evenly strided sample of this many to twice as many
+    /// (`usize::MAX`: every instance, at every split).
+    pub sah_sample: usize,
 }
 
 impl Default for TlasOptions {
@@ -121,21 +140,23 @@ impl TlasOptions {
             pre_split: false,
             ..BvhBuildParams::slow_build()
         };
-        let (build, sah_above) = match q {
+        let (build, sah_above, sah_sample) = match q {
             TlasQuality::High => (
                 BvhBuildParams {
                     reinsertion_batch_ratio: 1.0,
                     ..slow
                 },
                 SAH_MIN_INSTANCES,
+                super::sah::SAMPLE,
             ),
-            TlasQuality::Balanced => (slow, SAH_MIN_INSTANCES),
-            TlasQuality::Fast => (slow, 0),
+            TlasQuality::Balanced => (slow, 0, super::sah::SAMPLE),
+            TlasQuality::Fast => (slow, 0, FAST_SAMPLE),
         };
         TlasOptions {
             build,
             fill_nodes_first: false,
             sah_above,
+            sah_sample,
         }
     }
 }
@@ -273,7 +294,7 @@ impl Scene {
         } else {
             let group = params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS);
             let bvh = if leaves.len() > options.sah_above {
-                super::sah::build(leaves)
+                super::sah::build(leaves, options.sah_sample)
             } else {
                 let mut bvh = ploc_from_leaves(leaves, &params);
                 ReinsertionOptimizer::default().run(&mut bvh, params.reinsertion_batch_ratio, None);

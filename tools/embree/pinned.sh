@@ -7,6 +7,9 @@
 #
 #   tools/embree/pinned.sh [instances] [rounds]      (default: 100000 4)
 #
+# SYLVA_BENCH_EYE=fx,fz moves the eye off the centre of the square (for
+# both, through the dump; see sylva::accel::forest::bench_eye).
+#
 # Embree (tools/embree/forest_bench.c, FOREST_BENCH_THREADS=1) traces the
 # dump of examples/forest_dump; meanwhile examples/traversal_probe (same
 # forest and rays, RAYON_NUM_THREADS=1) runs again and again on the other
@@ -15,7 +18,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 n=${1:-100000}
 rounds=${2:-4}
-dir=${DUMP_ROOT:-/tmp}/sylva_forest_$n
+dir=${DUMP_ROOT:-/tmp}/sylva_forest_$n${SYLVA_BENCH_EYE:+_eye$SYLVA_BENCH_EYE}
 target=${CARGO_TARGET_DIR:-target}
 [ -f /usr/include/embree3/rtcore.h ] || apt-get install -y libembree-dev
 gcc -O3 -march=native -Wall -Wextra -o "$target/forest_bench" tools/embree/forest_bench.c -lembree3 -lpthread -lm
