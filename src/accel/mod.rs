@@ -12,9 +12,10 @@
 //! normalised, so a hit distance in instance space is the world distance in
 //! units of the world direction.
 //!
-//! Binary trees come from obvhs (for a BLAS its very slow preset: PLOC,
-//! reinsertion, spatial pre-splits; for the TLAS PLOC up to 2^17 instances)
-//! or, for larger TLAS, from our binned SAH builder (`sah.rs`). Both are
+//! Binary trees come from obvhs for a BLAS (its very slow preset: PLOC,
+//! reinsertion, spatial pre-splits) and from our binned SAH builder
+//! (`sah.rs`) for the TLAS (obvhs's PLOC up to 2^17 instances under
+//! `TlasQuality::High`). Both are
 //! then converted to our own 8-wide layout (`wide.rs`): 224-byte
 //! full-precision BLAS nodes chosen by an SAH-optimal collapse, 104-byte
 //! TLAS nodes with child boxes quantised to 8 bits per plane, each node's

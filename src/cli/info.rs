@@ -14,11 +14,12 @@ pub struct InfoArgs {
     /// Level of detail on or off (see `sylva render --help`).
     #[arg(long, value_parser = ["on", "off"])]
     pub lod: Option<String>,
-    /// TLAS build quality. `balanced` (the default): obvhs's PLOC up to
-    /// 2^17 instances, top-down binned SAH above. `high`: PLOC with
-    /// reinsertion over the whole tree up to 2^17 (about 2x the build time,
-    /// rays as fast within noise on a forest), SAH above. `fast`: SAH at
-    /// every size.
+    /// TLAS build quality. `balanced` (the default): top-down binned SAH,
+    /// large sets binned on samples of 2^15 instances. `fast`: samples of
+    /// 2^11 (a little faster to build, rays a little slower). `high`:
+    /// obvhs's PLOC with reinsertion over the whole tree up to 2^17
+    /// instances (about 4x the build time, rays about as fast on a
+    /// forest), SAH above.
     #[arg(long, value_parser = ["fast", "balanced", "high"])]
     pub tlas: Option<String>,
     /// Worker threads (default: all cores).
