@@ -22,7 +22,11 @@
 //! A/B runs); `SYLVA_RENDER_REPEATS` repeats the render and prints every run.
 //! `SYLVA_RENDER_SPP`, `SYLVA_RENDER_SEED` and `SYLVA_RENDER_SYNTHETIC=1`
 //! (the procedural 6.0k / 11.7k / 17.8k-triangle trees of
-//! `sylva::accel::forest::tree`, all bark) vary the render;
+//! `sylva::accel::forest::tree`, all bark) and `SYLVA_BENCH_EYE=fx,fz`
+//! (the camera above `(fx, fz)` of the square instead of its centre, which
+//! the TLAS's first split planes pass through; `forest::bench_eye`) vary
+//! the render (seventh session: 3.05-3.17 CPU-s per M samples from
+//! either place, this camera looks down on the canopy from 20 m);
 //! `SYLVA_RENDER_REFERENCE=FILE` writes the colour as raw f32 RGB when FILE
 //! does not exist, else prints the RMSE and relative MSE against it and the
 //! efficiency 1 / (relative MSE x CPU-s), to weigh speed against noise.
@@ -54,7 +58,7 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 use sylva::accel::{Blas, Scene, forest};
-use sylva::bench::{Prototypes, camera, ground, prototype_meshes, to_sun};
+use sylva::bench::{Prototypes, ground, prototype_meshes, to_sun};
 use sylva::render::light::Light;
 use sylva::render::material::{Material, MaterialDesc};
 use sylva::render::sampling::Distribution1D;
@@ -141,7 +145,7 @@ fn forest_world(instances: usize, width: u32, height: u32) -> World {
         sky: Some(Sky::Preetham(PreethamSky::new(3.0, sun, 1.0))),
         sun: None,
         sky_light: None,
-        camera: camera(SIDE, width, height),
+        camera: sylva::bench::camera_at(SIDE, forest::bench_eye(), width, height),
     };
     w.finish_lights();
     w

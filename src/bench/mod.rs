@@ -498,9 +498,15 @@ pub fn prototype_lod_chains(
 /// 300 instances on (half side 61 m), so every step sees the same kind of
 /// view and no rays escape past the edge.
 pub fn camera(side: f32, width: u32, height: u32) -> Camera {
-    let c = side * 0.5;
-    let eye = Vec3::new(c, 20.0, c);
-    let target = Vec3::new(c + 18.97, 0.0, c + 6.32);
+    camera_at(side, (0.5, 0.5), width, height)
+}
+
+/// [`camera`] with the eye above `(fx * side, fz * side)` instead of the
+/// centre (`at = (fx, fz)`), looking the same way.
+pub fn camera_at(side: f32, at: (f32, f32), width: u32, height: u32) -> Camera {
+    let (x, z) = (at.0 * side, at.1 * side);
+    let eye = Vec3::new(x, 20.0, z);
+    let target = Vec3::new(x + 18.97, 0.0, z + 6.32);
     Camera::new(eye, target, Vec3::Y, 50.0, width, height, 0.0, 1.0)
 }
 
