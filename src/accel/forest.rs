@@ -202,20 +202,39 @@ pub fn bench_rays(side: f32) -> (Vec<Ray>, Vec<Ray>) {
 ///
 /// The centre is a hard place for any median-like TLAS build: the first
 /// split planes of a uniform square pass through it, so the trees nearest
-/// the eye sit in different subtrees at several levels and every ray
-/// descends into more of them. On the 10^5 forest, with the seventh
+/// the eye are spread over four subtrees whose boxes all hold the eye, and
+/// a ray walks each of them down to the leaves around it. On the 10^5 forest, with the seventh
 /// session's SAH TLAS, a ray from the centre visits 19.8 TLAS nodes, one
 /// from (0.37, 0.41) 9.8. Figures from both places are in the README.
+///
+/// # Panics
+/// When the variable is set to anything but two fractions in `0..=1` (a
+/// bench setting, read once before any work).
 pub fn bench_eye() -> (f32, f32) {
-    let parse = |v: String| -> Option<(f32, f32)> {
-        let (a, b) = v.split_once(',')?;
-        let (x, z) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
-        ((0.0..=1.0).contains(&x) && (0.0..=1.0).contains(&z)).then_some((x, z))
-    };
     match std::env::var("SYLVA_BENCH_EYE") {
-        Ok(v) => parse(v.clone()).unwrap_or_else(|| {
+        Ok(v) => parse_eye(&v).unwrap_or_else(|| {
             panic!("SYLVA_BENCH_EYE={v}: expected two fractions in 0..1, like 0.37,0.41")
         }),
         Err(_) => (0.5, 0.5),
+    }
+}
+
+/// `"fx,fz"` as two fractions in `0..=1`.
+fn parse_eye(v: &str) -> Option<(f32, f32)> {
+    let (a, b) = v.split_once(',')?;
+    let (x, z): (f32, f32) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
+    ((0.0..=1.0).contains(&x) && (0.0..=1.0).contains(&z)).then_some((x, z))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn eye_places_parse_as_fractions_of_the_side() {
+        use super::parse_eye;
+        assert_eq!(parse_eye("0.37,0.41"), Some((0.37, 0.41)));
+        assert_eq!(parse_eye(" 0 , 1 "), Some((0.0, 1.0)));
+        for bad in ["", "0.5", "0.5,", "a,b", "1.5,0.5", "0.5,-0.1", "NaN,0.5"] {
+            assert_eq!(parse_eye(bad), None, "{bad:?}");
+        }
     }
 }
