@@ -203,9 +203,10 @@ pub fn bench_rays(side: f32) -> (Vec<Ray>, Vec<Ray>) {
 /// The centre is a hard place for any median-like TLAS build: the first
 /// split planes of a uniform square pass through it, so the trees nearest
 /// the eye are spread over four subtrees whose boxes all hold the eye, and
-/// a ray walks each of them down to the leaves around it. On the 10^5 forest, with the seventh
-/// session's SAH TLAS, a ray from the centre visits 19.8 TLAS nodes, one
-/// from (0.37, 0.41) 9.8. Figures from both places are in the README.
+/// a ray walks each of them down to the leaves around it. On the 10^5
+/// forest, with the seventh session's SAH TLAS, a ray from the centre
+/// visits 19.8 TLAS nodes, one from (0.37, 0.41) 9.8. The README has
+/// figures from several places.
 ///
 /// # Panics
 /// When the variable is set to anything but two fractions in `0..=1` (a

@@ -6,12 +6,12 @@
 //! Each split tries 32 bins on all three centroid axes and keeps the plane
 //! with the least `area(L) * n(L) + area(R) * n(R)`; sets of at most 64
 //! items are sorted along their longest centroid axis and split at the best
-//! plane between neighbours. Leaves hold one item. Sets of more than twice
+//! plane between neighbours. Leaves hold one item. Sets of at least twice
 //! `sample` items are binned on an evenly strided sample of `sample` to
 //! `2 * sample` of them (the partition still places every item): on the
 //! bench forest at 10^6 instances a sample of 2^15 gives the same per-ray
 //! work as binning every item (TLAS nodes, instances, BLAS nodes and
-//! triangles per ray within 3%), and takes 0.4-0.5 s off the 10^7 build.
+//! triangles per ray within 4%), and takes 0.4-0.5 s off the 10^7 build.
 //! Subtrees are built in parallel (rayon) into disjoint node ranges, so the
 //! tree is the same whatever the thread count.
 
@@ -38,7 +38,7 @@ const PARALLEL_BINNING: usize = 1 << 16;
 
 /// A BVH whose leaf `k` (in `primitive_indices` order) is one of `leaves`
 /// (`first_index` = the item's id, kept in `primitive_indices`); sets of
-/// more than `2 * sample` items are binned on a sample (`usize::MAX`:
+/// at least `2 * sample` items are binned on a sample (`usize::MAX`:
 /// never).
 pub(crate) fn build(mut leaves: Vec<Bvh2Node>, sample: usize) -> Bvh2 {
     let sample = sample.max(1);
@@ -184,8 +184,8 @@ fn centre_bounds(items: &[Bvh2Node]) -> Aabb {
 /// Partitions `items` (centroid bounds `cb`) by the best binned SAH plane
 /// and returns the size of the left part (1..len) and both parts'
 /// centroid bounds (gathered while partitioning, so no extra pass). Falls
-/// back to the median by index when all centroids coincide. Sets of more
-/// than `2 * sample` items are binned on every `len / sample`-th item;
+/// back to the median by index when all centroids coincide. Sets of at
+/// least `2 * sample` items are binned on every `len / sample`-th item;
 /// smaller ones of [`PARALLEL_BINNING`] or more in parallel chunks (the
 /// sums are exact integer counts and box unions, so neither depends on the
 /// thread count).

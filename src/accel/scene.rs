@@ -6,9 +6,10 @@
 //! per leaf). A binary tree with one instance per leaf comes first, from
 //! `accel::sah` (top-down binned SAH; [`TlasQuality::High`] takes obvhs's
 //! PLOC and reinsertion up to [`SAH_MIN_INSTANCES`]); `wide::widen` then
-//! turns every subtree of at most that many instances into one leaf. Entering an
-//! instance costs a ray transform; its BLAS root node then tests the
-//! instance's own box in instance space (tighter than its world AABB).
+//! turns every subtree of at most that many instances into one leaf.
+//! Entering an instance costs a ray transform; its BLAS root node then
+//! tests the instance's own box in instance space (tighter than its world
+//! AABB).
 //!
 //! Instances are stored as two arrays: the 48-byte instance-from-world
 //! matrix by columns (16-byte aligned, what traversal reads) and a `u16`
@@ -80,8 +81,8 @@ pub const FAST_SAMPLE: usize = 1 << 11;
 /// the centre, 9.8 against 13.2 from (0.37, 0.41)). From the centre the
 /// first split planes pass through the eye, which makes any of these trees
 /// slower there and the ranking between them partly luck (at 10^6 `Fast`'s
-/// coarser planes happened to miss the eye); off the centre they rank as
-/// their build effort. Reinsertion after the SAH build (fourth session):
+/// coarser planes happened to miss the eye); off the centre `Fast` traces
+/// slowest and `High` and `Balanced` about alike. Reinsertion after the SAH build (fourth session):
 /// ratio 0.2 changed nothing at 10^6 for 0.2 s more, ratio 1.0 made rays
 /// 10-20% slower.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -119,7 +120,7 @@ pub struct TlasOptions {
     /// with binned SAH (`accel::sah`, no reinsertion after it) instead of
     /// with obvhs's PLOC and reinsertion (`build`); `usize::MAX` never.
     pub sah_above: usize,
-    /// The SAH build bins sets of more than twice this many instances on
+    /// The SAH build bins sets of at least twice this many instances on
     /// an evenly strided sample of this many to twice as many
     /// (`usize::MAX`: every instance, at every split).
     pub sah_sample: usize,
