@@ -200,7 +200,8 @@ pub fn bench_rays(side: f32) -> (Vec<Ray>, Vec<Ray>) {
 /// Where the bench eye stands, as fractions of the square's side: (0.5,
 /// 0.5), or `SYLVA_BENCH_EYE=fx,fz`.
 ///
-/// The centre is a hard place for any median-like TLAS build: the first
+/// The centre is a hard place for Sylva's TLAS builds, which split ranges
+/// at their exact middle (Embree's binning misses it by 0.5%): the first
 /// split planes of a uniform square pass through it, so the trees nearest
 /// the eye are spread over four subtrees whose boxes all hold the eye, and
 /// a ray walks each of them down to the leaves around it. On the 10^5
