@@ -30,8 +30,6 @@ const PARALLEL: usize = 4096;
 /// millions of nodes near the leaves (6.2 s with bins all the way down,
 /// 5.0-5.3 s from 16 items, 4.7 s from 64; the same per-ray work).
 const SMALL: usize = 64;
-/// The sample [`build`] bins large sets on by default (see the module doc).
-pub(crate) const SAMPLE: usize = 1 << 15;
 /// Sets at least this large are binned in parallel chunks (when not
 /// sampled).
 const PARALLEL_BINNING: usize = 1 << 16;

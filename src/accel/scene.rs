@@ -58,8 +58,13 @@ pub const MAX_INSTANCES: usize = wide::MAX_FIRST as usize;
 /// 25% lower peak.
 pub const SAH_MIN_INSTANCES: usize = 1 << 17;
 
+/// The SAH sample of [`TlasQuality::Balanced`] and [`TlasQuality::High`]:
+/// on the 10^6 bench forest the same per-ray work as binning every
+/// instance (within 4%), 0.4-0.5 s less at 10^7 instances.
+pub const SAH_SAMPLE: usize = 1 << 15;
+
 /// The SAH sample of [`TlasQuality::Fast`]: on the 10^6 bench forest 13-25%
-/// more TLAS nodes per ray than the default 2^15 (the same instances and
+/// more TLAS nodes per ray than [`SAH_SAMPLE`] (the same instances and
 /// BLAS work), for about 0.25 s less at 10^7 instances.
 pub const FAST_SAMPLE: usize = 1 << 11;
 
@@ -72,7 +77,7 @@ pub const FAST_SAMPLE: usize = 1 << 11;
 /// | quality | build | 10^5: build; centre; (0.37, 0.41) | 10^6: build; centre; (0.37, 0.41) |
 /// |---|---|---|---|
 /// | `High` | PLOC (obvhs slow preset) and reinsertion over the whole tree up to [`SAH_MIN_INSTANCES`], SAH above | 0.17-0.20 s; 2.05 / 2.20; 3.13 / 3.41 | 0.39-0.41 s; 1.79 / 1.97; 2.40 / 2.59 |
-/// | `Balanced` | SAH, binning samples of 2^15 | 0.04 s; 1.86 / 1.98; 3.00 / 3.86 | 0.45 s; 1.83 / 1.94; 2.58 / 2.79 |
+/// | `Balanced` | SAH, binning samples of [`SAH_SAMPLE`] | 0.04 s; 1.86 / 1.98; 3.00 / 3.86 | 0.45 s; 1.83 / 1.94; 2.58 / 2.79 |
 /// | `Fast` | SAH, binning samples of [`FAST_SAMPLE`] | 0.04 s; 1.89 / 2.04; 2.65 / 3.88 | 0.39-0.41 s; 2.03 / 2.26; 2.15 / 2.68 |
 /// | (`Balanced` to the sixth session: PLOC, reinsertion ratio 0.2, up to [`SAH_MIN_INSTANCES`]) | | 0.07-0.08 s; 1.83 / 1.85; 2.77 / 3.27 | 1.04-1.29 s (PLOC at 10^6); 1.36 / 1.28; 2.03 / 2.64 |
 ///
@@ -148,9 +153,9 @@ impl TlasOptions {
                     ..slow
                 },
                 SAH_MIN_INSTANCES,
-                super::sah::SAMPLE,
+                SAH_SAMPLE,
             ),
-            TlasQuality::Balanced => (slow, 0, super::sah::SAMPLE),
+            TlasQuality::Balanced => (slow, 0, SAH_SAMPLE),
             TlasQuality::Fast => (slow, 0, FAST_SAMPLE),
         };
         TlasOptions {
