@@ -32,7 +32,7 @@ enum Command {
     Simulate(cli::simulate::SimulateArgs),
     /// Sweep the instance count and measure build, memory and ray throughput.
     Bench(cli::bench::BenchArgs),
-    /// Trace a file of rays against a scene and write the hit distances.
+    /// Trace a file of rays against a scene and write each hit's t.
     Trace(cli::trace::TraceArgs),
 }
 
@@ -49,7 +49,22 @@ fn main() {
         Command::Trace(a) => cli::trace::run(a),
     };
     if let Err(e) = result {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", message(&e));
         std::process::exit(1);
     }
+}
+
+/// The error and its causes, `: `-separated, leaving out a cause whose text
+/// the message already holds (library errors name their source in their
+/// own text, and anyhow's chain would print it twice).
+fn message(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
 }

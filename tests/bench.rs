@@ -394,7 +394,7 @@ fn trace_into_an_unwritable_folder_fails_before_tracing() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("hits.f32") && err.contains("not writable"),
+        err.contains("cannot write the output") && err.contains("hits.f32: Not a directory"),
         "{err}"
     );
 }
@@ -546,4 +546,158 @@ fn small_sweep_measures_every_column() {
         sylva::bench::run_sweep(&tight, &mut |_| {}),
         Err(BenchError::LimitTooSmall { .. })
     ));
+}
+
+// --- Command-line input checks (render, grow, simulate) ---------------------
+
+/// Outputs that cannot be right are refused before any work, naming the
+/// flag or file: the scene file itself, an unknown extension, the same
+/// file twice; and so are out-of-range sizes and thread counts. A file's
+/// own `spp = 0` names the file, not a flag that was not given.
+#[test]
+fn render_refuses_bad_outputs_and_values_up_front() {
+    let dir = temp_dir("render-refuse");
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, SPHERE_SCENE).unwrap();
+    let err = |args: &[&str]| {
+        let out = sylva(args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let e = err(&["render", s(&scene), "-q", "-o", s(&scene)]);
+    assert!(e.contains("must end in .png or .exr"), "{e}");
+    assert_eq!(std::fs::read_to_string(&scene).unwrap(), SPHERE_SCENE);
+    let png = dir.join("a.png");
+    let e = err(&["render", s(&scene), "-q", "-o", s(&png), "--exr", s(&png)]);
+    assert!(e.contains("must end in .exr"), "{e}");
+    let exr = dir.join("a.exr");
+    let e = err(&["render", s(&scene), "-q", "-o", s(&exr), "--exr", s(&exr)]);
+    assert!(e.contains("same file"), "{e}");
+    let e = err(&["render", s(&scene), "-q", "-o", s(&dir.join("a.jpg"))]);
+    assert!(e.contains("a.jpg") && e.contains(".png or .exr"), "{e}");
+    for (flag, v) in [("--width", "0"), ("--height", "70000")] {
+        let e = err(&["render", s(&scene), "-q", "-o", s(&png), flag, v]);
+        assert!(
+            e.contains(&format!("{flag} {v}: must be in 1..=65536")),
+            "{e}"
+        );
+    }
+    let e = err(&[
+        "render",
+        s(&scene),
+        "-q",
+        "-o",
+        s(&png),
+        "--width",
+        "60000",
+        "--height",
+        "60000",
+    ]);
+    assert!(e.contains("more than 67108864 pixels"), "{e}");
+    let e = err(&[
+        "render",
+        s(&scene),
+        "-q",
+        "-o",
+        s(&png),
+        "--threads",
+        "100000",
+    ]);
+    assert!(e.contains("--threads must be in 1..=1024"), "{e}");
+    let zero = dir.join("zero.toml");
+    std::fs::write(
+        &zero,
+        SPHERE_SCENE.replace("height = 8", "height = 8\nspp = 0"),
+    )
+    .unwrap();
+    let e = err(&["render", s(&zero), "-q", "-o", s(&png)]);
+    assert!(
+        e.contains("zero.toml:") && e.contains("\"spp\" must be at least 1"),
+        "{e}"
+    );
+    assert!(!png.exists() && !exr.exists());
+    // `-o x.exr` writes an EXR (its magic), and --exr beside a PNG both.
+    let out = sylva(&["render", s(&scene), "-q", "-o", s(&exr)]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        &std::fs::read(&exr).unwrap()[..4],
+        &[0x76, 0x2f, 0x31, 0x01]
+    );
+    let out = sylva(&[
+        "render",
+        s(&scene),
+        "-o",
+        s(&png),
+        "--exr",
+        s(&dir.join("b.exr")),
+    ]);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("wrote ") && e.contains("a.png and ") && e.contains("b.exr"),
+        "{e}"
+    );
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+}
+
+/// `grow` writes PLY only and takes detail levels 0..4; `simulate` checks
+/// all its outputs before simulating, so a bad `--stats` path leaves no
+/// instance file behind.
+#[test]
+fn grow_and_simulate_check_their_outputs_first() {
+    let dir = temp_dir("grow-sim-refuse");
+    let grammar = dir.join("a.lsys");
+    std::fs::write(&grammar, "Axiom: F\nendlsystem\n").unwrap();
+    let out = sylva(&["grow", s(&grammar), "-o", s(&dir.join("a.obj"))]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("must end in .ply"));
+    let out = sylva(&[
+        "grow",
+        s(&grammar),
+        "--detail",
+        "5",
+        "-o",
+        s(&dir.join("a.ply")),
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--detail 5"));
+    let eco = dir.join("eco.toml");
+    std::fs::write(
+        &eco,
+        "[terrain]\nsize = [20.0, 20.0]\nresolution = 9\n\
+         [[species]]\nname = \"tuft\"\n[species.ecology]\nmax_radius = 0.5\nmax_height = 0.4\ngrowth_rate = 0.3\nlifespan = 5.0\n\
+         [simulation]\nmode = \"poisson\"\n",
+    )
+    .unwrap();
+    let inst = dir.join("plants.instb");
+    let out = sylva(&[
+        "simulate",
+        s(&eco),
+        "-o",
+        s(&inst),
+        "--stats",
+        s(&dir.join("nodir/s.csv")),
+    ]);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && e.contains("nodir/s.csv"), "{e}");
+    assert!(!inst.exists());
+    let out = sylva(&["simulate", s(&eco), "-o", s(&inst), "--map-width", "0"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--map-width 0: must be in 16..=16384"));
+    let out = sylva(&[
+        "simulate",
+        s(&eco),
+        "-o",
+        s(&inst),
+        "--stats",
+        s(&dir.join("s.csv")),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(inst.exists() && dir.join("s.csv").exists());
 }

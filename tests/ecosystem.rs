@@ -892,3 +892,79 @@ fn writer_rejects_bad_lists_and_leaves_no_temp_files() {
         .collect();
     assert_eq!(names, ["y.inst"]);
 }
+
+/// More plants than the instance limit, or than memory holds at
+/// `BYTES_PER_PLANT`, is an error naming `simulation.max_plants` before
+/// anything is allocated (a reviewer's 10^9 seedlings grew to 15 GB).
+#[test]
+fn plant_counts_beyond_limits_or_memory_are_errors_up_front() {
+    let text = MINIMAL.replace(
+        "initial_plants = 50",
+        "initial_plants = 50\nmax_plants = 268435456",
+    );
+    assert_eq!(invalid_field(&text), "simulation.max_plants");
+    let most = sylva::ecosystem::PLANT_LIMIT;
+    let text = MINIMAL.replace(
+        "initial_plants = 50",
+        &format!("initial_plants = {most}\nmax_plants = {most}"),
+    );
+    let eco = parse(&text).unwrap().build().unwrap();
+    let need = most * sylva::ecosystem::BYTES_PER_PLANT;
+    match sylva::bench::default_memory_limit() {
+        Some(limit) if limit < need => match eco.run(|_| {}) {
+            Err(EcosystemError::Invalid { error, .. }) => {
+                assert_eq!(error.field, "simulation.max_plants");
+                assert!(
+                    error.message.contains("lower max_plants"),
+                    "{}",
+                    error.message
+                );
+            }
+            other => panic!(
+                "expected the memory check, got {:?}",
+                other.map(|r| r.plants.len())
+            ),
+        },
+        // A machine with over 90 GB would run it: not here.
+        _ => {}
+    }
+}
+
+/// Initial seedlings beyond max_plants / species are cut, with a warning.
+#[test]
+fn capped_initial_plants_warn() {
+    let text = MINIMAL.replace(
+        "initial_plants = 50",
+        "initial_plants = 50\nmax_plants = 20",
+    );
+    let r = parse(&text).unwrap().build().unwrap().run(|_| {}).unwrap();
+    assert!(
+        r.warnings
+            .contains(&sylva::ecosystem::Warning::InitialCapped {
+                requested: 50,
+                sown: 20
+            }),
+        "{:?}",
+        r.warnings
+    );
+}
+
+/// A min_distance too small for Poisson-disk sampling's grid names that
+/// field (it used to blame max_plants with the comparison backwards).
+#[test]
+fn poisson_grid_too_fine_names_min_distance() {
+    let text = MINIMAL
+        .replace("initial_plants = 50", "mode = \"poisson\"")
+        .replace("lifespan = 100.0", "lifespan = 100.0\nmin_distance = 0.003");
+    match parse(&text).unwrap().build().unwrap().run(|_| {}) {
+        Err(EcosystemError::Invalid { error, .. }) => {
+            assert_eq!(error.field, "species[0].ecology.min_distance");
+            assert!(
+                error.message.contains("raise min_distance"),
+                "{}",
+                error.message
+            );
+        }
+        other => panic!("{:?}", other.map(|r| r.plants.len())),
+    }
+}

@@ -609,6 +609,49 @@ fn runaway_growth_stops_at_the_limit() {
     assert!(matches!(e, Error::TooManyModules { step: 22, .. }), "{e}");
 }
 
+/// A string that grows slowly over very many steps stays under the module
+/// limit but would take quadratic time: the work limit stops it.
+#[test]
+fn slow_growth_over_many_steps_stops_at_the_work_limit() {
+    let mut l =
+        parse("derivation length: 1000000\nAxiom: A\nproduction:\nA --> [FA]\nendlsystem\n");
+    l.module_limit = 1000;
+    match l.derive(None, 0).unwrap_err() {
+        Error::TooMuchWork {
+            step,
+            rewritten,
+            limit,
+            ..
+        } => {
+            // 3k - 2 modules before step k: the sum passes 20,000 at step 116.
+            assert_eq!(limit, 20_000);
+            assert_eq!(step, 116);
+            assert!(rewritten > limit && rewritten < limit + 400, "{rewritten}");
+        }
+        other => panic!("{other}"),
+    }
+}
+
+/// A grammar under the module limit whose mesh would be huge stops at the
+/// triangle limit, naming the module (2^17 segments of 64 sides each turn
+/// at 90 degrees, so none merge: 2^24 triangles).
+#[test]
+fn a_huge_mesh_stops_at_the_triangle_limit() {
+    let l =
+        parse("derivation length: 18\nangle: 90\nAxiom: F\nproduction:\nF --> F+F\nendlsystem\n");
+    let s = l.derive(None, 0).unwrap();
+    let detail = Detail {
+        sides: 64,
+        ..Detail::full()
+    };
+    let e = l.mesh(&s, &detail).unwrap_err();
+    assert!(matches!(e, Error::Turtle { .. }), "{e}");
+    assert!(
+        e.to_string().contains("grew past 16777216 triangles"),
+        "{e}"
+    );
+}
+
 #[test]
 fn division_by_zero_and_nan_name_the_production() {
     let l = parse("Axiom: A(3)\nproduction:\nA(x) --> A(x-1)B(1/(x-1))\nendlsystem\n");

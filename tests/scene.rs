@@ -101,13 +101,40 @@ fn inline_and_file_instances_place_a_prototype() {
 fn unknown_prototype_in_an_instance_file_is_named() {
     let dir = temp_dir("unknown-proto");
     write_quad_ply(&dir);
-    std::fs::write(dir.join("bad.inst"), "oak:0 1 0 0 0 0 1 0 0 0 0 1 0\n").unwrap();
+    // The unknown name is first used on line 4 (after a comment, a known
+    // name and a blank line).
+    std::fs::write(
+        dir.join("bad.inst"),
+        "# two instances\nquad 1 0 0 0 0 1 0 0 0 0 1 0\n\noak:0 1 0 0 0 0 1 0 0 0 0 1 0\n",
+    )
+    .unwrap();
     let text = format!(
         "{HEAD}\n[[mesh]]\nfile = \"quad.ply\"\nname = \"quad\"\nmaterial = \"grey\"\n[[instances]]\nfile = \"bad.inst\"\n"
     );
     let e = build(&text, &dir).err().unwrap();
     assert!(
-        e.contains("unknown prototype \"oak:0\"") && e.contains("bad.inst"),
+        e.contains("bad.inst:4: unknown prototype \"oak:0\" (known: quad)"),
+        "{e}"
+    );
+    // The scene file's location once, not twice.
+    assert_eq!(e.matches("scene.toml").count(), 1, "{e}");
+    // A binary file names the record; a name no record uses is no error.
+    let list = instance_file::InstanceList {
+        prototypes: vec!["quad".into(), "unused".into(), "oak:0".into()],
+        records: [0u32, 0, 2]
+            .iter()
+            .map(|&prototype| instance_file::InstanceRecord {
+                prototype,
+                world_from_object: [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            })
+            .collect(),
+    };
+    instance_file::write(&dir.join("bad.instb"), &list).unwrap();
+    let e = build(&text.replace("bad.inst", "bad.instb"), &dir)
+        .err()
+        .unwrap();
+    assert!(
+        e.contains("bad.instb: record 2: unknown prototype \"oak:0\""),
         "{e}"
     );
 }
@@ -220,4 +247,52 @@ fn species_without_terrain_and_bad_slot_names_are_errors() {
     let text = ecosystem_scene(5).replace("max_radius = 1.0", "max_radius = -1.0");
     let e = build(&text, &dir).err().unwrap();
     assert!(e.contains("scene.toml:") && e.contains("max_radius"), "{e}");
+}
+
+/// Light and camera values a renderer cannot use are errors naming the
+/// file, the table and the field (they used to render: negative light,
+/// a whole frame blurred by focus_distance = 0).
+#[test]
+fn negative_lights_and_bad_lens_values_are_errors() {
+    let dir = temp_dir("bad-lights");
+    let sphere = "[[sphere]]\ncenter = [0.0, 0.0, 0.0]\nradius = 1.0\nmaterial = \"grey\"\n";
+    let cases = [
+        (
+            "[sun]\ndirection = [0.0, 1.0, 0.0]\nirradiance = 1000.0\ncolor = [-1.0, 1.0, 1.0]\n",
+            "sun: \"color\"",
+        ),
+        (
+            "[[point_light]]\nposition = [0.0, 4.0, 0.0]\nintensity = [-20.0, 20.0, 20.0]\n",
+            "point_light: \"intensity\"",
+        ),
+        ("[lod]\npixel_error = -1.0\n", "lod: \"pixel_error\" = -1"),
+        ("[lod]\npixel_error = nan\n", "lod: \"pixel_error\" = NaN"),
+        (
+            "[sky]\ntype = \"envmap\"\nfile = \"sky.png\"\n",
+            "must be a linear EXR",
+        ),
+    ];
+    for (extra, want) in cases {
+        let e = build(&format!("{HEAD}{sphere}{extra}"), &dir)
+            .err()
+            .unwrap();
+        assert!(e.contains("scene.toml:") && e.contains(want), "{want}: {e}");
+    }
+    for (lens, want) in [
+        ("aperture = -0.1\n", "\"aperture\" = -0.1"),
+        (
+            "aperture = 0.1\nfocus_distance = 0.0\n",
+            "\"focus_distance\" = 0",
+        ),
+        (
+            "aperture = 0.1\nfocus_distance = -3.0\n",
+            "\"focus_distance\" = -3",
+        ),
+    ] {
+        let text = HEAD.replace("fov = 40.0\n", &format!("fov = 40.0\n{lens}"));
+        let e = build(&format!("{text}{sphere}"), &dir).err().unwrap();
+        assert!(e.contains("scene.toml:") && e.contains(want), "{want}: {e}");
+    }
+    // In range, it renders.
+    assert!(build(&format!("{HEAD}{sphere}[lod]\npixel_error = 0.5\n"), &dir).is_ok());
 }

@@ -99,6 +99,19 @@ pub fn grow(args: GrowArgs) -> Result<()> {
         detail.sides = sides;
     }
     detail.validate().map_err(anyhow::Error::msg)?;
+    let ext = args.output.extension().and_then(|e| e.to_str());
+    if !ext.is_some_and(|e| e.eq_ignore_ascii_case("ply")) {
+        bail!(
+            "-o {}: grow writes PLY, so the file name must end in .ply",
+            args.output.display()
+        );
+    }
+    anyhow::ensure!(
+        !sylva::output::same_file(&args.output, &args.file),
+        "the output {} is the grammar file itself",
+        args.output.display()
+    );
+    super::render::check_writable(&args.output)?;
     let l = load(&args.file, args.limit)?;
     let t0 = std::time::Instant::now();
     let s = l.derive(args.steps, args.seed)?;

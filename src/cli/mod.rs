@@ -46,14 +46,29 @@ pub fn human_bytes(b: u64) -> String {
     }
 }
 
+/// Most worker threads `--threads` takes (each has a stack; far more than
+/// cores only slows the work).
+pub const MAX_THREADS: usize = 1024;
+
+/// Checks a `--threads` value.
+pub fn check_threads(threads: Option<usize>) -> anyhow::Result<()> {
+    if let Some(n) = threads {
+        anyhow::ensure!(
+            (1..=MAX_THREADS).contains(&n),
+            "--threads must be in 1..={MAX_THREADS}"
+        );
+    }
+    Ok(())
+}
+
 /// Runs `f` on a rayon pool of `threads` threads (all cores when `None`).
 pub fn with_threads<T: Send>(
     threads: Option<usize>,
     f: impl FnOnce() -> T + Send,
 ) -> anyhow::Result<T> {
     let mut builder = rayon::ThreadPoolBuilder::new();
+    check_threads(threads)?;
     if let Some(n) = threads {
-        anyhow::ensure!(n >= 1, "--threads must be at least 1");
         builder = builder.num_threads(n);
     }
     let pool = builder.build()?;

@@ -11,10 +11,11 @@ use sylva::render::{FilmSettings, filter::Filter};
 pub struct RenderArgs {
     /// The scene or ecosystem file (TOML).
     pub file: PathBuf,
-    /// Output PNG (tone-mapped sRGB).
+    /// Output image, by extension: `.png` (tone-mapped sRGB) or `.exr`
+    /// (linear, with albedo, normal and depth layers).
     #[arg(short, long, default_value = "out.png")]
     pub output: PathBuf,
-    /// Also write a linear EXR with albedo, normal and depth layers.
+    /// Also write a linear EXR (`.exr`) with albedo, normal and depth layers.
     #[arg(long)]
     pub exr: Option<PathBuf>,
     /// Samples per pixel (overrides the file).
@@ -51,11 +52,6 @@ pub struct RenderArgs {
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let start = Instant::now();
-    check_writable(&args.output)?;
-    if let Some(exr) = &args.exr {
-        check_writable(exr)?;
-    }
-    let scene = sylva::scene::load(&args.file)?;
     let overrides = sylva::scene::Overrides {
         spp: args.spp,
         seed: args.seed,
@@ -67,6 +63,33 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             .as_deref()
             .and_then(sylva::accel::TlasQuality::from_name),
     };
+    overrides.validate().map_err(anyhow::Error::msg)?;
+    super::check_threads(args.threads)?;
+    let png = match image_format(&args.output)? {
+        ImageFormat::Png => true,
+        ImageFormat::Exr => false,
+    };
+    if let Some(exr) = &args.exr {
+        anyhow::ensure!(
+            matches!(image_format(exr)?, ImageFormat::Exr),
+            "--exr {}: the file name must end in .exr",
+            exr.display()
+        );
+        anyhow::ensure!(
+            !sylva::output::same_file(exr, &args.output),
+            "-o and --exr name the same file {}",
+            exr.display()
+        );
+    }
+    for out in std::iter::once(&args.output).chain(&args.exr) {
+        anyhow::ensure!(
+            !sylva::output::same_file(out, &args.file),
+            "the output {} is the scene file itself",
+            out.display()
+        );
+        check_writable(out)?;
+    }
+    let scene = sylva::scene::load(&args.file)?;
     let r = scene.file.render.get_ref();
     let settings = FilmSettings {
         width: args.width.unwrap_or(r.width),
@@ -75,7 +98,6 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         seed: args.seed.unwrap_or(r.seed),
         filter: Filter::by_name(&r.filter).unwrap_or_default(),
     };
-    anyhow::ensure!(settings.spp >= 1, "--spp must be at least 1");
     let (integrator, max_depth, exposure) = (r.integrator, r.max_depth, r.exposure);
     let quiet = args.quiet;
     let (film, world_stats, build_time, render_time) =
@@ -110,19 +132,27 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             bar.finish_and_clear();
             Ok((film, world.accel.memory(), build_time, t1.elapsed()))
         })??;
-    sylva::output::png::write_png(&args.output, film.width, film.height, &film.color, exposure)?;
-    if let Some(exr) = &args.exr {
-        sylva::output::exr::write_exr(
-            exr,
-            &sylva::output::exr::ExrLayers {
-                width: film.width as usize,
-                height: film.height as usize,
-                color: &film.color,
-                albedo: Some(&film.albedo),
-                normal: Some(&film.normal),
-                depth: Some(&film.depth),
-            },
+    let layers = sylva::output::exr::ExrLayers {
+        width: film.width as usize,
+        height: film.height as usize,
+        color: &film.color,
+        albedo: Some(&film.albedo),
+        normal: Some(&film.normal),
+        depth: Some(&film.depth),
+    };
+    if png {
+        sylva::output::png::write_png(
+            &args.output,
+            film.width,
+            film.height,
+            &film.color,
+            exposure,
         )?;
+    } else {
+        sylva::output::exr::write_exr(&args.output, &layers)?;
+    }
+    if let Some(exr) = &args.exr {
+        sylva::output::exr::write_exr(exr, &layers)?;
     }
     if !quiet {
         let secs = render_time.as_secs_f64();
@@ -148,7 +178,10 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
                 .map(human_bytes)
                 .unwrap_or_else(|| "n/a".into())
         );
-        eprintln!("wrote {}", args.output.display());
+        match &args.exr {
+            Some(exr) => eprintln!("wrote {} and {}", args.output.display(), exr.display()),
+            None => eprintln!("wrote {}", args.output.display()),
+        }
     }
     Ok(())
 }
@@ -184,20 +217,30 @@ pub fn print_world_summary(world: &sylva::render::World, report: &sylva::scene::
     );
 }
 
+/// Image formats an output path may name.
+pub enum ImageFormat {
+    Png,
+    Exr,
+}
+
+/// The format an output's extension names (`.png` or `.exr`, any case).
+pub fn image_format(path: &std::path::Path) -> anyhow::Result<ImageFormat> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("png") => Ok(ImageFormat::Png),
+        Some("exr") => Ok(ImageFormat::Exr),
+        _ => anyhow::bail!(
+            "output {}: the file name must end in .png or .exr",
+            path.display()
+        ),
+    }
+}
+
 /// Fails early, before any rendering, when an output cannot be created.
 pub fn check_writable(path: &std::path::Path) -> anyhow::Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let probe = dir.join(format!(".sylva-write-test-{}", std::process::id()));
-    std::fs::write(&probe, b"").with_context(|| {
-        format!(
-            "cannot write the output {}: folder {} is not writable",
-            path.display(),
-            dir.display()
-        )
-    })?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
+    sylva::output::check_writable(path)
+        .with_context(|| format!("cannot write the output {}", path.display()))
 }

@@ -32,12 +32,34 @@ pub struct SimulateArgs {
     /// Top-down map of the plants (discs coloured by species) as PNG.
     #[arg(long)]
     pub map: Option<PathBuf>,
-    /// Width in pixels of the map.
+    /// Width in pixels of the map (16..=16384).
     #[arg(long, default_value_t = 1024)]
     pub map_width: u32,
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
+    // Every output checked before the simulation runs.
+    for out in [
+        Some(&args.output),
+        args.stats.as_ref(),
+        args.plot.as_ref(),
+        args.map.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        anyhow::ensure!(
+            !sylva::output::same_file(out, &args.file),
+            "the output {} is the ecosystem file itself",
+            out.display()
+        );
+        super::render::check_writable(out)?;
+    }
+    anyhow::ensure!(
+        (16..=16384).contains(&args.map_width),
+        "--map-width {}: must be in 16..=16384",
+        args.map_width
+    );
     let mut file = EcosystemFile::load(&args.file)?;
     if let Some(s) = args.steps {
         file.simulation.steps = s;
@@ -103,9 +125,8 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             .with_context(|| "writing the plot")?;
     }
     if let Some(p) = &args.map {
-        stats::plot_map(&result.plants, &eco.species, &eco.terrain, args.map_width)
-            .save(p)
-            .with_context(|| format!("writing the map {}", p.display()))?;
+        let map = stats::plot_map(&result.plants, &eco.species, &eco.terrain, args.map_width);
+        stats::write_png(p, &map).with_context(|| "writing the map")?;
     }
     Ok(())
 }

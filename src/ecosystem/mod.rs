@@ -132,6 +132,9 @@ pub enum Warning {
     NoHabitat { species: String },
     /// The living-plant cap was reached (first step it happened).
     CapReached { step: u32, max_plants: u64 },
+    /// Fewer initial seedlings per species than asked: `max_plants` shared
+    /// among the species allows only `sown`.
+    InitialCapped { requested: u64, sown: u64 },
 }
 
 impl fmt::Display for Warning {
@@ -145,6 +148,11 @@ impl fmt::Display for Warning {
             Warning::CapReached { step, max_plants } => write!(
                 f,
                 "step {step}: the cap of {max_plants} plants was reached; fewer seedlings are sown"
+            ),
+            Warning::InitialCapped { requested, sown } => write!(
+                f,
+                "{requested} initial plants per species asked, {sown} sown: max_plants divided \
+                 among the species allows no more"
             ),
         }
     }
@@ -242,8 +250,16 @@ impl Default for SimulationDesc {
     }
 }
 
-/// Largest number of plants any mode produces (indices are u32).
-pub const PLANT_LIMIT: u64 = 1 << 31;
+/// Largest number of plants any mode produces: the most instances a scene
+/// holds (`accel::MAX_INSTANCES`, 2^28 - 1).
+pub const PLANT_LIMIT: u64 = (1 << 28) - 1;
+
+/// Peak bytes one plant may cost from placement to render (the stress
+/// ecosystem peaks at about 230 bytes an instance). `max_plants` times this
+/// must fit in the memory limit (75% of the machine's), so that a file
+/// asking for more plants than memory holds is an error before anything
+/// is allocated, not an out-of-memory kill.
+pub const BYTES_PER_PLANT: u64 = 256;
 
 impl SimulationDesc {
     pub fn validate(&self) -> Result<(), ValidationError> {

@@ -234,13 +234,20 @@ pub fn poisson(
         let d = sp.ecology.min_distance();
         let cells = area / (d as f64 * d as f64 / 2.0);
         let estimate = SATURATION * area / (d as f64 * d as f64) * mean_keep(terrain, sp, global);
-        if cells > MAX_CELLS as f64 || plants.len() as f64 + estimate > sim.max_plants as f64 * 1.05
-        {
-            return Err(too_many(
-                &sp.name,
-                estimate.max(cells * 0.35),
-                sim.max_plants,
-            ));
+        if cells > MAX_CELLS as f64 {
+            return Err(ValidationError::new(
+                format!("species[{s}].ecology.min_distance"),
+                format!(
+                    "species '{}': min_distance = {d} m over this terrain needs about {cells:.0} \
+                     sampling cells, more than the {MAX_CELLS} Poisson-disk sampling allows; \
+                     raise min_distance",
+                    sp.name
+                ),
+            )
+            .into());
+        }
+        if plants.len() as f64 + estimate > sim.max_plants as f64 * 1.05 {
+            return Err(too_many(&sp.name, estimate, sim.max_plants));
         }
         if !warnings.contains(&Warning::NoHabitat {
             species: sp.name.clone(),

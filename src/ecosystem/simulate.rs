@@ -103,6 +103,22 @@ pub(crate) fn check_inputs(
     sim: &SimulationDesc,
 ) -> Result<Vec<Warning>, EcosystemError> {
     sim.validate()?;
+    if let Some(limit) = crate::bench::default_memory_limit() {
+        let need = sim.max_plants.saturating_mul(super::BYTES_PER_PLANT);
+        if need > limit {
+            return Err(super::ValidationError::new(
+                "simulation.max_plants",
+                format!(
+                    "{} plants may need {:.1} GB ({} B each), more than the {:.1} GB this machine allows (75% of its memory); lower max_plants",
+                    sim.max_plants,
+                    need as f64 / 1e9,
+                    super::BYTES_PER_PLANT,
+                    limit as f64 / 1e9
+                ),
+            )
+            .into());
+        }
+    }
     if species.len() > u16::MAX as usize {
         return Err(super::ValidationError::new("species", "more than 65535 species").into());
     }
@@ -210,12 +226,18 @@ pub fn simulate(
     let origin = terrain.min_corner();
 
     // --- initial seedlings --------------------------------------------------
-    let per_species = match (sim.initial_plants, sim.initial_density) {
+    let requested = match (sim.initial_plants, sim.initial_density) {
         (Some(n), _) => n,
         (None, Some(d)) => (d as f64 * area as f64).round() as u64,
         (None, None) => 1000,
+    };
+    let per_species = requested.min(sim.max_plants / species.len() as u64);
+    if per_species < requested {
+        warnings.push(Warning::InitialCapped {
+            requested,
+            sown: per_species,
+        });
     }
-    .min(sim.max_plants / species.len() as u64);
     let mut plants: Vec<SimPlant> = Vec::new();
     for (s, sp) in species.iter().enumerate() {
         if warnings.contains(&Warning::NoHabitat {

@@ -14,7 +14,6 @@
 //! (drawn with a built-in 3x5 pixel font, so no font files are needed).
 
 use std::fmt::Write as _;
-use std::io::Write as _;
 use std::path::Path;
 
 use image::{Rgb, RgbImage};
@@ -104,8 +103,7 @@ impl Stats {
             path: path.to_owned(),
             source,
         };
-        let mut f = std::fs::File::create(path).map_err(io)?;
-        f.write_all(self.to_csv().as_bytes()).map_err(io)
+        crate::output::write_atomic(path, self.to_csv().as_bytes()).map_err(io)
     }
 
     /// Draws the two-panel plot.
@@ -236,13 +234,18 @@ impl Stats {
 
     /// Writes the plot as PNG.
     pub fn write_plot(&self, path: &Path, width: u32, height: u32) -> Result<(), EcosystemError> {
-        self.plot(width, height)
-            .save(path)
-            .map_err(|e| EcosystemError::Image {
-                path: path.to_owned(),
-                reason: e.to_string(),
-            })
+        write_png(path, &self.plot(width, height))
     }
+}
+
+/// Writes an RGB image as PNG, atomically.
+pub fn write_png(path: &Path, img: &RgbImage) -> Result<(), EcosystemError> {
+    crate::output::png::write_png_rgb8(path, img.width(), img.height(), img.as_raw()).map_err(|e| {
+        EcosystemError::Image {
+            path: path.to_owned(),
+            reason: e.to_string(),
+        }
+    })
 }
 
 /// A top-down map of the plants: each a disc of its crown radius in its

@@ -47,6 +47,9 @@ use super::{EcosystemError, ValidationError};
 use crate::geometry::Mesh;
 
 /// Largest `resolution`: 16.8 million samples, about 300 MB with the maps.
+/// Rendered, the ground mesh then has 33.5 million triangles: `sylva info`
+/// on a flat terrain of this resolution peaked at 13.6 GiB (the BLAS
+/// build); 2049 takes a quarter of that.
 pub const MAX_RESOLUTION: usize = 4097;
 
 fn default_resolution() -> usize {
@@ -141,11 +144,11 @@ impl TerrainDesc {
                 ));
             }
         }
-        if self.resolution < 2 || self.resolution > 16_385 {
+        if self.resolution < 2 || self.resolution > MAX_RESOLUTION {
             return Err(ValidationError::new(
                 "terrain.resolution",
                 format!(
-                    "must be in [2, 16385] samples per side, got {}",
+                    "must be in [2, {MAX_RESOLUTION}] samples per side, got {}",
                     self.resolution
                 ),
             ));

@@ -124,6 +124,35 @@ pub fn read(path: &Path) -> Result<InstanceList, InstanceFileError> {
     }
 }
 
+/// Where `list` (read from `path`) first uses prototype `index`:
+/// `"PATH:LINE"` for a text file, `"PATH: record K"` for a binary one;
+/// `None` when no record uses it. For error messages: a text file is read
+/// again to find the line.
+pub fn first_use(path: &Path, list: &InstanceList, index: usize) -> Option<String> {
+    let k = list
+        .records
+        .iter()
+        .position(|r| r.prototype as usize == index)?;
+    let binary = File::open(path).ok().and_then(|mut f| {
+        let mut head = [0u8; 8];
+        f.read_exact(&mut head).ok().map(|_| &head == MAGIC)
+    });
+    if binary != Some(false) {
+        return Some(format!("{}: record {k}", path.display()));
+    }
+    let file = File::open(path).ok()?;
+    // The k-th line that holds a record (not blank, not only a comment).
+    BufReader::new(file)
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| {
+            l.as_ref()
+                .is_ok_and(|l| l.split('#').next().is_some_and(|b| !b.trim().is_empty()))
+        })
+        .nth(k)
+        .map(|(n, _)| format!("{}:{}", path.display(), n + 1))
+}
+
 fn read_text(path: &Path, r: impl BufRead) -> Result<InstanceList, InstanceFileError> {
     let mut list = InstanceList::default();
     let mut index = std::collections::HashMap::<String, u32>::new();

@@ -28,6 +28,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// Default module-count limit of a derivation.
 pub const DEFAULT_MODULE_LIMIT: usize = 50_000_000;
 
+/// A derivation may rewrite at most this many times the module limit in
+/// modules, summed over its steps (10^9 by default, about 10 s): a string
+/// that grows slowly over very many steps (`A --> [FA]` for 10^6 steps)
+/// stays under the module limit but would take quadratic time.
+pub const WORK_PER_MODULE_LIMIT: u64 = 20;
+
 /// Strings shorter than this are rewritten on one thread.
 const PARALLEL_MIN: usize = 1 << 17;
 /// Source modules per parallel chunk.
@@ -67,10 +73,21 @@ impl LSystem {
         let mut next = ModuleString::new(self.names.clone());
         next.seed = seed;
         let mut scratch = Scratch::default();
+        let work_limit = self.module_limit as u64 * WORK_PER_MODULE_LIMIT;
+        let mut rewritten = 0u64;
         for step in 1..=steps {
             if self.rules.is_empty() {
                 each(step, &cur);
                 continue;
+            }
+            rewritten += cur.len() as u64;
+            if rewritten > work_limit {
+                return Err(Error::TooMuchWork {
+                    file: self.file.clone(),
+                    step,
+                    rewritten,
+                    limit: work_limit,
+                });
             }
             self.rewrite(&self.rules, &cur, &mut next, step, seed, &mut scratch)?;
             if self.has_cut {

@@ -375,7 +375,15 @@ pub(crate) struct Compiler<'a, 'p> {
     out: Vec<Op>,
     vars: &'p dyn Fn(&str) -> Option<u16>,
     consts: &'p dyn Fn(&str) -> Option<f32>,
+    /// Open subexpressions (parentheses, arguments, ternary branches,
+    /// prefix operators): the parser recurses once per level.
+    nesting: usize,
 }
+
+/// Deepest nesting of subexpressions and prefix operators an expression
+/// may have: the recursive-descent parser would otherwise overflow its
+/// stack on a pathological grammar (10,000 parentheses).
+const MAX_NESTING: usize = 256;
 
 const SYMS: [&str; 22] = [
     "&&", "||", "==", "!=", "<=", ">=", "**", "+", "-", "*", "/", "%", "^", "<", ">", "!", "(",
@@ -398,6 +406,7 @@ impl<'a, 'p> Compiler<'a, 'p> {
             out: Vec::new(),
             vars,
             consts,
+            nesting: 0,
         };
         c.advance()?;
         if c.tok == Tok::End {
@@ -500,7 +509,25 @@ impl<'a, 'p> Compiler<'a, 'p> {
         }
     }
 
+    /// Enters one nesting level (left by `self.nesting -= 1`).
+    fn nest(&mut self) -> Result<(), CompileError> {
+        self.nesting += 1;
+        if self.nesting > MAX_NESTING {
+            return Err(self.error(&format!(
+                "the expression nests deeper than {MAX_NESTING} levels"
+            )));
+        }
+        Ok(())
+    }
+
     fn ternary(&mut self) -> Result<(), CompileError> {
+        self.nest()?;
+        self.ternary_inner()?;
+        self.nesting -= 1;
+        Ok(())
+    }
+
+    fn ternary_inner(&mut self) -> Result<(), CompileError> {
         self.binary(0)?;
         if self.tok == Tok::Sym("?") {
             self.advance()?;
@@ -537,6 +564,13 @@ impl<'a, 'p> Compiler<'a, 'p> {
     }
 
     fn unary(&mut self) -> Result<(), CompileError> {
+        self.nest()?;
+        self.unary_inner()?;
+        self.nesting -= 1;
+        Ok(())
+    }
+
+    fn unary_inner(&mut self) -> Result<(), CompileError> {
         match self.tok {
             Tok::Sym("-") => {
                 self.advance()?;
@@ -742,6 +776,28 @@ mod tests {
         assert_eq!(eval("x / y", &[1.0, 0.0]), Err(EvalError::DivisionByZero));
         assert_eq!(eval("sqrt(x - 5)", &[1.0, 0.0]), Err(EvalError::NotFinite));
         assert_eq!(eval("1 / 0", &[]), Err(EvalError::DivisionByZero));
+    }
+
+    #[test]
+    fn deep_nesting_is_an_error_not_a_stack_overflow() {
+        let compile = |text: &str| {
+            let mut pool = Pool::default();
+            let var = |n: &str| (n == "x").then_some(0u16);
+            Compiler::compile(&mut pool, text, &var, &|_| None).map(|_| ())
+        };
+        let deep = format!("{}x{}", "(".repeat(10_000), ")".repeat(10_000));
+        let e = compile(&deep).unwrap_err();
+        assert!(e.message.contains("nests deeper than 256"), "{e:?}");
+        let minus = format!("{}x", "-".repeat(200_000));
+        assert!(
+            compile(&minus)
+                .unwrap_err()
+                .message
+                .contains("nests deeper")
+        );
+        // 100 levels are fine.
+        let ok = format!("{}x{}", "(".repeat(100), ")".repeat(100));
+        assert_eq!(eval(&ok, &[2.5]).unwrap(), 2.5);
     }
 
     #[test]

@@ -135,7 +135,7 @@ impl Detail {
             "medium" => Detail::medium(),
             "low" => Detail::low(),
             "lowest" => Detail::lowest(),
-            _ => Detail::level(name.parse().ok()?),
+            _ => Detail::level(name.parse().ok().filter(|&l: &u32| l <= 4)?),
         })
     }
 

@@ -55,8 +55,9 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-pub use derive::DEFAULT_MODULE_LIMIT;
+pub use derive::{DEFAULT_MODULE_LIMIT, WORK_PER_MODULE_LIMIT};
 pub use geometry::Detail;
+pub use turtle::TRIANGLE_LIMIT;
 pub use turtle::{Stats, TurtleParams};
 
 use crate::geometry::Mesh;
@@ -96,6 +97,17 @@ pub enum Error {
         step: u32,
         count: usize,
         limit: usize,
+    },
+    #[error(
+        "{}: derivation step {step}: {rewritten} modules rewritten over the steps so far, over the \
+         limit of {limit} ({WORK_PER_MODULE_LIMIT} x the module limit); lower the derivation length",
+        file.display()
+    )]
+    TooMuchWork {
+        file: PathBuf,
+        step: u32,
+        rewritten: u64,
+        limit: u64,
     },
     #[error(
         "{}:{line}: production `{production}`: {message} at derivation step {step}, module {module}",

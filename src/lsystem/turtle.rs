@@ -131,6 +131,10 @@ const NO_TUBE: u32 = u32::MAX;
 
 /// Interprets `string` (after the grammar's `interpretation:` rules) and
 /// tessellates it at `detail`.
+/// Most triangles a grammar's mesh may have (2^24; the plants here have
+/// 10^4 to 10^5, and a BLAS over this many takes about 2 GB to build).
+pub const TRIANGLE_LIMIT: usize = 1 << 24;
+
 pub fn interpret(
     lsys: &LSystem,
     string: &ModuleString,
@@ -188,6 +192,15 @@ fn run(
         }
     };
     for i in 0..s.len() {
+        if b.mesh.triangles.len() > TRIANGLE_LIMIT {
+            return Err(turtle_err(
+                i,
+                &format!(
+                    "the mesh grew past {TRIANGLE_LIMIT} triangles (about 1 GB); lower the \
+                     derivation length or the detail"
+                ),
+            ));
+        }
         let id = s.syms[i];
         if id >= sym::COUNT {
             continue;

@@ -17,10 +17,30 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 }
 
 /// Like [`write_atomic`], with a writer callback for encoders that stream.
+///
+/// A symbolic link is followed (the file it names is replaced, the link
+/// stays). A destination that exists and is not a regular file (a device
+/// such as `/dev/null`, a pipe) cannot be renamed over: it is written in
+/// place.
 pub fn write_atomic_with(
     path: &Path,
     write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
 ) -> std::io::Result<()> {
+    let path = &resolve_links(path)?;
+    if let Ok(m) = std::fs::metadata(path)
+        && !m.is_file()
+    {
+        if m.is_dir() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::IsADirectory,
+                "is a directory",
+            ));
+        }
+        let file = std::fs::OpenOptions::new().write(true).open(path)?;
+        let mut w = std::io::BufWriter::new(file);
+        write(&mut w)?;
+        return w.flush();
+    }
     let tmp = temp_path(path);
     let result = (|| {
         let file = std::fs::File::create(&tmp)?;
@@ -36,10 +56,76 @@ pub fn write_atomic_with(
     result
 }
 
+/// Fails when `path` cannot be written by [`write_atomic`]: its folder is
+/// missing or read-only, it is a folder, or the temporary name cannot be
+/// made there. Creates nothing (a probe file is removed at once). For
+/// checking outputs before long work.
+pub fn check_writable(path: &Path) -> std::io::Result<()> {
+    let path = &resolve_links(path)?;
+    if let Ok(m) = std::fs::metadata(path) {
+        if m.is_dir() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::IsADirectory,
+                "is a directory",
+            ));
+        }
+        if !m.is_file() {
+            return std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .map(|_| ());
+        }
+    }
+    let probe = temp_path(path);
+    std::fs::File::create(&probe)?;
+    std::fs::remove_file(&probe)
+}
+
+/// Whether `a` and `b` name the same file (after following links, and
+/// relative to the current folder), whether or not it exists yet.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    let full = |p: &Path| -> Option<PathBuf> {
+        let p = resolve_links(p).ok()?;
+        if let Ok(c) = std::fs::canonicalize(&p) {
+            return Some(c);
+        }
+        let dir = match p.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        Some(std::fs::canonicalize(dir).ok()?.join(p.file_name()?))
+    };
+    match (full(a), full(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// `path`, or the file its chain of symbolic links names (which may not
+/// exist yet).
+fn resolve_links(path: &Path) -> std::io::Result<PathBuf> {
+    let mut p = path.to_path_buf();
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let target = std::fs::read_link(&p)?;
+                p = match p.parent() {
+                    Some(dir) if target.is_relative() => dir.join(target),
+                    _ => target,
+                };
+            }
+            _ => return Ok(p),
+        }
+    }
+    Err(std::io::Error::other("too many levels of symbolic links"))
+}
+
+/// The temporary sibling: `.NAME.tmp-PID`, with NAME cut to 100 characters
+/// so that a long but valid file name still leaves room (255 bytes).
 fn temp_path(path: &Path) -> PathBuf {
-    let name = path
+    let name: String = path
         .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
+        .map(|n| n.to_string_lossy().chars().take(100).collect())
         .unwrap_or_default();
     let tmp = format!(".{name}.tmp-{}", std::process::id());
     match path.parent() {
@@ -79,6 +165,46 @@ mod tests {
             .collect();
         assert_eq!(names.len(), 1, "{names:?}");
         assert!(write_atomic(&dir.join("missing/x.txt"), b"x").is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A link stays a link (its target is replaced), a device is written in
+    /// place (not replaced by a file), a long valid name works, a folder
+    /// is refused.
+    #[test]
+    fn atomic_write_follows_links_and_keeps_devices() {
+        let dir = std::env::temp_dir().join(format!("sylva-atomic-link-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("real")).unwrap();
+        let link = dir.join("link.txt");
+        std::os::unix::fs::symlink("real/target.txt", &link).unwrap();
+        check_writable(&link).unwrap();
+        write_atomic(&link, b"via link").unwrap();
+        assert!(
+            std::fs::symlink_metadata(&link)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
+        assert_eq!(
+            std::fs::read(dir.join("real/target.txt")).unwrap(),
+            b"via link"
+        );
+        assert!(same_file(&link, &dir.join("real/target.txt")));
+        assert!(same_file(
+            &dir.join("new.png"),
+            &dir.join("real/../new.png")
+        ));
+        assert!(!same_file(&dir.join("a.png"), &dir.join("b.png")));
+        check_writable(Path::new("/dev/null")).unwrap();
+        write_atomic(Path::new("/dev/null"), b"gone").unwrap();
+        let m = std::fs::metadata("/dev/null").unwrap();
+        assert!(!m.is_file(), "/dev/null must stay a device");
+        let long = dir.join(format!("{}.png", "a".repeat(250)));
+        check_writable(&long).unwrap();
+        write_atomic(&long, b"long").unwrap();
+        assert_eq!(std::fs::read(&long).unwrap(), b"long");
+        assert!(check_writable(&dir).is_err());
+        assert!(write_atomic(&dir, b"x").is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -555,6 +555,18 @@ impl SkyDesc {
                     });
                 }
                 let path = base_dir.join(file);
+                if !path
+                    .extension()
+                    .is_some_and(|e| e.eq_ignore_ascii_case("exr"))
+                {
+                    return Err(SkyError::InvalidField {
+                        field: "file",
+                        reason: format!(
+                            "{}: an environment map must be a linear EXR (.exr)",
+                            path.display()
+                        ),
+                    });
+                }
                 let (w, h, mut pixels) = load_exr(&path)?;
                 for p in &mut pixels {
                     *p *= strength;

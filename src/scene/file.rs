@@ -32,7 +32,7 @@ pub struct SceneFile {
     #[serde(default)]
     pub ground: Option<GroundDesc>,
     #[serde(default, rename = "point_light")]
-    pub point_lights: Vec<PointLightDesc>,
+    pub point_lights: Vec<Spanned<PointLightDesc>>,
     /// The ground plants grow on (see [`crate::ecosystem::terrain`]).
     #[serde(default)]
     pub terrain: Option<Spanned<TerrainDesc>>,
@@ -46,7 +46,7 @@ pub struct SceneFile {
     #[serde(default, rename = "instances")]
     pub instance_sets: Vec<InstancesDesc>,
     #[serde(default)]
-    pub lod: LodDesc,
+    pub lod: Option<Spanned<LodDesc>>,
 }
 
 fn pixel_error() -> f32 {

@@ -229,6 +229,35 @@ pub struct Overrides {
     pub tlas: Option<accel::TlasQuality>,
 }
 
+/// Most pixels an image may have (8192 x 8192): the film keeps 40 bytes a
+/// pixel (colour, albedo, normal, depth), 2.7 GB at this size.
+pub const MAX_PIXELS: u64 = 1 << 26;
+
+impl Overrides {
+    /// Checks the command-line values as the file's are checked, naming
+    /// the flag.
+    pub fn validate(&self) -> Result<(), String> {
+        for (v, flag) in [(self.width, "--width"), (self.height, "--height")] {
+            if let Some(v) = v
+                && !(1..=65536).contains(&v)
+            {
+                return Err(format!("{flag} {v}: must be in 1..=65536"));
+            }
+        }
+        if let (Some(w), Some(h)) = (self.width, self.height)
+            && w as u64 * h as u64 > MAX_PIXELS
+        {
+            return Err(format!(
+                "--width {w} --height {h}: more than {MAX_PIXELS} pixels"
+            ));
+        }
+        if self.spp == Some(0) {
+            return Err("--spp must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
 /// Assembles the render world from a loaded scene.
 pub fn build(
     scene: &LoadedScene,
@@ -246,6 +275,12 @@ pub fn build(
         overrides.height.unwrap_or(f.render.get_ref().height),
     );
     validate_render(scene)?;
+    if width as u64 * height as u64 > MAX_PIXELS {
+        return Err(scene.error_at(
+            f.render.span(),
+            format!("render: {width} x {height} is more than {MAX_PIXELS} pixels (8192 x 8192)"),
+        ));
+    }
 
     // --- Materials ---
     let mut materials: Vec<Material> = Vec::new();
@@ -282,7 +317,17 @@ pub fn build(
     };
 
     // --- Prototypes and their placements ---
-    let lod_enabled = overrides.lod.unwrap_or(f.lod.enabled);
+    let lod_desc = f.lod.as_ref().map(|l| l.get_ref());
+    let lod_enabled = overrides.lod.unwrap_or(lod_desc.is_none_or(|l| l.enabled));
+    let pixel_error = lod_desc.map_or(1.0, |l| l.pixel_error);
+    if let Some(l) = &f.lod
+        && !(pixel_error >= 0.0 && pixel_error.is_finite())
+    {
+        return Err(scene.error_at(
+            l.span(),
+            format!("lod: \"pixel_error\" = {pixel_error} must be a number >= 0 (pixels)"),
+        ));
+    }
     let mut protos: Vec<Prototype> = Vec::new();
     let mut instances: Vec<Instance> = Vec::new();
     for (mi, desc) in f.meshes.iter().enumerate() {
@@ -359,6 +404,29 @@ pub fn build(
             "camera: \"fov\" must be in (0, 180) degrees",
         ));
     }
+    if !(position.is_finite() && look_at.is_finite() && up.is_finite()) {
+        return Err(scene.error_at(
+            f.camera.span(),
+            "camera: \"position\", \"look_at\" and \"up\" must be finite",
+        ));
+    }
+    if !(c.aperture >= 0.0 && c.aperture.is_finite()) {
+        return Err(scene.error_at(
+            f.camera.span(),
+            format!(
+                "camera: \"aperture\" = {} must be >= 0 (lens radius, m)",
+                c.aperture
+            ),
+        ));
+    }
+    if let Some(d) = c.focus_distance
+        && !(d > 0.0 && d.is_finite())
+    {
+        return Err(scene.error_at(
+            f.camera.span(),
+            format!("camera: \"focus_distance\" = {d} must be > 0 (m)"),
+        ));
+    }
     let focus = c.focus_distance.unwrap_or((look_at - position).length());
     let camera = Camera::new(
         position,
@@ -374,7 +442,7 @@ pub fn build(
     // --- Level of detail per instance; BLAS only for the levels in use ---
     let policy = LodPolicy {
         enabled: lod_enabled,
-        pixel_error: f.lod.pixel_error,
+        pixel_error,
     };
     let (shading, blases, stats) =
         plants::select_and_build(&protos, &mut instances, &camera, &policy);
@@ -453,6 +521,15 @@ pub fn build(
                 "sun: \"irradiance\" must be >= 0 and \"angular_diameter\" within [0, 20] degrees",
             ));
         }
+        if !sun.color.iter().all(|c| *c >= 0.0 && c.is_finite()) || !sun.irradiance.is_finite() {
+            return Err(scene.error_at(
+                sun_s.span(),
+                format!(
+                    "sun: \"color\" = {:?} must be finite and >= 0 per channel",
+                    sun.color
+                ),
+            ));
+        }
         lights.push(Light::sun(
             dir,
             Vec3::from(sun.color) * sun.irradiance,
@@ -475,7 +552,19 @@ pub fn build(
         }
         None => None,
     };
-    for p in &f.point_lights {
+    for ps in &f.point_lights {
+        let p = ps.get_ref();
+        if !p.intensity.iter().all(|c| *c >= 0.0 && c.is_finite())
+            || !p.position.iter().all(|c| c.is_finite())
+        {
+            return Err(scene.error_at(
+                ps.span(),
+                format!(
+                    "point_light: \"intensity\" = {:?} must be finite and >= 0 per channel, \"position\" finite",
+                    p.intensity
+                ),
+            ));
+        }
         lights.push(Light::Point {
             position: p.position.into(),
             intensity: p.intensity.into(),

@@ -333,22 +333,16 @@ pub fn add_instance_set(
     instances: &mut Vec<Instance>,
     report: &mut BuildReport,
 ) -> Result<(), SceneError> {
+    let unknown = |name: &str| {
+        let mut names: Vec<&str> = protos.iter().map(|p| p.name.as_str()).take(12).collect();
+        if protos.len() > 12 {
+            names.push("...");
+        }
+        format!("unknown prototype \"{name}\" (known: {})", names.join(", "))
+    };
+    let position = |name: &str| protos.iter().position(|p| p.name == name).map(|i| i as u32);
     let find = |name: &str, span: std::ops::Range<usize>| -> Result<u32, SceneError> {
-        protos
-            .iter()
-            .position(|p| p.name == name)
-            .map(|i| i as u32)
-            .ok_or_else(|| {
-                let mut names: Vec<&str> =
-                    protos.iter().map(|p| p.name.as_str()).take(12).collect();
-                if protos.len() > 12 {
-                    names.push("...");
-                }
-                scene.error_at(
-                    span,
-                    format!("unknown prototype \"{name}\" (known: {})", names.join(", ")),
-                )
-            })
+        position(name).ok_or_else(|| scene.error_at(span, unknown(name)))
     };
     let rows_to_affine = |m: &[f32; 12]| {
         let r = |i: usize| Vec3::new(m[i * 4], m[i * 4 + 1], m[i * 4 + 2]);
@@ -362,13 +356,20 @@ pub fn add_instance_set(
             let path = scene.resolve(file.get_ref());
             let list = crate::geometry::instance_file::read(&path)
                 .map_err(|e| scene.error_at(file.span(), e.to_string()))?;
-            let ids: Vec<u32> = list
-                .prototypes
-                .iter()
-                .map(|n| {
-                    find(n, file.span()).map_err(|e| {
-                        scene.error_at(file.span(), format!("{}: {e}", path.display()))
-                    })
+            // A name no record uses is harmless; a used unknown one is an
+            // error at the line (text) or record (binary) that first uses it.
+            let ids: Vec<u32> = (0..list.prototypes.len())
+                .map(|i| {
+                    let name = &list.prototypes[i];
+                    match position(name) {
+                        Some(id) => Ok(id),
+                        None => match crate::geometry::instance_file::first_use(&path, &list, i) {
+                            None => Ok(u32::MAX),
+                            Some(at) => {
+                                Err(scene.error_at(file.span(), format!("{at}: {}", unknown(name))))
+                            }
+                        },
+                    }
                 })
                 .collect::<Result<_, _>>()?;
             instances.reserve(list.records.len());
