@@ -701,3 +701,37 @@ fn grow_and_simulate_check_their_outputs_first() {
     );
     assert!(inst.exists() && dir.join("s.csv").exists());
 }
+
+/// `diff` with a threshold fails when the images differ by more.
+#[test]
+fn diff_thresholds_set_the_exit_status() {
+    let dir = temp_dir("diff-threshold");
+    let scene = dir.join("scene.toml");
+    // A sky, so that the two seeds' noise differs.
+    let lit = format!("{SPHERE_SCENE}[sky]\ntype = \"constant\"\ncolor = [1.0, 1.0, 1.0]\n");
+    std::fs::write(&scene, lit).unwrap();
+    let (a, b) = (dir.join("a.exr"), dir.join("b.exr"));
+    for (out, seed) in [(&a, "1"), (&b, "2")] {
+        let r = sylva(&["render", s(&scene), "-q", "-o", s(out), "--seed", seed]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
+    let same = sylva(&[
+        "diff",
+        s(&a),
+        s(&a),
+        "--max-rmse",
+        "0",
+        "--max-difference",
+        "0",
+    ]);
+    assert!(same.status.success());
+    assert!(String::from_utf8_lossy(&same.stdout).contains("RMSE 0.000000"));
+    let differ = sylva(&["diff", s(&a), s(&b), "--max-rmse", "0"]);
+    assert!(!differ.status.success());
+    assert!(String::from_utf8_lossy(&differ.stderr).contains("above --max-rmse 0"));
+    assert!(
+        sylva(&["diff", s(&a), s(&b), "--max-rmse", "1e9"])
+            .status
+            .success()
+    );
+}

@@ -838,6 +838,23 @@ fn bad_binary_instance_files() {
     }
     // Truncated header.
     assert!(binary_error(&good[..14]).to_string().contains("truncated"));
+    // Bytes after the records, and a wrong magic in a .instb file.
+    let mut junk = good.clone();
+    junk.extend_from_slice(b"xyz");
+    assert!(
+        binary_error(&junk)
+            .to_string()
+            .contains("3 bytes after the 2 records"),
+        "{}",
+        binary_error(&junk)
+    );
+    let mut magic = good.clone();
+    magic[0] = b'X';
+    assert!(
+        binary_error(&magic)
+            .to_string()
+            .contains("does not start with")
+    );
     // A header claiming 2^60 records cannot make us allocate them.
     let huge = binary(&["a"], &[(0, id)], Some(1 << 60));
     assert!(matches!(

@@ -60,7 +60,10 @@ pub fn parse_count(s: &str) -> Result<u64, String> {
         .trim()
         .parse()
         .map_err(|_| format!("\"{s}\" is not a number"))?;
-    if !(v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v < 1.8e19) {
+    if v.is_finite() && v >= 1.8e19 {
+        return Err(format!("\"{s}\" is too large (at most 1.8e19)"));
+    }
+    if !(v.is_finite() && v >= 0.0 && v.fract() == 0.0) {
         return Err(format!("\"{s}\" is not a non-negative whole number"));
     }
     Ok(v as u64)

@@ -11,6 +11,12 @@ pub struct DiffArgs {
     pub reference: PathBuf,
     /// The image to compare with it.
     pub other: PathBuf,
+    /// Fail (exit status 1) when the RMSE is above this: for scripts and CI.
+    #[arg(long)]
+    pub max_rmse: Option<f64>,
+    /// Fail (exit status 1) when the largest difference is above this.
+    #[arg(long)]
+    pub max_difference: Option<f64>,
 }
 
 /// RMSE, maximum absolute difference and reference mean over all channels.
@@ -47,6 +53,15 @@ pub fn run(args: DiffArgs) -> anyhow::Result<()> {
         ha,
         100.0 * rmse / mean.max(1e-12)
     );
+    if let Some(t) = args.max_rmse {
+        anyhow::ensure!(rmse <= t, "RMSE {rmse:.6} is above --max-rmse {t}");
+    }
+    if let Some(t) = args.max_difference {
+        anyhow::ensure!(
+            max <= t,
+            "max |difference| {max:.6} is above --max-difference {t}"
+        );
+    }
     Ok(())
 }
 

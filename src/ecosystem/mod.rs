@@ -410,10 +410,15 @@ impl EcosystemFile {
         }
         for (i, s) in self.species.iter().enumerate() {
             let field = format!("species[{i}]");
-            if s.name.is_empty() || s.name.contains(|c: char| c.is_whitespace() || c == ':') {
+            // Instance files name prototypes `species:variant`, one token
+            // without whitespace or '#'.
+            if s.name.is_empty()
+                || s.name
+                    .contains(|c: char| c.is_whitespace() || c == ':' || c == '#')
+            {
                 return Err(ValidationError::new(
                     format!("{field}.name"),
-                    format!("'{}' must be non-empty without spaces or ':'", s.name),
+                    format!("'{}' must be non-empty without spaces, ':' or '#'", s.name),
                 ));
             }
             if self.species[..i].iter().any(|o| o.name == s.name) {

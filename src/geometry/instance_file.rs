@@ -119,6 +119,11 @@ pub fn read(path: &Path) -> Result<InstanceList, InstanceFileError> {
     let head = r.fill_buf().map_err(io)?;
     if head.starts_with(MAGIC) {
         read_binary(path, r, len)
+    } else if path.extension().is_some_and(|e| e == "instb") {
+        Err(InstanceFileError::Header {
+            path: path.to_owned(),
+            message: "not a binary instance file: it does not start with \"SYLVINST\"".into(),
+        })
     } else {
         read_text(path, r)
     }
@@ -266,6 +271,12 @@ fn read_binary(path: &Path, mut r: impl Read, len: u64) -> Result<InstanceList, 
     let count = u64::from_le_bytes(b8);
     let rest = len.saturating_sub(pos);
     let whole = rest / RECORD_BYTES;
+    if rest > count.saturating_mul(RECORD_BYTES) {
+        return Err(header(format!(
+            "{} bytes after the {count} records the header announces",
+            rest - count * RECORD_BYTES
+        )));
+    }
     if whole < count {
         return Err(InstanceFileError::Record {
             path: path.to_owned(),

@@ -332,7 +332,8 @@ pub fn build(
     let mut instances: Vec<Instance> = Vec::new();
     for (mi, desc) in f.meshes.iter().enumerate() {
         let path = scene.resolve(desc.file.get_ref());
-        let (mesh, slot_names, degenerate) = load_mesh(&path)?;
+        let (mesh, slot_names, degenerate) =
+            load_mesh(&path).map_err(|e| scene.error_at(desc.file_span(), format!("mesh: {e}")))?;
         if degenerate > 0 {
             report.warnings.push(format!(
                 "{}: skipped {degenerate} zero-area triangles",

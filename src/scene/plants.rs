@@ -225,7 +225,9 @@ pub fn add_ecosystem(
                     })?
                 }
                 (None, Some(m)) => {
-                    let (mesh, _, _) = super::load_mesh(&scene.resolve(m))?;
+                    let (mesh, _, _) = super::load_mesh(&scene.resolve(m)).map_err(|e| {
+                        scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name))
+                    })?;
                     lod_levels_for_mesh(mesh, lod)
                 }
                 _ => {
@@ -318,6 +320,16 @@ fn species_materials(
         let spanned = toml::Spanned::new(desc.span(), name);
         match lookup(&spanned) {
             Ok(m) => out.push(m),
+            Err(_) if slot == "bark" && !table.contains_key(slot) => {
+                return Err(scene.error_at(
+                    desc.span(),
+                    format!(
+                        "species \"{}\": no material is named \"bark\", the default of \
+                         materials.bark; give the species materials = {{ bark = \"...\" }}",
+                        sp.name
+                    ),
+                ));
+            }
             Err(e) if slot == "bark" => return Err(e),
             Err(_) => out.push(out[0]),
         }
