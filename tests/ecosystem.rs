@@ -492,6 +492,14 @@ fn unknown_keys_in_own_tables_are_errors() {
     let text = MINIMAL.replace("growth_rate = 0.3", "growth_rate = 0.3\ngrowht = 2");
     let err = parse(&text).unwrap_err().to_string();
     assert!(err.contains("test.toml") && err.contains("growht"), "{err}");
+    // One line with the place, as the scene loader writes it.
+    let line = MINIMAL
+        .lines()
+        .position(|l| l == "growth_rate = 0.3")
+        .unwrap()
+        + 2;
+    assert!(err.starts_with(&format!("test.toml:{line}:")), "{err}");
+    assert!(!err.contains('\n'), "{err}");
     let text = MINIMAL.replace("resolution = 17", "resolution = 17\nsizee = 3");
     assert!(parse(&text).unwrap_err().to_string().contains("sizee"));
 }

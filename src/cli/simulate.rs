@@ -67,7 +67,12 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     if let Some(s) = args.seed {
         file.simulation.seed = s;
     }
-    file.simulation.validate()?;
+    file.simulation
+        .validate()
+        .map_err(|error| sylva::ecosystem::EcosystemError::Invalid {
+            file: Some(args.file.clone()),
+            error,
+        })?;
     let eco = file.build()?;
     let unit = if eco.simulation.mode == Mode::Simulate {
         "years"

@@ -103,9 +103,14 @@ pub enum EcosystemError {
         #[source]
         source: std::io::Error,
     },
-    /// TOML syntax or shape; the message carries line and column.
-    #[error("{}: {message}", path.display())]
-    Parse { path: PathBuf, message: String },
+    /// TOML syntax or shape.
+    #[error("{}:{line}:{column}: {message}", path.display())]
+    Parse {
+        path: PathBuf,
+        line: usize,
+        column: usize,
+        message: String,
+    },
     #[error("{}{error}", file_prefix(file))]
     Invalid {
         file: Option<PathBuf>,
@@ -390,9 +395,14 @@ impl EcosystemFile {
 
     /// Parses `text`; `path` names the file in errors.
     pub fn parse(text: &str, path: &Path, base_dir: &Path) -> Result<Self, EcosystemError> {
-        let mut f: Self = toml::from_str(text).map_err(|e| EcosystemError::Parse {
-            path: path.to_owned(),
-            message: e.to_string(),
+        let mut f: Self = toml::from_str(text).map_err(|e| {
+            let (line, column, message) = crate::scene::toml_error(text, &e);
+            EcosystemError::Parse {
+                path: path.to_owned(),
+                line,
+                column,
+                message,
+            }
         })?;
         f.base_dir = base_dir.to_owned();
         f.validate().map_err(|error| EcosystemError::Invalid {

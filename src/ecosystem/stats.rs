@@ -250,11 +250,15 @@ pub fn write_png(path: &Path, img: &RgbImage) -> Result<(), EcosystemError> {
 
 /// A top-down map of the plants: each a disc of its crown radius in its
 /// species' colour (the plot's palette), tall species drawn over short
-/// ones, over the terrain shaded by height. `width` pixels across x.
+/// ones, over the terrain shaded by height. `width` pixels across x (in
+/// 16..=16384), the height in proportion; a terrain so long in z that the
+/// height would pass 16384 pixels is drawn narrower instead, the whole
+/// terrain always in view at one scale.
 pub fn plot_map(plants: &[Plant], species: &[Species], terrain: &Terrain, width: u32) -> RgbImage {
     let width = width.clamp(16, 16384);
-    let px_per_m = width as f32 / terrain.size.x;
-    let height = ((terrain.size.y * px_per_m).round() as u32).clamp(16, 16384);
+    let px_per_m = (width as f32 / terrain.size.x).min(16384.0 / terrain.size.y);
+    let width = ((terrain.size.x * px_per_m).round() as u32).clamp(1, 16384);
+    let height = ((terrain.size.y * px_per_m).round() as u32).clamp(1, 16384);
     let lo = terrain.min_corner();
     let (hmin, hmax) = terrain
         .heights

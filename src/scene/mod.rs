@@ -184,19 +184,26 @@ pub fn load(path: &Path) -> Result<LoadedScene, SceneError> {
     parse(path, text)
 }
 
+/// A TOML error as (line, column, message naming the table and field):
+/// one line, as every other error here, not toml's multi-line excerpt.
+pub fn toml_error(text: &str, e: &toml::de::Error) -> (usize, usize, String) {
+    let (line, column) = e.span().map_or((0, 0), |s| line_col(text, s.start));
+    let place = e
+        .span()
+        .map(|s| field_at(text, s.start))
+        .unwrap_or_default();
+    (line, column, format!("{place}{}", e.message().trim()))
+}
+
 /// Parses scene text; `path` names it in messages and anchors relative paths.
 pub fn parse(path: &Path, text: String) -> Result<LoadedScene, SceneError> {
     let file: SceneFile = toml::from_str(&text).map_err(|e| {
-        let (line, column) = e.span().map_or((0, 0), |s| line_col(&text, s.start));
-        let place = e
-            .span()
-            .map(|s| field_at(&text, s.start))
-            .unwrap_or_default();
+        let (line, column, message) = toml_error(&text, &e);
         SceneError::At {
             path: path.to_path_buf(),
             line,
             column,
-            message: format!("{place}{}", e.message().trim()),
+            message,
         }
     })?;
     Ok(LoadedScene {
