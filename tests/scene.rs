@@ -296,3 +296,25 @@ fn negative_lights_and_bad_lens_values_are_errors() {
     // In range, it renders.
     assert!(build(&format!("{HEAD}{sphere}[lod]\npixel_error = 0.5\n"), &dir).is_ok());
 }
+
+/// A value out of range is located at its own line, not at its table's.
+#[test]
+fn range_errors_point_at_the_field_line() {
+    let dir = temp_dir("field-line");
+    let sphere = "[[sphere]]\ncenter = [0.0, 0.0, 0.0]\nradius = 1.0\nmaterial = \"grey\"\n";
+    let line_of = |text: &str, key: &str| {
+        text.lines()
+            .position(|l| l.trim_start().starts_with(key))
+            .unwrap()
+            + 1
+    };
+    for (from, to, key) in [
+        ("fov = 40.0", "fov = 200.0", "fov"),
+        ("height = 24", "height = 0", "height"),
+    ] {
+        let text = format!("{}{sphere}", HEAD.replace(from, to));
+        let e = build(&text, &dir).err().unwrap();
+        let want = format!("scene.toml:{}:", line_of(&text, key));
+        assert!(e.contains(&want), "{key}: {e} (want {want})");
+    }
+}

@@ -131,15 +131,53 @@ impl LoadedScene {
     }
 
     /// An error at a byte span of the file.
+    ///
+    /// When the message quotes a field (`"fov" must be ...`) that the
+    /// span's text sets on a line of its own, the error points at that line
+    /// instead of the start of the table.
     pub fn error_at(&self, span: std::ops::Range<usize>, message: impl Into<String>) -> SceneError {
-        let (line, column) = line_col(&self.text, span.start);
+        let message = message.into();
+        let at = quoted_key(&message)
+            .and_then(|key| key_offset(&self.text, span.clone(), key))
+            .unwrap_or(span.start);
+        let (line, column) = line_col(&self.text, at);
         SceneError::At {
             path: self.path.clone(),
             line,
             column,
-            message: message.into(),
+            message,
         }
     }
+}
+
+/// The first `"name"` in a message that looks like a TOML key.
+fn quoted_key(message: &str) -> Option<&str> {
+    let mut parts = message.split('"');
+    parts.next()?;
+    let key = parts.next()?;
+    (!key.is_empty() && key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')).then_some(key)
+}
+
+/// Byte offset of the line `key = ...` (the key's first character) in the
+/// table that starts at `span` (a table's span may cover only its header):
+/// from there to the next table header.
+fn key_offset(text: &str, span: std::ops::Range<usize>, key: &str) -> Option<usize> {
+    let start = span.start.min(text.len());
+    let start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let mut offset = start;
+    for (k, line) in text[start..].split_inclusive('\n').enumerate() {
+        let trimmed = line.trim_start();
+        if k > 0 && trimmed.starts_with('[') {
+            break;
+        }
+        if let Some(rest) = trimmed.strip_prefix(key)
+            && rest.trim_start().starts_with('=')
+        {
+            return Some(offset + (line.len() - trimmed.len()));
+        }
+        offset += line.len();
+    }
+    None
 }
 
 /// 1-based line and column of byte `offset` in `text`.
@@ -335,6 +373,14 @@ pub fn build(
             format!("lod: \"pixel_error\" = {pixel_error} must be a number >= 0 (pixels)"),
         ));
     }
+    // Every [[mesh]] and species variant is at least one prototype level:
+    // too many fail here, before any mesh is loaded.
+    let variants: usize = f
+        .species
+        .iter()
+        .map(|sp| sp.get_ref().variants.unwrap_or(1) as usize)
+        .sum();
+    check_counts(&scene.path, f.meshes.len() + variants, 0)?;
     let mut protos: Vec<Prototype> = Vec::new();
     let mut instances: Vec<Instance> = Vec::new();
     for (mi, desc) in f.meshes.iter().enumerate() {
@@ -670,8 +716,12 @@ pub fn build(
 fn validate_render(scene: &LoadedScene) -> Result<(), SceneError> {
     let r = scene.file.render.get_ref();
     let at = |m: &str| scene.error_at(scene.file.render.span(), m.to_string());
-    if r.width == 0 || r.height == 0 || r.width > 65536 || r.height > 65536 {
-        return Err(at("render: \"width\" and \"height\" must be in 1..=65536"));
+    for (name, v) in [("width", r.width), ("height", r.height)] {
+        if !(1..=65536).contains(&v) {
+            return Err(at(&format!(
+                "render: \"{name}\" = {v} must be in 1..=65536"
+            )));
+        }
     }
     if r.spp == 0 {
         return Err(at("render: \"spp\" must be at least 1"));
