@@ -735,3 +735,73 @@ fn diff_thresholds_set_the_exit_status() {
             .success()
     );
 }
+
+/// No command's output may overwrite one of its inputs or another output;
+/// instance files go through the same atomic writer as images (a symbolic
+/// link stays a link); `-o /dev/null` renders and writes nothing.
+#[test]
+fn outputs_never_overwrite_inputs_or_each_other() {
+    let dir = temp_dir("no-overwrite");
+    let grammar = dir.join("tuft.lsys");
+    std::fs::write(&grammar, "Axiom: F\nendlsystem\n").unwrap();
+    let eco = dir.join("eco.toml");
+    std::fs::write(
+        &eco,
+        "[terrain]\nsize = [20.0, 20.0]\nresolution = 9\n\
+         [[species]]\nname = \"tuft\"\ngrammar = \"tuft.lsys\"\n[species.ecology]\nmax_radius = 0.5\n\
+         max_height = 0.4\ngrowth_rate = 0.3\nlifespan = 5.0\n[simulation]\nmode = \"poisson\"\n",
+    )
+    .unwrap();
+    let fails = |args: &[&str], want: &str| {
+        let out = sylva(args);
+        let e = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(!out.status.success() && e.contains(want), "{args:?}: {e}");
+    };
+    let inst = dir.join("p.instb");
+    fails(
+        &["simulate", s(&eco), "-o", s(&inst), "--plot", s(&inst)],
+        "two outputs name the same file",
+    );
+    fails(
+        &["simulate", s(&eco), "-o", s(&grammar)],
+        "would overwrite the input",
+    );
+    assert_eq!(
+        std::fs::read_to_string(&grammar).unwrap(),
+        "Axiom: F\nendlsystem\n"
+    );
+    std::fs::create_dir_all(dir.join("real")).unwrap();
+    let link = dir.join("link.instb");
+    std::os::unix::fs::symlink("real/p.instb", &link).unwrap();
+    let out = sylva(&["simulate", s(&eco), "-o", s(&link)]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    assert_eq!(
+        &std::fs::read(dir.join("real/p.instb")).unwrap()[..8],
+        b"SYLVINST"
+    );
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, SPHERE_SCENE).unwrap();
+    let rays = dir.join("rays.f32");
+    trace::write_rays(&rays, &[[0.0, 0.0, 0.0, 0.0, 0.0, -1.0]]).unwrap();
+    fails(
+        &["trace", s(&scene), "--rays", s(&rays), "--hits", s(&rays)],
+        "would overwrite the input",
+    );
+    let out = sylva(&["render", s(&scene), "-q", "-o", "/dev/null"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!std::fs::metadata("/dev/null").unwrap().is_file());
+}

@@ -37,6 +37,14 @@ pub fn compare(a: &[glam::Vec3], b: &[glam::Vec3]) -> (f64, f64, f64) {
 }
 
 pub fn run(args: DiffArgs) -> anyhow::Result<()> {
+    for (flag, t) in [
+        ("--max-rmse", args.max_rmse),
+        ("--max-difference", args.max_difference),
+    ] {
+        if let Some(t) = t {
+            anyhow::ensure!(t >= 0.0, "{flag} {t}: must be a number >= 0");
+        }
+    }
     let (wa, ha, a) =
         sylva::output::exr::read_exr_rgb(&args.reference).map_err(anyhow::Error::msg)?;
     let (wb, hb, b) = sylva::output::exr::read_exr_rgb(&args.other).map_err(anyhow::Error::msg)?;

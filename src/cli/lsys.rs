@@ -106,12 +106,7 @@ pub fn grow(args: GrowArgs) -> Result<()> {
             args.output.display()
         );
     }
-    anyhow::ensure!(
-        !sylva::output::same_file(&args.output, &args.file),
-        "the output {} is the grammar file itself",
-        args.output.display()
-    );
-    super::render::check_writable(&args.output)?;
+    super::check_outputs(&[&args.output], &[&args.file])?;
     let l = load(&args.file, args.limit)?;
     let t0 = std::time::Instant::now();
     let s = l.derive(args.steps, args.seed)?;

@@ -46,6 +46,36 @@ pub fn human_bytes(b: u64) -> String {
     }
 }
 
+/// Checks, before any work, that every output can be written, that no two
+/// name the same file and that none is one of the `inputs` (a scene,
+/// grammar or ray file the command reads).
+pub fn check_outputs(
+    outputs: &[&std::path::Path],
+    inputs: &[&std::path::Path],
+) -> anyhow::Result<()> {
+    for (k, out) in outputs.iter().enumerate() {
+        if let Some(input) = inputs.iter().find(|i| sylva::output::same_file(out, i)) {
+            anyhow::bail!(
+                "the output {} would overwrite the input {}",
+                out.display(),
+                input.display()
+            );
+        }
+        if let Some(other) = outputs[..k]
+            .iter()
+            .find(|o| sylva::output::same_file(out, o))
+        {
+            anyhow::bail!(
+                "two outputs name the same file: {} and {}",
+                other.display(),
+                out.display()
+            );
+        }
+        render::check_writable(out)?;
+    }
+    Ok(())
+}
+
 /// Most worker threads `--threads` takes (each has a stack; far more than
 /// cores only slows the work).
 pub const MAX_THREADS: usize = 1024;

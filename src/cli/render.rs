@@ -75,20 +75,12 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             "--exr {}: the file name must end in .exr",
             exr.display()
         );
-        anyhow::ensure!(
-            !sylva::output::same_file(exr, &args.output),
-            "-o and --exr name the same file {}",
-            exr.display()
-        );
     }
-    for out in std::iter::once(&args.output).chain(&args.exr) {
-        anyhow::ensure!(
-            !sylva::output::same_file(out, &args.file),
-            "the output {} is the scene file itself",
-            out.display()
-        );
-        check_writable(out)?;
-    }
+    let outputs: Vec<&std::path::Path> = std::iter::once(&args.output)
+        .chain(&args.exr)
+        .map(|p| p.as_path())
+        .collect();
+    super::check_outputs(&outputs, &[&args.file])?;
     let scene = sylva::scene::load(&args.file)?;
     let r = scene.file.render.get_ref();
     let settings = FilmSettings {
@@ -225,6 +217,10 @@ pub enum ImageFormat {
 
 /// The format an output's extension names (`.png` or `.exr`, any case).
 pub fn image_format(path: &std::path::Path) -> anyhow::Result<ImageFormat> {
+    // A device or pipe (`-o /dev/null`, `-o /dev/stdout`) takes a PNG.
+    if std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir()) {
+        return Ok(ImageFormat::Png);
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())

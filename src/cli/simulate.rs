@@ -38,8 +38,9 @@ pub struct SimulateArgs {
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
-    // Every output checked before the simulation runs.
-    for out in [
+    // Every output checked before the simulation runs (after parsing, so
+    // that the species' grammar and mesh files are protected too).
+    let outputs: Vec<&std::path::Path> = [
         Some(&args.output),
         args.stats.as_ref(),
         args.plot.as_ref(),
@@ -47,20 +48,23 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     ]
     .into_iter()
     .flatten()
-    {
-        anyhow::ensure!(
-            !sylva::output::same_file(out, &args.file),
-            "the output {} is the ecosystem file itself",
-            out.display()
-        );
-        super::render::check_writable(out)?;
-    }
+    .map(|p| p.as_path())
+    .collect();
     anyhow::ensure!(
         (16..=16384).contains(&args.map_width),
         "--map-width {}: must be in 16..=16384",
         args.map_width
     );
     let mut file = EcosystemFile::load(&args.file)?;
+    let species_files: Vec<std::path::PathBuf> = file
+        .species
+        .iter()
+        .flat_map(|sp| sp.grammar.iter().chain(&sp.mesh))
+        .map(|p| file.base_dir.join(p))
+        .collect();
+    let mut inputs: Vec<&std::path::Path> = vec![&args.file];
+    inputs.extend(species_files.iter().map(|p| p.as_path()));
+    super::check_outputs(&outputs, &inputs)?;
     if let Some(s) = args.steps {
         file.simulation.steps = s;
     }
@@ -73,7 +77,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             file: Some(args.file.clone()),
             error,
         })?;
-    let eco = file.build()?;
+    let eco = file.build().map_err(|e| in_file(e, &args.file))?;
     let unit = if eco.simulation.mode == Mode::Simulate {
         "years"
     } else {
@@ -92,10 +96,12 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         .progress_chars("=> "),
     );
     let start = Instant::now();
-    let result = eco.run(|p| {
-        bar.set_position(p.done);
-        bar.set_message(format!("{} plants", p.plants));
-    })?;
+    let result = eco
+        .run(|p| {
+            bar.set_position(p.done);
+            bar.set_message(format!("{} plants", p.plants));
+        })
+        .map_err(|e| in_file(e, &args.file))?;
     bar.finish_and_clear();
     let grown = start.elapsed().as_secs_f64();
     for w in &result.warnings {
@@ -134,4 +140,19 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         stats::write_png(p, &map).with_context(|| "writing the map")?;
     }
     Ok(())
+}
+
+/// A validation error with the ecosystem file's name (the checks run on
+/// parsed values and do not know it).
+fn in_file(e: sylva::ecosystem::EcosystemError, path: &std::path::Path) -> anyhow::Error {
+    match e {
+        sylva::ecosystem::EcosystemError::Invalid { file: None, error } => {
+            sylva::ecosystem::EcosystemError::Invalid {
+                file: Some(path.to_path_buf()),
+                error,
+            }
+            .into()
+        }
+        other => other.into(),
+    }
 }

@@ -8,7 +8,6 @@ use anyhow::Result;
 use clap::Args;
 use sylva::bench::trace::{self, Mode};
 
-use super::render::check_writable;
 use super::with_threads;
 
 /// Arguments of `sylva trace`.
@@ -34,7 +33,7 @@ pub fn run(args: TraceArgs) -> Result<()> {
     // Cheap checks first: the ray file's size and the output folder.
     let count = trace::check_ray_file(&args.rays)?;
     if let Some(h) = &args.hits {
-        check_writable(h)?;
+        super::check_outputs(&[h], &[&args.file, &args.rays])?;
     }
     let scene = sylva::scene::load(&args.file)?;
     let mode = if args.any_hit {

@@ -31,7 +31,7 @@
 //! a temporary file in the same folder, renamed over the target when done.
 
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Read, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 
 /// The magic opening a binary instance file.
@@ -354,75 +354,75 @@ pub fn write_records(
         )));
     }
     let binary = path.extension().is_some_and(|e| e == "instb");
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{file_name}.{}.tmp", std::process::id()));
     let io = |source| InstanceFileError::Io {
         path: path.to_owned(),
         source,
     };
-    let result = (|| -> Result<(), InstanceFileError> {
-        let mut w = BufWriter::with_capacity(1 << 20, File::create(&tmp).map_err(io)?);
-        let mut written = 0u64;
-        if binary {
-            let mut head = Vec::new();
-            head.extend_from_slice(MAGIC);
-            head.extend_from_slice(&VERSION.to_le_bytes());
-            head.extend_from_slice(&(prototypes.len() as u32).to_le_bytes());
-            for n in prototypes {
-                head.extend_from_slice(&(n.len() as u32).to_le_bytes());
-                head.extend_from_slice(n.as_bytes());
+    // Through the shared atomic writer (links followed, devices written in
+    // place); a record error aborts it and is returned as itself.
+    let mut failure = None;
+    let written = crate::output::write_atomic_with(path, |w| {
+        let inner = (|| -> Result<(), InstanceFileError> {
+            let mut written = 0u64;
+            if binary {
+                let mut head = Vec::new();
+                head.extend_from_slice(MAGIC);
+                head.extend_from_slice(&VERSION.to_le_bytes());
+                head.extend_from_slice(&(prototypes.len() as u32).to_le_bytes());
+                for n in prototypes {
+                    head.extend_from_slice(&(n.len() as u32).to_le_bytes());
+                    head.extend_from_slice(n.as_bytes());
+                }
+                head.extend_from_slice(&count.to_le_bytes());
+                w.write_all(&head).map_err(io)?;
+            } else {
+                writeln!(
+                    w,
+                    "# sylva instances: prototype m00 m01 m02 m03 m10 m11 m12 m13 m20 m21 m22 m23"
+                )
+                .map_err(io)?;
             }
-            head.extend_from_slice(&count.to_le_bytes());
-            w.write_all(&head).map_err(io)?;
-        } else {
-            writeln!(
-                w,
-                "# sylva instances: prototype m00 m01 m02 m03 m10 m11 m12 m13 m20 m21 m22 m23"
-            )
-            .map_err(io)?;
-        }
-        for r in records {
-            if r.prototype as usize >= prototypes.len() {
+            for r in records {
+                if r.prototype as usize >= prototypes.len() {
+                    return Err(invalid(format!(
+                        "record {written} refers to prototype {} of {}",
+                        r.prototype,
+                        prototypes.len()
+                    )));
+                }
+                if binary {
+                    let mut buf = [0u8; RECORD_BYTES as usize];
+                    buf[0..4].copy_from_slice(&r.prototype.to_le_bytes());
+                    for (k, v) in r.world_from_object.iter().enumerate() {
+                        buf[4 + 4 * k..8 + 4 * k].copy_from_slice(&v.to_le_bytes());
+                    }
+                    w.write_all(&buf).map_err(io)?;
+                } else {
+                    w.write_all(prototypes[r.prototype as usize].as_bytes())
+                        .map_err(io)?;
+                    for v in &r.world_from_object {
+                        // `{}` prints the shortest string that parses back to the same f32.
+                        write!(w, " {v}").map_err(io)?;
+                    }
+                    w.write_all(b"\n").map_err(io)?;
+                }
+                written += 1;
+            }
+            if written != count {
                 return Err(invalid(format!(
-                    "record {written} refers to prototype {} of {}",
-                    r.prototype,
-                    prototypes.len()
+                    "{written} records given, {count} announced"
                 )));
             }
-            if binary {
-                let mut buf = [0u8; RECORD_BYTES as usize];
-                buf[0..4].copy_from_slice(&r.prototype.to_le_bytes());
-                for (k, v) in r.world_from_object.iter().enumerate() {
-                    buf[4 + 4 * k..8 + 4 * k].copy_from_slice(&v.to_le_bytes());
-                }
-                w.write_all(&buf).map_err(io)?;
-            } else {
-                w.write_all(prototypes[r.prototype as usize].as_bytes())
-                    .map_err(io)?;
-                for v in &r.world_from_object {
-                    // `{}` prints the shortest string that parses back to the same f32.
-                    write!(w, " {v}").map_err(io)?;
-                }
-                w.write_all(b"\n").map_err(io)?;
-            }
-            written += 1;
-        }
-        if written != count {
-            return Err(invalid(format!(
-                "{written} records given, {count} announced"
-            )));
-        }
-        w.into_inner()
-            .map_err(|e| io(e.into_error()))?
-            .sync_all()
-            .map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+            Ok(())
+        })();
+        inner.map_err(|e| {
+            failure = Some(e);
+            std::io::Error::other("instance file not written")
+        })
+    });
+    match (written, failure) {
+        (_, Some(e)) => Err(e),
+        (Err(e), None) => Err(io(e)),
+        (Ok(()), None) => Ok(()),
     }
-    result
 }

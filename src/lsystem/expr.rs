@@ -564,32 +564,21 @@ impl<'a, 'p> Compiler<'a, 'p> {
     }
 
     fn unary(&mut self) -> Result<(), CompileError> {
+        let op = match self.tok {
+            Tok::Sym("-") => Some(Op::Neg),
+            Tok::Sym("!") => Some(Op::Not),
+            Tok::Sym("+") => None,
+            _ => return self.power(),
+        };
+        // A prefix operator: one nesting level.
         self.nest()?;
-        self.unary_inner()?;
+        self.advance()?;
+        self.unary()?;
+        if let Some(op) = op {
+            self.out.push(op);
+        }
         self.nesting -= 1;
         Ok(())
-    }
-
-    fn unary_inner(&mut self) -> Result<(), CompileError> {
-        match self.tok {
-            Tok::Sym("-") => {
-                self.advance()?;
-                self.unary()?;
-                self.out.push(Op::Neg);
-                Ok(())
-            }
-            Tok::Sym("+") => {
-                self.advance()?;
-                self.unary()
-            }
-            Tok::Sym("!") => {
-                self.advance()?;
-                self.unary()?;
-                self.out.push(Op::Not);
-                Ok(())
-            }
-            _ => self.power(),
-        }
     }
 
     fn power(&mut self) -> Result<(), CompileError> {
@@ -795,9 +784,11 @@ mod tests {
                 .message
                 .contains("nests deeper")
         );
-        // 100 levels are fine.
-        let ok = format!("{}x{}", "(".repeat(100), ")".repeat(100));
+        // 255 parentheses are fine (the whole expression is the first level).
+        let ok = format!("{}x{}", "(".repeat(255), ")".repeat(255));
         assert_eq!(eval(&ok, &[2.5]).unwrap(), 2.5);
+        let over = format!("{}x{}", "(".repeat(256), ")".repeat(256));
+        assert!(compile(&over).is_err());
     }
 
     #[test]

@@ -474,6 +474,7 @@ pub fn build(
         ));
     }
     if let Some(d) = c.focus_distance
+        && c.aperture > 0.0
         && !(d > 0.0 && d.is_finite())
     {
         return Err(scene.error_at(
@@ -481,7 +482,11 @@ pub fn build(
             format!("camera: \"focus_distance\" = {d} must be > 0 (m)"),
         ));
     }
-    let focus = c.focus_distance.unwrap_or((look_at - position).length());
+    // A pinhole (aperture 0) has no focus: any focus_distance is ignored.
+    let focus = match c.focus_distance {
+        Some(d) if c.aperture > 0.0 => d,
+        _ => (look_at - position).length(),
+    };
     let camera = Camera::new(
         position,
         look_at,
