@@ -184,16 +184,31 @@ fn stochastic_frequencies_match_probabilities() {
         .sum();
     // 2 degrees of freedom: P(chi2 > 18.4) = 1e-4.
     assert!(chi2 < 18.4, "{counts:?} chi2 {chi2}");
-    // Within one string too, and the same seed gives the same string.
-    let l2 = parse(
-        "Axiom: G\nproduction:\nG --> GGGGGGGGGG\nF --> A : 0.2\nF --> B : 0.3\nF --> C : 0.5\nendlsystem\n",
-    );
-    let a = l2.derive(Some(4), 7).unwrap();
-    assert_eq!(a, l2.derive(Some(4), 7).unwrap());
-    assert_ne!(
-        l.derive(Some(1), 1).unwrap().to_string() + &l.derive(Some(1), 2).unwrap().to_string(),
-        ""
-    );
+    // Within one string too: 20,000 F rewritten in one derivation draw
+    // their successors independently (a shared draw per string would give
+    // all A, all B or all C); the same seed gives the same string, another
+    // seed another.
+    let l2 = parse(&format!(
+        "Axiom: {}\nproduction:\nG --> FFFFFFFFFF\nF --> A : 0.2\nF --> B : 0.3\nF --> C : 0.5\nendlsystem\n",
+        "G".repeat(2000)
+    ));
+    let one = l2.derive(Some(2), 7).unwrap().to_string();
+    assert_eq!(one.len() as u64, n);
+    let mut counts = [0usize; 3];
+    for ch in one.chars() {
+        counts[(ch as u8 - b'A') as usize] += 1;
+    }
+    let chi2: f64 = counts
+        .iter()
+        .zip(probs)
+        .map(|(&c, p)| {
+            let e = p * n as f64;
+            (c as f64 - e).powi(2) / e
+        })
+        .sum();
+    assert!(chi2 < 18.4, "one string: {counts:?} chi2 {chi2}");
+    assert_eq!(one, l2.derive(Some(2), 7).unwrap().to_string());
+    assert_ne!(one, l2.derive(Some(2), 8).unwrap().to_string());
 }
 
 #[test]
@@ -440,6 +455,17 @@ fn polygons_surfaces_and_materials() {
             .sum()
     };
     assert!(area_slot(2) > 1.0);
+    // The square alone: two triangles of area 1 in all, in the leaf slot.
+    let sq = parse("#define angle 90\nAxiom: {.+f-f-f.}\nproduction:\nendlsystem\n");
+    let (m, _) = turtle::interpret(&sq, sq.axiom(), &Detail::full()).unwrap();
+    assert_eq!(m.triangles.len(), 2);
+    let area: f32 = (0..m.triangles.len())
+        .map(|t| {
+            let [a, b, c] = m.corners(t);
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .sum();
+    assert!((area - 1.0).abs() < 1e-5, "{area}");
     assert!(
         mesh.normals
             .iter()
@@ -730,4 +756,20 @@ fn bent_strip_polygons_are_cut_across_not_fanned() {
         let longest = a.distance(b).max(b.distance(c)).max(c.distance(a));
         assert!(longest < 0.11, "triangle {t}: edge {longest}");
     }
+}
+
+/// The library's ABOP figures are the book's grammars: fig. 1.24a's first
+/// step is its production and 5^5 = 3125 F at n = 5; fig. 1.24d at n = 7
+/// holds 3^7 = 2187 X and 4118 F (F_n = 2 F_(n-1) + 2 X_(n-1)).
+#[test]
+fn abop_figure_files_derive_the_books_strings() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("ecosystems/plants");
+    let count = |s: &str, c: char| s.chars().filter(|&x| x == c).count();
+    let a = LSystem::parse_file(dir.join("abop_fig_1_24a.lsys")).unwrap();
+    assert_eq!(a.derive(Some(1), 0).unwrap().to_string(), "F[+F]F[-F]F");
+    assert_eq!(count(&a.derive(None, 0).unwrap().to_string(), 'F'), 3125);
+    let d = LSystem::parse_file(dir.join("abop_fig_1_24d.lsys")).unwrap();
+    assert_eq!(d.derive(Some(1), 0).unwrap().to_string(), "F[+X]F[-X]+X");
+    let s = d.derive(None, 0).unwrap().to_string();
+    assert_eq!((count(&s, 'X'), count(&s, 'F')), (2187, 4118));
 }

@@ -854,15 +854,23 @@ mod tests {
         }
         let n = Node::quantise(&kids);
         assert_eq!(n.valid(), 0xff);
+        let node = kids.iter().fold(Aabb::INVALID, |a, (b, _)| a.union(b));
         for (k, (b, r)) in kids.iter().enumerate() {
             let q = n.child_box(k);
             assert!(
                 q.min.cmple(b.min).all() && q.max.cmpge(b.max).all(),
                 "{k}: {q:?} vs {b:?}"
             );
-            // and not much larger than needed: 2 steps of the node's extent / 255 at most
+            // and not much larger than needed, on every axis: one step of
+            // the node's extent / 255 on each side at most (plus a few ulps
+            // of the coordinates, for the rounding outward).
             let slack = (q.max - q.min) - (b.max - b.min);
-            assert!(slack.x <= 2.0 * 2.0 * (2.59 + 0.7) / 255.0, "{slack}");
+            let step = (node.max - node.min) / 255.0;
+            let ulps = node.max.abs().max(node.min.abs()) * (8.0 * f32::EPSILON);
+            assert!(
+                slack.cmple(2.0 * step + ulps).all(),
+                "{k}: slack {slack} against steps {step}"
+            );
             assert_eq!(n.child[k], *r);
         }
         let partial = Node::quantise(&kids[..3]);

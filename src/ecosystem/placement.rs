@@ -417,11 +417,22 @@ mod tests {
         let mut g = rng(5);
         for lambda in [0.5, 4.0, 80.0] {
             let n = 20_000;
-            let sum: u64 = (0..n).map(|_| poisson_count(&mut g, lambda)).sum();
-            let mean = sum as f64 / n as f64;
+            let draws: Vec<u64> = (0..n).map(|_| poisson_count(&mut g, lambda)).collect();
+            let mean = draws.iter().sum::<u64>() as f64 / n as f64;
+            let var = draws
+                .iter()
+                .map(|&k| (k as f64 - mean).powi(2))
+                .sum::<f64>()
+                / (n - 1) as f64;
+            // The mean within 5 standard errors; a Poisson's variance is its
+            // mean (rounding lambda, or a Bernoulli at 0.5, fails here).
             assert!(
-                (mean - lambda).abs() < 0.05 * lambda + 0.05,
-                "{lambda}: {mean}"
+                (mean - lambda).abs() < 5.0 * (lambda / n as f64).sqrt(),
+                "{lambda}: mean {mean}"
+            );
+            assert!(
+                (var / lambda - 1.0).abs() < 0.05,
+                "{lambda}: variance {var}"
             );
         }
     }

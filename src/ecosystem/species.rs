@@ -365,16 +365,25 @@ mod tests {
             let (big_r, k, nu) = (2.0f64, 0.3f64, 0.5f64);
             let mut r = 0.1f64;
             let dt = 1e-4;
-            for _ in 0..(5.0 / dt) as usize {
-                let dr = match curve {
-                    GrowthCurve::Logistic => k * r * (1.0 - r / big_r),
-                    GrowthCurve::Richards => k / nu * r * (1.0 - (r / big_r).powf(nu)),
-                    GrowthCurve::Linear => k * big_r,
-                };
-                r = (r + dr * dt).min(big_r);
+            let mut t = 0.0f64;
+            // Before the linear curve saturates (at 2 years: 0.1 + 0.6 * 2
+            // = 1.3 of R = 2) and after (5 years).
+            for until in [1.0f64, 2.0, 5.0] {
+                while t < until - dt / 2.0 {
+                    let dr = match curve {
+                        GrowthCurve::Logistic => k * r * (1.0 - r / big_r),
+                        GrowthCurve::Richards => k / nu * r * (1.0 - (r / big_r).powf(nu)),
+                        GrowthCurve::Linear => k * big_r,
+                    };
+                    r = (r + dr * dt).min(big_r);
+                    t += dt;
+                }
+                let closed = e.grow(0.1, until as f32, 1.0) as f64;
+                assert!(
+                    (closed - r).abs() < 1e-3,
+                    "{curve:?} at {until} years: {closed} vs {r}"
+                );
             }
-            let closed = e.grow(0.1, 5.0, 1.0) as f64;
-            assert!((closed - r).abs() < 1e-3, "{curve:?}: {closed} vs {r}");
         }
     }
 

@@ -77,23 +77,46 @@ mod tests {
     use super::*;
 
     #[test]
-    fn filter_samples_are_centred_and_bounded() {
-        for f in [
-            Filter::default(),
-            Filter::Tent { radius: 1.0 },
-            Filter::Box { radius: 0.5 },
+    fn filter_samples_are_centred_bounded_and_spread_like_the_filter() {
+        // The variance of each filter's density: box r^2 / 3, tent r^2 / 6,
+        // and the tabulated Gaussian (64 constant bins of exp(-x^2 / 2 s^2)
+        // minus its value at the radius) integrated here bin by bin.
+        let (r, s, bins) = (1.5f64, 0.5f64, 64);
+        let edge = (-r * r / (2.0 * s * s)).exp();
+        let w = 2.0 * r / bins as f64;
+        let (mut mass, mut second) = (0.0, 0.0);
+        for i in 0..bins {
+            let x = -r + w * (i as f64 + 0.5);
+            let f = ((-x * x / (2.0 * s * s)).exp() - edge).max(0.0);
+            mass += f * w;
+            second += f * w * (x * x + w * w / 12.0);
+        }
+        for (f, radius, variance) in [
+            (Filter::default(), 1.5, second / mass),
+            (Filter::Tent { radius: 1.0 }, 1.0, 1.0 / 6.0),
+            (Filter::Box { radius: 0.5 }, 0.5, 0.25 / 3.0),
         ] {
-            let n = 64;
-            let mut mean = Vec2::ZERO;
+            // Midpoints of 512 strata per axis (64 leave the tails short).
+            let n = 512;
+            let (mut mean, mut sq) = (Vec2::ZERO, Vec2::ZERO);
             for i in 0..n {
                 for j in 0..n {
                     let u = Vec2::new((i as f32 + 0.5) / n as f32, (j as f32 + 0.5) / n as f32);
                     let o = f.sample(u);
-                    assert!(o.abs().max_element() <= 1.5 + 1e-5);
+                    assert!(o.abs().max_element() <= radius + 1e-5, "{f:?}: {o}");
                     mean += o;
+                    sq += o * o;
                 }
             }
-            assert!((mean / (n * n) as f32).length() < 1e-3);
+            let k = (n * n) as f32;
+            assert!((mean / k).length() < 1e-3);
+            let var = sq / k;
+            for v in [var.x, var.y] {
+                assert!(
+                    (v as f64 / variance - 1.0).abs() < 0.01,
+                    "{f:?}: variance {v} against {variance}"
+                );
+            }
         }
     }
 }
