@@ -69,6 +69,51 @@ fn white_furnace_diffuse_sphere_is_radiance_one() {
     assert!((centre.x - 1.0).abs() < 0.05, "{centre}");
 }
 
+/// The white furnace for the materials that scatter without loss: a smooth
+/// dielectric (any path's throughput stays 1, through total internal
+/// reflection too), a conductor whose Fresnel is 1 (Schlick F0 = 1, a
+/// perfect mirror and a rough one) and a leaf whose reflectance and
+/// transmittance sum to 1. Each sphere fills the view and must show
+/// radiance 1 (Russian roulette adds noise, not bias). A rough white
+/// conductor loses what single-scattering GGX loses (no multiple-scattering
+/// term, as in pbrt-v4): 0.876 at alpha 0.3 here, checked to lie in
+/// [0.8, 0.95] so that a loss or a gain beyond that shows.
+#[test]
+fn white_furnace_for_lossless_materials() {
+    let dir = temp_dir("furnace-lossless");
+    for material in [
+        "type = \"dielectric\"\nior = 1.5",
+        "type = \"conductor\"\ncolor = [1.0, 1.0, 1.0]\nroughness = 0.0",
+        "type = \"conductor\"\ncolor = [1.0, 1.0, 1.0]\nroughness = 0.3",
+        "type = \"leaf\"\ncolor = [0.6, 0.6, 0.6]\ntransmittance = [0.4, 0.4, 0.4]",
+    ] {
+        let text = format!(
+            "[render]\nwidth = 16\nheight = 16\nspp = 256\nmax_depth = 64\n\
+             [camera]\nposition = [0.0, 0.0, 1.5]\nlook_at = [0.0, 0.0, 0.0]\nfov = 20.0\n\
+             [sky]\ncolor = [1.0, 1.0, 1.0]\n\
+             [[material]]\nname = \"m\"\n{material}\n\
+             [[sphere]]\ncenter = [0.0, 0.0, 0.0]\nradius = 1.0\nmaterial = \"m\"\n"
+        );
+        let film = render(&text, &dir, 2);
+        assert!(
+            film.depth.iter().all(|d| d.is_finite()),
+            "{material}: the sphere fills the view"
+        );
+        let mean: Vec3 = film.color.iter().copied().sum::<Vec3>() / film.color.len() as f32;
+        let (lo, hi) = if material.contains("0.3") {
+            (0.8, 0.95)
+        } else {
+            (0.99, 1.01)
+        };
+        for c in 0..3 {
+            assert!(
+                mean[c] > lo && mean[c] < hi,
+                "{material}: mean radiance {mean}"
+            );
+        }
+    }
+}
+
 /// Whitted: a perfect mirror (kr = 0.8) in front of a uniform background
 /// of 0.5 shows 0.8 * 0.5 = 0.4; nothing else contributes.
 #[test]
@@ -152,6 +197,106 @@ fn whitted_phong_diffuse_term_is_hand_computed() {
         (c.x - expected).abs() < 1e-3 * expected,
         "{c} vs {expected}"
     );
+}
+
+/// Whitted shadow feelers: an opaque box between the point light and the
+/// plane leaves the lit point black (no ambient, no sky).
+#[test]
+fn whitted_shadow_feeler_blocks_the_light() {
+    let text = r#"
+        [render]
+        width = 5
+        height = 5
+        spp = 1
+        integrator = "whitted"
+        filter = "box"
+        [camera]
+        position = [0.0, 1.0, 0.0]
+        look_at = [0.0, 0.0, 0.0]
+        up = [0.0, 0.0, -1.0]
+        fov = 1.0
+        [[material]]
+        name = "matte"
+        type = "phong"
+        kd = [0.5, 0.5, 0.5]
+        [ground]
+        size = 10.0
+        material = "matte"
+        [[point_light]]
+        position = [0.0, 2.0, 0.0]
+        intensity = [8.0, 8.0, 8.0]
+        [[box]]
+        min = [-0.2, 1.4, -0.2]
+        max = [0.2, 1.6, 0.2]
+        material = "matte"
+    "#;
+    let film = render(text, &temp_dir("whitted-shadow"), 1);
+    assert_eq!(film.color[12], Vec3::ZERO);
+    // Without the box the same pixel is lit: 8 / 2^2 / pi * 0.5.
+    let open = text.split("[[box]]").next().unwrap();
+    let lit = render(open, &temp_dir("whitted-shadow-open"), 1).color[12];
+    let expected = 8.0 / 4.0 / std::f32::consts::PI * 0.5;
+    assert!((lit.x - expected).abs() < 1e-3 * expected, "{lit}");
+}
+
+/// Whitted refraction through a glass slab 1 m thick at 45 degrees: with
+/// n = 1.5 the ray leaves the slab 0.5345 m along x (tan 28.13 degrees)
+/// instead of 1 m, so at 1 m below the slab it lands at x = 1.5345, not 2.
+/// A red lamp lies there and a green one at x = 2: the pixel is red with
+/// ior 1.5 and green with ior 1.0 (no bending).
+#[test]
+fn whitted_refraction_through_a_slab_bends_as_snell_says() {
+    let scene = |ior: f32| {
+        format!(
+            r#"
+            [render]
+            width = 1
+            height = 1
+            spp = 1
+            integrator = "whitted"
+            filter = "box"
+            [camera]
+            position = [-3.0, 3.0, 0.0]
+            look_at = [0.0, 0.0, 0.0]
+            fov = 0.5
+            [[material]]
+            name = "glass"
+            type = "phong"
+            kd = [0.0, 0.0, 0.0]
+            kt = [1.0, 1.0, 1.0]
+            ior = {ior:.1}
+            [[material]]
+            name = "red"
+            type = "emissive"
+            color = [1.0, 0.0, 0.0]
+            two_sided = true
+            [[material]]
+            name = "green"
+            type = "emissive"
+            color = [0.0, 1.0, 0.0]
+            two_sided = true
+            [[box]]
+            min = [-10.0, -1.0, -10.0]
+            max = [10.0, 0.0, 10.0]
+            material = "glass"
+            [[quad]]
+            origin = [1.4845, -2.0, -0.05]
+            edge_u = [0.1, 0.0, 0.0]
+            edge_v = [0.0, 0.0, 0.1]
+            material = "red"
+            [[quad]]
+            origin = [1.95, -2.0, -0.05]
+            edge_u = [0.1, 0.0, 0.0]
+            edge_v = [0.0, 0.0, 0.1]
+            material = "green"
+        "#
+        )
+    };
+    let dir = temp_dir("whitted-slab");
+    let bent = render(&scene(1.5), &dir, 1).color[0];
+    assert!(bent.x > 0.5 && bent.y == 0.0, "ior 1.5: {bent}");
+    let straight = render(&scene(1.0), &dir, 1).color[0];
+    assert!(straight.y > 0.5 && straight.x == 0.0, "ior 1.0: {straight}");
 }
 
 /// The path tracer's Lambertian plane under a small sun matches E cos / pi
