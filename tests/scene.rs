@@ -219,14 +219,56 @@ fn species_grow_into_height_normalised_prototypes_on_the_terrain() {
     assert!(b.min.x >= -16.5 && b.max.x <= 16.5, "{b:?}");
 }
 
+/// The whole pipeline (grammars, simulation, LOD, BLAS and TLAS builds,
+/// the path-traced render) gives the same instances and the same image,
+/// bit for bit, on 1 and on 3 threads (explicit pools: the default pool
+/// may have one thread on a small runner).
 #[test]
-fn ecosystem_scenes_build_identically_for_a_seed() {
+fn ecosystem_scenes_build_and_render_identically_on_any_thread_count() {
     let dir = temp_dir("ecosystem-determinism");
-    let a = build(&ecosystem_scene(8), &dir).unwrap().0;
-    let b = build(&ecosystem_scene(8), &dir).unwrap().0;
-    let rows =
-        |w: &sylva::render::World| w.accel.instances().map(|i| *i.rows()).collect::<Vec<_>>();
-    assert_eq!(rows(&a), rows(&b));
+    // A sky, so that the image is not black.
+    let text = format!(
+        "{}\n[sky]\ntype = \"constant\"\ncolor = [1.0, 1.0, 1.0]\n",
+        ecosystem_scene(8)
+    );
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let scene = sylva::scene::parse(&dir.join("scene.toml"), text.clone()).unwrap();
+                let world = sylva::scene::build(&scene, &Default::default()).unwrap().0;
+                let settings = sylva::render::FilmSettings {
+                    width: 32,
+                    height: 24,
+                    spp: 2,
+                    seed: 5,
+                    filter: Default::default(),
+                };
+                let film = sylva::render::render_world(
+                    &world,
+                    sylva::render::IntegratorKind::Path,
+                    5,
+                    &settings,
+                    &|_, _| {},
+                );
+                let rows: Vec<[f32; 12]> = world.accel.instances().map(|i| *i.rows()).collect();
+                let bits: Vec<u32> = film
+                    .color
+                    .iter()
+                    .flat_map(|c| c.to_array())
+                    .map(f32::to_bits)
+                    .collect();
+                (rows, bits)
+            })
+    };
+    let (rows1, image1) = run(1);
+    let (rows3, image3) = run(3);
+    assert!(rows1.len() > 10);
+    assert_eq!(rows1, rows3);
+    assert!(image1.iter().any(|&b| b != 0));
+    assert_eq!(image1, image3);
 }
 
 #[test]

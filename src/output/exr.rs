@@ -105,15 +105,21 @@ mod tests {
         let color: Vec<Vec3> = (0..6)
             .map(|i| Vec3::new(i as f32 * 0.5, 100.0, 1e-3))
             .collect();
-        let depth = vec![1.0f32; 6];
+        // Every layer different, so that a swapped or misnamed one shows;
+        // depth holds an infinity (a pixel that saw nothing).
+        let albedo: Vec<Vec3> = (0..6)
+            .map(|i| Vec3::new(0.1, 0.2 * i as f32, 0.3))
+            .collect();
+        let normal: Vec<Vec3> = (0..6).map(|i| Vec3::new(-1.0, i as f32, 0.25)).collect();
+        let depth = vec![1.0f32, 2.5, f32::INFINITY, 4.0, 1e-6, 1e6];
         write_exr(
             &p,
             &ExrLayers {
                 width: 3,
                 height: 2,
                 color: &color,
-                albedo: Some(&color),
-                normal: Some(&color),
+                albedo: Some(&albedo),
+                normal: Some(&normal),
                 depth: Some(&depth),
             },
         )
@@ -121,6 +127,31 @@ mod tests {
         let (w, h, px) = read_exr_rgb(&p).unwrap();
         assert_eq!((w, h), (3, 2));
         assert_eq!(px, color);
+        // Each named channel holds its own values, bit for bit.
+        let image = read_all_flat_layers_from_file(&p).unwrap();
+        let layer = &image.layer_data[0];
+        let channel = |name: &str| -> Vec<u32> {
+            let c = layer
+                .channel_data
+                .list
+                .iter()
+                .find(|c| c.name == *name)
+                .unwrap_or_else(|| panic!("no channel {name}"));
+            match &c.sample_data {
+                FlatSamples::F32(v) => v.iter().map(|x| x.to_bits()).collect(),
+                _ => panic!("{name} is not f32"),
+            }
+        };
+        let bits =
+            |v: &[Vec3], k: usize| -> Vec<u32> { v.iter().map(|x| x[k].to_bits()).collect() };
+        for (k, axis) in ["R", "G", "B"].iter().enumerate() {
+            assert_eq!(channel(&format!("albedo.{axis}")), bits(&albedo, k));
+        }
+        for (k, axis) in ["X", "Y", "Z"].iter().enumerate() {
+            assert_eq!(channel(&format!("normal.{axis}")), bits(&normal, k));
+        }
+        let d: Vec<u32> = depth.iter().map(|x| x.to_bits()).collect();
+        assert_eq!(channel("depth.Z"), d);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -85,3 +85,58 @@ pub fn choose_level(
     let distance = ((center - camera.position).length() - proto.radius * scale).max(0.0);
     crate::lod::select_level(&proto.errors, scale, distance, camera, policy.pixel_error)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A known distance, fov and resolution: camera at the origin looking
+    /// down +z, 60 degrees vertical over 1000 rows, so a pixel is
+    /// 2 tan(30 deg) d / 1000 = 0.0011547 d m wide; errors 0, 0.01, 0.02,
+    /// 0.04 m on a unit bounding sphere at the origin.
+    #[test]
+    fn choose_level_scales_distance_and_error_per_instance() {
+        let proto = Prototype {
+            name: "p".into(),
+            levels: [0.0, 0.01, 0.02, 0.04]
+                .iter()
+                .map(|&error| Level {
+                    mesh: crate::geometry::Mesh::default(),
+                    error,
+                })
+                .collect(),
+            errors: vec![0.0, 0.01, 0.02, 0.04],
+            slot_materials: vec![0],
+            center: Vec3::ZERO,
+            radius: 1.0,
+        };
+        let cam = Camera::new(Vec3::ZERO, Vec3::Z, Vec3::Y, 60.0, 1500, 1000, 0.0, 1.0);
+        let on = LodPolicy::default();
+        let at = |scale: Vec3, z: f32, policy: &LodPolicy| {
+            let m = Affine3A::from_scale_rotation_translation(
+                scale,
+                glam::Quat::IDENTITY,
+                Vec3::new(0.0, 0.0, z),
+            );
+            choose_level(&proto, &m, &cam, policy)
+        };
+        // 100 m to the sphere: 0.1155 m a pixel, every level fits.
+        assert_eq!(at(Vec3::ONE, 101.0, &on), 3);
+        // Scale 10 along y: the sphere reaches 10 m closer (91 m, 0.1051
+        // m a pixel) and errors grow 10 times (budget 0.0105): level 1.
+        assert_eq!(at(Vec3::new(1.0, 10.0, 1.0), 101.0, &on), 1);
+        // A fifth of a pixel at 100 m: budget 0.0231, level 2.
+        let fine = LodPolicy {
+            pixel_error: 0.2,
+            ..on
+        };
+        assert_eq!(at(Vec3::ONE, 101.0, &fine), 2);
+        // Inside the sphere, or with LOD off: full detail.
+        assert_eq!(at(Vec3::ONE, 0.5, &on), 0);
+        let off = LodPolicy {
+            enabled: false,
+            ..on
+        };
+        assert_eq!(at(Vec3::ONE, 101.0, &off), 0);
+    }
+}
