@@ -170,6 +170,82 @@ fn sampled_albedo_is_at_most_one() {
     }
 }
 
+/// Mean sample weight (the directional albedo) at `wo` over `n` samples,
+/// and its standard error per channel.
+fn albedo(m: &Material, wo: Vec3, n: usize, seed: u64) -> (glam::DVec3, glam::DVec3) {
+    let mut rng = Pcg32::seed_from_u64(seed);
+    let (mut sum, mut sum2) = (glam::DVec3::ZERO, glam::DVec3::ZERO);
+    for _ in 0..n {
+        if let Some(s) = draw(&mut rng, m, wo) {
+            let w = s.weight.as_dvec3();
+            sum += w;
+            sum2 += w * w;
+        }
+    }
+    let mean = sum / n as f64;
+    let var = (sum2 / n as f64 - mean * mean).max(glam::DVec3::ZERO);
+    (mean, (var / n as f64).powf(0.5))
+}
+
+/// Albedo from below as well as above: energy is not only bounded but
+/// there. At normal incidence the energy-normalised Phong lobe reflects
+/// exactly ks, so the over-bright Phong (kd 0.9 / 0.72 / 0.45, ks 0.8,
+/// scaled by 1 / 1.7) has albedo (kd + ks) / 1.7 = (1, 0.894, 0.735); a
+/// leaf whose reflectance and transmittance sum to 1 carries weight 1 in
+/// every sample; a Schlick conductor with F0 = 1 and alpha 0.05 reflects
+/// at least 98% (single-scattering GGX loses little at that roughness).
+#[test]
+fn sampled_albedo_reaches_its_expected_value() {
+    let (mean, err) = albedo(&phong(0.9, 0.8, 60.0, 0.0, 0.0), Vec3::Z, 200_000, 11);
+    let want = [1.7 / 1.7, 1.52 / 1.7, 1.25 / 1.7];
+    for c in 0..3 {
+        assert!(
+            (mean[c] - want[c]).abs() <= 0.005 + 4.0 * err[c],
+            "phong: {mean:?} against {want:?}"
+        );
+    }
+    let grey = Material::Leaf(Leaf {
+        reflectance: [Vec3::splat(0.6), Vec3::splat(0.3)],
+        transmittance: [Vec3::splat(0.4), Vec3::splat(0.7)],
+    });
+    // Chromatic lobes: the weights vary with the lobe chosen, the albedo
+    // is still 1 per channel.
+    let chromatic = Material::Leaf(Leaf {
+        reflectance: [Vec3::new(0.2, 0.6, 0.9), Vec3::new(0.3, 0.5, 0.7)],
+        transmittance: [Vec3::new(0.8, 0.4, 0.1), Vec3::new(0.7, 0.5, 0.3)],
+    });
+    for (k, wo) in wos().into_iter().enumerate() {
+        let mut rng = Pcg32::seed_from_u64(12);
+        for _ in 0..2000 {
+            let s = draw(&mut rng, &grey, wo).unwrap();
+            assert!(
+                (s.weight - Vec3::ONE).abs().max_element() < 1e-5,
+                "{:?}",
+                s.weight
+            );
+        }
+        let (mean, err) = albedo(&chromatic, wo, 100_000, 20 + k as u64);
+        for c in 0..3 {
+            assert!(
+                (mean[c] - 1.0).abs() <= 1e-3 + 4.0 * err[c],
+                "leaf at {wo:?}: {mean:?}"
+            );
+        }
+    }
+    let mirror = Material::Conductor(Conductor::new(
+        ConductorFresnel::Schlick { f0: Vec3::ONE },
+        0.05,
+        0.05,
+    ));
+    let (mean, _) = albedo(&mirror, Vec3::Z, 100_000, 13);
+    for c in 0..3 {
+        assert!(
+            mean[c] > 0.98 && mean[c] <= 1.0 + 1e-4,
+            "F0 = 1 conductor: {mean:?}"
+        );
+    }
+}
+
 #[test]
 fn white_furnace_diffuse_albedo_one_integrates_to_one() {
     let m = Material::diffuse(Vec3::ONE);
