@@ -274,6 +274,16 @@ fn two_level_matches_flattened_single_level() {
         {
             agree += 1;
         }
+        // Wherever both hit, the same distance (the two levels transform
+        // the ray, the flattened BVH the triangles: float tolerance).
+        if a.is_hit() && b.is_hit() {
+            assert!(
+                (a.t - b.t).abs() <= 1e-4 * a.t.max(1.0),
+                "t {} two-level vs {} flattened",
+                a.t,
+                b.t
+            );
+        }
     }
     assert!(hits > 500, "only {hits} hits");
     assert!(

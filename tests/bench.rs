@@ -161,6 +161,41 @@ fn tri_hit(o: DVec3, d: DVec3, [p0, p1, p2]: [DVec3; 3]) -> Option<(f64, f64)> {
     (t > 0.0).then_some((t, u.min(v).min(1.0 - u - v)))
 }
 
+/// The nearest hit at t > 0 of a sphere (the quadratic) or a box (slabs),
+/// in f64: a reference independent of `Analytic::intersect`.
+fn analytic_hit(o: DVec3, d: DVec3, a: &Analytic) -> Option<f64> {
+    match *a {
+        Analytic::Sphere { center, radius } => {
+            let oc = o - center.as_dvec3();
+            let (qa, qb, qc) = (
+                d.dot(d),
+                2.0 * oc.dot(d),
+                oc.dot(oc) - (radius as f64).powi(2),
+            );
+            let disc = qb * qb - 4.0 * qa * qc;
+            if disc < 0.0 {
+                return None;
+            }
+            let (t0, t1) = (
+                (-qb - disc.sqrt()) / (2.0 * qa),
+                (-qb + disc.sqrt()) / (2.0 * qa),
+            );
+            [t0, t1].into_iter().find(|&t| t > 0.0)
+        }
+        Analytic::Box { min, max } => {
+            let (lo, hi) = (min.as_dvec3(), max.as_dvec3());
+            let (mut near, mut far) = (0.0f64, f64::INFINITY);
+            for k in 0..3 {
+                let (t0, t1) = ((lo[k] - o[k]) / d[k], (hi[k] - o[k]) / d[k]);
+                near = near.max(t0.min(t1));
+                far = far.min(t0.max(t1));
+            }
+            (near <= far && far > 0.0).then_some(if near > 0.0 { near } else { far })
+        }
+        _ => unreachable!("the brute-force scene has spheres and boxes only"),
+    }
+}
+
 /// Brute force closest hit over every triangle and every analytic shape:
 /// (t or inf, whether a triangle passing within 1e-4 of the ray, in
 /// barycentrics, lies at or before that hit: f32 may decide it either way).
@@ -179,15 +214,9 @@ fn brute(ray: &[f32; 6], tris: &[[DVec3; 3]], analytic: &[Analytic]) -> (f64, bo
             }
         }
     }
-    let r = Ray::new(
-        Vec3A::new(ray[0], ray[1], ray[2]),
-        Vec3A::new(ray[3], ray[4], ray[5]),
-        0.0,
-        f32::INFINITY,
-    );
     for a in analytic {
-        if let Some((t, _)) = a.intersect(&r) {
-            best = best.min(t as f64);
+        if let Some(t) = analytic_hit(o, d, a) {
+            best = best.min(t);
         }
     }
     let near_edge = edge_ts.iter().any(|&t| t <= best * (1.0 + 1e-4) + 1e-6);
