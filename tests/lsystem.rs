@@ -219,24 +219,22 @@ fn derivation_is_the_same_on_any_number_of_threads() {
          X --> F[+X][-X]FX : 0.5\nX --> F[&X]F[^X]X : 0.5\nF --> FF\n\
          endlsystem\n",
     );
-    let many = l.derive(Some(10), 42).unwrap();
+    // Explicit pools: the default one may have a single thread.
+    let on = |threads: usize, f: &(dyn Fn() -> sylva::lsystem::ModuleString + Sync)| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(f)
+    };
+    let many = on(4, &|| l.derive(Some(10), 42).unwrap());
     assert!(many.len() > 1 << 17, "{}", many.len());
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap()
-        .install(|| l.derive(Some(10), 42).unwrap());
-    assert_eq!(many, one);
+    assert_eq!(many, on(1, &|| l.derive(Some(10), 42).unwrap()));
     assert_ne!(many, l.derive(Some(10), 43).unwrap());
     let p =
         parse("Axiom: A(0)\nproduction:\nA(x) --> A(x+uniform(0,1))A(normal(0,1))\nendlsystem\n");
-    let a = p.derive(Some(18), 5).unwrap();
-    let b = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap()
-        .install(|| p.derive(Some(18), 5).unwrap());
-    assert_eq!(a, b);
+    let a = on(4, &|| p.derive(Some(18), 5).unwrap());
+    assert_eq!(a, on(1, &|| p.derive(Some(18), 5).unwrap()));
 }
 
 #[test]

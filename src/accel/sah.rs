@@ -368,8 +368,14 @@ mod tests {
                     }
                 }
                 assert!(seen.iter().all(|&k| k == 1), "n = {n}");
+                // Explicit pools: the default one may have a single thread.
                 let one = rayon::ThreadPoolBuilder::new()
                     .num_threads(1)
+                    .build()
+                    .unwrap()
+                    .install(|| build(leaves.clone(), sample));
+                let bvh = rayon::ThreadPoolBuilder::new()
+                    .num_threads(4)
                     .build()
                     .unwrap()
                     .install(|| build(leaves.clone(), sample));
