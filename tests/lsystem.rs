@@ -305,9 +305,15 @@ fn turtle_position_and_heading() {
     assert!(close(f.position, Vec3::new(0.0, 2.5, 0.0)));
     let f = at("F|F");
     assert!(close(f.position, Vec3::ZERO));
-    // Roll then turn: / rolls, so + turns about a different axis.
+    // Roll then turn: / rolls, so + turns about a different axis. The
+    // sign pins ABOP's matrix for / as printed, R_H(-delta):
+    // L' = L cos(delta) - U sin(delta), so /(90) takes L to -U = -z and
+    // + then heads along -z; \ = R_H(delta) the other way. (Swapping
+    // / and \ fails here.)
     let f = at("/(90)+F");
-    assert!(close(f.position.abs(), Vec3::Z), "{:?}", f.position);
+    assert!(close(f.position, Vec3::NEG_Z), "{:?}", f.position);
+    let f = at("\\(90)+F");
+    assert!(close(f.position, Vec3::Z), "{:?}", f.position);
     // $ makes L horizontal after a pitch and a roll.
     let f = at("&(30)/(40)$");
     assert!(f.left.y.abs() < 1e-5, "{:?}", f.left);
