@@ -834,3 +834,37 @@ fn outputs_never_overwrite_inputs_or_each_other() {
     );
     assert!(!std::fs::metadata("/dev/null").unwrap().is_file());
 }
+
+/// Validation errors carry the field's own line, from `render` (the scene
+/// loader) and from `simulate` alike, even in a species' sub-table.
+#[test]
+fn ecosystem_validation_errors_name_the_fields_line() {
+    let dir = temp_dir("eco-field-line");
+    let text = "[render]\nwidth = 8\nheight = 8\n[camera]\nposition = [0.0, 5.0, 20.0]\n\
+        look_at = [0.0, 0.0, 0.0]\nfov = 40.0\n[[material]]\nname = \"grey\"\ntype = \"diffuse\"\n\
+        [terrain]\nsize = [20.0, 20.0]\nresolution = 9\nmaterial = \"grey\"\n\
+        [[species]]\nname = \"tuft\"\ngrammar = \"t.lsys\"\nmaterials = { bark = \"grey\" }\n\
+        [species.ecology]\nmax_radius = 0.5\nmax_height = 0.4\ngrowth_rate = 0.3\n\
+        lifespan = 5.0\nmin_distance = 0.0001\n\
+        [simulation]\nmode = \"poisson\"\nmax_plants = 1000\n";
+    let eco = dir.join("eco.toml");
+    std::fs::write(&eco, text).unwrap();
+    std::fs::write(dir.join("t.lsys"), "Axiom: F\nendlsystem\n").unwrap();
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("min_distance"))
+        .unwrap()
+        + 1;
+    let want = format!("eco.toml:{line}:1: species[0].ecology.min_distance");
+    for args in [
+        vec!["simulate", s(&eco), "-o", s(&dir.join("p.instb"))],
+        vec!["render", s(&eco), "-q", "-o", s(&dir.join("p.png"))],
+    ] {
+        let out = sylva(&args);
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && e.contains(&want),
+            "{args:?}: {e} (want {want})"
+        );
+    }
+}

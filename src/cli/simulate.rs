@@ -55,7 +55,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         "--map-width {}: must be in 16..=16384",
         args.map_width
     );
-    let mut file = EcosystemFile::load(&args.file)?;
+    let mut file = EcosystemFile::load(&args.file).map_err(|e| in_file(e, &args.file))?;
     let species_files: Vec<std::path::PathBuf> = file
         .species
         .iter()
@@ -73,10 +73,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     }
     file.simulation
         .validate()
-        .map_err(|error| sylva::ecosystem::EcosystemError::Invalid {
-            file: Some(args.file.clone()),
-            error,
-        })?;
+        .map_err(|error| in_file(error.into(), &args.file))?;
     let eco = file.build().map_err(|e| in_file(e, &args.file))?;
     let unit = if eco.simulation.mode == Mode::Simulate {
         "years"
@@ -146,12 +143,21 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
 /// parsed values and do not know it).
 fn in_file(e: sylva::ecosystem::EcosystemError, path: &std::path::Path) -> anyhow::Error {
     match e {
-        sylva::ecosystem::EcosystemError::Invalid { file: None, error } => {
-            sylva::ecosystem::EcosystemError::Invalid {
-                file: Some(path.to_path_buf()),
-                error,
+        sylva::ecosystem::EcosystemError::Invalid { error, .. } => {
+            // With the field's line when the file sets it on one.
+            let at = std::fs::read_to_string(path)
+                .ok()
+                .and_then(|text| sylva::scene::field_line(&text, &error.field));
+            match at {
+                Some((line, column)) => {
+                    anyhow::anyhow!("{}:{line}:{column}: {error}", path.display())
+                }
+                None => sylva::ecosystem::EcosystemError::Invalid {
+                    file: Some(path.to_path_buf()),
+                    error,
+                }
+                .into(),
             }
-            .into()
         }
         other => other.into(),
     }

@@ -150,24 +150,39 @@ impl LoadedScene {
     }
 }
 
-/// The first `"name"` in a message that looks like a TOML key.
+/// The field a message is about: its first `"name"` that looks like a TOML
+/// key, else the last part of a leading field path (`species[0].ecology.
+/// min_distance: ...`, as validation errors begin).
 fn quoted_key(message: &str) -> Option<&str> {
+    let is_key =
+        |k: &str| !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
     let mut parts = message.split('"');
     parts.next()?;
-    let key = parts.next()?;
-    (!key.is_empty() && key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')).then_some(key)
+    if let Some(key) = parts.next().filter(|k| is_key(k)) {
+        return Some(key);
+    }
+    let (path, _) = message.split_once(": ")?;
+    let last = path.rsplit('.').next()?;
+    (path.contains('.') && is_key(last)).then_some(last)
 }
 
 /// Byte offset of the line `key = ...` (the key's first character) in the
-/// table that starts at `span` (a table's span may cover only its header):
-/// from there to the next table header.
+/// table that starts at `span` (a table's span may cover only its header)
+/// or its sub-tables (`[species.ecology]` below `[[species]]`): up to the
+/// next other table header.
 fn key_offset(text: &str, span: std::ops::Range<usize>, key: &str) -> Option<usize> {
     let start = span.start.min(text.len());
     let start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let header = text[start..].lines().next().unwrap_or("").trim();
+    let name = header.trim_matches(|c| c == '[' || c == ']');
+    let sub = format!("[{name}.");
     let mut offset = start;
     for (k, line) in text[start..].split_inclusive('\n').enumerate() {
         let trimmed = line.trim_start();
-        if k > 0 && trimmed.starts_with('[') {
+        if k > 0
+            && trimmed.starts_with('[')
+            && !(header.starts_with('[') && trimmed.starts_with(&sub))
+        {
             break;
         }
         if let Some(rest) = trimmed.strip_prefix(key)
@@ -178,6 +193,35 @@ fn key_offset(text: &str, span: std::ops::Range<usize>, key: &str) -> Option<usi
         offset += line.len();
     }
     None
+}
+
+/// Line and column of a validation error's field path (`simulation.
+/// max_plants`, `species[2].ecology.min_distance`, `terrain.resolution`)
+/// in a TOML file's text, when the file sets it on a line of its own.
+pub fn field_line(text: &str, field: &str) -> Option<(usize, usize)> {
+    let (head, _) = field.split_once('.')?;
+    let (table, index) = match head.split_once('[') {
+        Some((t, i)) => (t, Some(i.trim_end_matches(']').parse::<usize>().ok()?)),
+        None => (head, None),
+    };
+    let want = match index {
+        Some(_) => format!("[[{table}]]"),
+        None => format!("[{table}]"),
+    };
+    let (mut seen, mut offset, mut found) = (0, 0, None);
+    for line in text.split_inclusive('\n') {
+        if line.trim() == want {
+            if index.is_none_or(|i| i == seen) {
+                found = Some(offset);
+                break;
+            }
+            seen += 1;
+        }
+        offset += line.len();
+    }
+    let at = found?;
+    let key = field.rsplit('.').next()?;
+    key_offset(text, at..at, key).map(|o| line_col(text, o))
 }
 
 /// 1-based line and column of byte `offset` in `text`.

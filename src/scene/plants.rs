@@ -257,9 +257,13 @@ pub fn add_ecosystem(
 
     // --- Plants ---
     if f.simulation.is_some() {
-        let result = eco
-            .run(|_| {})
-            .map_err(|e| scene.error_at(span_of("simulation"), e.to_string()))?;
+        let result = eco.run(|_| {}).map_err(|e| {
+            let field = match &e {
+                crate::ecosystem::EcosystemError::Invalid { error, .. } => error.field.as_str(),
+                _ => "simulation",
+            };
+            scene.error_at(span_of(field), e.to_string())
+        })?;
         for w in &result.warnings {
             report.warnings.push(w.to_string());
         }
