@@ -32,7 +32,8 @@ enum Command {
     Simulate(cli::simulate::SimulateArgs),
     /// Sweep the instance count and measure build, memory and ray throughput.
     Bench(cli::bench::BenchArgs),
-    /// Trace a file of rays against a scene and write each hit's t.
+    /// Trace a file of rays against a scene and count hits; with --hits,
+    /// write each ray's t.
     Trace(cli::trace::TraceArgs),
 }
 

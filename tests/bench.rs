@@ -868,3 +868,64 @@ fn ecosystem_validation_errors_name_the_fields_line() {
         );
     }
 }
+
+/// Image inputs (an environment map, a heightmap) are inputs too; flags are
+/// named when they are out of range; `info` prints its counts on stdout.
+#[test]
+fn image_inputs_and_flag_ranges_are_checked() {
+    let dir = temp_dir("image-inputs");
+    let env = dir.join("env.exr");
+    let r = sylva(&[
+        "render",
+        s(&{
+            let p = dir.join("lit.toml");
+            std::fs::write(&p, format!("{SPHERE_SCENE}[sky]\ntype = \"constant\"\n")).unwrap();
+            p
+        }),
+        "-q",
+        "-o",
+        s(&env),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let scene = dir.join("env.toml");
+    std::fs::write(
+        &scene,
+        format!("{SPHERE_SCENE}[sky]\ntype = \"envmap\"\nfile = \"env.exr\"\n"),
+    )
+    .unwrap();
+    let before = std::fs::read(&env).unwrap();
+    let out = sylva(&["render", s(&scene), "-q", "-o", s(&env)]);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && e.contains("would overwrite the input"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read(&env).unwrap(), before);
+    let fails = |args: &[&str], want: &str| {
+        let out = sylva(args);
+        let e = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(!out.status.success() && e.contains(want), "{args:?}: {e}");
+    };
+    let grammar = dir.join("a.lsys");
+    std::fs::write(&grammar, "Axiom: F\nendlsystem\n").unwrap();
+    let ply = dir.join("a.ply");
+    fails(
+        &["grow", s(&grammar), "--sides", "2", "-o", s(&ply)],
+        "--sides 2: must be in 3..=64",
+    );
+    fails(
+        &["derive", s(&grammar), "--limit", "0"],
+        "--limit 0: must be at least 1",
+    );
+    fails(
+        &["diff", s(&env), s(&grammar)],
+        "diff compares linear EXR files",
+    );
+    let info = sylva(&["info", s(&scene)]);
+    assert!(info.status.success());
+    let stdout = String::from_utf8_lossy(&info.stdout);
+    assert!(
+        stdout.contains("instances ") && stdout.contains("memory: "),
+        "{stdout}"
+    );
+}

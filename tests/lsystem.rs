@@ -252,6 +252,14 @@ fn printing_is_minimal_and_reads_back() {
     let l =
         parse("module Apex\nAxiom: Apex(3)A\nproduction:\nApex(x) --> Apex(x+1)F\nendlsystem\n");
     assert_eq!(l.derive(Some(2), 0).unwrap().to_string(), "Apex(5)FFA");
+    // Names longer than one character are kept apart where nothing else
+    // separates them, and the string reads back.
+    let l = parse(
+        "module plant flower\nAxiom: A\nproduction:\nA --> F[plant flower]plant(2)flower\nendlsystem\n",
+    );
+    let s = l.derive(Some(1), 0).unwrap();
+    assert_eq!(s.to_string(), "F[plant flower]plant(2)flower");
+    assert_eq!(l.parse_modules(&s.to_string()).unwrap(), s);
 }
 
 #[test]

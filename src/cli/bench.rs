@@ -28,13 +28,14 @@ pub struct BenchArgs {
     /// Output folder for bench.csv and bench.png.
     #[arg(long, default_value = "bench-out")]
     pub out: PathBuf,
-    /// Memory limit in bytes (default: 75% of MemTotal).
+    /// Largest memory a step of the sweep may need, in bytes (1e9 notation
+    /// accepted; default 75% of MemTotal): larger steps are skipped.
     #[arg(long, value_parser = parse_count)]
     pub memory_limit: Option<u64>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Folder of the prototype grammars.
+    /// Folder of the prototype grammars, relative to the current folder.
     #[arg(long, default_value = "ecosystems/plants")]
     pub plants: PathBuf,
     /// Use procedural trees instead of the grammars (no files needed).
@@ -43,7 +44,7 @@ pub struct BenchArgs {
     /// Skip the flattened single-level baseline.
     #[arg(long)]
     pub no_flat: bool,
-    /// Skip the LOD-on measurement.
+    /// Skip the extra LOD-on run (the `LOD ns` column).
     #[arg(long)]
     pub no_lod: bool,
     /// Largest triangle count of the flattened baseline.

@@ -45,6 +45,13 @@ pub fn run(args: DiffArgs) -> anyhow::Result<()> {
             anyhow::ensure!(t >= 0.0, "{flag} {t}: must be a number >= 0");
         }
     }
+    for p in [&args.reference, &args.other] {
+        anyhow::ensure!(
+            p.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")),
+            "{}: diff compares linear EXR files (.exr)",
+            p.display()
+        );
+    }
     let (wa, ha, a) =
         sylva::output::exr::read_exr_rgb(&args.reference).map_err(anyhow::Error::msg)?;
     let (wb, hb, b) = sylva::output::exr::read_exr_rgb(&args.other).map_err(anyhow::Error::msg)?;

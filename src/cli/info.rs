@@ -14,15 +14,15 @@ pub struct InfoArgs {
     /// Level of detail on or off (see `sylva render --help`).
     #[arg(long, value_parser = ["on", "off"])]
     pub lod: Option<String>,
-    /// TLAS build quality. `balanced` (the default): top-down binned SAH,
-    /// large sets binned on samples of 2^15 instances. `fast`: samples of
-    /// 2^11 (a little faster to build, rays a little slower). `high`:
-    /// obvhs's PLOC with reinsertion over the whole tree up to 2^17
-    /// instances (about 4x the build time, rays about as fast on a
-    /// forest), SAH above.
+    /// Build quality of the top-level BVH over the instances: `balanced`
+    /// (the default); `fast`, a little quicker to build for millions of
+    /// instances, rays a little slower; `high`, about 4x the build time up
+    /// to 2^17 instances, rays about as fast on a forest. (Balanced and fast
+    /// bin SAH on samples of 2^15 and 2^11 instances; high uses obvhs's PLOC
+    /// with reinsertion; see the README.)
     #[arg(long, value_parser = ["fast", "balanced", "high"])]
     pub tlas: Option<String>,
-    /// Worker threads (default: all cores).
+    /// Worker threads, 1..=1024 (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
 }
@@ -43,7 +43,7 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
         eprintln!("warning: {w}");
     }
     println!("{}", args.file.display());
-    print_world_summary(&world, &report);
+    print_world_summary(&world, &report, true);
     println!(
         "lights {}, materials {}, build {:.2} s, peak RSS {}",
         world.lights.len(),

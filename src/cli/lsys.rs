@@ -26,7 +26,8 @@ pub struct DeriveArgs {
     /// Print the string after the `interpretation:` rules instead.
     #[arg(long)]
     pub interpreted: bool,
-    /// Module-count limit of the derivation.
+    /// Module-count limit of the derivation (default 50000000); at most 20
+    /// times it may be rewritten over all steps.
     #[arg(long)]
     pub limit: Option<usize>,
 }
@@ -42,16 +43,18 @@ pub struct GrowArgs {
     /// Seed of the stochastic productions and random functions.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Detail preset: full, high, medium, low, lowest, or 0..4.
+    /// Detail preset: full, high, medium, low, lowest (or 0 = full .. 4 =
+    /// lowest).
     #[arg(long, default_value = "full")]
     pub detail: String,
-    /// Ring sides, overriding the preset.
+    /// Ring sides of the branch tubes, 3..=64, overriding the preset.
     #[arg(long)]
     pub sides: Option<u32>,
     /// Output PLY file.
     #[arg(short = 'o', long)]
     pub output: PathBuf,
-    /// Module-count limit of the derivation.
+    /// Module-count limit of the derivation (default 50000000); at most 20
+    /// times it may be rewritten over all steps.
     #[arg(long)]
     pub limit: Option<usize>,
 }
@@ -59,6 +62,7 @@ pub struct GrowArgs {
 fn load(file: &PathBuf, limit: Option<usize>) -> Result<LSystem> {
     let mut l = LSystem::parse_file(file)?;
     if let Some(limit) = limit {
+        anyhow::ensure!(limit >= 1, "--limit {limit}: must be at least 1");
         l.module_limit = limit;
     }
     Ok(l)
@@ -76,6 +80,9 @@ pub fn derive(args: DeriveArgs) -> Result<()> {
     // Stream module by module: strings can be hundreds of megabytes.
     let mut buf = String::new();
     for i in 0..s.len() {
+        if s.space_before(i) {
+            buf.push(' ');
+        }
         s.write_module(&mut buf, i).expect("writing to a String");
         if buf.len() > 1 << 16 {
             out.write_all(buf.as_bytes())?;
@@ -96,6 +103,10 @@ pub fn grow(args: GrowArgs) -> Result<()> {
         );
     };
     if let Some(sides) = args.sides {
+        anyhow::ensure!(
+            (3..=64).contains(&sides),
+            "--sides {sides}: must be in 3..=64"
+        );
         detail.sides = sides;
     }
     detail.validate().map_err(anyhow::Error::msg)?;

@@ -21,10 +21,12 @@ pub struct RenderArgs {
     /// Samples per pixel (overrides the file).
     #[arg(long)]
     pub spp: Option<u32>,
-    /// Worker threads (default: all cores). The image does not depend on it.
+    /// Worker threads, 1..=1024 (default: all cores). The image does not
+    /// depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Random seed (overrides the file).
+    /// Sampling seed (overrides `[render] seed`; an ecosystem's
+    /// `[simulation] seed` is unchanged).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Image width (overrides the file).
@@ -37,12 +39,12 @@ pub struct RenderArgs {
     /// error (`[lod] pixel_error`), `off` renders everything at full detail.
     #[arg(long, value_parser = ["on", "off"])]
     pub lod: Option<String>,
-    /// TLAS build quality. `balanced` (the default): top-down binned SAH,
-    /// large sets binned on samples of 2^15 instances. `fast`: samples of
-    /// 2^11 (a little faster to build, rays a little slower). `high`:
-    /// obvhs's PLOC with reinsertion over the whole tree up to 2^17
-    /// instances (about 4x the build time, rays about as fast on a
-    /// forest), SAH above.
+    /// Build quality of the top-level BVH over the instances: `balanced`
+    /// (the default); `fast`, a little quicker to build for millions of
+    /// instances, rays a little slower; `high`, about 4x the build time up
+    /// to 2^17 instances, rays about as fast on a forest. (Balanced and fast
+    /// bin SAH on samples of 2^15 and 2^11 instances; high uses obvhs's PLOC
+    /// with reinsertion; see the README.)
     #[arg(long, value_parser = ["fast", "balanced", "high"])]
     pub tlas: Option<String>,
     /// Print nothing but errors.
@@ -71,17 +73,20 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     };
     if let Some(exr) = &args.exr {
         anyhow::ensure!(
-            matches!(image_format(exr)?, ImageFormat::Exr),
+            matches!(image_format(exr), Ok(ImageFormat::Exr)),
             "--exr {}: the file name must end in .exr",
             exr.display()
         );
     }
+    let scene = sylva::scene::load(&args.file)?;
     let outputs: Vec<&std::path::Path> = std::iter::once(&args.output)
         .chain(&args.exr)
         .map(|p| p.as_path())
         .collect();
-    super::check_outputs(&outputs, &[&args.file])?;
-    let scene = sylva::scene::load(&args.file)?;
+    let read = scene.input_files();
+    let mut inputs: Vec<&std::path::Path> = vec![&args.file];
+    inputs.extend(read.iter().map(|p| p.as_path()));
+    super::check_outputs(&outputs, &inputs)?;
     let r = scene.file.render.get_ref();
     let settings = FilmSettings {
         width: args.width.unwrap_or(r.width),
@@ -108,7 +113,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
                 for w in &report.warnings {
                     eprintln!("warning: {w}");
                 }
-                print_world_summary(&world, &report);
+                print_world_summary(&world, &report, false);
             }
             let bar = progress_bar(0, "render");
             if quiet {
@@ -179,10 +184,23 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
 }
 
 /// Counts and memory of a built world, as `sylva info` and `render` print them.
-pub fn print_world_summary(world: &sylva::render::World, report: &sylva::scene::BuildReport) {
+/// `render` prints them on stderr beside its progress, `info` on stdout
+/// (they are its output).
+pub fn print_world_summary(
+    world: &sylva::render::World,
+    report: &sylva::scene::BuildReport,
+    stdout: bool,
+) {
+    let say = |line: String| {
+        if stdout {
+            println!("{line}");
+        } else {
+            eprintln!("{line}");
+        }
+    };
     let m = world.accel.memory();
     let lod = &report.lod;
-    eprintln!(
+    say(format!(
         "instances {}, BLAS {} ({} prototype levels in use), unique triangles {}, effective triangles {} ({} at full detail)",
         m.instances,
         world.shading.len(),
@@ -190,15 +208,18 @@ pub fn print_world_summary(world: &sylva::render::World, report: &sylva::scene::
         m.unique_triangles,
         lod.effective_triangles,
         lod.effective_triangles_full
-    );
-    eprintln!("instances per LOD level: {:?}", lod.instances_per_level);
+    ));
+    say(format!(
+        "instances per LOD level: {:?}",
+        lod.instances_per_level
+    ));
     let phases: Vec<String> = report
         .timings
         .iter()
         .map(|(p, t)| format!("{p} {t:.2} s"))
         .collect();
-    eprintln!("build: {}", phases.join(", "));
-    eprintln!(
+    say(format!("build: {}", phases.join(", ")));
+    say(format!(
         "memory: instance records {}, TLAS {}, BLAS nodes {}, BLAS triangles {}, total {} ({:.1} B per instance for records + TLAS)",
         human_bytes(m.instance_bytes as u64),
         human_bytes(m.tlas_bytes as u64),
@@ -206,7 +227,7 @@ pub fn print_world_summary(world: &sylva::render::World, report: &sylva::scene::
         human_bytes(m.blas_triangle_bytes as u64),
         human_bytes(m.total_bytes() as u64),
         (m.instance_bytes + m.tlas_bytes) as f64 / m.instances.max(1) as f64
-    );
+    ));
 }
 
 /// Image formats an output path may name.

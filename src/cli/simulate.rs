@@ -23,7 +23,7 @@ pub struct SimulateArgs {
     /// Output instance file: binary for `.instb`, text otherwise.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Per-step counts and mean radii per species as CSV.
+    /// Per-step counts, mean radii and mean masses per species as CSV.
     #[arg(long)]
     pub stats: Option<PathBuf>,
     /// Plot of population and mean radius over time as PNG.
@@ -56,15 +56,22 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         args.map_width
     );
     let mut file = EcosystemFile::load(&args.file).map_err(|e| in_file(e, &args.file))?;
-    let species_files: Vec<std::path::PathBuf> = file
-        .species
-        .iter()
-        .flat_map(|sp| sp.grammar.iter().chain(&sp.mesh))
-        .map(|p| file.base_dir.join(p))
-        .collect();
+    let read = file.input_files();
     let mut inputs: Vec<&std::path::Path> = vec![&args.file];
-    inputs.extend(species_files.iter().map(|p| p.as_path()));
+    inputs.extend(read.iter().map(|p| p.as_path()));
     super::check_outputs(&outputs, &inputs)?;
+    for (flag, p) in [("--plot", &args.plot), ("--map", &args.map)] {
+        if let Some(p) = p {
+            anyhow::ensure!(
+                p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")),
+                "{flag} {}: the file name must end in .png",
+                p.display()
+            );
+        }
+    }
+    if let Some(s) = args.steps {
+        anyhow::ensure!(s <= 100_000, "--steps {s}: at most 100000 years");
+    }
     if let Some(s) = args.steps {
         file.simulation.steps = s;
     }

@@ -349,6 +349,34 @@ pub struct EcosystemFile {
     pub base_dir: PathBuf,
 }
 
+impl EcosystemFile {
+    /// Every file the ecosystem reads (grammars, meshes, maps), resolved
+    /// against `base_dir`: outputs must not overwrite them.
+    pub fn input_files(&self) -> Vec<PathBuf> {
+        input_files(&self.terrain, &self.species, &self.simulation)
+            .into_iter()
+            .map(|p| self.base_dir.join(p))
+            .collect()
+    }
+}
+
+/// The files named by a terrain, species and simulation, as written.
+pub fn input_files<'a>(
+    terrain: &'a TerrainDesc,
+    species: impl IntoIterator<Item = &'a SpeciesDesc>,
+    simulation: &'a SimulationDesc,
+) -> Vec<&'a Path> {
+    let mut out: Vec<&Path> = Vec::new();
+    out.extend(terrain.heightmap.as_ref().map(|h| h.path.as_path()));
+    out.extend(terrain.moisture_map.as_deref());
+    out.extend(simulation.density_map.as_deref());
+    for sp in species {
+        out.extend(sp.grammar.as_deref());
+        out.extend(sp.mesh.as_deref());
+    }
+    out
+}
+
 /// A species ready to simulate.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Species {
@@ -438,6 +466,23 @@ impl EcosystemFile {
                 ));
             }
             s.ecology.validate(&format!("{field}.ecology"))?;
+            // As the scene loader reads them, so that `simulate` accepts
+            // only what `render` does.
+            if s.grammar.is_some() && s.mesh.is_some() {
+                return Err(ValidationError::new(
+                    format!("{field}.grammar"),
+                    "give a grammar or a mesh, not both",
+                ));
+            }
+            if let Some(k) = s.materials.as_ref().and_then(|t| {
+                t.keys()
+                    .find(|k| !["bark", "leaf", "flower"].contains(&k.as_str()))
+            }) {
+                return Err(ValidationError::new(
+                    format!("{field}.materials"),
+                    format!("unknown slot \"{k}\" (bark, leaf, flower)"),
+                ));
+            }
             match (s.variants, s.ecology.variants) {
                 (Some(0), _) => {
                     return Err(ValidationError::new(

@@ -222,6 +222,27 @@ impl ModuleString {
     }
 
     /// Writes module `i` in grammar notation.
+    /// Whether module `i` must be separated from the one before it to read
+    /// back the same: two names, one of them longer than one character and
+    /// the first without parameters (`plant flower`, not `plantflower`), as
+    /// grammars write them.
+    pub fn space_before(&self, i: usize) -> bool {
+        if i == 0 {
+            return false;
+        }
+        let word = |n: &str| {
+            n.chars()
+                .next()
+                .is_some_and(|c| c.is_alphanumeric() || c == '_')
+        };
+        let (a, b) = (self.name(i - 1), self.name(i));
+        // A parameter list already ends the name before: `Apex(5)FFA`.
+        self.params(i - 1).is_empty()
+            && word(a)
+            && word(b)
+            && (a.chars().count() > 1 || b.chars().count() > 1)
+    }
+
     pub fn write_module(&self, f: &mut impl fmt::Write, i: usize) -> fmt::Result {
         f.write_str(self.name(i))?;
         let p = self.params(i);
@@ -244,6 +265,9 @@ impl ModuleString {
 impl fmt::Display for ModuleString {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for i in 0..self.len() {
+            if self.space_before(i) {
+                f.write_str(" ")?;
+            }
             self.write_module(f, i)?;
         }
         Ok(())

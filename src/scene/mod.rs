@@ -130,6 +130,38 @@ impl LoadedScene {
         }
     }
 
+    /// Every file the scene reads besides itself (meshes, instance files,
+    /// the environment map, and its ecosystem's grammars, meshes and maps),
+    /// resolved: outputs must not overwrite them.
+    pub fn input_files(&self) -> Vec<PathBuf> {
+        let f = &self.file;
+        let mut out: Vec<PathBuf> = Vec::new();
+        out.extend(f.meshes.iter().map(|m| self.resolve(m.file.get_ref())));
+        out.extend(
+            f.instance_sets
+                .iter()
+                .filter_map(|i| i.file.as_ref())
+                .map(|p| self.resolve(p.get_ref())),
+        );
+        if let Some(file) = f.sky.as_ref().and_then(|s| s.get_ref().file.as_ref()) {
+            out.push(self.resolve(Path::new(file)));
+        }
+        if let Some(t) = &f.terrain {
+            let sim = f
+                .simulation
+                .as_ref()
+                .map(|s| s.get_ref().clone())
+                .unwrap_or_default();
+            let files = crate::ecosystem::input_files(
+                t.get_ref(),
+                f.species.iter().map(|s| s.get_ref()),
+                &sim,
+            );
+            out.extend(files.into_iter().map(|p| self.resolve(p)));
+        }
+        out
+    }
+
     /// An error at a byte span of the file.
     ///
     /// When the message quotes a field (`"fov" must be ...`) that the
