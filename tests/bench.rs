@@ -867,6 +867,18 @@ fn ecosystem_validation_errors_name_the_fields_line() {
             "{args:?}: {e} (want {want})"
         );
     }
+    // A whole-table error points at the table's header.
+    let both = text.replace(
+        "material = \"grey\"\n[[species]]",
+        "material = \"grey\"\n[terrain.noise]\nfrequency = 0.1\nheight = 1.0\n\
+         [terrain.heightmap]\npath = \"h.png\"\nheight = 1.0\n[[species]]",
+    );
+    assert_ne!(both, text);
+    std::fs::write(&eco, &both).unwrap();
+    let line = both.lines().position(|l| l == "[terrain]").unwrap() + 1;
+    let out = sylva(&["simulate", s(&eco), "-o", s(&dir.join("p.instb"))]);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains(&format!("eco.toml:{line}:1: terrain")), "{e}");
 }
 
 /// Image inputs (an environment map, a heightmap) are inputs too; flags are

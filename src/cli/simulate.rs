@@ -166,6 +166,11 @@ fn in_file(e: sylva::ecosystem::EcosystemError, path: &std::path::Path) -> anyho
                 .into(),
             }
         }
+        // Errors about a map name the image: say which file named it.
+        e @ (sylva::ecosystem::EcosystemError::Heightmap { .. }
+        | sylva::ecosystem::EcosystemError::Image { .. }) => {
+            anyhow::anyhow!("{}: {e}", path.display())
+        }
         other => other.into(),
     }
 }

@@ -231,7 +231,7 @@ fn key_offset(text: &str, span: std::ops::Range<usize>, key: &str) -> Option<usi
 /// max_plants`, `species[2].ecology.min_distance`, `terrain.resolution`)
 /// in a TOML file's text, when the file sets it on a line of its own.
 pub fn field_line(text: &str, field: &str) -> Option<(usize, usize)> {
-    let (head, _) = field.split_once('.')?;
+    let head = field.split('.').next()?;
     let (table, index) = match head.split_once('[') {
         Some((t, i)) => (t, Some(i.trim_end_matches(']').parse::<usize>().ok()?)),
         None => (head, None),
@@ -252,8 +252,14 @@ pub fn field_line(text: &str, field: &str) -> Option<(usize, usize)> {
         offset += line.len();
     }
     let at = found?;
+    // The field's own line, else its table's header (a whole-table error,
+    // or a sub-table that is missing).
     let key = field.rsplit('.').next()?;
-    key_offset(text, at..at, key).map(|o| line_col(text, o))
+    let o = (key != head)
+        .then(|| key_offset(text, at..at, key))
+        .flatten()
+        .unwrap_or(at);
+    Some(line_col(text, o))
 }
 
 /// 1-based line and column of byte `offset` in `text`.
