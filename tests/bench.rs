@@ -579,6 +579,41 @@ fn small_sweep_measures_every_column() {
 
 // --- Command-line input checks (render, grow, simulate) ---------------------
 
+/// Runs `sylva`, which must fail with `want` in its message; returns it.
+fn fails(args: &[&str], want: &str) -> String {
+    let out = sylva(args);
+    let e = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(
+        !out.status.success() && e.contains(want),
+        "{args:?}: {e} (want {want})"
+    );
+    e
+}
+
+/// Runs `sylva`, which must succeed; returns its stdout.
+fn succeeds(args: &[&str]) -> String {
+    let out = sylva(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The smallest grammar.
+const TINY_GRAMMAR: &str = "Axiom: F\nendlsystem\n";
+
+/// A 20 m terrain and one small species placed by Poisson-disk sampling,
+/// with `species` lines added to its `[[species]]` table.
+fn tuft_ecosystem(species: &str) -> String {
+    format!(
+        "[terrain]\nsize = [20.0, 20.0]\nresolution = 9\n\
+         [[species]]\nname = \"tuft\"\n{species}[species.ecology]\nmax_radius = 0.5\n\
+         max_height = 0.4\ngrowth_rate = 0.3\nlifespan = 5.0\n[simulation]\nmode = \"poisson\"\n"
+    )
+}
+
 /// Outputs that cannot be right are refused before any work, naming the
 /// flag or file: the scene file itself, an unknown extension, the same
 /// file twice; and so are out-of-range sizes and thread counts. A file's
@@ -588,70 +623,61 @@ fn render_refuses_bad_outputs_and_values_up_front() {
     let dir = temp_dir("render-refuse");
     let scene = dir.join("scene.toml");
     std::fs::write(&scene, SPHERE_SCENE).unwrap();
-    let err = |args: &[&str]| {
-        let out = sylva(args);
-        assert!(!out.status.success(), "{args:?} succeeded");
-        String::from_utf8_lossy(&out.stderr).into_owned()
-    };
-    let e = err(&["render", s(&scene), "-q", "-o", s(&scene)]);
-    assert!(e.contains("must end in .png or .exr"), "{e}");
+    fails(
+        &["render", s(&scene), "-q", "-o", s(&scene)],
+        "must end in .png or .exr",
+    );
     assert_eq!(std::fs::read_to_string(&scene).unwrap(), SPHERE_SCENE);
     let png = dir.join("a.png");
-    let e = err(&["render", s(&scene), "-q", "-o", s(&png), "--exr", s(&png)]);
-    assert!(e.contains("must end in .exr"), "{e}");
+    fails(
+        &["render", s(&scene), "-q", "-o", s(&png), "--exr", s(&png)],
+        "must end in .exr",
+    );
     let exr = dir.join("a.exr");
-    let e = err(&["render", s(&scene), "-q", "-o", s(&exr), "--exr", s(&exr)]);
-    assert!(e.contains("same file"), "{e}");
-    let e = err(&["render", s(&scene), "-q", "-o", s(&dir.join("a.jpg"))]);
-    assert!(e.contains("a.jpg") && e.contains(".png or .exr"), "{e}");
+    fails(
+        &["render", s(&scene), "-q", "-o", s(&exr), "--exr", s(&exr)],
+        "same file",
+    );
+    let e = fails(
+        &["render", s(&scene), "-q", "-o", s(&dir.join("a.jpg"))],
+        ".png or .exr",
+    );
+    assert!(e.contains("a.jpg"), "{e}");
     for (flag, v) in [("--width", "0"), ("--height", "70000")] {
-        let e = err(&["render", s(&scene), "-q", "-o", s(&png), flag, v]);
-        assert!(
-            e.contains(&format!("{flag} {v}: must be in 1..=65536")),
-            "{e}"
+        fails(
+            &["render", s(&scene), "-q", "-o", s(&png), flag, v],
+            &format!("{flag} {v}: must be in 1..=65536"),
         );
     }
-    let e = err(&[
-        "render",
-        s(&scene),
-        "-q",
-        "-o",
-        s(&png),
-        "--width",
-        "60000",
-        "--height",
-        "60000",
-    ]);
-    assert!(e.contains("more than 67108864 pixels"), "{e}");
-    let e = err(&[
-        "render",
-        s(&scene),
-        "-q",
-        "-o",
-        s(&png),
-        "--threads",
-        "100000",
-    ]);
-    assert!(e.contains("--threads must be in 1..=1024"), "{e}");
+    let big = ["--width", "60000", "--height", "60000"];
+    let args = [&["render", s(&scene), "-q", "-o", s(&png)][..], &big[..]].concat();
+    fails(&args, "more than 67108864 pixels");
+    fails(
+        &[
+            "render",
+            s(&scene),
+            "-q",
+            "-o",
+            s(&png),
+            "--threads",
+            "100000",
+        ],
+        "--threads must be in 1..=1024",
+    );
     let zero = dir.join("zero.toml");
     std::fs::write(
         &zero,
         SPHERE_SCENE.replace("height = 8", "height = 8\nspp = 0"),
     )
     .unwrap();
-    let e = err(&["render", s(&zero), "-q", "-o", s(&png)]);
-    assert!(
-        e.contains("zero.toml:") && e.contains("\"spp\" must be at least 1"),
-        "{e}"
+    let e = fails(
+        &["render", s(&zero), "-q", "-o", s(&png)],
+        "\"spp\" must be at least 1",
     );
+    assert!(e.contains("zero.toml:"), "{e}");
     assert!(!png.exists() && !exr.exists());
     // `-o x.exr` writes an EXR (its magic), and --exr beside a PNG both.
-    let out = sylva(&["render", s(&scene), "-q", "-o", s(&exr)]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeds(&["render", s(&scene), "-q", "-o", s(&exr)]);
     assert_eq!(
         &std::fs::read(&exr).unwrap()[..4],
         &[0x76, 0x2f, 0x31, 0x01]
@@ -679,43 +705,42 @@ fn render_refuses_bad_outputs_and_values_up_front() {
 fn grow_and_simulate_check_their_outputs_first() {
     let dir = temp_dir("grow-sim-refuse");
     let grammar = dir.join("a.lsys");
-    std::fs::write(&grammar, "Axiom: F\nendlsystem\n").unwrap();
-    let out = sylva(&["grow", s(&grammar), "-o", s(&dir.join("a.obj"))]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("must end in .ply"));
-    let out = sylva(&[
-        "grow",
-        s(&grammar),
-        "--detail",
-        "5",
-        "-o",
-        s(&dir.join("a.ply")),
-    ]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--detail 5"));
+    std::fs::write(&grammar, TINY_GRAMMAR).unwrap();
+    fails(
+        &["grow", s(&grammar), "-o", s(&dir.join("a.obj"))],
+        "must end in .ply",
+    );
+    fails(
+        &[
+            "grow",
+            s(&grammar),
+            "--detail",
+            "5",
+            "-o",
+            s(&dir.join("a.ply")),
+        ],
+        "--detail 5",
+    );
     let eco = dir.join("eco.toml");
-    std::fs::write(
-        &eco,
-        "[terrain]\nsize = [20.0, 20.0]\nresolution = 9\n\
-         [[species]]\nname = \"tuft\"\n[species.ecology]\nmax_radius = 0.5\nmax_height = 0.4\ngrowth_rate = 0.3\nlifespan = 5.0\n\
-         [simulation]\nmode = \"poisson\"\n",
-    )
-    .unwrap();
+    std::fs::write(&eco, tuft_ecosystem("")).unwrap();
     let inst = dir.join("plants.instb");
-    let out = sylva(&[
-        "simulate",
-        s(&eco),
-        "-o",
-        s(&inst),
-        "--stats",
-        s(&dir.join("nodir/s.csv")),
-    ]);
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && e.contains("nodir/s.csv"), "{e}");
+    fails(
+        &[
+            "simulate",
+            s(&eco),
+            "-o",
+            s(&inst),
+            "--stats",
+            s(&dir.join("nodir/s.csv")),
+        ],
+        "nodir/s.csv",
+    );
     assert!(!inst.exists());
-    let out = sylva(&["simulate", s(&eco), "-o", s(&inst), "--map-width", "0"]);
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--map-width 0: must be in 16..=16384"));
-    let out = sylva(&[
+    fails(
+        &["simulate", s(&eco), "-o", s(&inst), "--map-width", "0"],
+        "--map-width 0: must be in 16..=16384",
+    );
+    succeeds(&[
         "simulate",
         s(&eco),
         "-o",
@@ -723,11 +748,6 @@ fn grow_and_simulate_check_their_outputs_first() {
         "--stats",
         s(&dir.join("s.csv")),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     assert!(inst.exists() && dir.join("s.csv").exists());
 }
 
@@ -741,10 +761,9 @@ fn diff_thresholds_set_the_exit_status() {
     std::fs::write(&scene, lit).unwrap();
     let (a, b) = (dir.join("a.exr"), dir.join("b.exr"));
     for (out, seed) in [(&a, "1"), (&b, "2")] {
-        let r = sylva(&["render", s(&scene), "-q", "-o", s(out), "--seed", seed]);
-        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        succeeds(&["render", s(&scene), "-q", "-o", s(out), "--seed", seed]);
     }
-    let same = sylva(&[
+    let same = succeeds(&[
         "diff",
         s(&a),
         s(&a),
@@ -753,16 +772,12 @@ fn diff_thresholds_set_the_exit_status() {
         "--max-difference",
         "0",
     ]);
-    assert!(same.status.success());
-    assert!(String::from_utf8_lossy(&same.stdout).contains("RMSE 0.000000"));
-    let differ = sylva(&["diff", s(&a), s(&b), "--max-rmse", "0"]);
-    assert!(!differ.status.success());
-    assert!(String::from_utf8_lossy(&differ.stderr).contains("above --max-rmse 0"));
-    assert!(
-        sylva(&["diff", s(&a), s(&b), "--max-rmse", "1e9"])
-            .status
-            .success()
+    assert!(same.contains("RMSE 0.000000"));
+    fails(
+        &["diff", s(&a), s(&b), "--max-rmse", "0"],
+        "above --max-rmse 0",
     );
+    succeeds(&["diff", s(&a), s(&b), "--max-rmse", "1e9"]);
 }
 
 /// No command's output may overwrite one of its inputs or another output;
@@ -772,20 +787,9 @@ fn diff_thresholds_set_the_exit_status() {
 fn outputs_never_overwrite_inputs_or_each_other() {
     let dir = temp_dir("no-overwrite");
     let grammar = dir.join("tuft.lsys");
-    std::fs::write(&grammar, "Axiom: F\nendlsystem\n").unwrap();
+    std::fs::write(&grammar, TINY_GRAMMAR).unwrap();
     let eco = dir.join("eco.toml");
-    std::fs::write(
-        &eco,
-        "[terrain]\nsize = [20.0, 20.0]\nresolution = 9\n\
-         [[species]]\nname = \"tuft\"\ngrammar = \"tuft.lsys\"\n[species.ecology]\nmax_radius = 0.5\n\
-         max_height = 0.4\ngrowth_rate = 0.3\nlifespan = 5.0\n[simulation]\nmode = \"poisson\"\n",
-    )
-    .unwrap();
-    let fails = |args: &[&str], want: &str| {
-        let out = sylva(args);
-        let e = String::from_utf8_lossy(&out.stderr).into_owned();
-        assert!(!out.status.success() && e.contains(want), "{args:?}: {e}");
-    };
+    std::fs::write(&eco, tuft_ecosystem("grammar = \"tuft.lsys\"\n")).unwrap();
     let inst = dir.join("p.instb");
     fails(
         &["simulate", s(&eco), "-o", s(&inst), "--plot", s(&inst)],
@@ -795,19 +799,11 @@ fn outputs_never_overwrite_inputs_or_each_other() {
         &["simulate", s(&eco), "-o", s(&grammar)],
         "would overwrite the input",
     );
-    assert_eq!(
-        std::fs::read_to_string(&grammar).unwrap(),
-        "Axiom: F\nendlsystem\n"
-    );
+    assert_eq!(std::fs::read_to_string(&grammar).unwrap(), TINY_GRAMMAR);
     std::fs::create_dir_all(dir.join("real")).unwrap();
     let link = dir.join("link.instb");
     std::os::unix::fs::symlink("real/p.instb", &link).unwrap();
-    let out = sylva(&["simulate", s(&eco), "-o", s(&link)]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeds(&["simulate", s(&eco), "-o", s(&link)]);
     assert!(
         std::fs::symlink_metadata(&link)
             .unwrap()
@@ -826,12 +822,7 @@ fn outputs_never_overwrite_inputs_or_each_other() {
         &["trace", s(&scene), "--rays", s(&rays), "--hits", s(&rays)],
         "would overwrite the input",
     );
-    let out = sylva(&["render", s(&scene), "-q", "-o", "/dev/null"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeds(&["render", s(&scene), "-q", "-o", "/dev/null"]);
     assert!(!std::fs::metadata("/dev/null").unwrap().is_file());
 }
 
@@ -849,24 +840,18 @@ fn ecosystem_validation_errors_name_the_fields_line() {
         [simulation]\nmode = \"poisson\"\nmax_plants = 1000\n";
     let eco = dir.join("eco.toml");
     std::fs::write(&eco, text).unwrap();
-    std::fs::write(dir.join("t.lsys"), "Axiom: F\nendlsystem\n").unwrap();
-    let line = text
-        .lines()
-        .position(|l| l.starts_with("min_distance"))
-        .unwrap()
-        + 1;
-    let want = format!("eco.toml:{line}:1: species[0].ecology.min_distance");
-    for args in [
-        vec!["simulate", s(&eco), "-o", s(&dir.join("p.instb"))],
-        vec!["render", s(&eco), "-q", "-o", s(&dir.join("p.png"))],
-    ] {
-        let out = sylva(&args);
-        let e = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success() && e.contains(&want),
-            "{args:?}: {e} (want {want})"
-        );
-    }
+    std::fs::write(dir.join("t.lsys"), TINY_GRAMMAR).unwrap();
+    let line_of =
+        |text: &str, first: &str| text.lines().position(|l| l.starts_with(first)).unwrap() + 1;
+    let want = format!(
+        "eco.toml:{}:1: species[0].ecology.min_distance",
+        line_of(text, "min_distance")
+    );
+    fails(&["simulate", s(&eco), "-o", s(&dir.join("p.instb"))], &want);
+    fails(
+        &["render", s(&eco), "-q", "-o", s(&dir.join("p.png"))],
+        &want,
+    );
     // A whole-table error points at the table's header.
     let both = text.replace(
         "material = \"grey\"\n[[species]]",
@@ -875,10 +860,10 @@ fn ecosystem_validation_errors_name_the_fields_line() {
     );
     assert_ne!(both, text);
     std::fs::write(&eco, &both).unwrap();
-    let line = both.lines().position(|l| l == "[terrain]").unwrap() + 1;
-    let out = sylva(&["simulate", s(&eco), "-o", s(&dir.join("p.instb"))]);
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert!(e.contains(&format!("eco.toml:{line}:1: terrain")), "{e}");
+    fails(
+        &["simulate", s(&eco), "-o", s(&dir.join("p.instb"))],
+        &format!("eco.toml:{}:1: terrain", line_of(&both, "[terrain]")),
+    );
 }
 
 /// Image inputs (an environment map, a heightmap) are inputs too; flags are
@@ -887,18 +872,9 @@ fn ecosystem_validation_errors_name_the_fields_line() {
 fn image_inputs_and_flag_ranges_are_checked() {
     let dir = temp_dir("image-inputs");
     let env = dir.join("env.exr");
-    let r = sylva(&[
-        "render",
-        s(&{
-            let p = dir.join("lit.toml");
-            std::fs::write(&p, format!("{SPHERE_SCENE}[sky]\ntype = \"constant\"\n")).unwrap();
-            p
-        }),
-        "-q",
-        "-o",
-        s(&env),
-    ]);
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let lit = dir.join("lit.toml");
+    std::fs::write(&lit, format!("{SPHERE_SCENE}[sky]\ntype = \"constant\"\n")).unwrap();
+    succeeds(&["render", s(&lit), "-q", "-o", s(&env)]);
     let scene = dir.join("env.toml");
     std::fs::write(
         &scene,
@@ -906,20 +882,13 @@ fn image_inputs_and_flag_ranges_are_checked() {
     )
     .unwrap();
     let before = std::fs::read(&env).unwrap();
-    let out = sylva(&["render", s(&scene), "-q", "-o", s(&env)]);
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && e.contains("would overwrite the input"),
-        "{e}"
+    fails(
+        &["render", s(&scene), "-q", "-o", s(&env)],
+        "would overwrite the input",
     );
     assert_eq!(std::fs::read(&env).unwrap(), before);
-    let fails = |args: &[&str], want: &str| {
-        let out = sylva(args);
-        let e = String::from_utf8_lossy(&out.stderr).into_owned();
-        assert!(!out.status.success() && e.contains(want), "{args:?}: {e}");
-    };
     let grammar = dir.join("a.lsys");
-    std::fs::write(&grammar, "Axiom: F\nendlsystem\n").unwrap();
+    std::fs::write(&grammar, TINY_GRAMMAR).unwrap();
     let ply = dir.join("a.ply");
     fails(
         &["grow", s(&grammar), "--sides", "2", "-o", s(&ply)],
@@ -933,9 +902,7 @@ fn image_inputs_and_flag_ranges_are_checked() {
         &["diff", s(&env), s(&grammar)],
         "diff compares linear EXR files",
     );
-    let info = sylva(&["info", s(&scene)]);
-    assert!(info.status.success());
-    let stdout = String::from_utf8_lossy(&info.stdout);
+    let stdout = succeeds(&["info", s(&scene)]);
     assert!(
         stdout.contains("instances ") && stdout.contains("memory: "),
         "{stdout}"

@@ -174,14 +174,17 @@ fn stochastic_frequencies_match_probabilities() {
             other => panic!("{other}"),
         }
     }
-    let chi2: f64 = counts
-        .iter()
-        .zip(probs)
-        .map(|(&c, p)| {
-            let e = p * n as f64;
-            (c as f64 - e).powi(2) / e
-        })
-        .sum();
+    let chi2_of = |counts: &[usize; 3]| -> f64 {
+        counts
+            .iter()
+            .zip(probs)
+            .map(|(&c, p)| {
+                let e = p * n as f64;
+                (c as f64 - e).powi(2) / e
+            })
+            .sum()
+    };
+    let chi2 = chi2_of(&counts);
     // 2 degrees of freedom: P(chi2 > 18.4) = 1e-4.
     assert!(chi2 < 18.4, "{counts:?} chi2 {chi2}");
     // Within one string too: 20,000 F rewritten in one derivation draw
@@ -198,14 +201,7 @@ fn stochastic_frequencies_match_probabilities() {
     for ch in one.chars() {
         counts[(ch as u8 - b'A') as usize] += 1;
     }
-    let chi2: f64 = counts
-        .iter()
-        .zip(probs)
-        .map(|(&c, p)| {
-            let e = p * n as f64;
-            (c as f64 - e).powi(2) / e
-        })
-        .sum();
+    let chi2 = chi2_of(&counts);
     assert!(chi2 < 18.4, "one string: {counts:?} chi2 {chi2}");
     assert_eq!(one, l2.derive(Some(2), 7).unwrap().to_string());
     assert_ne!(one, l2.derive(Some(2), 8).unwrap().to_string());

@@ -150,32 +150,37 @@ fn whitted_mirror_sphere_pixel_is_hand_computed() {
     assert!((film.color[0] - Vec3::splat(0.5)).abs().max_element() < 1e-6);
 }
 
+/// A kd = 0.5 Phong ground plane seen straight down through a 1-degree
+/// Whitted camera 1 m above it (the centre pixel, 12, sees the origin); no
+/// lights, no sky.
+const WHITTED_PLANE: &str = r#"
+    [render]
+    width = 5
+    height = 5
+    spp = 1
+    integrator = "whitted"
+    filter = "box"
+    [camera]
+    position = [0.0, 1.0, 0.0]
+    look_at = [0.0, 0.0, 0.0]
+    up = [0.0, 0.0, -1.0]
+    fov = 1.0
+    [[material]]
+    name = "matte"
+    type = "phong"
+    kd = [0.5, 0.5, 0.5]
+    ks = [0.0, 0.0, 0.0]
+    [ground]
+    size = 10.0
+    material = "matte"
+"#;
+
 /// Whitted local term: a kd = 0.5 plane lit by a point light of intensity
 /// I straight above at height h gives I / h^2 / pi * kd, and the sun of
 /// irradiance E at 60 degrees from the normal E / pi * kd * cos 60.
 #[test]
 fn whitted_phong_diffuse_term_is_hand_computed() {
-    let base = r#"
-        [render]
-        width = 5
-        height = 5
-        spp = 1
-        integrator = "whitted"
-        filter = "box"
-        [camera]
-        position = [0.0, 1.0, 0.0]
-        look_at = [0.0, 0.0, 0.0]
-        up = [0.0, 0.0, -1.0]
-        fov = 1.0
-        [[material]]
-        name = "matte"
-        type = "phong"
-        kd = [0.5, 0.5, 0.5]
-        ks = [0.0, 0.0, 0.0]
-        [ground]
-        size = 10.0
-        material = "matte"
-    "#;
+    let base = WHITTED_PLANE;
     let point = format!(
         "{base}\n[[point_light]]\nposition = [0.0, 2.0, 0.0]\nintensity = [8.0, 8.0, 8.0]\n"
     );
@@ -203,38 +208,16 @@ fn whitted_phong_diffuse_term_is_hand_computed() {
 /// plane leaves the lit point black (no ambient, no sky).
 #[test]
 fn whitted_shadow_feeler_blocks_the_light() {
-    let text = r#"
-        [render]
-        width = 5
-        height = 5
-        spp = 1
-        integrator = "whitted"
-        filter = "box"
-        [camera]
-        position = [0.0, 1.0, 0.0]
-        look_at = [0.0, 0.0, 0.0]
-        up = [0.0, 0.0, -1.0]
-        fov = 1.0
-        [[material]]
-        name = "matte"
-        type = "phong"
-        kd = [0.5, 0.5, 0.5]
-        [ground]
-        size = 10.0
-        material = "matte"
-        [[point_light]]
-        position = [0.0, 2.0, 0.0]
-        intensity = [8.0, 8.0, 8.0]
-        [[box]]
-        min = [-0.2, 1.4, -0.2]
-        max = [0.2, 1.6, 0.2]
-        material = "matte"
-    "#;
-    let film = render(text, &temp_dir("whitted-shadow"), 1);
+    let open = format!(
+        "{WHITTED_PLANE}\n[[point_light]]\nposition = [0.0, 2.0, 0.0]\nintensity = [8.0, 8.0, 8.0]\n"
+    );
+    let text = format!(
+        "{open}[[box]]\nmin = [-0.2, 1.4, -0.2]\nmax = [0.2, 1.6, 0.2]\nmaterial = \"matte\"\n"
+    );
+    let film = render(&text, &temp_dir("whitted-shadow"), 1);
     assert_eq!(film.color[12], Vec3::ZERO);
     // Without the box the same pixel is lit: 8 / 2^2 / pi * 0.5.
-    let open = text.split("[[box]]").next().unwrap();
-    let lit = render(open, &temp_dir("whitted-shadow-open"), 1).color[12];
+    let lit = render(&open, &temp_dir("whitted-shadow-open"), 1).color[12];
     let expected = 8.0 / 4.0 / std::f32::consts::PI * 0.5;
     assert!((lit.x - expected).abs() < 1e-3 * expected, "{lit}");
 }

@@ -350,7 +350,15 @@ mod tests {
                 .collect();
             // Every item binned, and a small sample (sampled binning).
             for sample in [usize::MAX, 1000] {
-                let bvh = build(leaves.clone(), sample);
+                // Explicit pools: the default one may have a single thread.
+                let on = |threads: usize| {
+                    rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .build()
+                        .unwrap()
+                        .install(|| build(leaves.clone(), sample))
+                };
+                let bvh = on(4);
                 assert_eq!(bvh.nodes.len(), 2 * n - 1);
                 let mut seen = vec![0u32; n];
                 let mut stack = vec![0usize];
@@ -368,17 +376,7 @@ mod tests {
                     }
                 }
                 assert!(seen.iter().all(|&k| k == 1), "n = {n}");
-                // Explicit pools: the default one may have a single thread.
-                let one = rayon::ThreadPoolBuilder::new()
-                    .num_threads(1)
-                    .build()
-                    .unwrap()
-                    .install(|| build(leaves.clone(), sample));
-                let bvh = rayon::ThreadPoolBuilder::new()
-                    .num_threads(4)
-                    .build()
-                    .unwrap()
-                    .install(|| build(leaves.clone(), sample));
+                let one = on(1);
                 let key = |b: &Bvh2| -> Vec<(Aabb, u32, u32)> {
                     b.nodes
                         .iter()

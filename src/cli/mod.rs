@@ -51,10 +51,14 @@ pub fn human_bytes(b: u64) -> String {
 /// grammar or ray file the command reads).
 pub fn check_outputs(
     outputs: &[&std::path::Path],
-    inputs: &[&std::path::Path],
+    inputs: &[impl AsRef<std::path::Path>],
 ) -> anyhow::Result<()> {
     for (k, out) in outputs.iter().enumerate() {
-        if let Some(input) = inputs.iter().find(|i| sylva::output::same_file(out, i)) {
+        if let Some(input) = inputs
+            .iter()
+            .map(|i| i.as_ref())
+            .find(|i| sylva::output::same_file(out, i))
+        {
             anyhow::bail!(
                 "the output {} would overwrite the input {}",
                 out.display(),

@@ -67,10 +67,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     };
     overrides.validate().map_err(anyhow::Error::msg)?;
     super::check_threads(args.threads)?;
-    let png = match image_format(&args.output)? {
-        ImageFormat::Png => true,
-        ImageFormat::Exr => false,
-    };
+    let format = image_format(&args.output)?;
     if let Some(exr) = &args.exr {
         anyhow::ensure!(
             matches!(image_format(exr), Ok(ImageFormat::Exr)),
@@ -83,9 +80,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         .chain(&args.exr)
         .map(|p| p.as_path())
         .collect();
-    let read = scene.input_files();
-    let mut inputs: Vec<&std::path::Path> = vec![&args.file];
-    inputs.extend(read.iter().map(|p| p.as_path()));
+    let mut inputs = scene.input_files();
+    inputs.push(args.file.clone());
     super::check_outputs(&outputs, &inputs)?;
     let r = scene.file.render.get_ref();
     let settings = FilmSettings {
@@ -137,16 +133,15 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         normal: Some(&film.normal),
         depth: Some(&film.depth),
     };
-    if png {
-        sylva::output::png::write_png(
+    match format {
+        ImageFormat::Png => sylva::output::png::write_png(
             &args.output,
             film.width,
             film.height,
             &film.color,
             exposure,
-        )?;
-    } else {
-        sylva::output::exr::write_exr(&args.output, &layers)?;
+        )?,
+        ImageFormat::Exr => sylva::output::exr::write_exr(&args.output, &layers)?,
     }
     if let Some(exr) = &args.exr {
         sylva::output::exr::write_exr(exr, &layers)?;

@@ -56,9 +56,8 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         args.map_width
     );
     let mut file = EcosystemFile::load(&args.file).map_err(|e| in_file(e, &args.file))?;
-    let read = file.input_files();
-    let mut inputs: Vec<&std::path::Path> = vec![&args.file];
-    inputs.extend(read.iter().map(|p| p.as_path()));
+    let mut inputs = file.input_files();
+    inputs.push(args.file.clone());
     super::check_outputs(&outputs, &inputs)?;
     for (flag, p) in [("--plot", &args.plot), ("--map", &args.map)] {
         if let Some(p) = p {
@@ -71,8 +70,6 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     }
     if let Some(s) = args.steps {
         anyhow::ensure!(s <= 100_000, "--steps {s}: at most 100000 years");
-    }
-    if let Some(s) = args.steps {
         file.simulation.steps = s;
     }
     if let Some(s) = args.seed {

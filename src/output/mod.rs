@@ -26,29 +26,22 @@ pub fn write_atomic_with(
     path: &Path,
     write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
 ) -> std::io::Result<()> {
-    let path = &resolve_links(path)?;
-    if let Ok(m) = std::fs::metadata(path)
-        && !m.is_file()
-    {
-        if m.is_dir() {
-            return Err(std::io::Error::new(
-                std::io::ErrorKind::IsADirectory,
-                "is a directory",
-            ));
+    let path = match destination(path)? {
+        Destination::Device(file) => {
+            let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+            write(&mut w)?;
+            return w.flush();
         }
-        let file = std::fs::OpenOptions::new().write(true).open(path)?;
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-        write(&mut w)?;
-        return w.flush();
-    }
-    let tmp = temp_path(path);
+        Destination::File(path) => path,
+    };
+    let tmp = temp_path(&path);
     let result = (|| {
         let file = std::fs::File::create(&tmp)?;
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
         write(&mut w)?;
         let file = w.into_inner().map_err(|e| e.into_error())?;
         file.sync_all()?;
-        std::fs::rename(&tmp, path)
+        std::fs::rename(&tmp, &path)
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
@@ -61,24 +54,38 @@ pub fn write_atomic_with(
 /// made there. Creates nothing (a probe file is removed at once). For
 /// checking outputs before long work.
 pub fn check_writable(path: &Path) -> std::io::Result<()> {
-    let path = &resolve_links(path)?;
-    if let Ok(m) = std::fs::metadata(path) {
-        if m.is_dir() {
-            return Err(std::io::Error::new(
-                std::io::ErrorKind::IsADirectory,
-                "is a directory",
-            ));
-        }
-        if !m.is_file() {
-            return std::fs::OpenOptions::new()
-                .write(true)
-                .open(path)
-                .map(|_| ());
+    match destination(path)? {
+        Destination::Device(_) => Ok(()),
+        Destination::File(path) => {
+            let probe = temp_path(&path);
+            std::fs::File::create(&probe)?;
+            std::fs::remove_file(&probe)
         }
     }
-    let probe = temp_path(path);
-    std::fs::File::create(&probe)?;
-    std::fs::remove_file(&probe)
+}
+
+/// Where a write to a path lands.
+enum Destination {
+    /// An existing file that is not a regular one (a device such as
+    /// `/dev/null`, a pipe), opened for writing in place: it cannot be
+    /// renamed over.
+    Device(std::fs::File),
+    /// A regular file, existing or not, after following symbolic links.
+    File(PathBuf),
+}
+
+fn destination(path: &Path) -> std::io::Result<Destination> {
+    let path = resolve_links(path)?;
+    match std::fs::metadata(&path) {
+        Ok(m) if m.is_dir() => Err(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory",
+        )),
+        Ok(m) if !m.is_file() => Ok(Destination::Device(
+            std::fs::OpenOptions::new().write(true).open(&path)?,
+        )),
+        _ => Ok(Destination::File(path)),
+    }
 }
 
 /// Whether `a` and `b` name the same file (after following links, and

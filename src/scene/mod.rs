@@ -130,6 +130,26 @@ impl LoadedScene {
         }
     }
 
+    /// An error about a validation error's field path (`species[0].ecology.
+    /// min_distance`): at the field's own line ([`field_line`]), else at
+    /// `span`.
+    pub fn error_at_field(
+        &self,
+        field: &str,
+        span: std::ops::Range<usize>,
+        message: impl Into<String>,
+    ) -> SceneError {
+        match field_line(&self.text, field) {
+            Some((line, column)) => SceneError::At {
+                path: self.path.clone(),
+                line,
+                column,
+                message: message.into(),
+            },
+            None => self.error_at(span, message),
+        }
+    }
+
     /// Every file the scene reads besides itself (meshes, instance files,
     /// the environment map, and its ecosystem's grammars, meshes and maps),
     /// resolved: outputs must not overwrite them.
@@ -183,19 +203,10 @@ impl LoadedScene {
 }
 
 /// The field a message is about: its first `"name"` that looks like a TOML
-/// key, else the last part of a leading field path (`species[0].ecology.
-/// min_distance: ...`, as validation errors begin).
+/// key.
 fn quoted_key(message: &str) -> Option<&str> {
-    let is_key =
-        |k: &str| !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
-    let mut parts = message.split('"');
-    parts.next()?;
-    if let Some(key) = parts.next().filter(|k| is_key(k)) {
-        return Some(key);
-    }
-    let (path, _) = message.split_once(": ")?;
-    let last = path.rsplit('.').next()?;
-    (path.contains('.') && is_key(last)).then_some(last)
+    let key = message.split('"').nth(1)?;
+    (!key.is_empty() && key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')).then_some(key)
 }
 
 /// Byte offset of the line `key = ...` (the key's first character) in the

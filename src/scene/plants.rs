@@ -165,7 +165,7 @@ pub fn add_ecosystem(
     };
     eco_file
         .validate()
-        .map_err(|e| scene.error_at(span_of(&e.field), e.to_string()))?;
+        .map_err(|e| scene.error_at_field(&e.field, span_of(&e.field), e.to_string()))?;
     let eco = eco_file
         .build()
         .map_err(|e| scene.error_at(terrain.span(), e.to_string()))?;
@@ -262,7 +262,7 @@ pub fn add_ecosystem(
                 crate::ecosystem::EcosystemError::Invalid { error, .. } => error.field.as_str(),
                 _ => "simulation",
             };
-            scene.error_at(span_of(field), e.to_string())
+            scene.error_at_field(field, span_of(field), e.to_string())
         })?;
         for w in &result.warnings {
             report.warnings.push(w.to_string());
