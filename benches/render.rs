@@ -30,6 +30,11 @@
 //! `SYLVA_RENDER_REFERENCE=FILE` writes the colour as raw f32 RGB when FILE
 //! does not exist, else prints the RMSE and relative MSE against it and the
 //! efficiency 1 / (relative MSE x CPU-s), to weigh speed against noise.
+//! `SYLVA_RENDER_DUMP=DIR` (built with `--features ray-log`) renders once
+//! on one thread, recording every ray, and writes the scene and the rays
+//! for another tracer ([`write_dump`]); `SYLVA_RENDER_REPLAY=DIR` traces
+//! such a dump's rays again, one thread, before the renders
+//! ([`replay`]; `tools/embree/pt_pinned.sh` runs it beside Embree).
 //! `SYLVA_RENDER_CRITERION=1` also runs a criterion group on a 64 x 36 film
 //! of the same scene (16 spp, depth 5) for regression tracking.
 //!
@@ -58,7 +63,8 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 use sylva::accel::{Blas, Scene, forest};
-use sylva::bench::{Prototypes, ground, prototype_meshes, to_sun};
+use sylva::accel::{Hit, Ray};
+use sylva::bench::{Prototypes, cpu_seconds, ground, prototype_meshes, to_sun};
 use sylva::render::light::Light;
 use sylva::render::material::{Material, MaterialDesc};
 use sylva::render::sampling::Distribution1D;
@@ -78,17 +84,6 @@ fn env_u64(name: &str, default: u64) -> u64 {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(default)
-}
-
-/// User + system CPU seconds of this process (all threads).
-fn cpu_seconds() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // Fields after the parenthesised command name; utime and stime are the
-    // 14th and 15th fields overall, in clock ticks (100 per second on Linux).
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    (tick(11) + tick(12)) / 100.0
 }
 
 fn leaf() -> Material {
@@ -189,6 +184,191 @@ fn reference(path: &Path, color: &[Vec3]) -> Option<(f64, f64)> {
     Some(((se / n).sqrt(), rel / n))
 }
 
+#[cfg(feature = "ray-log")]
+fn le_bytes(values: impl IntoIterator<Item = f32>) -> Vec<u8> {
+    values.into_iter().flat_map(f32::to_le_bytes).collect()
+}
+
+fn read_records(path: &Path) -> Vec<[f32; 8]> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(bytes.len() % 32, 0, "{}: not 8 f32 a ray", path.display());
+    bytes
+        .chunks_exact(32)
+        .map(|c| {
+            std::array::from_fn(|k| f32::from_le_bytes(c[4 * k..4 * k + 4].try_into().unwrap()))
+        })
+        .collect()
+}
+
+fn read_f32s(path: &Path) -> Vec<f32> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect()
+}
+
+fn to_ray(r: &[f32; 8]) -> Ray {
+    Ray::new(
+        glam::Vec3A::new(r[0], r[1], r[2]),
+        glam::Vec3A::new(r[3], r[4], r[5]),
+        r[6],
+        r[7],
+    )
+}
+
+/// Closest-hit distance of every ray (infinity on a miss), as the dump's
+/// `sylva_pt_closest.bin` holds them.
+fn closest_t(world: &World, rays: &[Ray]) -> Vec<f32> {
+    rays.iter()
+        .map(|r| {
+            let h: Hit = world.accel.intersect(r);
+            if h.is_hit() { h.t } else { f32::INFINITY }
+        })
+        .collect()
+}
+
+/// Whether each shadow ray is blocked (1 or 0), as `sylva_pt_shadow.bin`.
+fn blocked(world: &World, rays: &[Ray]) -> Vec<f32> {
+    rays.iter()
+        .map(|r| world.accel.occluded(r) as u8 as f32)
+        .collect()
+}
+
+/// Writes the world and the rays of one single-threaded render to `dir`,
+/// in the formats of `examples/forest_dump` plus the path tracer's rays:
+///
+/// ```text
+/// meshes.bin, instances.bin   as forest_dump's (the ground quad last, an
+///                             identity instance of the last mesh)
+/// pt_closest.bin, pt_shadow.bin   8 f32 a ray: origin, direction, tmin,
+///                             tmax, in the order the path tracer traced them
+/// sylva_pt_closest.bin        f32 closest-hit t per ray (+inf on a miss)
+/// sylva_pt_shadow.bin         f32 1 (blocked) or 0 per shadow ray
+/// pt.txt                      film size, samples and ray counts
+/// ```
+#[cfg(feature = "ray-log")]
+fn write_dump(world: &World, s: &FilmSettings, dir: &Path) {
+    use sylva::render::world::ray_log;
+    std::fs::create_dir_all(dir).expect("create the dump folder");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
+    let log = pool.install(|| {
+        ray_log::start();
+        render_world(world, IntegratorKind::Path, DEPTH, s, &|_, _| {});
+        ray_log::take()
+    });
+    let mut meshes: Vec<(&[Vec3], &[[u32; 3]])> = world
+        .shading
+        .iter()
+        .map(|m| (&m.mesh.positions[..], &m.mesh.triangles[..]))
+        .collect();
+    let g = forest::ground(SIDE);
+    meshes.push((&g.positions, &g.triangles));
+    let mut mb = (meshes.len() as u32).to_le_bytes().to_vec();
+    for (p, t) in &meshes {
+        mb.extend((p.len() as u32).to_le_bytes());
+        mb.extend((t.len() as u32).to_le_bytes());
+        mb.extend(le_bytes(p.iter().flat_map(|v| v.to_array())));
+        mb.extend(t.iter().flatten().flat_map(|i| i.to_le_bytes()));
+    }
+    let mut ib = Vec::new();
+    let ground_instance = (glam::Affine3A::IDENTITY, meshes.len() as u32 - 1);
+    let placed = world
+        .accel
+        .instances()
+        .map(|i| (i.world_from_instance(), i.blas()));
+    for (m, proto) in placed.chain(std::iter::once(ground_instance)) {
+        ib.extend(le_bytes(m.to_cols_array()));
+        ib.extend(proto.to_le_bytes());
+    }
+    let rays = |v: &[[f32; 8]]| v.iter().map(to_ray).collect::<Vec<_>>();
+    let (closest, shadow) = (rays(&log.closest), rays(&log.shadow));
+    let files: [(&str, Vec<u8>); 6] = [
+        ("meshes.bin", mb),
+        ("instances.bin", ib),
+        (
+            "pt_closest.bin",
+            le_bytes(log.closest.iter().flatten().copied()),
+        ),
+        (
+            "pt_shadow.bin",
+            le_bytes(log.shadow.iter().flatten().copied()),
+        ),
+        ("sylva_pt_closest.bin", le_bytes(closest_t(world, &closest))),
+        ("sylva_pt_shadow.bin", le_bytes(blocked(world, &shadow))),
+    ];
+    for (name, bytes) in files {
+        std::fs::write(dir.join(name), bytes).expect("write the dump");
+    }
+    let samples = (s.width * s.height * s.spp) as usize;
+    let info = format!(
+        "width {}\nheight {}\nspp {}\nsamples {samples}\nclosest {}\nshadow {}\n",
+        s.width,
+        s.height,
+        s.spp,
+        log.closest.len(),
+        log.shadow.len()
+    );
+    std::fs::write(dir.join("pt.txt"), info).expect("write the dump");
+    eprintln!(
+        "dumped {} closest-hit and {} shadow rays ({:.2} and {:.2} a sample) to {}",
+        log.closest.len(),
+        log.shadow.len(),
+        log.closest.len() as f64 / samples as f64,
+        log.shadow.len() as f64 / samples as f64,
+        dir.display()
+    );
+}
+
+/// Traces a dump's path-tracer rays `rounds` times on this thread and
+/// prints each round's closest-hit and shadow Mrays/s (wall, one thread),
+/// checking the hits against the dump's.
+fn replay(world: &World, dir: &Path, rounds: u64) {
+    let rays = |name: &str| {
+        read_records(&dir.join(name))
+            .iter()
+            .map(to_ray)
+            .collect::<Vec<_>>()
+    };
+    let (closest, shadow) = (rays("pt_closest.bin"), rays("pt_shadow.bin"));
+    let info = std::fs::read_to_string(dir.join("pt.txt")).expect("pt.txt");
+    let samples: f64 = info
+        .lines()
+        .find_map(|l| l.strip_prefix("samples "))
+        .and_then(|v| v.parse().ok())
+        .expect("samples in pt.txt");
+    let (want_t, want_blocked) = (
+        read_f32s(&dir.join("sylva_pt_closest.bin")),
+        read_f32s(&dir.join("sylva_pt_shadow.bin")),
+    );
+    for round in 0..rounds {
+        let t0 = Instant::now();
+        let t = black_box(closest_t(world, &closest));
+        let tc = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let b = black_box(blocked(world, &shadow));
+        let ts = t1.elapsed().as_secs_f64();
+        assert!(
+            t == want_t && b == want_blocked,
+            "the replay's hits differ from the dump's"
+        );
+        let blocked = b.iter().filter(|&&x| x != 0.0).count();
+        println!(
+            "replay round {round}: closest {:.3} Mrays/s ({:.3} s), shadow {:.3} Mrays/s ({:.3} s), \
+             {:.3} s per M samples, {blocked} of {} shadow rays blocked",
+            closest.len() as f64 / tc / 1e6,
+            tc,
+            shadow.len() as f64 / ts / 1e6,
+            ts,
+            (tc + ts) / (samples / 1e6),
+            shadow.len()
+        );
+    }
+}
+
 fn main() {
     let n = env_u64("SYLVA_RENDER_INSTANCES", 100_000) as usize;
     let div = env_u64("SYLVA_RENDER_DIV", 1).max(1) as u32;
@@ -203,6 +383,22 @@ fn main() {
     );
     let spp = env_u64("SYLVA_RENDER_SPP", SPP as u64).max(1) as u32;
     let s = settings(w, h, spp, env_u64("SYLVA_RENDER_SEED", 1));
+    if let Ok(dir) = std::env::var("SYLVA_RENDER_DUMP") {
+        #[cfg(feature = "ray-log")]
+        {
+            write_dump(&world, &s, Path::new(&dir));
+            return;
+        }
+        #[cfg(not(feature = "ray-log"))]
+        panic!("SYLVA_RENDER_DUMP={dir} needs the bench built with --features ray-log");
+    }
+    if let Ok(dir) = std::env::var("SYLVA_RENDER_REPLAY") {
+        replay(
+            &world,
+            Path::new(&dir),
+            env_u64("SYLVA_RENDER_REPLAY_ROUNDS", 5),
+        );
+    }
     let samples = (w * h * spp) as f64;
     for run in 0..repeats {
         let (c0, t0) = (cpu_seconds(), Instant::now());

@@ -86,11 +86,15 @@ impl World {
 
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Hit {
+        #[cfg(feature = "ray-log")]
+        ray_log::record(false, ray);
         self.accel.intersect(ray)
     }
 
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
+        #[cfg(feature = "ray-log")]
+        ray_log::record(true, ray);
         self.accel.occluded(ray)
     }
 
@@ -221,6 +225,52 @@ pub fn shadow_ray(s: &Surface, wi: Vec3, distance: f32) -> Ray {
         f32::INFINITY
     };
     spawn_ray(s, wi, tmax)
+}
+
+/// The rays an integrator traces, recorded in order on the calling thread
+/// (cargo feature `ray-log`, off by default): the render bench writes them
+/// out so another tracer can replay the path tracer's exact ray mix
+/// (`tools/embree/pt_pinned.sh`). Each ray is origin, direction, tmin, tmax.
+#[cfg(feature = "ray-log")]
+pub mod ray_log {
+    use super::Ray;
+    use std::cell::RefCell;
+
+    /// Closest-hit rays and shadow rays, each in the order traced.
+    #[derive(Default)]
+    pub struct Log {
+        pub closest: Vec<[f32; 8]>,
+        pub shadow: Vec<[f32; 8]>,
+    }
+
+    thread_local! {
+        static LOG: RefCell<Option<Log>> = const { RefCell::new(None) };
+    }
+
+    /// Starts recording on this thread (dropping what was recorded).
+    pub fn start() {
+        LOG.with(|l| *l.borrow_mut() = Some(Log::default()));
+    }
+
+    /// Stops recording on this thread and returns the rays.
+    pub fn take() -> Log {
+        LOG.with(|l| l.borrow_mut().take()).unwrap_or_default()
+    }
+
+    #[inline]
+    pub(super) fn record(shadow: bool, r: &Ray) {
+        LOG.with(|l| {
+            if let Some(log) = l.borrow_mut().as_mut() {
+                let (o, d) = (r.origin, r.direction);
+                let rec = [o.x, o.y, o.z, d.x, d.y, d.z, r.tmin, r.tmax];
+                if shadow {
+                    log.shadow.push(rec);
+                } else {
+                    log.closest.push(rec);
+                }
+            }
+        });
+    }
 }
 
 #[cfg(test)]

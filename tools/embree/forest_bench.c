@@ -11,6 +11,8 @@
  * hit distances agree with Sylva's ray for ray.
  *
  * usage: forest_bench DIR [robust 0|1] [top quality: high|medium]
+ *        forest_bench DIR pt   (a render bench dump: the path tracer's rays;
+ *                               FOREST_BENCH_PACKETS=1 also in packets of 16)
  * Environment: FOREST_BENCH_THREADS (default 2), FOREST_BENCH_ISA (cap
  * Embree's kernels, e.g. avx2; unset, the best the CPU has) and
  * FOREST_BENCH_BLAS=medium (prototypes without spatial splits).
@@ -99,10 +101,12 @@ static void on_error(void *user, enum RTCError code, const char *str) {
 
 struct job {
     RTCScene scene;
-    const float *rays; /* 6 per ray */
+    const float *rays; /* 6 per ray, or 8 (with tnear, tfar) when pt is set */
     float *t;
     size_t count;
     atomic_size_t next;
+    int pt;     /* rays from the render bench's dump: 8 floats a ray */
+    int shadow; /* rtcOccluded1; t is 1 (blocked) or 0 */
 };
 
 static void *worker(void *arg) {
@@ -114,7 +118,14 @@ static void *worker(void *arg) {
         if (begin >= j->count) break;
         size_t end = begin + CHUNK < j->count ? begin + CHUNK : j->count;
         for (size_t i = begin; i < end; i++) {
-            const float *r = j->rays + 6 * i;
+            const float *r = j->rays + (j->pt ? 8 : 6) * i;
+            if (j->shadow) {
+                struct RTCRay ray = {r[0], r[1], r[2], r[6], r[3], r[4], r[5], 0.0f, r[7],
+                                     0xFFFFFFFFu, 0, 0};
+                rtcOccluded1(j->scene, &ctx, &ray);
+                j->t[i] = ray.tfar == -INFINITY ? 1.0f : 0.0f;
+                continue;
+            }
             struct RTCRayHit rh;
             rh.ray.org_x = r[0];
             rh.ray.org_y = r[1];
@@ -122,8 +133,8 @@ static void *worker(void *arg) {
             rh.ray.dir_x = r[3];
             rh.ray.dir_y = r[4];
             rh.ray.dir_z = r[5];
-            rh.ray.tnear = 0.0f;
-            rh.ray.tfar = INFINITY;
+            rh.ray.tnear = j->pt ? r[6] : 0.0f;
+            rh.ray.tfar = j->pt ? r[7] : INFINITY;
             rh.ray.time = 0.0f;
             rh.ray.mask = 0xFFFFFFFFu;
             rh.ray.id = 0;
@@ -137,14 +148,19 @@ static void *worker(void *arg) {
     return NULL;
 }
 
-static double trace(RTCScene scene, const float *rays, float *t, size_t count) {
-    struct job j = {scene, rays, t, count, 0};
+static double trace(RTCScene scene, const float *rays, float *t, size_t count, int pt,
+                    int shadow) {
+    struct job j = {scene, rays, t, count, 0, pt, shadow};
     pthread_t th[MAX_THREADS];
     double t0 = now();
     for (int k = 0; k < THREADS; k++) pthread_create(&th[k], NULL, worker, &j);
     for (int k = 0; k < THREADS; k++) pthread_join(th[k], NULL);
     return now() - t0;
 }
+
+static void trace_bench_rays(const char *dir, RTCScene top);
+static void trace_pt(const char *dir, RTCScene top);
+static void packets_pt(const char *dir, RTCScene top);
 
 static int cmp_double(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;
@@ -156,7 +172,9 @@ int main(int argc, char **argv) {
     const char *dir = argv[1];
     const char *threads = getenv("FOREST_BENCH_THREADS");
     if (threads && atoi(threads) >= 1 && atoi(threads) <= MAX_THREADS) THREADS = atoi(threads);
-    int robust = argc > 2 ? atoi(argv[2]) : 0;
+    /* "pt" as the second argument: the path tracer's rays (trace_pt). */
+    int pt = argc > 2 && strcmp(argv[2], "pt") == 0;
+    int robust = argc > 2 && !pt ? atoi(argv[2]) : 0;
     int top_medium = argc > 3 && strcmp(argv[3], "medium") == 0;
 
     size_t mlen, ilen;
@@ -253,21 +271,48 @@ int main(int argc, char **argv) {
            robust, top_medium ? "medium" : "high", ninst, tris, blas_s, tlas_s, attach_s,
            commit_s, rss_per, rss_after_per, emb_per, emb_now_per);
 
+    if (pt && getenv("FOREST_BENCH_PACKETS")) {
+        packets_pt(dir, top);
+    } else if (pt) {
+        trace_pt(dir, top);
+    } else {
+        trace_bench_rays(dir, top);
+    }
+    rtcReleaseScene(top);
+    for (uint32_t m = 0; m < nmesh; m++) rtcReleaseScene(proto[m]);
+    rtcReleaseDevice(dev);
+    free(proto);
+    free(mb);
+    free(ib);
+    return 0;
+}
+
+/* A ray file (`floats` f32 a ray) and Sylva's answers for it (one f32 a ray):
+ * the ray count. */
+static size_t read_rays(const char *dir, const char *rays_name, const char *hits_name,
+                        size_t floats, float **rays, float **hits) {
+    size_t rlen, hlen;
+    *rays = read_all(dir, rays_name, &rlen);
+    *hits = read_all(dir, hits_name, &hlen);
+    size_t n = rlen / (4 * floats);
+    if (rlen % (4 * floats) || hlen != 4 * n) die("ray and hit files disagree in", dir);
+    return n;
+}
+
+/* The bench's random and coherent camera rays, checked against Sylva's hits. */
+static void trace_bench_rays(const char *dir, RTCScene top) {
     const char *orders[2] = {"random", "coherent"};
     for (int o = 0; o < 2; o++) {
-        char name[64];
-        size_t rlen, slen;
-        snprintf(name, sizeof name, "rays_%s.bin", orders[o]);
-        float *rays = read_all(dir, name, &rlen);
-        snprintf(name, sizeof name, "sylva_%s.bin", orders[o]);
-        float *ours = read_all(dir, name, &slen);
-        size_t n = rlen / 24;
-        if (rlen % 24 || slen != 4 * n) die("ray and hit files disagree in", dir);
+        char rname[64], hname[64];
+        snprintf(rname, sizeof rname, "rays_%s.bin", orders[o]);
+        snprintf(hname, sizeof hname, "sylva_%s.bin", orders[o]);
+        float *rays, *ours;
+        size_t n = read_rays(dir, rname, hname, 6, &rays, &ours);
         float *t = malloc(4 * n);
         double times[RUNS], cpu[RUNS];
         for (int k = 0; k < RUNS; k++) {
             double c0 = cpu_now();
-            times[k] = trace(top, rays, t, n);
+            times[k] = trace(top, rays, t, n, 0, 0);
             cpu[k] = cpu_now() - c0;
         }
         qsort(times, RUNS, sizeof times[0], cmp_double);
@@ -308,11 +353,153 @@ int main(int argc, char **argv) {
         free(rays);
         free(ours);
     }
-    rtcReleaseScene(top);
-    for (uint32_t m = 0; m < nmesh; m++) rtcReleaseScene(proto[m]);
-    rtcReleaseDevice(dev);
-    free(proto);
-    free(mb);
-    free(ib);
-    return 0;
+}
+
+/* Rays idx[0..n) of `rays` (8 floats each) one at a time (packet 1) or in
+ * packets of 16 consecutive ones (rtcIntersect16 / rtcOccluded16; one
+ * thread): seconds taken, answers in t[idx[i]]. */
+static double trace_subset(RTCScene top, const float *rays, const size_t *idx, size_t n,
+                           int shadow, int packet, float *t) {
+    struct RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    if (packet > 1) ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    double t0 = now();
+    for (size_t b = 0; b < n; b += (size_t)packet) {
+        size_t m = n - b < (size_t)packet ? n - b : (size_t)packet;
+        if (packet == 1) {
+            const float *r = rays + 8 * idx[b];
+            if (shadow) {
+                struct RTCRay ray = {r[0], r[1], r[2], r[6], r[3], r[4], r[5], 0.0f, r[7],
+                                     0xFFFFFFFFu, 0, 0};
+                rtcOccluded1(top, &ctx, &ray);
+                t[idx[b]] = ray.tfar == -INFINITY ? 1.0f : 0.0f;
+            } else {
+                struct RTCRayHit rh;
+                memset(&rh, 0, sizeof rh);
+                rh.ray = (struct RTCRay){r[0], r[1], r[2], r[6], r[3], r[4], r[5], 0.0f, r[7],
+                                         0xFFFFFFFFu, 0, 0};
+                rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+                rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+                rtcIntersect1(top, &ctx, &rh);
+                t[idx[b]] = rh.hit.geomID != RTC_INVALID_GEOMETRY_ID ? rh.ray.tfar : INFINITY;
+            }
+            continue;
+        }
+        int valid[16];
+        struct RTCRayHit16 rh;
+        for (int k = 0; k < 16; k++) {
+            const float *r = rays + 8 * idx[b + (k < (int)m ? k : 0)];
+            valid[k] = k < (int)m ? -1 : 0;
+            rh.ray.org_x[k] = r[0];
+            rh.ray.org_y[k] = r[1];
+            rh.ray.org_z[k] = r[2];
+            rh.ray.dir_x[k] = r[3];
+            rh.ray.dir_y[k] = r[4];
+            rh.ray.dir_z[k] = r[5];
+            rh.ray.tnear[k] = r[6];
+            rh.ray.tfar[k] = r[7];
+            rh.ray.time[k] = 0.0f;
+            rh.ray.mask[k] = 0xFFFFFFFFu;
+            rh.ray.id[k] = 0;
+            rh.ray.flags[k] = 0;
+            rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
+            rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
+        }
+        if (shadow) {
+            rtcOccluded16(valid, top, &ctx, &rh.ray);
+            for (size_t k = 0; k < m; k++) t[idx[b + k]] = rh.ray.tfar[k] == -INFINITY ? 1.0f : 0.0f;
+        } else {
+            rtcIntersect16(valid, top, &ctx, &rh);
+            for (size_t k = 0; k < m; k++)
+                t[idx[b + k]] = rh.hit.geomID[k] != RTC_INVALID_GEOMETRY_ID ? rh.ray.tfar[k] : INFINITY;
+        }
+    }
+    return now() - t0;
+}
+
+/* FOREST_BENCH_PACKETS=1 with `pt`: would packets help? The camera rays (those
+ * from the first ray's origin: a pinhole), grouped in their order (a pixel's
+ * samples are consecutive), then the other closest-hit rays and the shadow
+ * rays, each in packets of 16 consecutive rays against one at a time. */
+static void packets_pt(const char *dir, RTCScene top) {
+    size_t rlen, slen;
+    float *rays = read_all(dir, "pt_closest.bin", &rlen);
+    float *srays = read_all(dir, "pt_shadow.bin", &slen);
+    size_t n = rlen / 32, ns = slen / 32;
+    size_t *cam = malloc(n * sizeof *cam), *other = malloc(n * sizeof *other);
+    size_t *all_s = malloc(ns * sizeof *all_s);
+    size_t nc = 0, no = 0;
+    for (size_t i = 0; i < n; i++) {
+        const float *r = rays + 8 * i;
+        if (r[0] == rays[0] && r[1] == rays[1] && r[2] == rays[2])
+            cam[nc++] = i;
+        else
+            other[no++] = i;
+    }
+    for (size_t i = 0; i < ns; i++) all_s[i] = i;
+    float *t1 = malloc(4 * n), *t16 = malloc(4 * n), *s1 = malloc(4 * ns), *s16 = malloc(4 * ns);
+    struct { const char *name; const float *r; const size_t *idx; size_t n; int shadow; float *a, *b; } sets[3] = {
+        {"camera", rays, cam, nc, 0, t1, t16},
+        {"other closest", rays, other, no, 0, t1, t16},
+        {"shadow", srays, all_s, ns, 1, s1, s16}};
+    for (int run = 0; run < RUNS; run++) {
+        for (int k = 0; k < 3; k++) {
+            double a = trace_subset(top, sets[k].r, sets[k].idx, sets[k].n, sets[k].shadow, 1, sets[k].a);
+            double b = trace_subset(top, sets[k].r, sets[k].idx, sets[k].n, sets[k].shadow, 16, sets[k].b);
+            size_t same = 0;
+            for (size_t i = 0; i < sets[k].n; i++) {
+                float x = sets[k].a[sets[k].idx[i]], y = sets[k].b[sets[k].idx[i]];
+                same += x == y || (isfinite(x) && fabs(x - y) <= 1e-5 * fabs(x));
+            }
+            printf("embree packets run %d %s: %zu rays, one at a time %.3f Mrays/s, packets of 16 "
+                   "%.3f Mrays/s (%.3fx), same answers %.4f%%\n",
+                   run, sets[k].name, sets[k].n, sets[k].n / 1e6 / a, sets[k].n / 1e6 / b, a / b,
+                   100.0 * same / sets[k].n);
+            fflush(stdout);
+        }
+    }
+    free(rays); free(srays); free(cam); free(other); free(all_s);
+    free(t1); free(t16); free(s1); free(s16);
+}
+
+/* The path tracer's rays from the render bench's dump (SYLVA_RENDER_DUMP):
+ * closest-hit and shadow rays in the order traced, each set timed as one
+ * batch per run (RUNS runs, each printed), checked against Sylva's hits. */
+static void trace_pt(const char *dir, RTCScene top) {
+    const char *kinds[2] = {"closest", "shadow"};
+    for (int run = 0; run < RUNS; run++) {
+        for (int k = 0; k < 2; k++) {
+            char rname[64], hname[64], name[4096];
+            snprintf(rname, sizeof rname, "pt_%s.bin", kinds[k]);
+            snprintf(hname, sizeof hname, "sylva_pt_%s.bin", kinds[k]);
+            float *rays, *ours;
+            size_t n = read_rays(dir, rname, hname, 8, &rays, &ours);
+            float *t = malloc(4 * n);
+            double secs = trace(top, rays, t, n, 1, k);
+            size_t agree = 0;
+            for (size_t i = 0; i < n; i++) {
+                if (k == 1) {
+                    agree += t[i] == ours[i];
+                } else if (isfinite(t[i]) && isfinite(ours[i])) {
+                    /* 2e-4 m: two f32 steps of the coordinates (about 500 m) */
+                    agree += fabs((double)t[i] - ours[i]) <=
+                             1e-3 * fmax(fabs(t[i]), fabs(ours[i])) + 2e-4;
+                } else {
+                    agree += isfinite(t[i]) == isfinite(ours[i]);
+                }
+            }
+            if (run == 0) { /* Embree's answers beside Sylva's, for a closer look */
+                snprintf(name, sizeof name, "%s/embree_pt_%s.bin", dir, kinds[k]);
+                FILE *f = fopen(name, "wb");
+                if (!f || fwrite(t, 4, n, f) != n || fclose(f)) die("cannot write", name);
+            }
+            printf("embree pt %s run %d: %.3f Mrays/s (%.3f s, %d threads), %zu rays, agree with "
+                   "Sylva %.4f%%\n",
+                   kinds[k], run, n / 1e6 / secs, secs, THREADS, n, 100.0 * agree / n);
+            fflush(stdout);
+            free(t);
+            free(rays);
+            free(ours);
+        }
+    }
 }
