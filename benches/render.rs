@@ -31,10 +31,13 @@
 //! does not exist, else prints the RMSE and relative MSE against it and the
 //! efficiency 1 / (relative MSE x CPU-s), to weigh speed against noise.
 //! `SYLVA_RENDER_DUMP=DIR` (built with `--features ray-log`) renders once
-//! on one thread, recording every ray, and writes the scene and the rays
-//! for another tracer ([`write_dump`]); `SYLVA_RENDER_REPLAY=DIR` traces
-//! such a dump's rays again, one thread, before the renders
-//! ([`replay`]; `tools/embree/pt_pinned.sh` runs it beside Embree).
+//! on one thread, recording every ray, writes the scene and the rays for
+//! another tracer (`write_dump`) and exits (about 100 MB of files and 300
+//! MB of memory at 320 x 180). `SYLVA_RENDER_REPLAY=DIR` traces such a
+//! dump's rays again on this thread, `SYLVA_RENDER_REPLAY_ROUNDS` times
+//! (default 5), before the timed renders ([`replay`]); it needs the dump's
+//! `SYLVA_RENDER_*` and `SYLVA_BENCH_EYE` settings, or it stops on hits
+//! that differ. `tools/embree/pt_pinned.sh` runs it beside Embree.
 //! `SYLVA_RENDER_CRITERION=1` also runs a criterion group on a 64 x 36 film
 //! of the same scene (16 spp, depth 5) for regression tracking.
 //!

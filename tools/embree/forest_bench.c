@@ -12,7 +12,8 @@
  *
  * usage: forest_bench DIR [robust 0|1] [top quality: high|medium]
  *        forest_bench DIR pt   (a render bench dump: the path tracer's rays;
- *                               FOREST_BENCH_PACKETS=1 also in packets of 16)
+ *                               FOREST_BENCH_PACKETS=1 instead: one at a time
+ *                               against packets of 16, not checked against Sylva)
  * Environment: FOREST_BENCH_THREADS (default 2), FOREST_BENCH_ISA (cap
  * Embree's kernels, e.g. avx2; unset, the best the CPU has) and
  * FOREST_BENCH_BLAS=medium (prototypes without spatial splits).
@@ -271,7 +272,8 @@ int main(int argc, char **argv) {
            robust, top_medium ? "medium" : "high", ninst, tris, blas_s, tlas_s, attach_s,
            commit_s, rss_per, rss_after_per, emb_per, emb_now_per);
 
-    if (pt && getenv("FOREST_BENCH_PACKETS")) {
+    const char *packets = getenv("FOREST_BENCH_PACKETS");
+    if (pt && packets && atoi(packets) != 0) {
         packets_pt(dir, top);
     } else if (pt) {
         trace_pt(dir, top);
@@ -357,12 +359,13 @@ static void trace_bench_rays(const char *dir, RTCScene top) {
 
 /* Rays idx[0..n) of `rays` (8 floats each) one at a time (packet 1) or in
  * packets of 16 consecutive ones (rtcIntersect16 / rtcOccluded16; one
- * thread): seconds taken, answers in t[idx[i]]. */
+ * thread), the context flagged coherent or not: seconds taken, answers in
+ * t[idx[i]]. */
 static double trace_subset(RTCScene top, const float *rays, const size_t *idx, size_t n,
-                           int shadow, int packet, float *t) {
+                           int shadow, int packet, int coherent, float *t) {
     struct RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
-    if (packet > 1) ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    ctx.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
     double t0 = now();
     for (size_t b = 0; b < n; b += (size_t)packet) {
         size_t m = n - b < (size_t)packet ? n - b : (size_t)packet;
@@ -385,7 +388,7 @@ static double trace_subset(RTCScene top, const float *rays, const size_t *idx, s
             }
             continue;
         }
-        int valid[16];
+        RTC_ALIGN(64) int valid[16]; /* Embree reads the mask as one 64-byte vector */
         struct RTCRayHit16 rh;
         for (int k = 0; k < 16; k++) {
             const float *r = rays + 8 * idx[b + (k < (int)m ? k : 0)];
@@ -396,8 +399,9 @@ static double trace_subset(RTCScene top, const float *rays, const size_t *idx, s
             rh.ray.dir_x[k] = r[3];
             rh.ray.dir_y[k] = r[4];
             rh.ray.dir_z[k] = r[5];
-            rh.ray.tnear[k] = r[6];
-            rh.ray.tfar[k] = r[7];
+            /* padding lanes empty too: Embree's stream path reads tnear <= tfar */
+            rh.ray.tnear[k] = k < (int)m ? r[6] : INFINITY;
+            rh.ray.tfar[k] = k < (int)m ? r[7] : -INFINITY;
             rh.ray.time[k] = 0.0f;
             rh.ray.mask[k] = 0xFFFFFFFFu;
             rh.ray.id[k] = 0;
@@ -420,11 +424,14 @@ static double trace_subset(RTCScene top, const float *rays, const size_t *idx, s
 /* FOREST_BENCH_PACKETS=1 with `pt`: would packets help? The camera rays (those
  * from the first ray's origin: a pinhole), grouped in their order (a pixel's
  * samples are consecutive), then the other closest-hit rays and the shadow
- * rays, each in packets of 16 consecutive rays against one at a time. */
+ * rays, each in packets of 16 consecutive rays against one at a time, with
+ * the context flagged coherent (Embree's packet-only walk) and not (where an
+ * incoherent packet may fall back to single rays). */
 static void packets_pt(const char *dir, RTCScene top) {
     size_t rlen, slen;
     float *rays = read_all(dir, "pt_closest.bin", &rlen);
     float *srays = read_all(dir, "pt_shadow.bin", &slen);
+    if (rlen % 32 || slen % 32) die("pt_closest.bin or pt_shadow.bin is not 8 floats a ray in", dir);
     size_t n = rlen / 32, ns = slen / 32;
     size_t *cam = malloc(n * sizeof *cam), *other = malloc(n * sizeof *other);
     size_t *all_s = malloc(ns * sizeof *all_s);
@@ -444,17 +451,24 @@ static void packets_pt(const char *dir, RTCScene top) {
         {"shadow", srays, all_s, ns, 1, s1, s16}};
     for (int run = 0; run < RUNS; run++) {
         for (int k = 0; k < 3; k++) {
-            double a = trace_subset(top, sets[k].r, sets[k].idx, sets[k].n, sets[k].shadow, 1, sets[k].a);
-            double b = trace_subset(top, sets[k].r, sets[k].idx, sets[k].n, sets[k].shadow, 16, sets[k].b);
+            const float *r = sets[k].r;
+            const size_t *idx = sets[k].idx;
+            size_t m = sets[k].n;
+            double one = trace_subset(top, r, idx, m, sets[k].shadow, 1, 0, sets[k].a);
+            double secs[2];
             size_t same = 0;
-            for (size_t i = 0; i < sets[k].n; i++) {
-                float x = sets[k].a[sets[k].idx[i]], y = sets[k].b[sets[k].idx[i]];
-                same += x == y || (isfinite(x) && fabs(x - y) <= 1e-5 * fabs(x));
+            for (int coherent = 0; coherent < 2; coherent++) {
+                secs[coherent] = trace_subset(top, r, idx, m, sets[k].shadow, 16, coherent, sets[k].b);
+                for (size_t i = 0; i < m; i++) {
+                    float x = sets[k].a[idx[i]], y = sets[k].b[idx[i]];
+                    same += x == y || (isfinite(x) && fabs(x - y) <= 1e-5 * fabs(x));
+                }
             }
             printf("embree packets run %d %s: %zu rays, one at a time %.3f Mrays/s, packets of 16 "
-                   "%.3f Mrays/s (%.3fx), same answers %.4f%%\n",
-                   run, sets[k].name, sets[k].n, sets[k].n / 1e6 / a, sets[k].n / 1e6 / b, a / b,
-                   100.0 * same / sets[k].n);
+                   "%.3f Mrays/s (%.3fx) incoherent, %.3f Mrays/s (%.3fx) coherent, "
+                   "same answers %.4f%%\n",
+                   run, sets[k].name, m, m / 1e6 / one, m / 1e6 / secs[0], one / secs[0],
+                   m / 1e6 / secs[1], one / secs[1], 100.0 * same / (2.0 * m));
             fflush(stdout);
         }
     }
@@ -481,7 +495,7 @@ static void trace_pt(const char *dir, RTCScene top) {
                 if (k == 1) {
                     agree += t[i] == ours[i];
                 } else if (isfinite(t[i]) && isfinite(ours[i])) {
-                    /* 2e-4 m: two f32 steps of the coordinates (about 500 m) */
+                    /* plus 2e-4 m: about 6 f32 steps of coordinates near 500 m */
                     agree += fabs((double)t[i] - ours[i]) <=
                              1e-3 * fmax(fabs(t[i]), fabs(ours[i])) + 2e-4;
                 } else {

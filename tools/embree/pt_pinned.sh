@@ -14,13 +14,19 @@
 # again on the other. Both check their hits against the dump's.
 #
 # SYLVA_RENDER_SYNTHETIC=1 (the issue's 6.0k / 11.7k / 17.8k-triangle trees),
-# SYLVA_RENDER_DIV (default 2: 320x180), SYLVA_RENDER_INSTANCES and
-# SYLVA_BENCH_EYE pass through to the bench. Run by hand; nothing in CI uses it.
+# SYLVA_RENDER_DIV (default 2: 320x180), SYLVA_RENDER_INSTANCES,
+# SYLVA_RENDER_SPP, SYLVA_RENDER_SEED and SYLVA_BENCH_EYE pass through to the
+# bench. Rates are wall time on a pinned core, the render CPU-seconds; the
+# Embree runs that overlap Sylva's scene build count too. Run by hand; nothing
+# in CI uses it.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 rounds=${1:-4}
 export SYLVA_RENDER_DIV=${SYLVA_RENDER_DIV:-2}
-tag=${SYLVA_RENDER_SYNTHETIC:+syn}_${SYLVA_RENDER_INSTANCES:-100000}_${SYLVA_RENDER_DIV}${SYLVA_BENCH_EYE:+_eye$SYLVA_BENCH_EYE}
+# The dump is kept between runs, keyed by everything that changes its rays.
+trees=grammar
+[ "${SYLVA_RENDER_SYNTHETIC:-0}" != 0 ] && trees=synthetic
+tag=_${trees}_${SYLVA_RENDER_INSTANCES:-100000}_div${SYLVA_RENDER_DIV}_spp${SYLVA_RENDER_SPP:-16}_seed${SYLVA_RENDER_SEED:-1}${SYLVA_BENCH_EYE:+_eye$SYLVA_BENCH_EYE}
 dir=${DUMP_ROOT:-/tmp}/sylva_pt$tag
 target=${CARGO_TARGET_DIR:-target}
 [ -f /usr/include/embree3/rtcore.h ] || apt-get install -y libembree-dev
@@ -36,6 +42,8 @@ fi
 plain=$(bench_binary)
 cp "$plain" "$target/render_replay"
 out=$(mktemp)
+spid=
+trap 'if [ -n "$spid" ]; then kill "$spid" 2>/dev/null || true; fi; rm -f "$out" "$out".*' EXIT
 for i in $(seq "$rounds"); do
     if [ $((i % 2)) -eq 0 ]; then ce=0; cs=1; else ce=1; cs=0; fi
     SYLVA_RENDER_REPLAY=$dir RAYON_NUM_THREADS=1 taskset -c $cs "$target/render_replay" --bench \
@@ -45,6 +53,7 @@ for i in $(seq "$rounds"); do
         FOREST_BENCH_THREADS=1 taskset -c $ce "$target/forest_bench" "$dir" pt >> "$out.e" 2>&1
     done
     wait $spid
+    spid=
     cat "$out.s" >> "$out.all"
 done
 python3 - "$out.all" "$out.e" "$dir/pt.txt" <<'P'
@@ -72,4 +81,3 @@ print(f"with Embree's traversal: {render - s_t + e_t:.3f} s per M samples; "
       f"Embree with free shading {2 / e_t:.3f}")
 print("hit agreement (Embree against the dump):", ", ".join(f"{k} {v}%" for k, v in agree))
 P
-rm -f "$out" "$out.s" "$out.e" "$out.all"
