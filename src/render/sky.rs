@@ -73,8 +73,12 @@ pub const GROUND_ALBEDO: f32 = 0.2;
 /// implied ground under a Preetham sky, times the sky's `strength`.
 pub const NOMINAL_SUN_IRRADIANCE: f32 = 1000.0;
 
-/// Resolution of the tabulated Preetham sky (azimuth x polar).
-const PREETHAM_TABLE: (usize, usize) = (256, 128);
+/// Resolution of the tabulated Preetham sky (azimuth x polar), used only to
+/// importance-sample it (its radiance is evaluated exactly). 64 x 32 keeps
+/// the sampling tables at 8 KB each, in the cache beside a forest's
+/// traversal: against 256 x 128, 1.06-1.07x faster renders of the issue-5
+/// forest with the same noise (README, "Kept (ninth session)").
+const PREETHAM_TABLE: (usize, usize) = (64, 32);
 
 /// Largest environment map accepted, in pixels (keeps memory bounded).
 pub const MAX_ENVMAP_PIXELS: usize = 1 << 25;
