@@ -686,3 +686,96 @@ fn tlas_qualities_give_the_same_hits() {
     }
     assert!(hits > 300, "only {hits} hits");
 }
+
+/// Packets of camera rays (one pixel's samples: one origin, jittered
+/// directions), of rays in random directions from scattered origins, and
+/// part-filled packets find the closest hits single rays find: the same
+/// instance, triangle and t (bit for bit but for exact ties between
+/// triangles, where t must still agree), with a ground quad in the way.
+#[test]
+fn packets_match_single_rays() {
+    use sylva::accel::PACKET;
+    let trees = [
+        sylva::accel::forest::tree(1, 900),
+        sylva::accel::forest::tree(2, 1500),
+    ];
+    let blas = trees
+        .iter()
+        .map(|t| Blas::build(&t.positions, &t.triangles))
+        .collect();
+    let ground = Analytic::Quad {
+        origin: Vec3::ZERO,
+        edge_u: Vec3::new(0.0, 0.0, 200.0),
+        edge_v: Vec3::new(200.0, 0.0, 0.0),
+    };
+    let scene = Scene::build(
+        blas,
+        sylva::accel::forest::instances(5, 4000, 200.0, 2),
+        vec![ground],
+    );
+    let mut rng = Pcg64Mcg::seed_from_u64(17);
+    let (mut checked, mut hits, mut ties) = (0, 0, 0);
+    for p in 0..600 {
+        let n = [PACKET, PACKET, PACKET, 1, 5, PACKET - 1][p % 6];
+        let eye = Vec3A::new(
+            rng.random_range(20.0..180.0),
+            rng.random_range(1.0..25.0),
+            rng.random_range(20.0..180.0),
+        );
+        let centre = random_dir(&mut rng);
+        let rays: Vec<Ray> = (0..n)
+            .map(|_| {
+                if p % 3 == 2 {
+                    // Incoherent: every ray its own origin and direction.
+                    let o = Vec3A::new(
+                        rng.random_range(0.0..200.0),
+                        rng.random_range(0.5..20.0),
+                        rng.random_range(0.0..200.0),
+                    );
+                    Ray::new(
+                        o,
+                        random_dir(&mut rng) * rng.random_range(0.5..2.0),
+                        0.0,
+                        f32::INFINITY,
+                    )
+                } else {
+                    let d = centre + random_dir(&mut rng) * 0.002;
+                    Ray::new(eye, d, 0.0, f32::INFINITY)
+                }
+            })
+            .collect();
+        let mut packet = vec![Hit::none(0.0); n];
+        scene.intersect_packet(&rays, &mut packet);
+        for (r, got) in rays.iter().zip(&packet) {
+            let want = scene.intersect(r);
+            assert_eq!(
+                got.is_hit(),
+                want.is_hit(),
+                "packet {p}: {got:?} against {want:?}"
+            );
+            if (got.instance, got.prim) == (want.instance, want.prim) {
+                assert_eq!(
+                    (got.t.to_bits(), got.u.to_bits(), got.v.to_bits()),
+                    (want.t.to_bits(), want.u.to_bits(), want.v.to_bits()),
+                    "packet {p}"
+                );
+            } else {
+                ties += 1;
+                assert!(
+                    (got.t - want.t).abs() <= 1e-6 * want.t.abs(),
+                    "packet {p}: {got:?} against {want:?}"
+                );
+            }
+            hits += want.is_hit() as usize;
+            checked += 1;
+        }
+    }
+    assert!(
+        hits > checked / 4 && ties * 1000 <= checked,
+        "{hits} hits, {ties} ties of {checked}"
+    );
+    eprintln!(
+        "{checked} rays, {hits} hits, {ties} ties, packets {}",
+        scene.packets()
+    );
+}

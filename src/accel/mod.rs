@@ -51,7 +51,7 @@ pub use blas::{Blas, HIGH_QUALITY_TRIANGLES};
 pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
 pub use scene::{
-    MAX_BLAS, MAX_INSTANCES, MemoryReport, SAH_MIN_INSTANCES, Scene, TLAS_LEAF_INSTANCES,
+    MAX_BLAS, MAX_INSTANCES, MemoryReport, PACKET, SAH_MIN_INSTANCES, Scene, TLAS_LEAF_INSTANCES,
     TlasOptions, TlasQuality,
 };
 pub use traverse::TraversalCounts;

@@ -25,6 +25,30 @@ use obvhs::ploc::PlocBuilder;
 use obvhs::{BvhBuildParams, aabb::Aabb, ray::Ray};
 use rayon::prelude::*;
 
+#[cfg(target_arch = "x86_64")]
+mod packet;
+#[cfg(target_arch = "x86_64")]
+pub use packet::PACKET;
+/// Rays per [`Scene::intersect_packet`] call.
+#[cfg(not(target_arch = "x86_64"))]
+pub const PACKET: usize = 8;
+
+#[cfg(not(target_arch = "x86_64"))]
+impl Scene {
+    /// Packets need AVX2: never here.
+    pub fn packets(&self) -> bool {
+        false
+    }
+
+    /// One ray at a time (see the x86-64 version).
+    pub fn intersect_packet(&self, rays: &[Ray], hits: &mut [Hit]) {
+        assert!(rays.len() == hits.len() && rays.len() <= PACKET);
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = self.intersect(r);
+        }
+    }
+}
+
 use super::traverse::{Counting, Entry, Isa, PUSH_SLACK, RayK, Scalar, TraversalCounts, walk};
 use super::wide::{self, INLINE_STACK, Wide, leaf_range};
 use super::{Blas, Hit, Instance};

@@ -400,7 +400,7 @@ impl Isa for Scalar {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use avx2::Avx2;
+pub(crate) use avx2::{Avx2, moller_trumbore, slabs};
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
@@ -413,11 +413,20 @@ mod avx2 {
     /// triangles in 128-bit lanes.
     pub(crate) struct Avx2;
 
-    /// Slab distances to (entered mask, sort keys): see [`Isa::node`].
-    /// `lo` and `hi` are the distances to each axis's low and high planes;
-    /// the nearer of each pair is the entry, so no per-ray plane choice.
+    /// Slab distances to (the lanes whose box is entered within [tmin,
+    /// tmax] as a compare mask, entry distances). `lo` and `hi` are the
+    /// distances to each axis's low and high planes; the nearer of each
+    /// pair is the entry, so no per-ray plane choice. The exit distance
+    /// gets [`ROBUST_ULPS`] by an integer add; tmax has a compare of its
+    /// own beside it, off the exit chain. Shared by the single-ray node
+    /// tests (8 boxes, one ray) and the packet walk (one box, 8 rays).
     #[inline(always)]
-    unsafe fn finish(r: &RayK, lo: [__m256; 3], hi: [__m256; 3]) -> (u32, [u32; 8]) {
+    pub(crate) unsafe fn slabs(
+        lo: [__m256; 3],
+        hi: [__m256; 3],
+        tmin: __m256,
+        tmax: __m256,
+    ) -> (__m256, __m256) {
         unsafe {
             let nx = _mm256_min_ps(lo[0], hi[0]);
             let ny = _mm256_min_ps(lo[1], hi[1]);
@@ -425,20 +434,25 @@ mod avx2 {
             let fx = _mm256_max_ps(lo[0], hi[0]);
             let fy = _mm256_max_ps(lo[1], hi[1]);
             let fz = _mm256_max_ps(lo[2], hi[2]);
-            let tn = _mm256_max_ps(
-                _mm256_max_ps(nx, ny),
-                _mm256_max_ps(nz, _mm256_set1_ps(r.tmin)),
-            );
-            // Exit distance plus ROBUST_ULPS by an integer add; tmax in a
-            // second compare beside it, off the exit chain.
+            let tn = _mm256_max_ps(_mm256_max_ps(nx, ny), _mm256_max_ps(nz, tmin));
             let tf = _mm256_castsi256_ps(_mm256_add_epi32(
                 _mm256_castps_si256(_mm256_min_ps(_mm256_min_ps(fx, fy), fz)),
                 _mm256_set1_epi32(ROBUST_ULPS as i32),
             ));
             let inside = _mm256_and_ps(
                 _mm256_cmp_ps::<_CMP_LE_OQ>(tn, tf),
-                _mm256_cmp_ps::<_CMP_LE_OQ>(tn, _mm256_set1_ps(r.tmax)),
+                _mm256_cmp_ps::<_CMP_LE_OQ>(tn, tmax),
             );
+            (inside, tn)
+        }
+    }
+
+    /// Slab distances to (entered mask, sort keys): see [`Isa::node`] and
+    /// [`slabs`].
+    #[inline(always)]
+    unsafe fn finish(r: &RayK, lo: [__m256; 3], hi: [__m256; 3]) -> (u32, [u32; 8]) {
+        unsafe {
+            let (inside, tn) = slabs(lo, hi, _mm256_set1_ps(r.tmin), _mm256_set1_ps(r.tmax));
             let mask = _mm256_movemask_ps(inside) as u32;
             let key = _mm256_or_si256(
                 _mm256_and_si256(
@@ -467,6 +481,55 @@ mod avx2 {
                 ]
             };
             (axes(inv), axes(oinv))
+        }
+    }
+
+    /// Möller-Trumbore on 8 lanes, from the direction `d`, the origin minus
+    /// corner 0 `s` and the edges: (hit lanes within [tmin, tmax] as a
+    /// compare mask, |det|, and t, u, v scaled by |det|). Hits are compared
+    /// in det-scaled space, with a slack of [`EDGE_SLACK`] on the edges.
+    /// Shared by [`Isa::tri8`] (8 triangles, one ray) and the packet walk
+    /// (one triangle, 8 rays), so both answer alike.
+    #[inline(always)]
+    pub(crate) unsafe fn moller_trumbore(
+        d: [__m256; 3],
+        s: [__m256; 3],
+        e1: [__m256; 3],
+        e2: [__m256; 3],
+        tmin: __m256,
+        tmax: __m256,
+    ) -> (__m256, __m256, __m256, __m256, __m256) {
+        unsafe {
+            let ([dx, dy, dz], [sx, sy, sz]) = (d, s);
+            let ([e1x, e1y, e1z], [e2x, e2y, e2z]) = (e1, e2);
+            let px = _mm256_fmsub_ps(dy, e2z, _mm256_mul_ps(dz, e2y));
+            let py = _mm256_fmsub_ps(dz, e2x, _mm256_mul_ps(dx, e2z));
+            let pz = _mm256_fmsub_ps(dx, e2y, _mm256_mul_ps(dy, e2x));
+            let det = _mm256_fmadd_ps(e1x, px, _mm256_fmadd_ps(e1y, py, _mm256_mul_ps(e1z, pz)));
+            let uu = _mm256_fmadd_ps(sx, px, _mm256_fmadd_ps(sy, py, _mm256_mul_ps(sz, pz)));
+            let qx = _mm256_fmsub_ps(sy, e1z, _mm256_mul_ps(sz, e1y));
+            let qy = _mm256_fmsub_ps(sz, e1x, _mm256_mul_ps(sx, e1z));
+            let qz = _mm256_fmsub_ps(sx, e1y, _mm256_mul_ps(sy, e1x));
+            let vv = _mm256_fmadd_ps(dx, qx, _mm256_fmadd_ps(dy, qy, _mm256_mul_ps(dz, qz)));
+            let tt = _mm256_fmadd_ps(e2x, qx, _mm256_fmadd_ps(e2y, qy, _mm256_mul_ps(e2z, qz)));
+            let sign = _mm256_and_ps(det, _mm256_set1_ps(-0.0));
+            let ad = _mm256_xor_ps(det, sign);
+            let uu = _mm256_xor_ps(uu, sign);
+            let vv = _mm256_xor_ps(vv, sign);
+            let tt = _mm256_xor_ps(tt, sign);
+            let zero = _mm256_setzero_ps();
+            let slack = _mm256_mul_ps(ad, _mm256_set1_ps(EDGE_SLACK));
+            let neg_slack = _mm256_sub_ps(zero, slack);
+            let mut ok = _mm256_cmp_ps::<_CMP_GT_OQ>(ad, zero);
+            ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_GE_OQ>(uu, neg_slack));
+            ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_GE_OQ>(vv, neg_slack));
+            ok = _mm256_and_ps(
+                ok,
+                _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_add_ps(uu, vv), _mm256_add_ps(ad, slack)),
+            );
+            ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_GE_OQ>(tt, _mm256_mul_ps(ad, tmin)));
+            ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_LE_OQ>(tt, _mm256_mul_ps(ad, tmax)));
+            (ok, ad, tt, uu, vv)
         }
     }
 
@@ -560,42 +623,21 @@ mod avx2 {
                 let e2x = ld(&b0.e2[0], &b1.e2[0]);
                 let e2y = ld(&b0.e2[1], &b1.e2[1]);
                 let e2z = ld(&b0.e2[2], &b1.e2[2]);
-                let px = _mm256_fmsub_ps(dy, e2z, _mm256_mul_ps(dz, e2y));
-                let py = _mm256_fmsub_ps(dz, e2x, _mm256_mul_ps(dx, e2z));
-                let pz = _mm256_fmsub_ps(dx, e2y, _mm256_mul_ps(dy, e2x));
-                let det =
-                    _mm256_fmadd_ps(e1x, px, _mm256_fmadd_ps(e1y, py, _mm256_mul_ps(e1z, pz)));
-                let sx = _mm256_sub_ps(_mm256_set1_ps(r.o.x), ld(&b0.v0[0], &b1.v0[0]));
-                let sy = _mm256_sub_ps(_mm256_set1_ps(r.o.y), ld(&b0.v0[1], &b1.v0[1]));
-                let sz = _mm256_sub_ps(_mm256_set1_ps(r.o.z), ld(&b0.v0[2], &b1.v0[2]));
-                let uu = _mm256_fmadd_ps(sx, px, _mm256_fmadd_ps(sy, py, _mm256_mul_ps(sz, pz)));
-                let qx = _mm256_fmsub_ps(sy, e1z, _mm256_mul_ps(sz, e1y));
-                let qy = _mm256_fmsub_ps(sz, e1x, _mm256_mul_ps(sx, e1z));
-                let qz = _mm256_fmsub_ps(sx, e1y, _mm256_mul_ps(sy, e1x));
-                let vv = _mm256_fmadd_ps(dx, qx, _mm256_fmadd_ps(dy, qy, _mm256_mul_ps(dz, qz)));
-                let tt = _mm256_fmadd_ps(e2x, qx, _mm256_fmadd_ps(e2y, qy, _mm256_mul_ps(e2z, qz)));
-                let sign = _mm256_and_ps(det, _mm256_set1_ps(-0.0));
-                let ad = _mm256_xor_ps(det, sign);
-                let uu = _mm256_xor_ps(uu, sign);
-                let vv = _mm256_xor_ps(vv, sign);
-                let tt = _mm256_xor_ps(tt, sign);
-                let zero = _mm256_setzero_ps();
-                let slack = _mm256_mul_ps(ad, _mm256_set1_ps(EDGE_SLACK));
-                let neg_slack = _mm256_sub_ps(zero, slack);
-                let mut ok = _mm256_cmp_ps::<_CMP_GT_OQ>(ad, zero);
-                ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_GE_OQ>(uu, neg_slack));
-                ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_GE_OQ>(vv, neg_slack));
-                ok = _mm256_and_ps(
-                    ok,
-                    _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_add_ps(uu, vv), _mm256_add_ps(ad, slack)),
-                );
-                ok = _mm256_and_ps(
-                    ok,
-                    _mm256_cmp_ps::<_CMP_GE_OQ>(tt, _mm256_mul_ps(ad, _mm256_set1_ps(r.tmin))),
-                );
-                ok = _mm256_and_ps(
-                    ok,
-                    _mm256_cmp_ps::<_CMP_LE_OQ>(tt, _mm256_mul_ps(ad, _mm256_set1_ps(r.tmax))),
+                let sub = |c: f32, lo: &[f32; 4], hi: &[f32; 4]| {
+                    _mm256_sub_ps(_mm256_set1_ps(c), ld(lo, hi))
+                };
+                let s = [
+                    sub(r.o.x, &b0.v0[0], &b1.v0[0]),
+                    sub(r.o.y, &b0.v0[1], &b1.v0[1]),
+                    sub(r.o.z, &b0.v0[2], &b1.v0[2]),
+                ];
+                let (ok, ad, tt, uu, vv) = moller_trumbore(
+                    [dx, dy, dz],
+                    s,
+                    [e1x, e1y, e1z],
+                    [e2x, e2y, e2z],
+                    _mm256_set1_ps(r.tmin),
+                    _mm256_set1_ps(r.tmax),
                 );
                 let lanes = if both { 0xff } else { 0x0f };
                 let mask = _mm256_movemask_ps(ok) as u32 & lanes;

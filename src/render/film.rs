@@ -7,7 +7,7 @@ use super::filter::Filter;
 use super::integrator::{Integrator, SampleResult};
 use super::sampler::{Sampler, stratified};
 use super::world::World;
-use crate::accel::Ray;
+use crate::accel::{Hit, PACKET, Ray};
 use glam::{Vec2, Vec3, Vec3A};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -114,14 +114,7 @@ fn render_pixel<I: Integrator>(
     let (mut c, mut a, mut n) = (Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
     let mut depth = f32::INFINITY;
     let mut rays = 0u64;
-    for s in 0..spp {
-        let mut sampler = Sampler::new(settings.seed, pixel, s as u64);
-        let u_pixel = stratified(s, spp, sampler.next_2d());
-        let u_lens = sampler.next_2d();
-        let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + settings.filter.sample(u_pixel);
-        let (o, d) = world.camera.generate_ray(film, u_lens);
-        let ray = Ray::new(Vec3A::from(o), Vec3A::from(d), 0.0, f32::INFINITY);
-        let r: SampleResult = integrator.li(world, ray, &mut sampler);
+    let mut add = |s: u32, r: SampleResult| {
         // A NaN or infinite sample is dropped rather than poisoning the pixel.
         if r.radiance.is_finite() {
             c += r.radiance;
@@ -132,6 +125,41 @@ fn render_pixel<I: Integrator>(
             depth = r.depth;
         }
         rays += r.rays as u64;
+    };
+    // Sample s's camera ray, from the first draws of its own stream.
+    let camera_ray = |s: u32, sampler: &mut Sampler| {
+        let u_pixel = stratified(s, spp, sampler.next_2d());
+        let u_lens = sampler.next_2d();
+        let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + settings.filter.sample(u_pixel);
+        let (o, d) = world.camera.generate_ray(film, u_lens);
+        Ray::new(Vec3A::from(o), Vec3A::from(d), 0.0, f32::INFINITY)
+    };
+    if I::TAKES_FIRST_HIT && world.accel.packets() && spp > 1 {
+        // The pixel's camera rays in packets, then each path on its own:
+        // every sample draws the same numbers from its stream either way.
+        for s0 in (0..spp).step_by(PACKET) {
+            let m = (spp - s0).min(PACKET as u32) as usize;
+            let mut samplers: [Sampler; PACKET] =
+                std::array::from_fn(|k| Sampler::new(settings.seed, pixel, s0 as u64 + k as u64));
+            let mut camera = [Ray::new(Vec3A::ZERO, Vec3A::Z, 0.0, 0.0); PACKET];
+            for k in 0..m {
+                camera[k] = camera_ray(s0 + k as u32, &mut samplers[k]);
+            }
+            let mut hits = [Hit::none(0.0); PACKET];
+            world.intersect_packet(&camera[..m], &mut hits[..m]);
+            for k in 0..m {
+                add(
+                    s0 + k as u32,
+                    integrator.li_from(world, camera[k], hits[k], &mut samplers[k]),
+                );
+            }
+        }
+    } else {
+        for s in 0..spp {
+            let mut sampler = Sampler::new(settings.seed, pixel, s as u64);
+            let ray = camera_ray(s, &mut sampler);
+            add(s, integrator.li(world, ray, &mut sampler));
+        }
     }
     let inv = 1.0 / spp as f32;
     ((c * inv, a * inv, n.normalize_or_zero(), depth), rays)

@@ -6,6 +6,7 @@
 
 use super::sampler::Sampler;
 use super::world::World;
+use crate::accel::Hit;
 use crate::accel::Ray;
 use glam::Vec3;
 
@@ -23,7 +24,16 @@ pub struct SampleResult {
 
 /// An integrator: a function from a camera ray to radiance.
 pub trait Integrator: Sync {
+    /// Whether [`Integrator::li_from`] uses the camera ray's hit it is
+    /// given (so the film traces a pixel's camera rays as packets).
+    const TAKES_FIRST_HIT: bool = false;
+
     fn li(&self, world: &World, ray: Ray, sampler: &mut Sampler) -> SampleResult;
+
+    /// [`Integrator::li`] for a camera ray whose closest hit is known.
+    fn li_from(&self, world: &World, ray: Ray, _hit: Hit, sampler: &mut Sampler) -> SampleResult {
+        self.li(world, ray, sampler)
+    }
 }
 
 /// Which integrator the scene file asks for.

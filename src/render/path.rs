@@ -8,7 +8,7 @@ use super::material::Material;
 use super::sampler::Sampler;
 use super::sampling::{Frame, power_heuristic};
 use super::world::{World, shadow_ray, spawn_ray};
-use crate::accel::Ray;
+use crate::accel::{Hit, Ray};
 use glam::Vec3;
 
 /// The path tracer.
@@ -128,7 +128,26 @@ impl PathTracer {
 }
 
 impl Integrator for PathTracer {
-    fn li(&self, world: &World, mut ray: Ray, sampler: &mut Sampler) -> SampleResult {
+    const TAKES_FIRST_HIT: bool = true;
+
+    fn li(&self, world: &World, ray: Ray, sampler: &mut Sampler) -> SampleResult {
+        self.trace(world, ray, None, sampler)
+    }
+
+    fn li_from(&self, world: &World, ray: Ray, hit: Hit, sampler: &mut Sampler) -> SampleResult {
+        self.trace(world, ray, Some(hit), sampler)
+    }
+}
+
+impl PathTracer {
+    /// The path from a camera ray, whose closest hit may be known already.
+    fn trace(
+        &self,
+        world: &World,
+        mut ray: Ray,
+        mut first: Option<Hit>,
+        sampler: &mut Sampler,
+    ) -> SampleResult {
         let mut out = SampleResult {
             depth: f32::INFINITY,
             ..Default::default()
@@ -141,7 +160,7 @@ impl Integrator for PathTracer {
         let mut depth = 0;
         loop {
             out.rays += 1;
-            let hit = world.intersect(&ray);
+            let hit = first.take().unwrap_or_else(|| world.intersect(&ray));
             let dir = Vec3::from(ray.direction);
             // --- Escaped: sky and sun ---
             if !hit.is_hit() {

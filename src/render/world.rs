@@ -91,6 +91,17 @@ impl World {
         self.accel.intersect(ray)
     }
 
+    /// Closest hits of up to [`accel::PACKET`] rays at once (a pixel's
+    /// camera rays): [`accel::Scene::intersect_packet`].
+    #[inline]
+    pub fn intersect_packet(&self, rays: &[Ray], hits: &mut [Hit]) {
+        #[cfg(feature = "ray-log")]
+        for r in rays {
+            ray_log::record(false, r);
+        }
+        self.accel.intersect_packet(rays, hits)
+    }
+
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
         #[cfg(feature = "ray-log")]
