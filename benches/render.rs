@@ -35,7 +35,9 @@
 //! another tracer (`write_dump`) and exits (about 100 MB of files and 300
 //! MB of memory at 320 x 180). `SYLVA_RENDER_REPLAY=DIR` traces such a
 //! dump's rays again on this thread, `SYLVA_RENDER_REPLAY_ROUNDS` times
-//! (default 5), before the timed renders ([`replay`]); it needs the dump's
+//! (default 5), before the timed renders ([`replay`]), then the camera
+//! rays alone, one at a time and in packets as the film traces them; it
+//! needs the dump's
 //! `SYLVA_RENDER_*` and `SYLVA_BENCH_EYE` settings, or it stops on hits
 //! that differ. `tools/embree/pt_pinned.sh` runs it beside Embree.
 //! `SYLVA_RENDER_CRITERION=1` also runs a criterion group on a 64 x 36 film
@@ -66,7 +68,7 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 use sylva::accel::{Blas, Scene, forest};
-use sylva::accel::{Hit, Ray};
+use sylva::accel::{Hit, PACKET, Ray};
 use sylva::bench::{Prototypes, cpu_seconds, ground, prototype_meshes, to_sun};
 use sylva::render::light::Light;
 use sylva::render::material::{Material, MaterialDesc};
@@ -368,6 +370,31 @@ fn replay(world: &World, dir: &Path, rounds: u64) {
             ts,
             (tc + ts) / (samples / 1e6),
             shadow.len()
+        );
+        // The camera rays (a pinhole: those from the first ray's origin),
+        // one at a time and in packets of consecutive rays (a pixel's
+        // samples), as the film traces them.
+        let camera: Vec<Ray> = closest
+            .iter()
+            .filter(|r| r.origin == closest[0].origin)
+            .copied()
+            .collect();
+        let t0 = Instant::now();
+        black_box(closest_t(world, &camera));
+        let single = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let mut hits = [Hit::none(0.0); PACKET];
+        for p in camera.chunks(PACKET) {
+            world.intersect_packet(p, &mut hits[..p.len()]);
+            black_box(&hits);
+        }
+        let packed = t1.elapsed().as_secs_f64();
+        println!(
+            "replay round {round}: {} camera rays one at a time {:.3} Mrays/s, in packets of {PACKET} {:.3} Mrays/s ({:.3}x)",
+            camera.len(),
+            camera.len() as f64 / single / 1e6,
+            camera.len() as f64 / packed / 1e6,
+            single / packed
         );
     }
 }
