@@ -20,7 +20,7 @@ use super::integrator::{Integrator, SampleResult};
 use super::light::Light;
 use super::sampler::Sampler;
 use super::world::{World, shadow_ray, spawn_ray};
-use crate::accel::Ray;
+use crate::accel::{Hit, Ray};
 use glam::Vec3;
 use std::f32::consts::FRAC_1_PI;
 
@@ -40,17 +40,20 @@ impl Whitted {
         }
     }
 
+    /// Radiance along `ray`, whose closest hit may be known already.
+    #[allow(clippy::too_many_arguments)]
     fn trace(
         &self,
         world: &World,
         ray: &Ray,
+        first: Option<Hit>,
         depth: u32,
         weight: f32,
         sampler: &mut Sampler,
         out: &mut SampleResult,
     ) -> Vec3 {
         out.rays += 1;
-        let hit = world.intersect(ray);
+        let hit = first.unwrap_or_else(|| world.intersect(ray));
         let dir = Vec3::from(ray.direction);
         if !hit.is_hit() {
             return world.environment(dir, false);
@@ -115,7 +118,7 @@ impl Whitted {
                     let w = weight * c.kt.max_element();
                     if w >= self.threshold {
                         let tr = spawn_ray(&s, t, f32::INFINITY);
-                        color += c.kt * self.trace(world, &tr, depth + 1, w, sampler, out);
+                        color += c.kt * self.trace(world, &tr, None, depth + 1, w, sampler, out);
                     }
                 }
                 // Total internal reflection sends the transmitted part back.
@@ -126,7 +129,7 @@ impl Whitted {
             let w = weight * kr.max_element();
             if w >= self.threshold {
                 let rr = spawn_ray(&s, reflect(dir, n), f32::INFINITY);
-                color += kr * self.trace(world, &rr, depth + 1, w, sampler, out);
+                color += kr * self.trace(world, &rr, None, depth + 1, w, sampler, out);
             }
         }
         color
@@ -182,12 +185,30 @@ pub fn refract(d: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
 }
 
 impl Integrator for Whitted {
+    const TAKES_FIRST_HIT: bool = true;
+
     fn li(&self, world: &World, ray: Ray, sampler: &mut Sampler) -> SampleResult {
+        self.li_with(world, ray, None, sampler)
+    }
+
+    fn li_from(&self, world: &World, ray: Ray, hit: Hit, sampler: &mut Sampler) -> SampleResult {
+        self.li_with(world, ray, Some(hit), sampler)
+    }
+}
+
+impl Whitted {
+    fn li_with(
+        &self,
+        world: &World,
+        ray: Ray,
+        first: Option<Hit>,
+        sampler: &mut Sampler,
+    ) -> SampleResult {
         let mut out = SampleResult {
             depth: f32::INFINITY,
             ..Default::default()
         };
-        out.radiance = self.trace(world, &ray, 0, 1.0, sampler, &mut out);
+        out.radiance = self.trace(world, &ray, first, 0, 1.0, sampler, &mut out);
         out
     }
 }
