@@ -13,6 +13,12 @@
 # while Embree (forest_bench.c `pt` mode) traces the same rays again and
 # again on the other. Both check their hits against the dump's.
 #
+# The estimate "with Embree's traversal" (render - Sylva's replay + Embree's)
+# takes the replay's one-ray-at-a-time figures; since the film traces a
+# pixel's camera rays in packets, the render spends less on them than the
+# replay does, so the estimate now flatters Embree (the replay also prints
+# the camera rays in packets, for the difference).
+#
 # SYLVA_RENDER_SYNTHETIC=1 (the 6.0k / 11.7k / 17.8k-triangle trees),
 # SYLVA_RENDER_DIV (default 2: 320x180), SYLVA_RENDER_INSTANCES,
 # SYLVA_RENDER_SPP, SYLVA_RENDER_SEED and SYLVA_BENCH_EYE pass through to the
