@@ -372,8 +372,8 @@ fn replay(world: &World, dir: &Path, rounds: u64) {
             shadow.len()
         );
         // The camera rays (a pinhole: those from the first ray's origin),
-        // one at a time and in packets of consecutive rays (a pixel's
-        // samples), as the film traces them.
+        // one at a time and in packets of up to PACKET of a pixel's
+        // samples, as the film traces them.
         let camera: Vec<Ray> = closest
             .iter()
             .filter(|r| r.origin == closest[0].origin)
@@ -383,8 +383,13 @@ fn replay(world: &World, dir: &Path, rounds: u64) {
         black_box(closest_t(world, &camera));
         let single = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
+        let spp: usize = info
+            .lines()
+            .find_map(|l| l.strip_prefix("spp "))
+            .and_then(|v| v.parse().ok())
+            .expect("spp in pt.txt");
         let mut hits = [Hit::none(0.0); PACKET];
-        for p in camera.chunks(PACKET) {
+        for p in camera.chunks(spp).flat_map(|pixel| pixel.chunks(PACKET)) {
             world.intersect_packet(p, &mut hits[..p.len()]);
             black_box(&hits);
         }

@@ -774,8 +774,10 @@ fn packets_match_single_rays() {
         hits > checked / 4 && ties * 1000 <= checked,
         "{hits} hits, {ties} ties of {checked}"
     );
-    eprintln!(
-        "{checked} rays, {hits} hits, {ties} ties, packets {}",
-        scene.packets()
+    #[cfg(target_arch = "x86_64")]
+    assert_eq!(
+        scene.packets(),
+        is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+        "packets are traced together wherever AVX2 and FMA are"
     );
 }

@@ -2,16 +2,17 @@
 //! camera rays of one pixel: they leave one point in nearly one direction,
 //! so they walk nearly the same nodes, and one walk with the rays in the
 //! 8 lanes of every test replaces 8 walks and their mispredicted
-//! branches. (Embree's `rtcIntersect16` made such rays 1.6-1.9x faster on
-//! the path tracer's own camera rays and incoherent ones slower:
+//! branches. (Embree's `rtcIntersect16` made the path tracer's own camera
+//! rays 1.6-1.9x faster and its bounce and shadow rays no faster:
 //! `tools/embree/README.md`.)
 //!
 //! The walk is the single-ray one with lanes: a node's children are tested
 //! against every ray still active in it, with the single-ray test's
 //! arithmetic lane for lane (so the same boxes let the same rays in);
 //! children any ray enters are visited nearest first by the least entry
-//! distance among their rays, the others pushed with every lane's entry
-//! distance, and a popped entry goes on with the rays whose current hit is
+//! distance among their rays (keyed as the single-ray walk keys them), the
+//! others pushed with the entry distance of every lane that enters them,
+//! and a popped entry goes on with those of its rays whose current hit is
 //! not nearer. Triangles are tested one at a time against all rays with the
 //! single-ray Möller-Trumbore arithmetic. The hits are the single-ray ones
 //! but for exact ties between triangles (tests compare them).
@@ -27,8 +28,8 @@ use crate::accel::{Hit, Ray};
 /// Rays per packet.
 pub const PACKET: usize = 8;
 
-/// A pending node and the entry distance of every lane (+inf for lanes
-/// that do not enter it).
+/// A pending node and the entry distance of every lane (NaN for lanes that
+/// do not enter it).
 #[derive(Clone, Copy)]
 #[repr(C, align(32))]
 struct PEntry {
@@ -195,7 +196,7 @@ unsafe fn walk<N: PacketNode>(
     mut leaf: impl FnMut(u32, &mut Lanes, u8),
 ) {
     unsafe {
-        let inf = _mm256_set1_ps(f32::INFINITY);
+        let nan = _mm256_set1_ps(f32::NAN);
         let mut sp = 0usize;
         let (mut cur, mut lanes) = (0u32, active);
         loop {
@@ -204,28 +205,37 @@ unsafe fn walk<N: PacketNode>(
             } else {
                 let node = &nodes[cur as usize];
                 let (masks, tn) = node.test(r, lanes);
-                // Children any lane enters, keyed by their least entry
-                // distance (bits of a non-negative float order as floats).
-                let mut order = [(0u32, 0usize); 8];
+                // Children any lane enters, keyed as the single-ray walk
+                // keys them: the least entry distance among their lanes
+                // (clamped to >= 0; the bits of such floats order as they
+                // do) with the low 3 bits replaced by the slot, visited
+                // nearest first. A pushed entry keeps each lane's exact
+                // entry distance (pushing the single-ray walk's truncated
+                // key instead replayed the camera packets at 2.10-2.31
+                // Mrays/s against 2.45-2.54),
+                // and NaN for lanes that do not enter it, which the pop
+                // test never lets in.
+                let mut keys = [0u32; 8];
                 let mut n = 0;
                 for c in 0..8 {
                     if masks[c] != 0 {
                         let t = min_of(masks[c], tn[c]).max(0.0);
-                        order[n] = (t.to_bits(), c);
+                        keys[n] = (t.to_bits() & !7) | c as u32;
                         n += 1;
                     }
                 }
                 if n > 0 {
-                    let order = &mut order[..n];
-                    order.sort_unstable_by_key(|&(k, c)| (std::cmp::Reverse(k), c));
-                    for &(_, c) in &order[..n - 1] {
+                    let keys = &mut keys[..n];
+                    keys.sort_unstable_by(|a, b| b.cmp(a));
+                    for &k in &keys[..n - 1] {
+                        let c = (k & 7) as usize;
                         stack[sp].write(PEntry {
-                            t: _mm256_blendv_ps(inf, tn[c], lanes_of(masks[c])),
+                            t: _mm256_blendv_ps(nan, tn[c], lanes_of(masks[c])),
                             node: node.children()[c],
                         });
                         sp += 1;
                     }
-                    let c = order[n - 1].1;
+                    let c = (keys[n - 1] & 7) as usize;
                     cur = node.children()[c];
                     lanes = masks[c];
                     continue;
