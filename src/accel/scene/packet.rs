@@ -206,15 +206,14 @@ unsafe fn walk<N: PacketNode>(
                 let node = &nodes[cur as usize];
                 let (masks, tn) = node.test(r, lanes);
                 // Children any lane enters, keyed as the single-ray walk
-                // keys them: the least entry distance among their lanes
-                // (clamped to >= 0; the bits of such floats order as they
-                // do) with the low 3 bits replaced by the slot, visited
-                // nearest first. A pushed entry keeps each lane's exact
-                // entry distance (pushing the single-ray walk's truncated
-                // key instead replayed the camera packets at 2.10-2.31
-                // Mrays/s against 2.45-2.54),
-                // and NaN for lanes that do not enter it, which the pop
-                // test never lets in.
+                // keys them (the least entry distance among their lanes,
+                // clamped to >= 0, whose bits order as the floats do, with
+                // the low 3 bits replaced by the slot), visited nearest
+                // first. A pushed entry keeps each entering lane's exact
+                // entry distance and NaN for the others, which the pop test
+                // never lets in. (Pushing the single-ray walk's truncated
+                // keys instead replayed the camera packets at 2.10-2.31
+                // Mrays/s against 2.45-2.54.)
                 let mut keys = [0u32; 8];
                 let mut n = 0;
                 for c in 0..8 {
