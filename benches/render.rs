@@ -194,23 +194,29 @@ fn le_bytes(values: impl IntoIterator<Item = f32>) -> Vec<u8> {
     values.into_iter().flat_map(f32::to_le_bytes).collect()
 }
 
-fn read_records(path: &Path) -> Vec<[f32; 8]> {
-    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(bytes.len() % 32, 0, "{}: not 8 f32 a ray", path.display());
-    bytes
-        .chunks_exact(32)
-        .map(|c| {
-            std::array::from_fn(|k| f32::from_le_bytes(c[4 * k..4 * k + 4].try_into().unwrap()))
-        })
-        .collect()
-}
-
 fn read_f32s(path: &Path) -> Vec<f32> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     bytes
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
         .collect()
+}
+
+fn read_records(path: &Path) -> Vec<[f32; 8]> {
+    let values = read_f32s(path);
+    assert_eq!(values.len() % 8, 0, "{}: not 8 f32 a ray", path.display());
+    values
+        .chunks_exact(8)
+        .map(|c| c.try_into().unwrap())
+        .collect()
+}
+
+/// A `name value` line of a dump's `pt.txt`.
+fn info_field(info: &str, name: &str) -> usize {
+    info.lines()
+        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' '))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{name} in pt.txt"))
 }
 
 fn to_ray(r: &[f32; 8]) -> Ray {
@@ -340,11 +346,8 @@ fn replay(world: &World, dir: &Path, rounds: u64) {
     };
     let (closest, shadow) = (rays("pt_closest.bin"), rays("pt_shadow.bin"));
     let info = std::fs::read_to_string(dir.join("pt.txt")).expect("pt.txt");
-    let samples: f64 = info
-        .lines()
-        .find_map(|l| l.strip_prefix("samples "))
-        .and_then(|v| v.parse().ok())
-        .expect("samples in pt.txt");
+    let samples = info_field(&info, "samples") as f64;
+    let spp = info_field(&info, "spp");
     let (want_t, want_blocked) = (
         read_f32s(&dir.join("sylva_pt_closest.bin")),
         read_f32s(&dir.join("sylva_pt_shadow.bin")),
@@ -383,11 +386,6 @@ fn replay(world: &World, dir: &Path, rounds: u64) {
         black_box(closest_t(world, &camera));
         let single = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
-        let spp: usize = info
-            .lines()
-            .find_map(|l| l.strip_prefix("spp "))
-            .and_then(|v| v.parse().ok())
-            .expect("spp in pt.txt");
         let mut hits = [Hit::none(0.0); PACKET];
         for p in camera.chunks(spp).flat_map(|pixel| pixel.chunks(PACKET)) {
             world.intersect_packet(p, &mut hits[..p.len()]);

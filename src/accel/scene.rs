@@ -25,6 +25,11 @@ use obvhs::ploc::PlocBuilder;
 use obvhs::{BvhBuildParams, aabb::Aabb, ray::Ray};
 use rayon::prelude::*;
 
+use super::traverse::{Counting, Entry, Isa, PUSH_SLACK, RayK, Scalar, TraversalCounts, walk};
+use super::wide::{self, INLINE_STACK, Wide, leaf_range};
+use super::{Blas, Hit, Instance};
+use crate::geometry::primitives::Analytic;
+
 #[cfg(target_arch = "x86_64")]
 mod packet;
 #[cfg(target_arch = "x86_64")]
@@ -48,11 +53,6 @@ impl Scene {
         }
     }
 }
-
-use super::traverse::{Counting, Entry, Isa, PUSH_SLACK, RayK, Scalar, TraversalCounts, walk};
-use super::wide::{self, INLINE_STACK, Wide, leaf_range};
-use super::{Blas, Hit, Instance};
-use crate::geometry::primitives::Analytic;
 
 /// Instances per TLAS leaf at most. obvhs's PLOC pairs instances first,
 /// so on a uniform forest three gives the same tree as two (64 bytes per
@@ -677,11 +677,11 @@ fn ploc_from_leaves(leaves: Vec<Bvh2Node>, params: &BvhBuildParams) -> Bvh2 {
 /// The inline buffer when it is deep enough, else a heap stack (only for
 /// pathologically deep trees; never per ray on ordinary scenes).
 #[inline(always)]
-fn stack<'a>(
-    inline: &'a mut [MaybeUninit<Entry>],
-    heap: &'a mut Vec<MaybeUninit<Entry>>,
+fn stack<'a, E: Copy>(
+    inline: &'a mut [MaybeUninit<E>],
+    heap: &'a mut Vec<MaybeUninit<E>>,
     needed: usize,
-) -> &'a mut [MaybeUninit<Entry>] {
+) -> &'a mut [MaybeUninit<E>] {
     let needed = needed + PUSH_SLACK;
     if needed <= inline.len() {
         inline

@@ -20,8 +20,8 @@
 use std::arch::x86_64::*;
 use std::mem::MaybeUninit;
 
-use super::{Cols, Scene};
-use crate::accel::traverse::{Tri4, moller_trumbore, slabs};
+use super::{Cols, Scene, stack};
+use crate::accel::traverse::{TestNode, Tri4, moller_trumbore, slabs};
 use crate::accel::wide::{Node, NodeF, is_leaf, leaf_range};
 use crate::accel::{Hit, Ray};
 
@@ -124,20 +124,15 @@ unsafe fn min_of(bits: u8, v: __m256) -> f32 {
 
 /// A node's children for the packet: per child, the lanes that enter it
 /// and their entry distances.
-trait PacketNode {
-    fn children(&self) -> &[u32; 8];
+trait PacketNode: TestNode {
     /// # Safety
     /// AVX2 and FMA must be available.
-    unsafe fn test(&self, r: &Lanes, active: u8) -> ([u8; 8], [__m256; 8]);
+    unsafe fn test_lanes(&self, r: &Lanes, active: u8) -> ([u8; 8], [__m256; 8]);
 }
 
 impl PacketNode for Node {
-    fn children(&self) -> &[u32; 8] {
-        &self.child
-    }
-
     #[inline(always)]
-    unsafe fn test(&self, r: &Lanes, active: u8) -> ([u8; 8], [__m256; 8]) {
+    unsafe fn test_lanes(&self, r: &Lanes, active: u8) -> ([u8; 8], [__m256; 8]) {
         unsafe {
             // As `Avx2::node`: q * (scale * inv) + (origin * inv - o * inv).
             let a = [0, 1, 2].map(|k| _mm256_mul_ps(_mm256_set1_ps(self.scale[k]), r.inv[k]));
@@ -160,12 +155,8 @@ impl PacketNode for Node {
 }
 
 impl PacketNode for NodeF {
-    fn children(&self) -> &[u32; 8] {
-        &self.child
-    }
-
     #[inline(always)]
-    unsafe fn test(&self, r: &Lanes, active: u8) -> ([u8; 8], [__m256; 8]) {
+    unsafe fn test_lanes(&self, r: &Lanes, active: u8) -> ([u8; 8], [__m256; 8]) {
         unsafe {
             let mut masks = [0u8; 8];
             let mut tn = [_mm256_setzero_ps(); 8];
@@ -204,7 +195,7 @@ unsafe fn walk<N: PacketNode>(
                 leaf(cur, r, lanes);
             } else {
                 let node = &nodes[cur as usize];
-                let (masks, tn) = node.test(r, lanes);
+                let (masks, tn) = node.test_lanes(r, lanes);
                 // Children any lane enters, keyed as the single-ray walk
                 // keys them (the least entry distance among their lanes,
                 // clamped to >= 0, whose bits order as the floats do, with
@@ -230,12 +221,12 @@ unsafe fn walk<N: PacketNode>(
                         let c = (k & 7) as usize;
                         stack[sp].write(PEntry {
                             t: _mm256_blendv_ps(nan, tn[c], lanes_of(masks[c])),
-                            node: node.children()[c],
+                            node: node.child(c),
                         });
                         sp += 1;
                     }
                     let c = (keys[n - 1] & 7) as usize;
-                    cur = node.children()[c];
+                    cur = node.child(c);
                     lanes = masks[c];
                     continue;
                 }
@@ -365,8 +356,8 @@ impl Scene {
             let mut tbuf = [MaybeUninit::<PEntry>::uninit(); INLINE];
             let mut bbuf = [MaybeUninit::<PEntry>::uninit(); INLINE];
             let (mut theap, mut bheap) = (Vec::new(), Vec::new());
-            let tstack = packet_stack(&mut tbuf, &mut theap, self.tlas.stack_needed);
-            let bstack = packet_stack(&mut bbuf, &mut bheap, self.blas_stack);
+            let tstack = stack(&mut tbuf, &mut theap, self.tlas.stack_needed);
+            let bstack = stack(&mut bbuf, &mut bheap, self.blas_stack);
             walk(
                 &self.tlas.nodes,
                 &mut r,
@@ -443,21 +434,5 @@ impl Cols {
             });
             (lo, ld)
         }
-    }
-}
-
-/// The inline stack when deep enough, else a heap one (pathological trees).
-fn packet_stack<'a>(
-    inline: &'a mut [MaybeUninit<PEntry>],
-    heap: &'a mut Vec<MaybeUninit<PEntry>>,
-    needed: usize,
-) -> &'a mut [MaybeUninit<PEntry>] {
-    // Up to 7 pushes per level, as the single-ray walk's bound assumes.
-    let needed = needed + 8;
-    if needed <= inline.len() {
-        inline
-    } else {
-        heap.resize(needed, MaybeUninit::uninit());
-        heap
     }
 }
