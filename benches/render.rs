@@ -146,6 +146,8 @@ fn forest_world(instances: usize, width: u32, height: u32) -> World {
         sun: None,
         sky_light: None,
         camera: sylva::bench::camera_at(SIDE, forest::bench_eye(), width, height),
+        origin: glam::DVec3::ZERO,
+        ray_offset_scale: 1.0,
     };
     w.finish_lights();
     w

@@ -102,7 +102,7 @@ fn time_trace(scene: &Scene, recs: &[[f32; 6]]) -> (f64, f64, TraceOutput) {
     let mut out = TraceOutput::default();
     for _ in 0..5 {
         let c0 = sylva::bench::cpu_seconds();
-        out = trace_rays(scene, recs, Mode::Closest);
+        out = trace_rays(scene, glam::DVec3::ZERO, recs, Mode::Closest);
         cpu.push(sylva::bench::cpu_seconds() - c0);
         times.push(out.trace_time.as_secs_f64());
     }

@@ -379,7 +379,7 @@ fn nan_and_degenerate_rays_are_counted_as_misses() {
     )
     .unwrap()
     .0;
-    let lib = trace::trace_rays(&world.accel, &rays, Mode::Closest);
+    let lib = trace::trace_rays(&world.accel, world.origin, &rays, Mode::Closest);
     assert_eq!((lib.hits, lib.invalid), (1, 4));
 }
 

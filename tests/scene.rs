@@ -78,9 +78,9 @@ fn inline_and_file_instances_place_a_prototype() {
     assert_eq!(m.unique_triangles, 2);
     assert_eq!(m.effective_triangles, 12);
     // A ray down -z at x = 4.5, y = 0.5 hits the third file instance (x in [4, 5]).
-    let ray = sylva::accel::Ray::new(
-        glam::Vec3A::new(4.5, 0.5, 5.0),
-        glam::Vec3A::NEG_Z,
+    let ray = world.scene_ray(
+        glam::DVec3::new(4.5, 0.5, 5.0),
+        glam::Vec3::NEG_Z,
         0.0,
         f32::INFINITY,
     );
@@ -88,9 +88,9 @@ fn inline_and_file_instances_place_a_prototype() {
     assert!(hit.is_hit() && (hit.t - 5.0).abs() < 1e-5);
     assert_eq!(hit.instance, 2);
     // The inline instance is scaled by 2 and lifted by 3: covers y in [3, 5].
-    let ray = sylva::accel::Ray::new(
-        glam::Vec3A::new(1.0, 4.0, 5.0),
-        glam::Vec3A::NEG_Z,
+    let ray = world.scene_ray(
+        glam::DVec3::new(1.0, 4.0, 5.0),
+        glam::Vec3::NEG_Z,
         0.0,
         f32::INFINITY,
     );

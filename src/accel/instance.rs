@@ -82,6 +82,26 @@ impl Instance {
     }
 
     /// The BLAS this instance places.
+    /// The same placement seen from a world whose origin is moved to
+    /// `origin` (in this instance's world coordinates): `x' = x - origin`,
+    /// so `instance_from_world' (x') = A (x' + origin) + b`, computed in f64
+    /// and rounded once.
+    pub fn relative_to(&self, origin: DVec3) -> Instance {
+        let mut rows = self.rows;
+        for r in 0..3 {
+            let a = DVec3::new(
+                rows[r * 4] as f64,
+                rows[r * 4 + 1] as f64,
+                rows[r * 4 + 2] as f64,
+            );
+            rows[r * 4 + 3] = (rows[r * 4 + 3] as f64 + a.dot(origin)) as f32;
+        }
+        Instance {
+            rows,
+            blas: self.blas,
+        }
+    }
+
     #[inline]
     pub fn blas(&self) -> u32 {
         self.blas

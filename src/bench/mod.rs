@@ -64,7 +64,8 @@ use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::Material;
 use crate::render::sampling::Distribution1D;
-use crate::render::world::{ShadingMesh, World, shadow_ray};
+use crate::render::spawn::shadow_ray;
+use crate::render::world::{ShadingMesh, World};
 use crate::render::{FilmSettings, IntegratorKind, filter::Filter};
 
 /// Trees per square metre (one per 50 m^2: crowns of 2..4 m radius).
@@ -547,6 +548,8 @@ fn world(accel: Scene, shading: Vec<ShadingMesh>, side: f32) -> World {
         sun: None,
         sky_light: None,
         camera: camera(side, PATH_SIDE, PATH_SIDE),
+        origin: glam::DVec3::ZERO,
+        ray_offset_scale: 1.0,
     };
     w.finish_lights();
     w

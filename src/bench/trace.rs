@@ -29,7 +29,7 @@
 //! let bytes: Vec<u8> = [0.0f32, 0.0, 0.0, 0.0, 0.0, -2.0, f32::NAN, 0.0, 0.0, 0.0, 0.0, 1.0]
 //!     .iter().flat_map(|x| x.to_le_bytes()).collect();
 //! let rays = parse_rays(&bytes);
-//! let out = trace_rays(&scene, &rays, Mode::Closest);
+//! let out = trace_rays(&scene, glam::DVec3::ZERO, &rays, Mode::Closest);
 //! assert_eq!((out.hits, out.invalid), (1, 1));
 //! assert!((out.t[0] - 2.0).abs() < 1e-5 && out.t[1] == f32::INFINITY);
 //! ```
@@ -38,7 +38,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use glam::Vec3A;
+use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
 
 use super::BenchError;
@@ -101,16 +101,17 @@ pub fn check_ray_file(path: &Path) -> Result<u64, BenchError> {
     Ok(len / RAY_BYTES)
 }
 
-/// A ray of the file, or None if it is invalid.
+/// A ray of the file, or None if it is invalid; its origin moved into the
+/// frame of a world whose origin is at `origin` (`World::origin`).
 #[inline]
-fn to_ray(r: &[f32; 6]) -> Option<Ray> {
-    let o = Vec3A::new(r[0], r[1], r[2]);
+fn to_ray(r: &[f32; 6], origin: DVec3) -> Option<Ray> {
+    let o = (DVec3::new(r[0] as f64, r[1] as f64, r[2] as f64) - origin).as_vec3a();
     let d = Vec3A::new(r[3], r[4], r[5]);
     (o.is_finite() && d.is_finite() && d != Vec3A::ZERO).then(|| Ray::new(o, d, 0.0, f32::INFINITY))
 }
 
 /// Traces a batch in parallel.
-pub fn trace_rays(scene: &Scene, rays: &[[f32; 6]], mode: Mode) -> TraceOutput {
+pub fn trace_rays(scene: &Scene, origin: DVec3, rays: &[[f32; 6]], mode: Mode) -> TraceOutput {
     let start = Instant::now();
     let mut t = vec![f32::INFINITY; rays.len()];
     let (hits, invalid) = t
@@ -119,7 +120,7 @@ pub fn trace_rays(scene: &Scene, rays: &[[f32; 6]], mode: Mode) -> TraceOutput {
         .map(|(out, rays)| {
             let (mut hits, mut invalid) = (0u64, 0u64);
             for (o, r) in out.iter_mut().zip(rays) {
-                let Some(ray) = to_ray(r) else {
+                let Some(ray) = to_ray(r, origin) else {
                     invalid += 1;
                     continue;
                 };
@@ -152,7 +153,12 @@ pub fn trace_rays(scene: &Scene, rays: &[[f32; 6]], mode: Mode) -> TraceOutput {
 
 /// Reads a ray file in chunks of [`CHUNK_RAYS`] and traces each chunk, so
 /// memory holds one chunk of rays plus one `f32` per ray.
-pub fn trace_file(scene: &Scene, path: &Path, mode: Mode) -> Result<TraceOutput, BenchError> {
+pub fn trace_file(
+    scene: &Scene,
+    origin: DVec3,
+    path: &Path,
+    mode: Mode,
+) -> Result<TraceOutput, BenchError> {
     let count = check_ray_file(path)?;
     let io = |source| BenchError::Io {
         path: path.to_path_buf(),
@@ -170,7 +176,7 @@ pub fn trace_file(scene: &Scene, path: &Path, mode: Mode) -> Result<TraceOutput,
         let bytes = &mut buf[..n * RAY_BYTES as usize];
         file.read_exact(bytes).map_err(io)?;
         let rays = parse_rays(bytes);
-        let part = trace_rays(scene, &rays, mode);
+        let part = trace_rays(scene, origin, &rays, mode);
         out.t.extend_from_slice(&part.t);
         out.hits += part.hits;
         out.invalid += part.invalid;

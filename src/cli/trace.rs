@@ -24,6 +24,11 @@ pub struct TraceArgs {
     /// Output: one little-endian f32 per ray (hit t, inf for a miss).
     #[arg(long)]
     pub hits: Option<PathBuf>,
+    /// Level of detail, as for `render`: `on` picks each instance's level
+    /// for the scene's camera, `off` traces every instance at full detail
+    /// (the geometry another tracer is given). Default: the file's `[lod]`.
+    #[arg(long, value_parser = ["on", "off"])]
+    pub lod: Option<String>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -43,12 +48,16 @@ pub fn run(args: TraceArgs) -> Result<()> {
     };
     let (out, build) = with_threads(args.threads, || -> Result<_> {
         let t0 = Instant::now();
-        let (world, report) = sylva::scene::build(&scene, &Default::default())?;
+        let overrides = sylva::scene::Overrides {
+            lod: args.lod.as_deref().map(|v| v == "on"),
+            ..Default::default()
+        };
+        let (world, report) = sylva::scene::build(&scene, &overrides)?;
         let build = t0.elapsed();
         for w in &report.warnings {
             eprintln!("warning: {w}");
         }
-        let out = trace::trace_file(&world.accel, &args.rays, mode)?;
+        let out = trace::trace_file(&world.accel, world.origin, &args.rays, mode)?;
         Ok((out, build))
     })??;
     let secs = out.trace_time.as_secs_f64();

@@ -14,6 +14,7 @@ pub mod path;
 pub mod sampler;
 pub mod sampling;
 pub mod sky;
+pub mod spawn;
 pub mod whitted;
 pub mod world;
 

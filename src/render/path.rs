@@ -7,7 +7,8 @@ use super::light::Light;
 use super::material::Material;
 use super::sampler::Sampler;
 use super::sampling::{Frame, power_heuristic};
-use super::world::{World, shadow_ray, spawn_ray};
+use super::spawn::{shadow_ray, spawn_ray};
+use super::world::World;
 use crate::accel::{Hit, Ray};
 use glam::Vec3;
 

@@ -19,7 +19,8 @@
 use super::integrator::{Integrator, SampleResult};
 use super::light::Light;
 use super::sampler::Sampler;
-use super::world::{World, shadow_ray, spawn_ray};
+use super::spawn::{shadow_ray, spawn_ray};
+use super::world::World;
 use crate::accel::{Hit, Ray};
 use glam::Vec3;
 use std::f32::consts::FRAC_1_PI;

@@ -8,9 +8,10 @@ use super::light::Light;
 use super::material::Material;
 use super::sampling::Distribution1D;
 use super::sky::Sky;
+use super::spawn::{gamma, instanced_point};
 use crate::accel::{self, Hit, Ray};
 use crate::geometry::{Analytic, Mesh};
-use glam::{Vec2, Vec3, Vec3A};
+use glam::{DVec3, Vec2, Vec3};
 use std::collections::HashMap;
 
 /// Shading data for one BLAS: the mesh it was built from (normals, UVs,
@@ -40,6 +41,10 @@ pub struct Surface {
     /// Unit shading normal; `ng` is flipped to its side when a mesh has
     /// vertex normals.
     pub ns: Vec3,
+    /// Conservative bound on the absolute error of `p` per axis (world
+    /// units), including the error of mapping a point near `p` back into
+    /// its instance for traversal: see [`spawn_ray`].
+    pub err: Vec3,
     pub material: u32,
 }
 
@@ -59,6 +64,14 @@ pub struct World {
     /// Index of the sky in `lights`.
     pub sky_light: Option<usize>,
     pub camera: Camera,
+    /// Where the render's origin (the camera) lies in the scene file's
+    /// coordinates: everything above is stored relative to it, so that
+    /// floating-point error, and with it the image, does not depend on
+    /// where the file puts its world's origin.
+    pub origin: DVec3,
+    /// Multiplies every hit point's error bound (1 in renders; the tests
+    /// raise it to show that images do not depend on the offsets).
+    pub ray_offset_scale: f32,
 }
 
 impl World {
@@ -82,6 +95,12 @@ impl World {
             .iter()
             .position(|l| matches!(l, Light::Sun { .. }));
         self.sky_light = self.lights.iter().position(|l| matches!(l, Light::Sky));
+    }
+
+    /// A ray given in the scene file's coordinates (origin `o`, direction
+    /// `d`), moved into the render's frame (see [`World::origin`]).
+    pub fn scene_ray(&self, o: DVec3, d: Vec3, tmin: f32, tmax: f32) -> Ray {
+        Ray::new((o - self.origin).as_vec3a(), d.into(), tmin, tmax)
     }
 
     #[inline]
@@ -112,19 +131,7 @@ impl World {
     /// Shading geometry of a hit.
     pub fn surface(&self, ray: &Ray, hit: &Hit) -> Surface {
         if hit.instance == Hit::ANALYTIC {
-            let shape = &self.accel.analytic()[hit.prim as usize];
-            let mut p = Vec3::from(ray.origin + ray.direction * hit.t);
-            if let Analytic::Sphere { center, radius } = *shape {
-                // Reproject onto the sphere: removes the error of o + t d.
-                p = center + (p - center).normalize_or_zero() * radius;
-            }
-            let n = shape.normal(p);
-            return Surface {
-                p,
-                ng: n,
-                ns: n,
-                material: self.analytic_materials[hit.prim as usize],
-            };
+            return self.analytic_surface(ray, hit);
         }
         let inst = &self.accel.instance(hit.instance);
         let sm = &self.shading[inst.blas() as usize];
@@ -134,11 +141,17 @@ impl World {
         let (b1, b2) = (hit.u, hit.v);
         let b0 = 1.0 - b1 - b2;
         let (p0, p1, p2) = (m.positions[i0], m.positions[i1], m.positions[i2]);
-        let p_obj = p0 * b0 + p1 * b1 + p2 * b2;
         // An f32 inverse of the stored map: `Instance::world_from_instance`
-        // inverts in f64, which is meant for setup, not for every hit.
-        let world_from_instance = inst.instance_from_world().inverse();
-        let p = Vec3::from(world_from_instance.transform_point3a(Vec3A::from(p_obj)));
+        // inverts in f64, which is meant for setup, not for every hit. The
+        // error bound covers the inverse's own inaccuracy (its round trip).
+        let instance_from_world = inst.instance_from_world();
+        let world_from_instance = instance_from_world.inverse();
+        let (p, err) = instanced_point(
+            [p0, p1, p2],
+            [b0, b1, b2],
+            &instance_from_world,
+            &world_from_instance,
+        );
         let mut ng = inst.normal_to_world((p1 - p0).cross(p2 - p0));
         let mut ns = ng;
         if m.has_normals() {
@@ -156,7 +169,46 @@ impl World {
             p,
             ng,
             ns,
+            err: err * self.ray_offset_scale,
             material: sm.material_of(prim),
+        }
+    }
+
+    /// Shading geometry of a hit on an analytic shape: the point projected
+    /// back onto the shape (a sphere's radius, a box face's plane, a quad's
+    /// parametric point), which leaves only the projection's rounding.
+    fn analytic_surface(&self, ray: &Ray, hit: &Hit) -> Surface {
+        let shape = &self.accel.analytic()[hit.prim as usize];
+        let mut p = Vec3::from(ray.origin + ray.direction * hit.t);
+        let err = match *shape {
+            Analytic::Sphere { center, radius } => {
+                p = center + (p - center).normalize_or_zero() * radius;
+                (p.abs() + center.abs()) * gamma(5)
+            }
+            Analytic::Box { min, max } => {
+                let n = shape.normal(p);
+                let face = if n.max_element() > 0.0 { max } else { min };
+                let on_face = n.abs().cmpgt(Vec3::ZERO);
+                p = Vec3::select(on_face, face, p);
+                p.abs() * gamma(1)
+            }
+            Analytic::Quad {
+                origin,
+                edge_u,
+                edge_v,
+            } => {
+                let (u, v) = (edge_u * hit.u, edge_v * hit.v);
+                p = origin + u + v;
+                (origin.abs() + u.abs() + v.abs()) * gamma(3)
+            }
+        };
+        let n = shape.normal(p);
+        Surface {
+            p,
+            ng: n,
+            ns: n,
+            err: err * self.ray_offset_scale,
+            material: self.analytic_materials[hit.prim as usize],
         }
     }
 
@@ -189,53 +241,6 @@ impl World {
         }
         l
     }
-}
-
-/// Offsets a ray origin off a surface along the geometric normal `n`
-/// (pointing to the side the new ray leaves on), by a few float ULPs of
-/// the position (Wächter and Binder, *Ray Tracing Gems* ch. 6), so that
-/// the spawned ray does not hit the surface it starts on whatever the
-/// scene's scale.
-#[inline]
-pub fn offset_origin(p: Vec3, n: Vec3) -> Vec3 {
-    const ORIGIN: f32 = 1.0 / 32.0;
-    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
-    const INT_SCALE: f32 = 256.0;
-    let off = |p: f32, n: f32| -> f32 {
-        let of_i = (INT_SCALE * n) as i32;
-        let bits = p.to_bits() as i32;
-        let moved = f32::from_bits((if p < 0.0 { bits - of_i } else { bits + of_i }) as u32);
-        if p.abs() < ORIGIN {
-            p + FLOAT_SCALE * n
-        } else {
-            moved
-        }
-    };
-    Vec3::new(off(p.x, n.x), off(p.y, n.y), off(p.z, n.z))
-}
-
-/// A ray leaving surface point `s` in direction `wi` (unit), up to `tmax`.
-#[inline]
-pub fn spawn_ray(s: &Surface, wi: Vec3, tmax: f32) -> Ray {
-    let n = if wi.dot(s.ng) >= 0.0 { s.ng } else { -s.ng };
-    Ray::new(
-        Vec3A::from(offset_origin(s.p, n)),
-        Vec3A::from(wi),
-        0.0,
-        tmax,
-    )
-}
-
-/// A shadow ray from `s` toward a point at `distance` along `wi`, stopping
-/// short of the light's own surface.
-#[inline]
-pub fn shadow_ray(s: &Surface, wi: Vec3, distance: f32) -> Ray {
-    let tmax = if distance.is_finite() {
-        distance * (1.0 - 1e-4)
-    } else {
-        f32::INFINITY
-    };
-    spawn_ray(s, wi, tmax)
 }
 
 /// The rays an integrator traces, recorded in order on the calling thread
@@ -287,6 +292,7 @@ pub mod ray_log {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec3A;
 
     /// One UV-mapped triangle placed by a rotation, non-uniform scale and
     /// translation: the hit point, normal and UVs of a ray aimed at known
@@ -326,6 +332,8 @@ mod tests {
             sun: None,
             sky_light: None,
             camera: Camera::new(Vec3::Z, Vec3::ZERO, Vec3::Y, 45.0, 4, 4, 0.0, 1.0),
+            origin: DVec3::ZERO,
+            ray_offset_scale: 1.0,
         };
         let (b1, b2) = (0.25f32, 0.5f32);
         let target = world_from.transform_point3(Vec3::X * b1 + Vec3::Y * b2);
@@ -346,16 +354,5 @@ mod tests {
         let uv = world.uv(&hit);
         let expected = Vec2::new(b1 + 0.5 * b2, b2);
         assert!((uv - expected).length() < 1e-5, "{uv} vs {expected}");
-    }
-
-    #[test]
-    fn offset_moves_off_the_surface_at_every_scale() {
-        for scale in [1e-3f32, 1.0, 1e3, 1e5] {
-            let p = Vec3::new(0.3, 0.0, -0.7) * scale + Vec3::new(0.0, scale, 0.0);
-            let n = Vec3::Y;
-            let o = offset_origin(p, n);
-            assert!(o.y > p.y, "{scale}");
-            assert!((o.y - p.y) < scale * 1e-3 + 1e-3);
-        }
     }
 }

@@ -278,6 +278,9 @@ fn ground_size() -> f32 {
 pub struct GroundDesc {
     #[serde(default)]
     pub height: f32,
+    /// The square's centre (x, z), default the origin.
+    #[serde(default)]
+    pub center: [f64; 2],
     #[serde(default = "ground_size")]
     pub size: f32,
     pub material: Spanned<String>,

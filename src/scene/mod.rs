@@ -580,9 +580,18 @@ pub fn build(
         Some(d) if c.aperture > 0.0 => d,
         _ => (look_at - position).length(),
     };
+    // --- Render origin at the camera ---
+    // Everything is stored relative to the camera from here on (in f64 as
+    // it is moved), so rounding depends on distances from the camera, not
+    // on where the file's world origin is: the same image at 20 km.
+    let origin = position.as_dvec3();
+    let rel = |p: Vec3| (p.as_dvec3() - origin).as_vec3();
+    for inst in &mut instances {
+        *inst = inst.relative_to(origin);
+    }
     let camera = Camera::new(
-        position,
-        look_at,
+        Vec3::ZERO,
+        rel(look_at),
         up,
         c.fov,
         width,
@@ -615,7 +624,7 @@ pub fn build(
     for s in &f.spheres {
         push_shape(
             Analytic::Sphere {
-                center: s.center.into(),
+                center: rel(s.center.into()),
                 radius: s.radius,
             },
             &s.material,
@@ -624,8 +633,8 @@ pub fn build(
     for b in &f.boxes {
         push_shape(
             Analytic::Box {
-                min: b.min.into(),
-                max: b.max.into(),
+                min: rel(b.min.into()),
+                max: rel(b.max.into()),
             },
             &b.material,
         )?;
@@ -633,7 +642,7 @@ pub fn build(
     for q in &f.quads {
         push_shape(
             Analytic::Quad {
-                origin: q.origin.into(),
+                origin: rel(q.origin.into()),
                 edge_u: q.edge_u.into(),
                 edge_v: q.edge_v.into(),
             },
@@ -641,10 +650,12 @@ pub fn build(
         )?;
     }
     if let Some(g) = &f.ground {
-        let h = g.size * 0.5;
+        let h = g.size as f64 * 0.5;
+        let [cx, cz] = g.center;
+        let corner = glam::DVec3::new(cx - h, g.height as f64, cz - h);
         push_shape(
             Analytic::Quad {
-                origin: Vec3::new(-h, g.height, -h),
+                origin: (corner - origin).as_vec3(),
                 edge_u: Vec3::new(0.0, 0.0, g.size),
                 edge_v: Vec3::new(g.size, 0.0, 0.0),
             },
@@ -718,7 +729,7 @@ pub fn build(
             ));
         }
         lights.push(Light::Point {
-            position: p.position.into(),
+            position: rel(p.position.into()),
             intensity: p.intensity.into(),
         });
     }
@@ -806,6 +817,8 @@ pub fn build(
         sun: None,
         sky_light: None,
         camera,
+        origin,
+        ray_offset_scale: 1.0,
     };
     world.finish_lights();
     Ok((world, report))
