@@ -25,8 +25,8 @@
 //! `sylva::accel::forest::tree`, all bark) and `SYLVA_BENCH_EYE=fx,fz`
 //! (the camera above `(fx, fz)` of the square instead of its centre, which
 //! the TLAS's first split planes pass through; `forest::bench_eye`) vary
-//! the render (seventh session: 3.05-3.17 CPU-s per M samples from
-//! either place, this camera looks down on the canopy from 20 m);
+//! the render (3.05-3.17 CPU-s per M samples from either place at 320 x
+//! 180: this camera looks down on the canopy from 20 m);
 //! `SYLVA_RENDER_REFERENCE=FILE` writes the colour as raw f32 RGB when FILE
 //! does not exist, else prints the RMSE and relative MSE against it and the
 //! efficiency 1 / (relative MSE x CPU-s), to weigh speed against noise.
@@ -43,19 +43,10 @@
 //! `SYLVA_RENDER_CRITERION=1` also runs a criterion group on a 64 x 36 film
 //! of the same scene (16 spp, depth 5) for regression tracking.
 //!
-//! Figures (2 cores shared with other builds, so CPU-s is the figure; the
-//! base is main's render code at 5080f52, same binary layout, same run):
-//!
-//! | scene | render code | rays/sample | CPU-s per M samples |
-//! |---|---|---|---|
-//! | grammar trees (9.6k, 18.4k, 35.4k tris) | main | 4.05 | 5.13-5.31 |
-//! | grammar trees | this branch | 3.29 | 3.80-4.10 |
-//! | synthetic trees (6.0k, 11.7k, 17.8k) | main | 4.23 | 4.40 |
-//! | synthetic trees | this branch | 3.12 | 3.01 |
-//!
-//! Third session (BLAS on obvhs's very slow preset, unsorted any-hit
-//! pushes), same command: grammar trees 3.44 CPU-s per M samples (0.55 M
-//! samples/s), synthetic trees 2.53 (0.77 M).
+//! Figures, with the machines they were taken on, are in
+//! `docs/PERFORMANCE.md`: on two cores of an AMD EPYC (AVX2), 0.69-0.70 M
+//! samples/s with the synthetic trees (2.66-2.90 CPU-s per M samples) and
+//! 0.49-0.55 M with the grammar trees (3.65-4.00); 3.1-3.3 rays a sample.
 //!
 //! 2 cores at 3.9 CPU-s per M samples is 0.51 M samples/s; traversal
 //! (`Scene::intersect` + `Scene::occluded`) is about 80% of the render's

@@ -74,8 +74,8 @@ fn traversal(c: &mut Criterion) {
     };
     let fast1 = with(obvhs::BvhBuildParams::fast_build(), 1, false);
     let slow1 = with(obvhs::BvhBuildParams::slow_build(), 1, false);
-    // The PLOC TLAS of the default up to 2^17 instances until the sixth
-    // session (the default is SAH at every size now).
+    // obvhs's PLOC TLAS (with reinsertion), for comparison with the
+    // default SAH build.
     let ploc = Scene::build_with(
         blas.clone(),
         f.instances.clone(),

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A/B timing of two builds on this shared 2-core VM, by hand (CI never runs it).
+# A/B timing of two builds on a shared 2-core machine, by hand (CI never runs it).
 #
 #   tools/ab.sh probe  OLD NEW [rounds] [instances]   # examples/traversal_probe binaries,
 #                                                     # each BIN or BIN:CONFIG (default avx2;
@@ -9,14 +9,14 @@
 # Each core runs the two binaries one after the other, one thread each, core 0
 # as OLD, NEW and core 1 as NEW, OLD, `rounds` times. A ratio compares two
 # runs on the same core a second apart, so neither the host's slow drift nor
-# a noisy neighbour on one core (which made side-by-side pairs swing by
-# +-30% in the sixth session) lands on one side only. An A/A run of one
+# a noisy neighbour on one core (which can make side-by-side pairs swing by
+# +-30%) lands on one side only. An A/A run of one
 # binary gave medians of 1.009 / 1.000 (random / coherent), most pairs
 # within 4%. Prints the median NEW/OLD speed ratio and every pair's.
 #
 # probe: Mrays/s of the `avx2` configuration, random and coherent order
 # (SYLVA_PROBE_RAYS=k traces the first k rays only). render: CPU-seconds
-# per million samples (SYLVA_RENDER_DIV, default 2 here, and the other
+# per million samples (SYLVA_RENDER_DIV, default 2 in this script, and the other
 # SYLVA_RENDER_* variables pass through).
 set -euo pipefail
 mode=$1

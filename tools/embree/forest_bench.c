@@ -186,7 +186,7 @@ int main(int argc, char **argv) {
 
     long long rss0 = status_bytes("VmRSS");
     /* FOREST_BENCH_ISA (sse4.2, avx, avx2, avx512) caps Embree's kernels;
-       unset, Embree picks the best the CPU has (AVX-512 here). */
+       unset, Embree picks the best the CPU has (AVX-512 where present). */
     char config[128];
     const char *isa = getenv("FOREST_BENCH_ISA");
     snprintf(config, sizeof config, "threads=2,set_affinity=0%s%s", isa ? ",max_isa=" : "",
