@@ -1,9 +1,11 @@
 //! Building LOD chains: re-tessellating an L-system string coarser, or
 //! simplifying an imported mesh.
 
+use super::aggregate::Aggregate;
+use super::coverage::coverage;
 use super::measure::{ClosestPoint, max_distance, sample_points};
 use super::simplify::{Simplifier, finite_error};
-use super::{LodChain, LodError, LodLevel, MIN_TRIANGLES};
+use super::{LodChain, LodError, LodLevel, MAX_COVERAGE_ERROR, MIN_TRIANGLES};
 use crate::geometry::Mesh;
 use crate::lsystem::geometry::SLOT_BARK;
 use crate::lsystem::{Detail, LSystem, ModuleString};
@@ -16,13 +18,26 @@ const ACCEPT: (f64, f64) = (0.35, 0.65);
 const GOOD: (f64, f64) = (0.45, 0.55);
 /// Meshings tried per level.
 const MAX_TRIES: usize = 10;
+/// Aggregate chains stop before fewer elements than this would be left.
+const MIN_KEPT_ELEMENTS: usize = 8;
 /// Leaves are never thinned below this fraction.
 const MIN_LEAF_KEEP: f32 = 1.0 / 4096.0;
 
 impl LodChain {
-    /// Simplifies `mesh` progressively (one quadric run, a snapshot at each
-    /// half), at most `max_levels` levels including the original.
+    /// Levels of an imported mesh, at most `max_levels` including the
+    /// original. Aggregate detail (many small disconnected pieces: leaves,
+    /// needles) is thinned and enlarged to keep its coverage while the rest
+    /// is simplified ([`Aggregate`]); a mesh without it is simplified whole.
     pub fn from_mesh(mesh: &Mesh, max_levels: usize) -> LodChain {
+        match Aggregate::split(mesh) {
+            Some(agg) => Self::from_aggregate(mesh, &agg, max_levels),
+            None => Self::from_connected(mesh, max_levels),
+        }
+    }
+
+    /// Simplifies `mesh` progressively (one quadric run, a snapshot at each
+    /// half).
+    fn from_connected(mesh: &Mesh, max_levels: usize) -> LodChain {
         let mut levels = vec![LodLevel {
             mesh: mesh.clone(),
             error: 0.0,
@@ -45,7 +60,75 @@ impl LodChain {
             });
             prev = got;
         }
-        LodChain { levels }
+        let coverage_errors = vec![0.0; levels.len()];
+        LodChain {
+            levels,
+            coverage_errors,
+        }
+    }
+
+    /// Each level halves the triangles: the connected surfaces by quadric
+    /// simplification while they can, the elements by pruning (a nested
+    /// subset), the kept elements enlarged until the level's coverage
+    /// matches the full mesh's. A level whose coverage cannot be matched
+    /// within [`MAX_COVERAGE_ERROR`] ends the chain.
+    fn from_aggregate(mesh: &Mesh, agg: &Aggregate, max_levels: usize) -> LodChain {
+        let bounds = mesh.bounds().unwrap_or_default();
+        let cov0 = coverage(mesh, bounds);
+        let mut levels = vec![LodLevel {
+            mesh: mesh.clone(),
+            error: 0.0,
+        }];
+        let mut coverage_errors = vec![0.0];
+        let mut simplifier = Simplifier::new(&agg.surface);
+        let samples = sample_points(&agg.surface, |_| true);
+        let mut surface = agg.surface.clone();
+        let elem_tris = agg.element_triangles() as f64;
+        let elem_size = |m: &Mesh| m.bounds().map_or(0.0, |(lo, hi)| (hi - lo).length());
+        let size0 = agg
+            .elements
+            .iter()
+            .map(|e| elem_size(&e.mesh))
+            .fold(0.0, f32::max);
+        let (mut prev, mut err) = (mesh.triangles.len(), 0.0f32);
+        while levels.len() < max_levels.max(1) && prev / 2 >= MIN_TRIANGLES {
+            // -- Triangle budget: surfaces first, elements take the rest ---
+            let target = prev / 2;
+            if surface.triangles.len() / 2 >= MIN_TRIANGLES {
+                simplifier.run(surface.triangles.len() / 2);
+                surface = simplifier.mesh();
+            }
+            let room = target.saturating_sub(surface.triangles.len()) as f64;
+            let keep = ((agg.elements.len() as f64 * room / elem_tris.max(1.0)).round() as usize)
+                .min(agg.elements.len());
+            let (level, cov) = agg.level(&surface, keep, bounds, cov0);
+            let n = level.triangles.len();
+            if n as f64 > ACCEPT.1 * prev as f64 || keep < MIN_KEPT_ELEMENTS {
+                break;
+            }
+            let cov_err = ((cov - cov0).abs() / cov0.max(1e-9)) as f32;
+            if cov_err > MAX_COVERAGE_ERROR {
+                break;
+            }
+            // -- Error: the surfaces' distance, or the elements' size ------
+            let d = if agg.surface.triangles.is_empty() {
+                0.0
+            } else {
+                max_distance(&samples, &ClosestPoint::new(&surface, |_| true))
+            };
+            let scale = level_scale(&level, &surface, agg, keep);
+            err = err.max(finite_error(d, mesh)).max(size0 * scale.max(1.0));
+            levels.push(LodLevel {
+                mesh: level,
+                error: err,
+            });
+            coverage_errors.push(cov_err);
+            prev = n;
+        }
+        LodChain {
+            levels,
+            coverage_errors,
+        }
     }
 
     /// Meshes `string` at full detail, then ever coarser: fewer sides,
@@ -124,7 +207,11 @@ impl LodChain {
             t_prev = t;
             keep_prev = keep;
         }
-        Ok(LodChain { levels })
+        let coverage_errors = vec![0.0; levels.len()];
+        Ok(LodChain {
+            levels,
+            coverage_errors,
+        })
     }
 }
 
@@ -409,4 +496,17 @@ fn compensate_area(mesh: &mut Mesh, leaves: &Leaves, area0: &[f64]) {
             *p = o + (*p - o) * f;
         }
     }
+}
+
+/// The scale the kept elements were given in `level` (which holds
+/// `surface`, then the elements in order): the first kept element's size
+/// over its original's.
+fn level_scale(level: &Mesh, surface: &Mesh, agg: &Aggregate, keep: usize) -> f32 {
+    let Some(e) = agg.elements.first().filter(|_| keep > 0) else {
+        return 1.0;
+    };
+    let base = surface.positions.len();
+    let (a, b) = (e.mesh.positions[0], level.positions[base]);
+    let (da, db) = ((a - e.pivot).length(), (b - e.pivot).length());
+    if da > 0.0 { db / da } else { 1.0 }
 }

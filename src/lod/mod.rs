@@ -52,7 +52,9 @@
 //! Errors are made non-decreasing along the chain (a running maximum), so
 //! [`select_level`] can take the last level within its budget.
 
+pub mod aggregate;
 mod chain;
+pub mod coverage;
 pub mod measure;
 mod select;
 pub mod simplify;
@@ -64,6 +66,10 @@ use crate::geometry::Mesh;
 
 /// Chains stop before a level would fall below this many triangles.
 pub const MIN_TRIANGLES: usize = 64;
+
+/// A level whose coverage ([`coverage`](mod@coverage)) differs from the
+/// finest level's by more than this fraction is not offered to selection.
+pub const MAX_COVERAGE_ERROR: f32 = 0.01;
 
 /// An error building a LOD chain.
 #[derive(Debug, thiserror::Error)]
@@ -84,6 +90,10 @@ pub struct LodLevel {
 #[derive(Clone, Debug)]
 pub struct LodChain {
     pub levels: Vec<LodLevel>,
+    /// Per level, the relative difference of its coverage from the finest
+    /// level's (0 where not measured: connected meshes, and grammar plants,
+    /// whose leaves keep their area exactly).
+    pub coverage_errors: Vec<f32>,
 }
 
 impl LodChain {
