@@ -127,8 +127,10 @@ impl Aggregate {
 }
 
 /// Finds a scale `s` near `start` whose mesh `make(s)` covers `target`
-/// within [`COVERAGE_TOLERANCE`] (coverage grows with `s`), by bisection in
-/// `[start / 2, 2 start]`; returns the closest mesh found and its coverage.
+/// within [`COVERAGE_TOLERANCE`] (coverage grows with `s`): secant steps
+/// on the coverage, kept inside the bracket found so far (bisection when a
+/// step leaves it), within `[start / 2, 2 start]`. Returns the closest
+/// mesh found and its coverage.
 pub fn calibrate(
     make: impl Fn(f32) -> Mesh,
     start: f32,
@@ -136,23 +138,36 @@ pub fn calibrate(
     target: f64,
 ) -> (Mesh, f64) {
     let mut best: Option<(Mesh, f64)> = None;
-    let (mut lo, mut hi, mut s) = (start * 0.5, start * 2.0, start);
+    let (mut lo, mut hi) = ((start * 0.5, f64::NAN), (start * 2.0, f64::NAN));
+    let mut prev: Option<(f32, f64)> = None;
+    let mut s = start;
     for _ in 0..CALIBRATION_STEPS {
         let m = make(s);
         let c = coverage(&m, bounds);
-        let (miss, low) = ((c - target).abs(), c < target);
+        let miss = (c - target).abs();
         if best.as_ref().is_none_or(|b| miss < (b.1 - target).abs()) {
             best = Some((m, c));
         }
         if miss <= COVERAGE_TOLERANCE * target {
             break;
         }
-        if low {
-            lo = s;
+        if c < target {
+            lo = (s, c);
         } else {
-            hi = s;
+            hi = (s, c);
         }
-        s = 0.5 * (lo + hi);
+        // Secant through the last two points; the first step assumes
+        // coverage grows as area, with the square of the scale.
+        let next = match prev {
+            Some((s0, c0)) if c != c0 => s as f64 + (target - c) * (s - s0) as f64 / (c - c0),
+            _ => s as f64 * (target / c.max(1e-9)).sqrt(),
+        } as f32;
+        prev = Some((s, c));
+        s = if next > lo.0 && next < hi.0 {
+            next
+        } else {
+            0.5 * (lo.0 + hi.0)
+        };
     }
     best.expect("at least one step")
 }

@@ -1,7 +1,7 @@
 //! Building LOD chains: re-tessellating an L-system string coarser, or
 //! simplifying an imported mesh.
 
-use super::aggregate::Aggregate;
+use super::aggregate::{Aggregate, calibrate};
 use super::coverage::coverage;
 use super::measure::{ClosestPoint, max_distance, sample_points};
 use super::simplify::{Simplifier, finite_error};
@@ -147,10 +147,13 @@ impl LodChain {
         let bark_samples = sample_points(&m0, |s| s == SLOT_BARK);
         let diag = m0.bounds().map_or(0.0, |(lo, hi)| (hi - lo).length());
         let w_max = max_segment_width(lsys, string);
+        let bounds0 = m0.bounds().unwrap_or_default();
+        let cov0 = coverage(&m0, bounds0);
         let mut levels = vec![LodLevel {
             mesh: m0,
             error: 0.0,
         }];
+        let mut coverage_errors = vec![0.0];
         let mut prev = n0;
         let (mut t_prev, mut keep_prev) = (0.0f32, 1.0f32);
         let mut err = 0.0f32;
@@ -183,8 +186,21 @@ impl LodChain {
             // expectation; rescale each slot's leaves about their bases so
             // the level's leaf area equals the full level's exactly.
             let leaves = leaf_components(&mesh);
+            let mut cov_err = 0.0;
             if keep < 1.0 {
                 compensate_area(&mut mesh, &leaves, &leaf_area0);
+                // Equal area is not equal coverage (fewer, larger leaves
+                // overlap differently): measure it, and where it is off by
+                // more than half the tolerance, match it.
+                let rel = |c: f64| ((c - cov0).abs() / cov0.max(1e-9)) as f32;
+                cov_err = rel(coverage(&mesh, bounds0));
+                if cov_err > 0.5 * MAX_COVERAGE_ERROR {
+                    let (m, c) = calibrate(|f| scale_leaves(&mesh, &leaves, f), 1.0, bounds0, cov0);
+                    (mesh, cov_err) = (m, rel(c));
+                }
+                if cov_err > MAX_COVERAGE_ERROR {
+                    break;
+                }
             }
             // -- Error ------------------------------------------------------
             let bark = ClosestPoint::new(&mesh, |s| s == SLOT_BARK);
@@ -203,11 +219,11 @@ impl LodChain {
             }
             err = err.max(e);
             levels.push(LodLevel { mesh, error: err });
+            coverage_errors.push(cov_err);
             prev = n as usize;
             t_prev = t;
             keep_prev = keep;
         }
-        let coverage_errors = vec![0.0; levels.len()];
         Ok(LodChain {
             levels,
             coverage_errors,
@@ -509,4 +525,16 @@ fn level_scale(level: &Mesh, surface: &Mesh, agg: &Aggregate, keep: usize) -> f3
     let (a, b) = (e.mesh.positions[0], level.positions[base]);
     let (da, db) = ((a - e.pivot).length(), (b - e.pivot).length());
     if da > 0.0 { db / da } else { 1.0 }
+}
+
+/// `mesh` with every leaf of `leaves` scaled by `f` about its base.
+fn scale_leaves(mesh: &Mesh, leaves: &Leaves, f: f32) -> Mesh {
+    let mut out = mesh.clone();
+    for (base, _, verts) in &leaves.leaves {
+        let o = mesh.positions[*base as usize];
+        for &v in verts {
+            out.positions[v as usize] = o + (mesh.positions[v as usize] - o) * f;
+        }
+    }
+    out
 }

@@ -8,6 +8,8 @@
 use crate::accel::{Blas, Instance, Ray, Scene};
 use crate::geometry::Mesh;
 use glam::{Affine3A, Vec3, Vec3A};
+use obvhs::BvhBuildParams;
+use rayon::prelude::*;
 
 /// Rays per side of the grid cast per direction.
 const GRID: usize = 64;
@@ -37,16 +39,24 @@ pub fn coverage(mesh: &Mesh, bounds: (Vec3, Vec3)) -> f64 {
     if mesh.triangles.is_empty() {
         return 0.0;
     }
-    let blas = Blas::build(&mesh.positions, &mesh.triangles);
+    // A quick build: the BVH serves one measurement of 53,000 rays.
+    let params = BvhBuildParams {
+        max_prims_per_leaf: 8,
+        ..BvhBuildParams::fastest_build()
+    };
+    let blas = Blas::build_with(&mesh.positions, &mesh.triangles, params);
     let Ok(inst) = Instance::new(&Affine3A::IDENTITY, 0) else {
         return 0.0;
     };
     let scene = Scene::build(vec![blas], vec![inst], vec![]);
     let dirs = directions();
-    let total: f64 = dirs
-        .iter()
+    // Collected in order and summed in order: the same value for any
+    // thread count.
+    let per_direction: Vec<f64> = dirs
+        .par_iter()
         .map(|&d| coverage_along(&scene, bounds, d))
-        .sum();
+        .collect();
+    let total: f64 = per_direction.iter().sum();
     total / dirs.len() as f64
 }
 

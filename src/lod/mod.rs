@@ -91,8 +91,8 @@ pub struct LodLevel {
 pub struct LodChain {
     pub levels: Vec<LodLevel>,
     /// Per level, the relative difference of its coverage from the finest
-    /// level's (0 where not measured: connected meshes, and grammar plants,
-    /// whose leaves keep their area exactly).
+    /// level's (0 where nothing was pruned: connected meshes, grammar
+    /// levels that keep every leaf).
     pub coverage_errors: Vec<f32>,
 }
 
