@@ -108,7 +108,7 @@ fn assert_monotone(errors: &[f32], what: &str) {
         assert!(w[1] >= w[0] && w[1].is_finite(), "{what}: {errors:?}");
     }
     assert!(
-        errors[1] > 0.0,
+        errors.len() < 2 || errors[1] > 0.0,
         "{what}: a coarser level has no error {errors:?}"
     );
 }
@@ -209,14 +209,20 @@ fn leaf_area(m: &Mesh) -> f64 {
 }
 
 #[test]
-fn monopodial_tree_levels_halve_with_monotone_errors() {
+fn monopodial_tree_levels_keep_coverage_with_monotone_errors() {
+    // Its thinned levels' coarser bark covers 7% more than the full tree
+    // from every elevation, beyond what rescaling the leaves can undo: the
+    // chain ends before such a level rather than offer it.
     let c = plant("abop_fig_2_6_monopodial.lsys", 1);
-    assert_halves(&c.triangle_counts(), "monopodial");
     assert_monotone(&c.errors(), "monopodial");
+    assert_eq!(c.coverage_errors.len(), c.levels.len());
+    for (i, e) in c.coverage_errors.iter().enumerate() {
+        assert!(*e <= sylva::lod::MAX_COVERAGE_ERROR, "level {i}: {e}");
+    }
 }
 
 #[test]
-fn shrub_levels_halve_and_keep_leaf_area() {
+fn shrub_levels_halve_and_keep_leaf_coverage() {
     let c = plant("shrub.lsys", 3);
     let counts = c.triangle_counts();
     assert_halves(&counts, "shrub");
@@ -225,11 +231,18 @@ fn shrub_levels_halve_and_keep_leaf_area() {
     assert!(a0 > 0.0);
     let leaf_tris = |m: &Mesh| (0..m.triangles.len()).filter(|&t| m.slot(t) == 1).count();
     let t0 = leaf_tris(&c.levels[0].mesh);
+    // Leaf area is kept to within what matching the coverage takes (fewer,
+    // larger leaves overlap differently); coverage within the limit.
     for (i, l) in c.levels.iter().enumerate() {
         let a = leaf_area(&l.mesh);
         assert!(
-            (a / a0 - 1.0).abs() < 0.03,
+            (a / a0 - 1.0).abs() < 0.15,
             "level {i}: leaf area {a} vs {a0} ({counts:?})"
+        );
+        let e = c.coverage_errors[i];
+        assert!(
+            e <= sylva::lod::MAX_COVERAGE_ERROR,
+            "level {i}: coverage {e}"
         );
     }
     // The leaves really were pruned, not only the bark coarsened.

@@ -6,7 +6,7 @@
 //! *Stochastic simplification of aggregate detail*); the rest of the mesh
 //! (trunks, branches: connected surfaces) goes to quadric simplification.
 
-use super::coverage::coverage;
+use super::coverage::{Coverage, coverage};
 use crate::geometry::Mesh;
 use glam::Vec3;
 use std::collections::HashMap;
@@ -101,15 +101,15 @@ impl Aggregate {
     }
 
     /// The level keeping `keep` elements over `surface`, their scale found
-    /// so the level's coverage matches `target` (from the area-preserving
-    /// scale, by bisection). Returns the mesh and its coverage.
+    /// so the level's coverage matches `full` (from the area-preserving
+    /// scale). Returns the mesh and its coverage.
     pub fn level(
         &self,
         surface: &Mesh,
         keep: usize,
         bounds: (Vec3, Vec3),
-        target: f64,
-    ) -> (Mesh, f64) {
+        full: &Coverage,
+    ) -> (Mesh, Coverage) {
         let all: f64 = self.elements.iter().map(|e| e.area).sum();
         let kept: f64 = self.elements[..keep].iter().map(|e| e.area).sum();
         let area_scale = if kept > 0.0 {
@@ -121,55 +121,58 @@ impl Aggregate {
             |s| self.assemble(surface, keep, s),
             area_scale,
             bounds,
-            target,
+            full,
         )
     }
 }
 
-/// Finds a scale `s` near `start` whose mesh `make(s)` covers `target`
-/// within [`COVERAGE_TOLERANCE`] (coverage grows with `s`): secant steps
-/// on the coverage, kept inside the bracket found so far (bisection when a
+/// Finds a scale `s` near `start` whose mesh `make(s)` covers what `full`
+/// covers, to within [`COVERAGE_TOLERANCE`] of a midrange ratio of 1 over
+/// the elevations ([`Coverage::midrange_ratio`]; coverage grows with `s`):
+/// secant steps kept inside the bracket found so far (bisection when a
 /// step leaves it), within `[start / 2, 2 start]`. Returns the closest
 /// mesh found and its coverage.
 pub fn calibrate(
     make: impl Fn(f32) -> Mesh,
     start: f32,
     bounds: (Vec3, Vec3),
-    target: f64,
-) -> (Mesh, f64) {
-    let mut best: Option<(Mesh, f64)> = None;
-    let (mut lo, mut hi) = ((start * 0.5, f64::NAN), (start * 2.0, f64::NAN));
+    full: &Coverage,
+) -> (Mesh, Coverage) {
+    let mut best: Option<(Mesh, Coverage, f64)> = None;
+    let (mut lo, mut hi) = (start * 0.5, start * 2.0);
     let mut prev: Option<(f32, f64)> = None;
     let mut s = start;
     for _ in 0..CALIBRATION_STEPS {
         let m = make(s);
-        let c = coverage(&m, bounds);
-        let miss = (c - target).abs();
-        if best.as_ref().is_none_or(|b| miss < (b.1 - target).abs()) {
-            best = Some((m, c));
+        let cov = coverage(&m, bounds);
+        let g = cov.midrange_ratio(full);
+        let miss = (g - 1.0).abs();
+        if best.as_ref().is_none_or(|b| miss < (b.2 - 1.0).abs()) {
+            best = Some((m, cov, g));
         }
-        if miss <= COVERAGE_TOLERANCE * target {
+        if miss <= COVERAGE_TOLERANCE {
             break;
         }
-        if c < target {
-            lo = (s, c);
+        if g < 1.0 {
+            lo = s;
         } else {
-            hi = (s, c);
+            hi = s;
         }
         // Secant through the last two points; the first step assumes
         // coverage grows as area, with the square of the scale.
         let next = match prev {
-            Some((s0, c0)) if c != c0 => s as f64 + (target - c) * (s - s0) as f64 / (c - c0),
-            _ => s as f64 * (target / c.max(1e-9)).sqrt(),
+            Some((s0, g0)) if g != g0 => s as f64 + (1.0 - g) * (s - s0) as f64 / (g - g0),
+            _ => s as f64 / g.max(1e-9).sqrt(),
         } as f32;
-        prev = Some((s, c));
-        s = if next > lo.0 && next < hi.0 {
+        prev = Some((s, g));
+        s = if next > lo && next < hi {
             next
         } else {
-            0.5 * (lo.0 + hi.0)
+            0.5 * (lo + hi)
         };
     }
-    best.expect("at least one step")
+    let (m, cov, _) = best.expect("at least one step");
+    (m, cov)
 }
 
 /// Rank of element `i` in the pruning order: a 64-bit mix of its index

@@ -1,7 +1,7 @@
 //! Building LOD chains: re-tessellating an L-system string coarser, or
 //! simplifying an imported mesh.
 
-use super::aggregate::{Aggregate, calibrate};
+use super::aggregate::{Aggregate, COVERAGE_TOLERANCE, calibrate};
 use super::coverage::coverage;
 use super::measure::{ClosestPoint, max_distance, sample_points};
 use super::simplify::{Simplifier, finite_error};
@@ -74,7 +74,7 @@ impl LodChain {
     /// within [`MAX_COVERAGE_ERROR`] ends the chain.
     fn from_aggregate(mesh: &Mesh, agg: &Aggregate, max_levels: usize) -> LodChain {
         let bounds = mesh.bounds().unwrap_or_default();
-        let cov0 = coverage(mesh, bounds);
+        let full = coverage(mesh, bounds);
         let mut levels = vec![LodLevel {
             mesh: mesh.clone(),
             error: 0.0,
@@ -101,12 +101,12 @@ impl LodChain {
             let room = target.saturating_sub(surface.triangles.len()) as f64;
             let keep = ((agg.elements.len() as f64 * room / elem_tris.max(1.0)).round() as usize)
                 .min(agg.elements.len());
-            let (level, cov) = agg.level(&surface, keep, bounds, cov0);
+            let (level, cov) = agg.level(&surface, keep, bounds, &full);
             let n = level.triangles.len();
             if n as f64 > ACCEPT.1 * prev as f64 || keep < MIN_KEPT_ELEMENTS {
                 break;
             }
-            let cov_err = ((cov - cov0).abs() / cov0.max(1e-9)) as f32;
+            let cov_err = cov.error_against(&full) as f32;
             if cov_err > MAX_COVERAGE_ERROR {
                 break;
             }
@@ -148,7 +148,7 @@ impl LodChain {
         let diag = m0.bounds().map_or(0.0, |(lo, hi)| (hi - lo).length());
         let w_max = max_segment_width(lsys, string);
         let bounds0 = m0.bounds().unwrap_or_default();
-        let cov0 = coverage(&m0, bounds0);
+        let full = coverage(&m0, bounds0);
         let mut levels = vec![LodLevel {
             mesh: m0,
             error: 0.0,
@@ -191,12 +191,13 @@ impl LodChain {
                 compensate_area(&mut mesh, &leaves, &leaf_area0);
                 // Equal area is not equal coverage (fewer, larger leaves
                 // overlap differently): measure it, and where it is off by
-                // more than half the tolerance, match it.
-                let rel = |c: f64| ((c - cov0).abs() / cov0.max(1e-9)) as f32;
-                cov_err = rel(coverage(&mesh, bounds0));
-                if cov_err > 0.5 * MAX_COVERAGE_ERROR {
-                    let (m, c) = calibrate(|f| scale_leaves(&mesh, &leaves, f), 1.0, bounds0, cov0);
-                    (mesh, cov_err) = (m, rel(c));
+                // more than the tolerance, match it.
+                let measured = coverage(&mesh, bounds0);
+                cov_err = measured.error_against(&full) as f32;
+                if (measured.midrange_ratio(&full) - 1.0).abs() > COVERAGE_TOLERANCE {
+                    let (m, c) =
+                        calibrate(|f| scale_leaves(&mesh, &leaves, f), 1.0, bounds0, &full);
+                    (mesh, cov_err) = (m, c.error_against(&full) as f32);
                 }
                 if cov_err > MAX_COVERAGE_ERROR {
                     break;

@@ -12,11 +12,11 @@ use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
 /// Rays per side of the grid cast per direction.
-const GRID: usize = 64;
+const GRID: usize = 48;
 
-/// View directions (unit, pointing from the viewer): 8 azimuths 15 degrees
-/// above the horizon (the views of a landscape), 4 at 50 degrees (the sun's
-/// and aerial views' elevations) and one from straight above.
+/// View directions (unit, pointing from the viewer): 8 azimuths 5 and 25
+/// degrees above the horizon (the views of a landscape), 8 at 55 degrees
+/// (the sun's and aerial views' elevations) and one from straight above.
 pub fn directions() -> Vec<Vec3> {
     let ring = |count: usize, elevation: f32, phase: f32| {
         (0..count).map(move |i| {
@@ -25,8 +25,9 @@ pub fn directions() -> Vec<Vec3> {
             -Vec3::new(ce * az.cos(), se, ce * az.sin())
         })
     };
-    ring(8, 15.0, 0.0)
-        .chain(ring(4, 50.0, 0.4))
+    ring(8, 5.0, 0.0)
+        .chain(ring(8, 25.0, 0.2))
+        .chain(ring(8, 55.0, 0.4))
         .chain(std::iter::once(Vec3::NEG_Y))
         .collect()
 }
@@ -34,10 +35,11 @@ pub fn directions() -> Vec<Vec3> {
 /// A mesh's coverage measured on a fixed grid of rays per direction, the
 /// grid spanning the bounding box `bounds` seen from that direction (pass
 /// the finest level's box so every level is measured on the same rays).
-/// Returns the mean over [`directions`] of the fraction of rays that hit.
-pub fn coverage(mesh: &Mesh, bounds: (Vec3, Vec3)) -> f64 {
+/// Returns the fraction of rays that hit per direction of [`directions`].
+pub fn coverage(mesh: &Mesh, bounds: (Vec3, Vec3)) -> Coverage {
+    let none = Coverage(vec![0.0; directions().len()]);
     if mesh.triangles.is_empty() {
-        return 0.0;
+        return none;
     }
     // A quick build: the BVH serves one measurement of 53,000 rays.
     let params = BvhBuildParams {
@@ -46,18 +48,74 @@ pub fn coverage(mesh: &Mesh, bounds: (Vec3, Vec3)) -> f64 {
     };
     let blas = Blas::build_with(&mesh.positions, &mesh.triangles, params);
     let Ok(inst) = Instance::new(&Affine3A::IDENTITY, 0) else {
-        return 0.0;
+        return none;
     };
     let scene = Scene::build(vec![blas], vec![inst], vec![]);
     let dirs = directions();
     // Collected in order and summed in order: the same value for any
     // thread count.
-    let per_direction: Vec<f64> = dirs
-        .par_iter()
-        .map(|&d| coverage_along(&scene, bounds, d))
-        .collect();
-    let total: f64 = per_direction.iter().sum();
-    total / dirs.len() as f64
+    Coverage(
+        dirs.par_iter()
+            .map(|&d| coverage_along(&scene, bounds, d))
+            .collect(),
+    )
+}
+
+/// Fractions of rays stopped, one per direction of [`directions`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Coverage(pub Vec<f64>);
+
+impl Coverage {
+    /// The mean over directions (summed in order: the same for any thread
+    /// count).
+    pub fn mean(&self) -> f64 {
+        self.0.iter().sum::<f64>() / self.0.len().max(1) as f64
+    }
+
+    /// Means over the rings of directions that differ only in azimuth (5,
+    /// 25 and 55 degrees up): what a forest of randomly turned instances
+    /// shows from each elevation.
+    pub fn by_elevation(&self) -> [f64; 3] {
+        let mean = |r: std::ops::Range<usize>| {
+            let n = r.len() as f64;
+            self.0.get(r).map_or(0.0, |v| v.iter().sum::<f64>() / n)
+        };
+        [mean(0..8), mean(8..16), mean(16..24)]
+    }
+
+    /// The middle of the range of this coverage's ratios to `full` over the
+    /// elevations: 1 where the largest excess and the largest shortfall are
+    /// equal, which is where [`Coverage::error_against`] is least for a
+    /// family of levels whose coverage grows at every elevation together.
+    pub fn midrange_ratio(&self, full: &Coverage) -> f64 {
+        let ratios = self
+            .by_elevation()
+            .into_iter()
+            .zip(full.by_elevation())
+            .filter(|&(_, f)| f > 0.0)
+            .map(|(c, f)| c / f);
+        let (lo, hi) = ratios.fold((f64::INFINITY, 0.0f64), |(lo, hi), r| {
+            (lo.min(r), hi.max(r))
+        });
+        if lo.is_finite() { 0.5 * (lo + hi) } else { 1.0 }
+    }
+
+    /// The largest relative difference from `full` over the elevations
+    /// ([`Coverage::by_elevation`]), the 55-degree ring's counted at half:
+    /// a landscape is seen from near the horizon, while what the steep ring
+    /// stands for (shadows cast by the sun, aerial views) is the sum of
+    /// many instances turned every way, and the limit is stated for the
+    /// views.
+    pub fn error_against(&self, full: &Coverage) -> f64 {
+        const WEIGHT: [f64; 3] = [1.0, 1.0, 0.5];
+        self.by_elevation()
+            .iter()
+            .zip(full.by_elevation())
+            .zip(WEIGHT)
+            .filter(|&((_, f), _)| f > 0.0)
+            .map(|((&c, f), w)| w * (c - f).abs() / f)
+            .fold(0.0, f64::max)
+    }
 }
 
 /// Fraction of a `GRID` x `GRID` grid of rays along `d` over the box's
@@ -128,7 +186,7 @@ mod tests {
         assert_eq!(edge, 0.0);
         // From any direction the square is a quarter of the flat box, whose
         // projection fits inside the grid's rectangle: at most a quarter.
-        let all = coverage(&mesh, bounds);
+        let all = coverage(&mesh, bounds).mean();
         assert!(all > 0.1 && all <= 0.25 + 2.0 / GRID as f64, "{all}");
     }
 }

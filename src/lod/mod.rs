@@ -68,8 +68,9 @@ use crate::geometry::Mesh;
 pub const MIN_TRIANGLES: usize = 64;
 
 /// A level whose coverage ([`coverage`](mod@coverage)) differs from the
-/// finest level's by more than this fraction is not offered to selection.
-pub const MAX_COVERAGE_ERROR: f32 = 0.01;
+/// finest level's by more than this fraction from any elevation is not
+/// offered to selection (the chain ends before it).
+pub const MAX_COVERAGE_ERROR: f32 = 0.02;
 
 /// An error building a LOD chain.
 #[derive(Debug, thiserror::Error)]
@@ -90,8 +91,8 @@ pub struct LodLevel {
 #[derive(Clone, Debug)]
 pub struct LodChain {
     pub levels: Vec<LodLevel>,
-    /// Per level, the relative difference of its coverage from the finest
-    /// level's (0 where nothing was pruned: connected meshes, grammar
+    /// Per level, the largest relative difference of its coverage from the
+    /// finest level's over the elevations (0 where nothing was pruned: connected meshes, grammar
     /// levels that keep every leaf).
     pub coverage_errors: Vec<f32>,
 }
