@@ -709,12 +709,14 @@ impl Parser {
         let text = content.trim().to_string();
         let b = content.as_bytes();
         // The arrow, outside parentheses: `-->` preferred over `->`.
+        // By character: a byte offset inside a multi-byte character is no
+        // place to slice at.
         let find_arrow = |pat: &str| {
             let mut depth = 0i32;
-            for i in 0..b.len() {
-                match b[i] {
-                    b'(' => depth += 1,
-                    b')' => depth -= 1,
+            for (i, c) in content.char_indices() {
+                match c {
+                    '(' => depth += 1,
+                    ')' => depth -= 1,
                     _ if depth == 0 && content[i..].starts_with(pat) => return Some(i),
                     _ => {}
                 }
@@ -1060,16 +1062,20 @@ impl Parser {
                 });
             }
         }
+        // A name `#ignore` or `#consider` lists but no string holds has
+        // no symbol, and nothing to ignore or keep.
         let mut ignore = vec![false; n];
         for name in &self.ignore {
-            ignore[self.map[name.as_str()] as usize] = true;
+            if let Some(&id) = self.map.get(name.as_str()) {
+                ignore[id as usize] = true;
+            }
         }
         if !self.consider.is_empty() {
             for (i, ig) in ignore.iter_mut().enumerate() {
                 let keep = self
                     .consider
                     .iter()
-                    .any(|c| self.map[c.as_str()] as usize == i);
+                    .any(|c| self.map.get(c.as_str()).is_some_and(|&id| id as usize == i));
                 *ig = !keep && i != sym::LBRACKET as usize && i != sym::RBRACKET as usize;
             }
         }
