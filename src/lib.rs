@@ -8,6 +8,7 @@ pub mod accel;
 pub mod bench;
 pub mod ecosystem;
 pub mod geometry;
+pub mod input;
 pub mod lod;
 pub mod lsystem;
 pub mod output;

@@ -82,23 +82,32 @@ pub fn parse_rays(bytes: &[u8]) -> Vec<[f32; 6]> {
         .collect()
 }
 
-/// Checks a ray file's size: a multiple of 24 bytes. Returns the ray count.
-pub fn check_ray_file(path: &Path) -> Result<u64, BenchError> {
+/// Checks a ray file before any work: a regular file's size must be a
+/// multiple of 24 bytes. Returns its ray count, or `None` for a pipe or a
+/// device, whose rays are counted as they are read ([`trace_file`]).
+pub fn check_ray_file(path: &Path) -> Result<Option<u64>, BenchError> {
     let meta = std::fs::metadata(path).map_err(|source| BenchError::Io {
         path: path.to_path_buf(),
         source,
     })?;
+    if !meta.is_file() {
+        return Ok(None);
+    }
     let len = meta.len();
     if len % RAY_BYTES != 0 {
-        return Err(BenchError::Invalid {
-            path: path.to_path_buf(),
-            message: format!(
-                "size {len} bytes is not a multiple of 24 (six little-endian f32 per ray); {} trailing bytes",
-                len % RAY_BYTES
-            ),
-        });
+        return Err(partial_ray(path, len));
     }
-    Ok(len / RAY_BYTES)
+    Ok(Some(len / RAY_BYTES))
+}
+
+fn partial_ray(path: &Path, len: u64) -> BenchError {
+    BenchError::Invalid {
+        path: path.to_path_buf(),
+        message: format!(
+            "size {len} bytes is not a multiple of 24 (six little-endian f32 per ray); {} trailing bytes",
+            len % RAY_BYTES
+        ),
+    }
 }
 
 /// A ray of the file, or None if it is invalid.
@@ -151,33 +160,61 @@ pub fn trace_rays(scene: &Scene, rays: &[[f32; 6]], mode: Mode) -> TraceOutput {
 }
 
 /// Reads a ray file in chunks of [`CHUNK_RAYS`] and traces each chunk, so
-/// memory holds one chunk of rays plus one `f32` per ray.
+/// memory holds one chunk of rays plus one `f32` per ray. The file is read
+/// to its end, so a pipe works too (at most [`crate::input::STREAM_LIMIT`]
+/// bytes of it); a trailing partial ray is an error.
 pub fn trace_file(scene: &Scene, path: &Path, mode: Mode) -> Result<TraceOutput, BenchError> {
-    let count = check_ray_file(path)?;
     let io = |source| BenchError::Io {
         path: path.to_path_buf(),
         source,
     };
-    let mut file = std::fs::File::open(path).map_err(io)?;
+    let file = std::fs::File::open(path).map_err(io)?;
+    let size = check_ray_file(path)?;
+    let limit = size.map_or(crate::input::STREAM_LIMIT, |n| n * RAY_BYTES);
+    let mut reader = file.take(limit + 1);
     let mut out = TraceOutput {
-        t: Vec::with_capacity(count as usize),
+        t: Vec::with_capacity(size.unwrap_or(0) as usize),
         ..TraceOutput::default()
     };
     let mut buf = vec![0u8; CHUNK_RAYS * RAY_BYTES as usize];
-    let mut left = count;
-    while left > 0 {
-        let n = (left as usize).min(CHUNK_RAYS);
-        let bytes = &mut buf[..n * RAY_BYTES as usize];
-        file.read_exact(bytes).map_err(io)?;
-        let rays = parse_rays(bytes);
+    let mut total = 0u64;
+    loop {
+        let n = fill(&mut reader, &mut buf).map_err(io)?;
+        total += n as u64;
+        if total > limit {
+            return Err(BenchError::Invalid {
+                path: path.to_path_buf(),
+                message: format!("more than {limit} bytes of rays"),
+            });
+        }
+        let rays = parse_rays(&buf[..n]);
         let part = trace_rays(scene, &rays, mode);
         out.t.extend_from_slice(&part.t);
         out.hits += part.hits;
         out.invalid += part.invalid;
         out.trace_time += part.trace_time;
-        left -= n as u64;
+        if n < buf.len() {
+            break;
+        }
+    }
+    if total % RAY_BYTES != 0 {
+        return Err(partial_ray(path, total));
     }
     Ok(out)
+}
+
+/// Reads until `buf` is full or the input ends; returns the bytes read.
+fn fill(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(n)
 }
 
 /// Writes one little-endian `f32` per ray, atomically.

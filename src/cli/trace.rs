@@ -31,7 +31,7 @@ pub struct TraceArgs {
 
 pub fn run(args: TraceArgs) -> Result<()> {
     // Cheap checks first: the ray file's size and the output folder.
-    let count = trace::check_ray_file(&args.rays)?;
+    trace::check_ray_file(&args.rays)?;
     if let Some(h) = &args.hits {
         super::check_outputs(&[h], &[&args.file, &args.rays])?;
     }
@@ -51,6 +51,7 @@ pub fn run(args: TraceArgs) -> Result<()> {
         let out = trace::trace_file(&world.accel, &args.rays, mode)?;
         Ok((out, build))
     })??;
+    let count = out.t.len();
     let secs = out.trace_time.as_secs_f64();
     println!(
         "rays {count}, {} {} ({:.4} of all), invalid (NaN/inf/zero direction, counted as misses) {}",

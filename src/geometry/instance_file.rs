@@ -107,15 +107,15 @@ fn valid_name(name: &str) -> bool {
     !name.is_empty() && !name.contains(|c: char| c.is_whitespace() || c == '#')
 }
 
-/// Reads a text or binary instance file (detected by the magic).
+/// Reads a text or binary instance file (detected by the magic), or a pipe
+/// (read to its end, see [`crate::input`]).
 pub fn read(path: &Path) -> Result<InstanceList, InstanceFileError> {
     let io = |source| InstanceFileError::Io {
         path: path.to_owned(),
         source,
     };
-    let file = File::open(path).map_err(io)?;
-    let len = file.metadata().map_err(io)?.len();
-    let mut r = BufReader::with_capacity(1 << 20, file);
+    let input = crate::input::open(path).map_err(io)?;
+    let (len, mut r) = (input.len, BufReader::with_capacity(1 << 20, input.reader));
     let head = r.fill_buf().map_err(io)?;
     if head.starts_with(MAGIC) {
         read_binary(path, r, len)

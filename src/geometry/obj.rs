@@ -13,11 +13,11 @@ use std::path::Path;
 
 /// Reads an OBJ file; also returns the `usemtl` names by slot.
 pub fn read_obj(path: &Path) -> Result<(Mesh, LoadReport, Vec<String>), MeshError> {
-    let file = std::fs::File::open(path).map_err(|source| MeshError::Io {
+    let input = crate::input::open(path).map_err(|source| MeshError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    read_obj_from(std::io::BufReader::new(file), path)
+    read_obj_from(input.reader, path)
 }
 
 pub fn read_obj_from<R: BufRead>(
@@ -33,6 +33,7 @@ pub fn read_obj_from<R: BufRead>(
     let mut mesh = Mesh::new();
     let mut report = LoadReport::default();
     let mut slots: Vec<String> = Vec::new();
+    let mut slot_of: HashMap<String, u16> = HashMap::new();
     let mut slot = 0u16;
     let mut uses_slots = false;
     let mut map: HashMap<(u32, u32, u32), u32> = HashMap::new();
@@ -86,11 +87,22 @@ pub fn read_obj_from<R: BufRead>(
             }
             "usemtl" => {
                 let name = words.next().unwrap_or("").to_string();
-                slot = match slots.iter().position(|s| *s == name) {
-                    Some(p) => p as u16,
+                slot = match slot_of.get(&name) {
+                    Some(&p) => p,
+                    None if slots.len() > u16::MAX as usize => {
+                        return Err(err(
+                            line_no,
+                            format!(
+                                "more than {} materials (usemtl names)",
+                                u16::MAX as usize + 1
+                            ),
+                        ));
+                    }
                     None => {
+                        let p = slots.len() as u16;
+                        slot_of.insert(name.clone(), p);
                         slots.push(name);
-                        (slots.len() - 1) as u16
+                        p
                     }
                 };
                 uses_slots = true;

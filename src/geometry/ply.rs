@@ -13,7 +13,7 @@
 
 use super::Mesh;
 use glam::{Vec2, Vec3};
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{BufRead, Read, Write};
 use std::path::{Path, PathBuf};
 
 /// An error reading or writing a mesh file.
@@ -100,226 +100,333 @@ struct Element {
     props: Vec<Property>,
 }
 
-/// Reads a PLY file.
+impl Element {
+    /// The fewest bytes one row can take (at least 1): a binary row's
+    /// scalars and list counts (lists may be empty), an ASCII row's values
+    /// with one separator each.
+    fn min_bytes(&self, format: Format) -> u64 {
+        let bytes: usize = match format {
+            Format::Ascii => (2 * self.props.len()).saturating_sub(1),
+            _ => self
+                .props
+                .iter()
+                .map(|p| p.list.unwrap_or(p.ty).size())
+                .sum(),
+        };
+        bytes.max(1) as u64
+    }
+}
+
+/// The header: format, elements, and where it ends.
+struct Header {
+    format: Format,
+    elements: Vec<Element>,
+    /// Lines, up to and including `end_header`.
+    lines: usize,
+    /// Bytes, up to and including `end_header`'s line break.
+    bytes: u64,
+}
+
+/// Reads a PLY file (or a pipe, see [`crate::input`]).
 pub fn read_ply(path: &Path) -> Result<(Mesh, LoadReport), MeshError> {
-    let file = std::fs::File::open(path).map_err(|source| MeshError::Io {
+    let input = crate::input::open(path).map_err(|source| MeshError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    read_ply_from(BufReader::new(file), path)
+    read_ply_from(input.reader, input.len, path)
 }
 
-/// Reads PLY data from `reader`; `path` is only used in messages.
+/// Reads `len` bytes of PLY data from `reader`; `path` is only used in
+/// messages. The header's element counts are checked against `len` before
+/// anything is reserved.
 pub fn read_ply_from<R: BufRead>(
     mut reader: R,
+    len: u64,
     path: &Path,
 ) -> Result<(Mesh, LoadReport), MeshError> {
+    let header = read_header(&mut reader, path)?;
+    let mut left = len.saturating_sub(header.bytes);
+    for el in &header.elements {
+        let each = el.min_bytes(header.format);
+        crate::input::check_count(el.count as u64, each, left).map_err(|m| MeshError::Parse {
+            path: path.to_path_buf(),
+            line: header.lines,
+            message: format!("element {:?} {m}", el.name),
+        })?;
+        left -= el.count as u64 * each;
+    }
+    let mut source = match header.format {
+        Format::Ascii => Source::Ascii {
+            reader: Box::new(reader),
+            line: String::new(),
+            pos: 0,
+            line_no: header.lines,
+        },
+        _ => Source::Binary {
+            reader: Box::new(reader),
+            big_endian: header.format == Format::BinaryBe,
+            element: 0,
+        },
+    };
+    let mut mesh = Mesh::new();
+    let mut report = LoadReport::default();
+    for el in &header.elements {
+        read_element(&mut source, el, &mut mesh, &mut report).map_err(|m| source.error(path, m))?;
+    }
+    Ok((mesh, report))
+}
+
+fn read_header(reader: &mut impl BufRead, path: &Path) -> Result<Header, MeshError> {
     let err = |line: usize, message: String| MeshError::Parse {
         path: path.to_path_buf(),
         line,
         message,
     };
-    let io = |source| MeshError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-
-    // --- Header ---
-    let mut line_no = 0usize;
+    let (mut lines, mut bytes) = (0usize, 0u64);
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
-    let mut buf = String::new();
+    let mut buf = Vec::new();
     loop {
         buf.clear();
-        if reader.read_line(&mut buf).map_err(io)? == 0 {
-            return Err(err(line_no, "unexpected end of file in the header".into()));
+        let n = reader
+            .read_until(b'\n', &mut buf)
+            .map_err(|source| MeshError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        if n == 0 {
+            return Err(err(lines, "unexpected end of file in the header".into()));
         }
-        line_no += 1;
-        let line = buf.trim();
-        if line_no == 1 {
+        lines += 1;
+        bytes += n as u64;
+        let text = String::from_utf8_lossy(&buf);
+        let line = text.trim();
+        if lines == 1 {
             if line != "ply" {
                 return Err(err(1, format!("not a PLY file (first line is {line:?})")));
             }
             continue;
         }
-        let mut words = line.split_whitespace();
-        match words.next() {
-            Some("format") => {
-                format = Some(match words.next() {
-                    Some("ascii") => Format::Ascii,
-                    Some("binary_little_endian") => Format::BinaryLe,
-                    Some("binary_big_endian") => Format::BinaryBe,
-                    other => return Err(err(line_no, format!("unknown format {other:?}"))),
-                })
-            }
-            Some("element") => {
-                let name = words.next().unwrap_or("").to_string();
-                let count = words
-                    .next()
-                    .and_then(|c| c.parse().ok())
-                    .ok_or_else(|| err(line_no, format!("element {name:?} has no valid count")))?;
-                elements.push(Element {
-                    name,
-                    count,
-                    props: Vec::new(),
-                });
-            }
-            Some("property") => {
-                let el = elements
-                    .last_mut()
-                    .ok_or_else(|| err(line_no, "property before any element".into()))?;
-                let w: Vec<&str> = words.collect();
-                let prop = if w.first() == Some(&"list") {
-                    if w.len() != 4 {
-                        return Err(err(line_no, format!("malformed list property {line:?}")));
-                    }
-                    let count = Scalar::parse(w[1])
-                        .ok_or_else(|| err(line_no, format!("unknown type {:?}", w[1])))?;
-                    let ty = Scalar::parse(w[2])
-                        .ok_or_else(|| err(line_no, format!("unknown type {:?}", w[2])))?;
-                    Property {
-                        name: w[3].to_string(),
-                        list: Some(count),
-                        ty,
-                    }
-                } else {
-                    if w.len() != 2 {
-                        return Err(err(line_no, format!("malformed property {line:?}")));
-                    }
-                    let ty = Scalar::parse(w[0])
-                        .ok_or_else(|| err(line_no, format!("unknown type {:?}", w[0])))?;
-                    Property {
-                        name: w[1].to_string(),
-                        list: None,
-                        ty,
-                    }
-                };
-                el.props.push(prop);
-            }
-            Some("end_header") => break,
-            Some("comment") | Some("obj_info") | None => {}
-            Some(other) => return Err(err(line_no, format!("unknown header keyword {other:?}"))),
+        match header_line(line, &mut format, &mut elements) {
+            Ok(true) => break,
+            Ok(false) => {}
+            Err(m) => return Err(err(lines, m)),
         }
     }
-    let format = format.ok_or_else(|| err(line_no, "header has no format line".into()))?;
+    let format = format.ok_or_else(|| err(lines, "header has no format line".into()))?;
+    Ok(Header {
+        format,
+        elements,
+        lines,
+        bytes,
+    })
+}
 
-    // --- Body ---
-    let mut mesh = Mesh::new();
-    let mut report = LoadReport::default();
-    let mut source = match format {
-        Format::Ascii => Source::Ascii {
-            reader: Box::new(reader),
-            line: String::new(),
-            pos: 0,
-            line_no,
-        },
-        _ => Source::Binary {
-            reader: Box::new(reader),
-            big_endian: format == Format::BinaryBe,
-            element: 0,
-        },
-    };
-    let mut polygon: Vec<u32> = Vec::new();
-    for el in &elements {
-        let is_vertex = el.name == "vertex";
-        let is_face = el.name == "face";
+/// One header line; true at `end_header`.
+fn header_line(
+    line: &str,
+    format: &mut Option<Format>,
+    elements: &mut Vec<Element>,
+) -> Result<bool, String> {
+    let mut words = line.split_whitespace();
+    match words.next() {
+        Some("format") => {
+            *format = Some(match words.next() {
+                Some("ascii") => Format::Ascii,
+                Some("binary_little_endian") => Format::BinaryLe,
+                Some("binary_big_endian") => Format::BinaryBe,
+                other => return Err(format!("unknown format {other:?}")),
+            })
+        }
+        Some("element") => {
+            let name = words.next().unwrap_or("").to_string();
+            let count = words
+                .next()
+                .and_then(|c| c.parse().ok())
+                .ok_or_else(|| format!("element {name:?} has no valid count"))?;
+            elements.push(Element {
+                name,
+                count,
+                props: Vec::new(),
+            });
+        }
+        Some("property") => {
+            let el = elements
+                .last_mut()
+                .ok_or_else(|| "property before any element".to_string())?;
+            el.props.push(property(&words.collect::<Vec<_>>(), line)?);
+        }
+        Some("end_header") => return Ok(true),
+        Some("comment") | Some("obj_info") | None => {}
+        Some(other) => return Err(format!("unknown header keyword {other:?}")),
+    }
+    Ok(false)
+}
+
+/// A `property` line's words after the keyword.
+fn property(w: &[&str], line: &str) -> Result<Property, String> {
+    let ty = |s: &str| Scalar::parse(s).ok_or_else(|| format!("unknown type {s:?}"));
+    match w {
+        ["list", count, t, name] => Ok(Property {
+            name: name.to_string(),
+            list: Some(ty(count)?),
+            ty: ty(t)?,
+        }),
+        ["list", ..] => Err(format!("malformed list property {line:?}")),
+        [t, name] => Ok(Property {
+            name: name.to_string(),
+            list: None,
+            ty: ty(t)?,
+        }),
+        _ => Err(format!("malformed property {line:?}")),
+    }
+}
+
+/// Where an element's recognised properties are.
+struct Layout {
+    position: Option<[usize; 3]>,
+    normal: Option<[usize; 3]>,
+    uv: Option<[usize; 2]>,
+    indices: Option<usize>,
+    material: Option<usize>,
+}
+
+impl Layout {
+    fn of(el: &Element) -> Layout {
         let find = |names: &[&str]| {
             el.props
                 .iter()
-                .position(|p| names.contains(&p.name.as_str()))
+                .position(|p| p.list.is_none() && names.contains(&p.name.as_str()))
         };
-        let (px, py, pz) = (find(&["x"]), find(&["y"]), find(&["z"]));
-        let (nx, ny, nz) = (find(&["nx"]), find(&["ny"]), find(&["nz"]));
-        let (pu, pv) = (
-            find(&["u", "s", "texture_u", "texture_s"]),
-            find(&["v", "t", "texture_v", "texture_t"]),
-        );
-        let pidx = find(&["vertex_indices", "vertex_index"]);
-        let pmat = find(&["material", "slot", "material_index"]);
+        let three = |a, b, c| Some([find(a)?, find(b)?, find(c)?]);
+        Layout {
+            position: three(&["x"], &["y"], &["z"]),
+            normal: three(&["nx"], &["ny"], &["nz"]),
+            uv: find(&["u", "s", "texture_u", "texture_s"])
+                .zip(find(&["v", "t", "texture_v", "texture_t"]))
+                .map(|(u, v)| [u, v]),
+            indices: el.props.iter().position(|p| {
+                p.list.is_some() && ["vertex_indices", "vertex_index"].contains(&p.name.as_str())
+            }),
+            material: find(&["material", "slot", "material_index"]),
+        }
+    }
+}
+
+/// Reads every row of `el` into `mesh`.
+fn read_element(
+    source: &mut Source,
+    el: &Element,
+    mesh: &mut Mesh,
+    report: &mut LoadReport,
+) -> Result<(), String> {
+    let layout = Layout::of(el);
+    let (is_vertex, is_face) = (el.name == "vertex", el.name == "face");
+    if is_vertex {
+        if layout.position.is_none() {
+            return Err("vertex element lacks x, y or z".into());
+        }
+        mesh.positions.reserve(el.count);
+    }
+    if is_face && layout.indices.is_none() {
+        return Err("face element lacks vertex_indices".into());
+    }
+    let mut vals = vec![0f64; el.props.len()];
+    let mut polygon: Vec<u32> = Vec::new();
+    for index in 0..el.count {
+        source.start_element(index, &el.name)?;
+        read_row(source, el, &layout, &mut vals, &mut polygon)?;
+        source.end_element(&el.name)?;
         if is_vertex {
-            if px.is_none() || py.is_none() || pz.is_none() {
-                return Err(err(line_no, "vertex element lacks x, y or z".into()));
-            }
-            mesh.positions.reserve(el.count);
+            push_vertex(mesh, &layout, &vals, index)?;
+        } else if is_face {
+            let slot = layout
+                .material
+                .map(|m| vals[m].clamp(0.0, u16::MAX as f64) as u16);
+            push_face(mesh, report, &polygon, slot, index)?;
         }
-        let has_n = is_vertex && nx.is_some() && ny.is_some() && nz.is_some();
-        let has_uv = is_vertex && pu.is_some() && pv.is_some();
-        if is_face && pidx.is_none() {
-            return Err(err(line_no, "face element lacks vertex_indices".into()));
+    }
+    Ok(())
+}
+
+/// One row: scalars into `vals`, the index list into `polygon`.
+fn read_row(
+    source: &mut Source,
+    el: &Element,
+    layout: &Layout,
+    vals: &mut [f64],
+    polygon: &mut Vec<u32>,
+) -> Result<(), String> {
+    polygon.clear();
+    for (pi, prop) in el.props.iter().enumerate() {
+        let Some(count_ty) = prop.list else {
+            vals[pi] = source.read(prop.ty)?;
+            continue;
+        };
+        let n = source.read(count_ty)?;
+        if !(0.0..=1e6).contains(&n) || n.fract() != 0.0 {
+            return Err(format!("list length {n} out of range"));
         }
-        let mut vals = [0f64; 16];
-        for index in 0..el.count {
-            source.start_element(index);
-            polygon.clear();
-            let mut slot = 0u16;
-            for (pi, prop) in el.props.iter().enumerate() {
-                if let Some(count_ty) = prop.list {
-                    let n = source.read(count_ty).map_err(|m| source.error(path, m))?;
-                    if !(0.0..=1e6).contains(&n) {
-                        return Err(source.error(path, format!("list length {n} out of range")));
-                    }
-                    for _ in 0..n as usize {
-                        let v = source.read(prop.ty).map_err(|m| source.error(path, m))?;
-                        if Some(pi) == pidx {
-                            polygon.push(v as u32);
-                            if v < 0.0 || v as usize >= mesh.positions.len() {
-                                return Err(source.error(
-                                    path,
-                                    format!(
-                                        "face {index} uses vertex {v}, but there are {} vertices",
-                                        mesh.positions.len()
-                                    ),
-                                ));
-                            }
-                        }
-                    }
-                } else {
-                    let v = source.read(prop.ty).map_err(|m| source.error(path, m))?;
-                    if pi < vals.len() {
-                        vals[pi] = v;
-                    }
-                    if Some(pi) == pmat {
-                        slot = v.clamp(0.0, u16::MAX as f64) as u16;
-                    }
+        for _ in 0..n as usize {
+            let v = source.read(prop.ty)?;
+            if Some(pi) == layout.indices {
+                if !(v >= 0.0 && v.fract() == 0.0 && v <= u32::MAX as f64) {
+                    return Err(format!("vertex index {v} is not a whole number >= 0"));
                 }
-            }
-            if is_vertex {
-                let get = |i: Option<usize>| vals[i.unwrap()] as f32;
-                let p = Vec3::new(get(px), get(py), get(pz));
-                if !p.is_finite() {
-                    return Err(source.error(
-                        path,
-                        format!("vertex {index} has a non-finite coordinate {p}"),
-                    ));
-                }
-                mesh.positions.push(p);
-                if has_n {
-                    let n = Vec3::new(get(nx), get(ny), get(nz));
-                    mesh.normals.push(if n.is_finite() {
-                        n.normalize_or_zero()
-                    } else {
-                        Vec3::ZERO
-                    });
-                }
-                if has_uv {
-                    mesh.uvs.push(Vec2::new(get(pu), get(pv)));
-                }
-            } else if is_face {
-                for k in 1..polygon.len().saturating_sub(1) {
-                    let tri = [polygon[0], polygon[k], polygon[k + 1]];
-                    if is_degenerate(&mesh.positions, tri) {
-                        report.degenerate += 1;
-                        continue;
-                    }
-                    mesh.triangles.push(tri);
-                    if pmat.is_some() {
-                        mesh.material_slots.push(slot);
-                    }
-                }
+                polygon.push(v as u32);
             }
         }
     }
-    Ok((mesh, report))
+    Ok(())
+}
+
+fn push_vertex(mesh: &mut Mesh, layout: &Layout, vals: &[f64], index: usize) -> Result<(), String> {
+    let v3 = |[a, b, c]: [usize; 3]| Vec3::new(vals[a] as f32, vals[b] as f32, vals[c] as f32);
+    let p = v3(layout.position.expect("checked in read_element"));
+    if !p.is_finite() {
+        return Err(format!("vertex {index} has a non-finite coordinate {p}"));
+    }
+    mesh.positions.push(p);
+    if let Some(n) = layout.normal {
+        let n = v3(n);
+        mesh.normals.push(if n.is_finite() {
+            n.normalize_or_zero()
+        } else {
+            Vec3::ZERO
+        });
+    }
+    if let Some([u, v]) = layout.uv {
+        mesh.uvs.push(Vec2::new(vals[u] as f32, vals[v] as f32));
+    }
+    Ok(())
+}
+
+/// A polygon as a fan of triangles; zero-area ones are counted, not kept.
+fn push_face(
+    mesh: &mut Mesh,
+    report: &mut LoadReport,
+    polygon: &[u32],
+    slot: Option<u16>,
+    index: usize,
+) -> Result<(), String> {
+    let n = mesh.positions.len();
+    if let Some(&v) = polygon.iter().find(|&&v| v as usize >= n) {
+        return Err(format!(
+            "face {index} uses vertex {v}, but there are {n} vertices"
+        ));
+    }
+    for k in 1..polygon.len().saturating_sub(1) {
+        let tri = [polygon[0], polygon[k], polygon[k + 1]];
+        if is_degenerate(&mesh.positions, tri) {
+            report.degenerate += 1;
+            continue;
+        }
+        mesh.triangles.push(tri);
+        if let Some(s) = slot {
+            mesh.material_slots.push(s);
+        }
+    }
+    Ok(())
 }
 
 /// True for a triangle with repeated indices or zero area.
@@ -335,7 +442,7 @@ pub fn is_degenerate(positions: &[Vec3], [a, b, c]: [u32; 3]) -> bool {
     (pb - pa).cross(pc - pa).length_squared() == 0.0
 }
 
-/// The body of a PLY file, as ASCII tokens or binary scalars.
+/// The body of a PLY file, as ASCII rows of tokens or binary scalars.
 enum Source<'a> {
     Ascii {
         reader: Box<dyn BufRead + 'a>,
@@ -351,20 +458,48 @@ enum Source<'a> {
 }
 
 impl Source<'_> {
-    fn start_element(&mut self, index: usize) {
-        if let Source::Binary { element, .. } = self {
-            *element = index;
+    /// Starts row `index`: an ASCII row is the next line that is not blank.
+    fn start_element(&mut self, index: usize, name: &str) -> Result<(), String> {
+        match self {
+            Source::Binary { element, .. } => *element = index,
+            Source::Ascii {
+                reader,
+                line,
+                pos,
+                line_no,
+            } => loop {
+                line.clear();
+                *pos = 0;
+                if reader.read_line(line).map_err(|e| e.to_string())? == 0 {
+                    return Err(format!(
+                        "unexpected end of file: {name} row {index} is missing"
+                    ));
+                }
+                *line_no += 1;
+                if !line.trim().is_empty() {
+                    return Ok(());
+                }
+            },
+        }
+        Ok(())
+    }
+
+    /// Ends a row: an ASCII line must hold no more values.
+    fn end_element(&mut self, name: &str) -> Result<(), String> {
+        match self {
+            Source::Ascii { line, pos, .. } if !line[*pos..].trim().is_empty() => Err(format!(
+                "more values on the line than the header declares for a {name} row"
+            )),
+            _ => Ok(()),
         }
     }
 
     fn error(&self, path: &Path, message: String) -> MeshError {
-        let line = match self {
-            Source::Ascii { line_no, .. } => *line_no,
-            Source::Binary { element, .. } => *element,
-        };
-        let message = match self {
-            Source::Ascii { .. } => message,
-            Source::Binary { .. } => format!("binary element {line}: {message}"),
+        let (line, message) = match self {
+            Source::Ascii { line_no, .. } => (*line_no, message),
+            Source::Binary { element, .. } => {
+                (*element, format!("binary element {element}: {message}"))
+            }
         };
         MeshError::Parse {
             path: path.to_path_buf(),
@@ -375,32 +510,21 @@ impl Source<'_> {
 
     fn read(&mut self, ty: Scalar) -> Result<f64, String> {
         match self {
-            Source::Ascii {
-                reader,
-                line,
-                pos,
-                line_no,
-            } => loop {
+            Source::Ascii { line, pos, .. } => {
                 let rest = &line[*pos..];
                 let trimmed = rest.trim_start();
-                if !trimmed.is_empty() {
-                    let start = *pos + (rest.len() - trimmed.len());
-                    let end = trimmed
-                        .find(char::is_whitespace)
-                        .map_or(line.len(), |e| start + e);
-                    let tok = &line[start..end];
-                    *pos = end;
-                    return tok
-                        .parse::<f64>()
-                        .map_err(|_| format!("{tok:?} is not a number"));
+                if trimmed.is_empty() {
+                    return Err("fewer values on the line than the header declares".into());
                 }
-                line.clear();
-                *pos = 0;
-                if reader.read_line(line).map_err(|e| e.to_string())? == 0 {
-                    return Err("unexpected end of file".into());
-                }
-                *line_no += 1;
-            },
+                let start = *pos + (rest.len() - trimmed.len());
+                let end = trimmed
+                    .find(char::is_whitespace)
+                    .map_or(line.len(), |e| start + e);
+                let tok = &line[start..end];
+                *pos = end;
+                tok.parse::<f64>()
+                    .map_err(|_| format!("{tok:?} is not a number"))
+            }
             Source::Binary {
                 reader, big_endian, ..
             } => {
@@ -412,18 +536,23 @@ impl Source<'_> {
                 if *big_endian {
                     b[..n].reverse();
                 }
-                Ok(match ty {
-                    Scalar::I8 => b[0] as i8 as f64,
-                    Scalar::U8 => b[0] as f64,
-                    Scalar::I16 => i16::from_le_bytes([b[0], b[1]]) as f64,
-                    Scalar::U16 => u16::from_le_bytes([b[0], b[1]]) as f64,
-                    Scalar::I32 => i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-                    Scalar::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-                    Scalar::F32 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-                    Scalar::F64 => f64::from_le_bytes(b),
-                })
+                Ok(decode(ty, b))
             }
         }
+    }
+}
+
+/// A little-endian scalar's value.
+fn decode(ty: Scalar, b: [u8; 8]) -> f64 {
+    match ty {
+        Scalar::I8 => b[0] as i8 as f64,
+        Scalar::U8 => b[0] as f64,
+        Scalar::I16 => i16::from_le_bytes([b[0], b[1]]) as f64,
+        Scalar::U16 => u16::from_le_bytes([b[0], b[1]]) as f64,
+        Scalar::I32 => i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+        Scalar::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+        Scalar::F32 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+        Scalar::F64 => f64::from_le_bytes(b),
     }
 }
 
@@ -495,10 +624,7 @@ mod tests {
     use super::*;
 
     fn parse(text: &str) -> Result<(Mesh, LoadReport), MeshError> {
-        read_ply_from(
-            std::io::Cursor::new(text.as_bytes().to_vec()),
-            Path::new("test.ply"),
-        )
+        read_ply_from(text.as_bytes(), text.len() as u64, Path::new("test.ply"))
     }
 
     const QUAD: &str = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n\
@@ -520,7 +646,7 @@ mod tests {
         m.material_slots = vec![1, 2];
         let mut bytes = Vec::new();
         write_ply_to(&mut bytes, &m).unwrap();
-        let (back, _) = read_ply_from(std::io::Cursor::new(bytes), Path::new("x.ply")).unwrap();
+        let (back, _) = read_ply_from(&bytes[..], bytes.len() as u64, Path::new("x.ply")).unwrap();
         assert_eq!(back, m);
     }
 
@@ -552,7 +678,7 @@ mod tests {
         let mut bytes = Vec::new();
         write_ply_to(&mut bytes, &m).unwrap();
         bytes.truncate(bytes.len() - 3);
-        let e = read_ply_from(std::io::Cursor::new(bytes), Path::new("x.ply")).unwrap_err();
+        let e = read_ply_from(&bytes[..], bytes.len() as u64, Path::new("x.ply")).unwrap_err();
         assert!(e.to_string().contains("truncated"), "{e}");
     }
 }

@@ -110,6 +110,17 @@ pub enum Error {
         limit: u64,
     },
     #[error(
+        "{}: derivation step {step}: context matching walked over {walked} modules, over the \
+         limit of {WORK_PER_MODULE_LIMIT} x the module limit; contexts are too far apart \
+         (`#ignore`d runs or long branches between a module and its context)",
+        file.display()
+    )]
+    TooFarContexts {
+        file: PathBuf,
+        step: u32,
+        walked: u64,
+    },
+    #[error(
         "{}:{line}: production `{production}`: {message} at derivation step {step}, module {module}",
         file.display()
     )]
@@ -280,7 +291,7 @@ impl LSystem {
     /// Reads and parses a grammar file.
     pub fn parse_file(path: impl AsRef<Path>) -> Result<LSystem, Error> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        let text = crate::input::read_to_string(path).map_err(|source| Error::Io {
             file: path.to_path_buf(),
             source,
         })?;

@@ -72,25 +72,72 @@ pub fn write_exr(path: &Path, layers: &ExrLayers) -> std::result::Result<(), Out
     })
 }
 
-/// Reads the R, G, B channels of the first layer of an EXR file (used by
-/// tests and by image comparisons).
+/// Most pixels [`read_exr_rgb`] accepts (2^27, e.g. 16384 x 8192): the
+/// pixels are allocated from the header's size.
+pub const MAX_READ_PIXELS: usize = 1 << 27;
+
+/// Pixels per byte of file [`read_exr_rgb`] accepts beyond the first 2^22:
+/// above what EXR's compressions reach (deflate stops near 1032:1 of the
+/// raw bytes, and a pixel takes at least 6), so a small file cannot claim
+/// a huge image.
+pub const MAX_PIXELS_PER_BYTE: usize = 1024;
+
+/// Checks an EXR file's header before its pixels are read: every layer's
+/// size against the file's (see [`read_exr_rgb`]). For readers that let
+/// the `exr` crate allocate from the header.
+pub fn check_exr_file(path: &Path) -> std::result::Result<(), String> {
+    let bytes = crate::input::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    check_header(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn check_header(bytes: &[u8]) -> std::result::Result<(), String> {
+    let meta = exr::meta::MetaData::read_from_buffered(bytes, false).map_err(|e| e.to_string())?;
+    for h in &meta.headers {
+        check_pixels(h.layer_size.width(), h.layer_size.height(), bytes.len())?;
+    }
+    Ok(())
+}
+
+/// Fails when `w x h` pixels is more than a file of `len` bytes can hold.
+fn check_pixels(w: usize, h: usize, len: usize) -> std::result::Result<(), String> {
+    let limit = MAX_READ_PIXELS.min((1 << 22) + len.saturating_mul(MAX_PIXELS_PER_BYTE));
+    match w.checked_mul(h) {
+        Some(n) if n <= limit => Ok(()),
+        _ => Err(format!(
+            "{w}x{h} pixels is more than the limit of {limit} for a file of {len} bytes"
+        )),
+    }
+}
+
+/// Reads the R, G, B channels of the first layer of an EXR file or pipe
+/// (used by tests and by image comparisons). The header's size is checked
+/// against the file's size and [`MAX_READ_PIXELS`] before any pixel is
+/// allocated.
 pub fn read_exr_rgb(path: &Path) -> std::result::Result<(usize, usize, Vec<Vec3>), String> {
-    let image = read_first_rgba_layer_from_file(
-        path,
-        |res, _| {
-            (
-                res.width(),
-                res.height(),
-                vec![Vec3::ZERO; res.width() * res.height()],
-            )
-        },
-        |(w, _, px): &mut (usize, usize, Vec<Vec3>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-            px[pos.y() * *w + pos.x()] = Vec3::new(r, g, b);
-        },
-    )
-    .map_err(|e| format!("{}: {e}", path.display()))?;
-    let (w, h, px) = image.layer_data.channel_data.pixels;
-    Ok((w, h, px))
+    let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let bytes = crate::input::read(path).map_err(|e| fail(&e))?;
+    check_header(&bytes).map_err(|e| fail(&e))?;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgba_channels(
+            |res, _| {
+                let (w, h) = (res.width(), res.height());
+                (w, h, vec![Vec3::ZERO; w * h])
+            },
+            |(w, _, px): &mut (usize, usize, Vec<Vec3>),
+             pos,
+             (r, g, b, _a): (f32, f32, f32, f32)| {
+                if let Some(p) = px.get_mut(pos.y() * *w + pos.x()) {
+                    *p = Vec3::new(r, g, b);
+                }
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(std::io::Cursor::new(bytes))
+        .map_err(|e| fail(&e))?;
+    Ok(image.layer_data.channel_data.pixels)
 }
 
 #[cfg(test)]
