@@ -666,6 +666,46 @@ fn slow_growth_over_many_steps_stops_at_the_work_limit() {
     }
 }
 
+/// Issue 22 (found by the fuzz harness): `#ignore` or `#consider` of a
+/// name no string holds is no panic.
+#[test]
+fn r22_ignore_of_an_unused_name() {
+    for d in ["#ignore derivation length: 5", "#consider Q R"] {
+        let l = parse(&format!(
+            "{d}\nAxiom: F\nproduction:\nF < F --> FF\nendlsystem\n"
+        ));
+        assert_eq!(l.derive(Some(1), 0).unwrap().len(), 1);
+    }
+}
+
+/// Issue 22: with `#ignore`d runs between a module and its context, every
+/// module walks over all the modules before it (quadratic time in one
+/// step): the walking counts as work and stops at the same limit.
+#[test]
+fn r22_far_contexts_stop_at_the_work_limit() {
+    let axiom = format!("A{}", "FB".repeat(5000));
+    let text = format!("#ignore F B\nAxiom: {axiom}\nproduction:\nA < B --> B\nendlsystem\n");
+    let mut l = parse(&text);
+    l.module_limit = 20_000;
+    match l.derive(Some(1), 0).unwrap_err() {
+        Error::TooFarContexts { step, walked, .. } => {
+            assert_eq!(step, 1);
+            assert!(walked > 20 * 20_000, "{walked}");
+        }
+        other => panic!("{other}"),
+    }
+    // The interpretation's passes share the same bound.
+    let text = text.replace("production:", "interpretation:");
+    let mut l = parse(&text);
+    l.module_limit = 20_000;
+    let s = l.derive(Some(1), 0).unwrap();
+    let e = l.interpretation(&s).unwrap_err();
+    assert!(matches!(e, Error::TooFarContexts { .. }), "{e}");
+    // Near contexts are unaffected.
+    l.module_limit = 1 << 30;
+    assert!(l.interpretation(&s).is_ok());
+}
+
 /// A grammar under the module limit whose mesh would be huge stops at the
 /// triangle limit, naming the module (2^17 segments of 64 sides each turn
 /// at 90 degrees, so none merge: 2^24 triangles).

@@ -23,7 +23,7 @@ use super::expr::{EvalError, ModuleRng};
 use super::parse::{PatMod, Production, RuleSet, sym};
 use super::{Error, LSystem, ModuleString};
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 /// Default module-count limit of a derivation.
 pub const DEFAULT_MODULE_LIMIT: usize = 50_000_000;
@@ -89,7 +89,16 @@ impl LSystem {
                     limit: work_limit,
                 });
             }
-            self.rewrite(&self.rules, &cur, &mut next, step, seed, &mut scratch)?;
+            let budget = work_limit - rewritten;
+            rewritten += self.rewrite(
+                &self.rules,
+                &cur,
+                &mut next,
+                step,
+                seed,
+                &mut scratch,
+                budget,
+            )?;
             if self.has_cut {
                 apply_cut(&mut next);
             }
@@ -110,18 +119,29 @@ impl LSystem {
         let mut out = ModuleString::new(self.names.clone());
         out.seed = s.seed;
         let mut scratch = Scratch::default();
-        self.rewrite(&self.interp, s, &mut out, u32::MAX, s.seed, &mut scratch)?;
+        // The passes share one budget of context-walking work.
+        let mut budget = self.module_limit as u64 * WORK_PER_MODULE_LIMIT;
+        budget -= self.rewrite(
+            &self.interp,
+            s,
+            &mut out,
+            u32::MAX,
+            s.seed,
+            &mut scratch,
+            budget,
+        )?;
         let mut prev = ModuleString::new(self.names.clone());
         prev.seed = s.seed;
         for pass in 1..self.interp_depth {
             std::mem::swap(&mut prev, &mut out);
-            self.rewrite(
+            budget -= self.rewrite(
                 &self.interp,
                 &prev,
                 &mut out,
                 u32::MAX - pass,
                 s.seed,
                 &mut scratch,
+                budget,
             )?;
             if out == prev {
                 break;
@@ -130,6 +150,11 @@ impl LSystem {
         Ok(Some(out))
     }
 
+    /// One step: `src` rewritten into `dst`. Returns the modules the
+    /// context matching walked over, failing when they pass `budget` (with
+    /// `#ignore` or long branches a context can be far away, and walking to
+    /// it for every module takes quadratic time).
+    #[allow(clippy::too_many_arguments)]
     fn rewrite(
         &self,
         rules: &RuleSet,
@@ -138,7 +163,8 @@ impl LSystem {
         step: u32,
         seed: u64,
         scratch: &mut Scratch,
-    ) -> Result<(), Error> {
+        budget: u64,
+    ) -> Result<u64, Error> {
         if rules.has_context {
             match_brackets(&src.syms, &mut scratch.brackets, &mut scratch.stack);
         }
@@ -155,16 +181,20 @@ impl LSystem {
         dst.clear();
         if n < PARALLEL_MIN {
             let mut vars = [0f32; 64];
+            let mut walked = 0u64;
             let mut i = 0;
             while i < n {
                 let end = (i + 4096).min(n);
-                rw.range(i, end, dst, &mut vars)?;
+                rw.range(i, end, dst, &mut vars, &mut walked)?;
                 if dst.len() > limit {
                     return Err(self.too_many(step, dst.len()));
                 }
+                if walked > budget {
+                    return Err(self.too_far(step, walked));
+                }
                 i = end;
             }
-            return Ok(());
+            return Ok(walked);
         }
         // Parallel: each chunk into its own buffer, then concatenated.
         let nchunks = n.div_ceil(CHUNK);
@@ -174,6 +204,7 @@ impl LSystem {
                 .resize_with(nchunks, || ModuleString::new(self.names.clone()));
         }
         let produced = AtomicUsize::new(0);
+        let walked = AtomicU64::new(0);
         let results: Vec<Result<(), Error>> = scratch.chunks[..nchunks]
             .par_iter_mut()
             .enumerate()
@@ -187,9 +218,14 @@ impl LSystem {
                 let mut i = c * CHUNK;
                 while i < end {
                     let to = (i + 4096).min(end);
-                    rw.range(i, to, buf, &mut vars)?;
+                    let mut w = 0u64;
+                    rw.range(i, to, buf, &mut vars, &mut w)?;
                     if buf.len() > limit {
                         return Err(self.too_many(step, buf.len()));
+                    }
+                    let w = walked.fetch_add(w, Ordering::Relaxed) + w;
+                    if w > budget {
+                        return Err(self.too_far(step, w));
                     }
                     i = to;
                 }
@@ -222,7 +258,15 @@ impl LSystem {
             dst.params.extend_from_slice(&c.params);
             dst.starts.extend(c.starts[1..].iter().map(|&o| o + base));
         }
-        Ok(())
+        Ok(walked.into_inner())
+    }
+
+    fn too_far(&self, step: u32, walked: u64) -> Error {
+        Error::TooFarContexts {
+            file: self.file.clone(),
+            step,
+            walked,
+        }
     }
 
     fn too_many(&self, step: u32, count: usize) -> Error {
@@ -314,13 +358,14 @@ impl Rewriter<'_> {
         to: usize,
         out: &mut ModuleString,
         vars: &mut [f32; 64],
+        walked: &mut u64,
     ) -> Result<(), Error> {
         let syms = &self.src.syms;
         let by_symbol = &self.rules.by_symbol;
         let mut i = from;
         while i < to {
             if !by_symbol[syms[i] as usize].is_empty() {
-                self.module(i, out, vars)?;
+                self.module(i, out, vars, walked)?;
                 i += 1;
                 continue;
             }
@@ -342,7 +387,13 @@ impl Rewriter<'_> {
 
     /// Rewrites module `i` into `out`.
     #[inline]
-    fn module(&self, i: usize, out: &mut ModuleString, vars: &mut [f32; 64]) -> Result<(), Error> {
+    fn module(
+        &self,
+        i: usize,
+        out: &mut ModuleString,
+        vars: &mut [f32; 64],
+        walked: &mut u64,
+    ) -> Result<(), Error> {
         let s = self.src.syms[i];
         let groups = &self.rules.by_symbol[s as usize];
         if groups.is_empty() {
@@ -360,10 +411,10 @@ impl Rewriter<'_> {
             }
             let fv = p0.pred.first_var as usize;
             vars[fv..fv + params.len()].copy_from_slice(params);
-            if !p0.lc.is_empty() && !self.left(i, &p0.lc, vars) {
+            if !p0.lc.is_empty() && !self.left(i, &p0.lc, vars, walked) {
                 continue;
             }
-            if !p0.rc.is_empty() && !self.right(i, &p0.rc, vars) {
+            if !p0.rc.is_empty() && !self.right(i, &p0.rc, vars, walked) {
                 continue;
             }
             let mut rng = ModuleRng::new(self.seed, self.step, i as u64);
@@ -498,12 +549,13 @@ impl Rewriter<'_> {
     }
 
     /// Left context, walking towards the root.
-    fn left(&self, i: usize, lc: &[PatMod], vars: &mut [f32]) -> bool {
+    fn left(&self, i: usize, lc: &[PatMod], vars: &mut [f32], walked: &mut u64) -> bool {
         let syms = &self.src.syms;
         let ignore = &self.lsys.ignore;
         let mut j = i;
         for p in lc.iter().rev() {
             loop {
+                *walked += 1;
                 if j == 0 {
                     return false;
                 }
@@ -530,7 +582,7 @@ impl Rewriter<'_> {
     }
 
     /// Right context, walking towards the tips.
-    fn right(&self, i: usize, rc: &[PatMod], vars: &mut [f32]) -> bool {
+    fn right(&self, i: usize, rc: &[PatMod], vars: &mut [f32], walked: &mut u64) -> bool {
         let syms = &self.src.syms;
         let n = syms.len();
         let ignore = &self.lsys.ignore;
@@ -539,6 +591,7 @@ impl Rewriter<'_> {
             if p.sym == sym::RBRACKET {
                 // Skip to the end of the current branch.
                 loop {
+                    *walked += 1;
                     if j >= n {
                         return false;
                     }
@@ -560,6 +613,7 @@ impl Rewriter<'_> {
                 continue;
             }
             loop {
+                *walked += 1;
                 if j >= n {
                     return false;
                 }
