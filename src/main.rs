@@ -39,6 +39,9 @@ enum Command {
 
 fn main() {
     let args = Args::parse();
+    if let Err(e) = sylva::output::temp::remove_on_signals() {
+        eprintln!("warning: temporary files will not be removed on Ctrl-C: {e}");
+    }
     let result = match args.command {
         Command::Render(a) => cli::render::run(a),
         Command::Info(a) => cli::info::run(a),

@@ -133,19 +133,23 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         normal: Some(&film.normal),
         depth: Some(&film.depth),
     };
-    match format {
-        ImageFormat::Png => sylva::output::png::write_png(
-            &args.output,
-            film.width,
-            film.height,
-            &film.color,
-            exposure,
-        )?,
-        ImageFormat::Exr => sylva::output::exr::write_exr(&args.output, &layers)?,
-    }
-    if let Some(exr) = &args.exr {
-        sylva::output::exr::write_exr(exr, &layers)?;
-    }
+    // The image and its EXR as one set: both replaced, or neither.
+    sylva::output::write_together(|| -> anyhow::Result<()> {
+        match format {
+            ImageFormat::Png => sylva::output::png::write_png(
+                &args.output,
+                film.width,
+                film.height,
+                &film.color,
+                exposure,
+            )?,
+            ImageFormat::Exr => sylva::output::exr::write_exr(&args.output, &layers)?,
+        }
+        if let Some(exr) = &args.exr {
+            sylva::output::exr::write_exr(exr, &layers)?;
+        }
+        Ok(())
+    })?;
     if !quiet {
         let secs = render_time.as_secs_f64();
         eprintln!(

@@ -108,11 +108,13 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     for w in &result.warnings {
         eprintln!("warning: {w}");
     }
-    write_instances(&args.output, &result.plants, &eco.species)?;
+    // Every output as one set: all replaced, or none.
+    let written = Instant::now();
+    sylva::output::write_together(|| write_outputs(&args, &result, &eco))?;
     eprintln!(
         "{} plants in {grown:.2} s, written in {:.2} s -> {}",
         result.plants.len(),
-        start.elapsed().as_secs_f64() - grown,
+        written.elapsed().as_secs_f64(),
         args.output.display()
     );
     if let Some(row) = result.stats.len().checked_sub(1) {
@@ -124,6 +126,16 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             );
         }
     }
+    Ok(())
+}
+
+/// The instance file and the optional statistics, plot and map.
+fn write_outputs(
+    args: &SimulateArgs,
+    result: &sylva::ecosystem::SimResult,
+    eco: &sylva::ecosystem::Ecosystem,
+) -> anyhow::Result<()> {
+    write_instances(&args.output, &result.plants, &eco.species)?;
     if let Some(p) = &args.stats {
         result
             .stats

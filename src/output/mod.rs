@@ -2,13 +2,21 @@
 //!
 //! Every file is written to a temporary sibling (`.NAME.tmp-PID`) and
 //! renamed into place, so a crash or a full disk never leaves a truncated
-//! image under the final name.
+//! image under the final name. The files of one command's output (a PNG
+//! and its EXR, `simulate`'s instances, statistics and plots) are written
+//! as a set by [`write_together`]: every file to its temporary first, the
+//! renames last, so that a failure leaves the previous set whole. Live
+//! temporaries are known to [`temp`], which removes them on SIGINT and
+//! SIGTERM.
 
 pub mod exr;
 pub mod png;
+pub mod temp;
 
+use std::cell::RefCell;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use temp::TempFile;
 
 /// Writes `bytes` to `path` atomically: temp file in the same folder,
 /// flushed and synced, then renamed over the destination.
@@ -21,7 +29,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// A symbolic link is followed (the file it names is replaced, the link
 /// stays). A destination that exists and is not a regular file (a device
 /// such as `/dev/null`, a pipe) cannot be renamed over: it is written in
-/// place.
+/// place. Inside [`write_together`] the rename waits for the set's end.
 pub fn write_atomic_with(
     path: &Path,
     write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
@@ -34,19 +42,45 @@ pub fn write_atomic_with(
         }
         Destination::File(path) => path,
     };
-    let tmp = temp_path(&path);
-    let result = (|| {
-        let file = std::fs::File::create(&tmp)?;
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-        write(&mut w)?;
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        std::fs::rename(&tmp, &path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+    let tmp = TempFile::new(temp_path(&path));
+    let file = std::fs::File::create(tmp.path())?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+    write(&mut w)?;
+    let file = w.into_inner().map_err(|e| e.into_error())?;
+    file.sync_all()?;
+    STAGED.with_borrow_mut(|staged| match staged {
+        Some(set) => {
+            set.push((tmp, path));
+            Ok(())
+        }
+        None => tmp.persist(&path),
+    })
+}
+
+thread_local! {
+    /// The temporaries [`write_together`] renames at its end, when active.
+    static STAGED: RefCell<Option<Vec<(TempFile, PathBuf)>>> = const { RefCell::new(None) };
+}
+
+/// Runs `f`, whose atomic writes ([`write_atomic`], [`write_atomic_with`]
+/// and the image writers) form one set: each file goes to its temporary,
+/// and only when `f` succeeds are they all renamed into place. When `f`
+/// fails, the temporaries are removed and every destination is as it was.
+/// A nested call joins the outer set.
+pub fn write_together<T, E: From<std::io::Error>>(
+    f: impl FnOnce() -> Result<T, E>,
+) -> Result<T, E> {
+    if STAGED.with_borrow(Option::is_some) {
+        return f();
     }
-    result
+    STAGED.set(Some(Vec::new()));
+    let result = f();
+    let staged = STAGED.take().unwrap_or_default();
+    let value = result?;
+    for (tmp, path) in staged {
+        tmp.persist(&path)?;
+    }
+    Ok(value)
 }
 
 /// Fails when `path` cannot be written by [`write_atomic`]: its folder is
