@@ -42,6 +42,13 @@ fn main() {
     if let Err(e) = sylva::output::temp::remove_on_signals() {
         eprintln!("warning: temporary files will not be removed on Ctrl-C: {e}");
     }
+    // `diff` exits with 2 on errors, 1 only for a difference above its
+    // thresholds.
+    let error_status = if matches!(args.command, Command::Diff(_)) {
+        2
+    } else {
+        1
+    };
     let result = match args.command {
         Command::Render(a) => cli::render::run(a),
         Command::Info(a) => cli::info::run(a),
@@ -53,8 +60,12 @@ fn main() {
         Command::Trace(a) => cli::trace::run(a),
     };
     if let Err(e) = result {
+        if e.is::<cli::diff::AboveThreshold>() {
+            eprintln!("{e}");
+            std::process::exit(1);
+        }
         eprintln!("error: {}", message(&e));
-        std::process::exit(1);
+        std::process::exit(error_status);
     }
 }
 

@@ -12,6 +12,7 @@ pub struct DiffArgs {
     /// The image to compare with it.
     pub other: PathBuf,
     /// Fail (exit status 1) when the RMSE is above this: for scripts and CI.
+    /// Errors (a missing or unreadable file, different sizes) exit with 2.
     #[arg(long)]
     pub max_rmse: Option<f64>,
     /// Fail (exit status 1) when the largest difference is above this.
@@ -68,17 +69,23 @@ pub fn run(args: DiffArgs) -> anyhow::Result<()> {
         ha,
         100.0 * rmse / mean.max(1e-12)
     );
-    if let Some(t) = args.max_rmse {
-        anyhow::ensure!(rmse <= t, "RMSE {rmse:.6} is above --max-rmse {t}");
+    if let Some(t) = args.max_rmse.filter(|&t| rmse.is_nan() || rmse > t) {
+        return Err(AboveThreshold(format!("RMSE {rmse:.6} is above --max-rmse {t}")).into());
     }
-    if let Some(t) = args.max_difference {
-        anyhow::ensure!(
-            max <= t,
+    if let Some(t) = args.max_difference.filter(|&t| max.is_nan() || max > t) {
+        return Err(AboveThreshold(format!(
             "max |difference| {max:.6} is above --max-difference {t}"
-        );
+        ))
+        .into());
     }
     Ok(())
 }
+
+/// The images differ by more than a threshold: exit status 1 (any other
+/// error is 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct AboveThreshold(pub String);
 
 #[cfg(test)]
 mod tests {
