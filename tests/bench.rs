@@ -486,6 +486,8 @@ fn bench_rejects_an_unwritable_out_folder() {
     assert!(err.contains("a_file/results"), "{err}");
 }
 
+/// The inputs are checked before the output folder is made (issue 22: it
+/// was left behind, empty).
 #[test]
 fn bench_rejects_a_missing_grammar_folder() {
     let dir = temp_dir("plants");
@@ -498,7 +500,7 @@ fn bench_rejects_a_missing_grammar_folder() {
         "--plants",
         s(&dir.join("no_plants_here")),
         "--out",
-        s(&dir),
+        s(&dir.join("o")),
     ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
@@ -506,6 +508,28 @@ fn bench_rejects_a_missing_grammar_folder() {
         err.contains("no_plants_here") && err.contains("--synthetic"),
         "{err}"
     );
+    assert!(!dir.join("o").exists());
+    // A grammar that does not parse is found before the folder is made too.
+    let plants = dir.join("plants");
+    std::fs::create_dir(&plants).unwrap();
+    for (file, _) in sylva::bench::GRAMMARS {
+        std::fs::write(plants.join(file), "Axiom: F\nF -->\n").unwrap();
+    }
+    let args = [
+        "bench",
+        "--min",
+        "10",
+        "--max",
+        "10",
+        "--plants",
+        s(&plants),
+        "--out",
+    ];
+    fails(
+        &[&args[..], &[s(&dir.join("o"))]].concat(),
+        "expected a header",
+    );
+    assert!(!dir.join("o").exists());
 }
 
 /// A two-step sweep through the library: rows, flat memory, the CSV and
@@ -778,6 +802,90 @@ fn diff_thresholds_set_the_exit_status() {
         "above --max-rmse 0",
     );
     succeeds(&["diff", s(&a), s(&b), "--max-rmse", "1e9"]);
+    // Issue 22: 1 only for a difference above a threshold, 2 for errors.
+    let status = |args: &[&str]| sylva(args).status.code();
+    assert_eq!(status(&["diff", s(&a), s(&b), "--max-rmse", "0"]), Some(1));
+    assert_eq!(
+        status(&["diff", s(&a), s(&b), "--max-difference", "0"]),
+        Some(1)
+    );
+    assert_eq!(status(&["diff", s(&a), s(&dir.join("none.exr"))]), Some(2));
+    let small = dir.join("small.exr");
+    succeeds(&["render", s(&scene), "-q", "-o", s(&small), "--width", "4"]);
+    assert_eq!(
+        status(&["diff", s(&a), s(&small), "--max-rmse", "0"]),
+        Some(2)
+    );
+    assert_eq!(status(&["diff", s(&a), s(&b), "--max-rmse", "-1"]), Some(2));
+}
+
+/// Issue 22: `simulate`'s outputs are one set. A write that fails (here a
+/// full device) leaves no instance file, no statistics and no temporary.
+#[test]
+fn r22_simulate_writes_all_its_outputs_or_none() {
+    let dir = temp_dir("sim-set");
+    let eco = dir.join("eco.toml");
+    std::fs::write(&eco, tuft_ecosystem("")).unwrap();
+    let (inst, plot) = (dir.join("plants.instb"), dir.join("p.png"));
+    let args = ["simulate", s(&eco), "-o", s(&inst), "--plot", s(&plot)];
+    let full = [&args[..], &["--stats", "/dev/full"]].concat();
+    fails(&full, "/dev/full");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["eco.toml"]);
+    succeeds(&args);
+    let before = std::fs::read(&inst).unwrap();
+    let plotted = std::fs::read(&plot).unwrap();
+    fails(&[&full[..], &["--seed", "9"]].concat(), "/dev/full");
+    assert_eq!(
+        std::fs::read(&inst).unwrap(),
+        before,
+        "the old set stays whole"
+    );
+    assert_eq!(std::fs::read(&plot).unwrap(), plotted);
+}
+
+/// Issue 22: rays piped in are read to their end (the count used to come
+/// from the size of `/dev/stdin`, 0); a trailing partial ray is an error.
+#[test]
+fn r22_trace_reads_rays_from_a_pipe() {
+    let dir = temp_dir("trace-pipe");
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, SPHERE_SCENE).unwrap();
+    let rays: Vec<u8> = random_rays(1000, 5)
+        .iter()
+        .flat_map(|r| r.iter().flat_map(|x| x.to_le_bytes()))
+        .collect();
+    let run = |bytes: &[u8]| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_sylva"))
+            .args(["trace", s(&scene), "--rays", "/dev/stdin"])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stdin = child.stdin.take().unwrap();
+        let bytes = bytes.to_vec();
+        let writer = std::thread::spawn(move || std::io::Write::write_all(&mut stdin, &bytes));
+        let out = child.wait_with_output().unwrap();
+        let _ = writer.join();
+        out
+    };
+    let out = run(&rays);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.starts_with("rays 1000,"),
+        "{text}"
+    );
+    let out = run(&rays[..rays.len() - 5]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("19 trailing bytes"),
+        "{err}"
+    );
 }
 
 /// No command's output may overwrite one of its inputs or another output;

@@ -73,7 +73,33 @@ pub fn parse_count(s: &str) -> Result<u64, String> {
 pub fn run(args: BenchArgs) -> Result<()> {
     // Argument checks and the output folder first, before any work.
     sylva::bench::counts(args.min, args.max, args.steps_per_decade)?;
+    if !args.synthetic {
+        check_grammars(&args.plants)?;
+    }
+    let created = !args.out.exists();
     sylva::bench::check_out_dir(&args.out)?;
+    let result = sweep(&args);
+    if result.is_err() && created {
+        // Only removes a folder that is still empty.
+        let _ = std::fs::remove_dir(&args.out);
+    }
+    result
+}
+
+/// The grammars the sweep grows, parsed before any output is created.
+fn check_grammars(dir: &std::path::Path) -> Result<()> {
+    anyhow::ensure!(
+        dir.is_dir(),
+        "--plants {}: grammar folder not found (give --plants DIR or --synthetic)",
+        dir.display()
+    );
+    for (file, _) in sylva::bench::GRAMMARS {
+        sylva::lsystem::LSystem::parse_file(dir.join(file))?;
+    }
+    Ok(())
+}
+
+fn sweep(args: &BenchArgs) -> Result<()> {
     let cfg = SweepConfig {
         min: args.min,
         max: args.max,
