@@ -248,7 +248,8 @@ fn read_binary(path: &Path, mut r: impl Read, len: u64) -> Result<InstanceList, 
             "claims {np} prototypes, more than the file can hold"
         )));
     }
-    let mut prototypes = Vec::with_capacity(np as usize);
+    // A name takes more memory than file: reserve no more than a few.
+    let mut prototypes = Vec::with_capacity(np.min(1024) as usize);
     for i in 0..np {
         read_exact(&mut b4, "prototype names")?;
         let n = u32::from_le_bytes(b4) as u64;
