@@ -190,7 +190,9 @@ fn sweep(args: &BenchArgs) -> Result<()> {
     if let Some(s) = &result.stopped {
         println!("{s}");
     }
-    let (csv, png) = result.write(&args.out)?;
+    // The table and its plot as one set.
+    let (csv, png) =
+        sylva::output::write_together(|| -> Result<_> { Ok(result.write(&args.out)?) })?;
     println!("wrote {} and {}", csv.display(), png.display());
     Ok(())
 }
