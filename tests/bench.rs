@@ -491,45 +491,25 @@ fn bench_rejects_an_unwritable_out_folder() {
 #[test]
 fn bench_rejects_a_missing_grammar_folder() {
     let dir = temp_dir("plants");
-    let out = sylva(&[
-        "bench",
-        "--min",
-        "10",
-        "--max",
-        "10",
-        "--plants",
-        s(&dir.join("no_plants_here")),
-        "--out",
-        s(&dir.join("o")),
-    ]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let out = dir.join("o");
+    let bench = |plants: &Path| {
+        let args = ["bench", "--min", "10", "--max", "10", "--plants"];
+        fails(&[&args[..], &[s(plants), "--out", s(&out)]].concat(), "")
+    };
+    let err = bench(&dir.join("no_plants_here"));
     assert!(
         err.contains("no_plants_here") && err.contains("--synthetic"),
         "{err}"
     );
-    assert!(!dir.join("o").exists());
+    assert!(!out.exists());
     // A grammar that does not parse is found before the folder is made too.
     let plants = dir.join("plants");
     std::fs::create_dir(&plants).unwrap();
     for (file, _) in sylva::bench::GRAMMARS {
         std::fs::write(plants.join(file), "Axiom: F\nF -->\n").unwrap();
     }
-    let args = [
-        "bench",
-        "--min",
-        "10",
-        "--max",
-        "10",
-        "--plants",
-        s(&plants),
-        "--out",
-    ];
-    fails(
-        &[&args[..], &[s(&dir.join("o"))]].concat(),
-        "expected a header",
-    );
-    assert!(!dir.join("o").exists());
+    assert!(bench(&plants).contains("expected a header"));
+    assert!(!out.exists());
 }
 
 /// A two-step sweep through the library: rows, flat memory, the CSV and
