@@ -209,7 +209,9 @@ fn r22_an_output_set_is_written_all_or_nothing() {
     assert!(failed.is_err());
     assert_eq!(std::fs::read(&a).unwrap(), b"old a");
     assert_eq!(names_in(&dir), ["a.png"]);
-    assert!(temp::live().is_empty(), "{:?}", temp::live());
+    // (Other tests write in parallel: only this folder's count.)
+    let live = temp::live();
+    assert!(live.iter().all(|p| !p.starts_with(&dir)), "{live:?}");
     write_together(|| -> std::io::Result<()> {
         write_atomic(&a, b"new a")?;
         assert_eq!(
@@ -223,6 +225,18 @@ fn r22_an_output_set_is_written_all_or_nothing() {
     assert_eq!(std::fs::read(&a).unwrap(), b"new a");
     assert_eq!(std::fs::read(&b).unwrap(), b"new b");
     assert_eq!(names_in(&dir), ["a.png", "b.exr"]);
+    // A panic inside ends the set too: its temporaries go, and later
+    // writes are not held back.
+    let panicked = std::panic::catch_unwind(|| {
+        write_together(|| -> std::io::Result<()> {
+            write_atomic(&a, b"lost")?;
+            panic!("inside the set")
+        })
+    });
+    assert!(panicked.is_err());
+    assert_eq!(names_in(&dir), ["a.png", "b.exr"]);
+    write_atomic(&a, b"after").unwrap();
+    assert_eq!(std::fs::read(&a).unwrap(), b"after");
 }
 
 /// Re-run by [`r22_signals_remove_temporaries`]: starts a write and waits

@@ -74,13 +74,24 @@ pub fn write_together<T, E: From<std::io::Error>>(
         return f();
     }
     STAGED.set(Some(Vec::new()));
+    let unwinding = EndSet;
     let result = f();
     let staged = STAGED.take().unwrap_or_default();
+    drop(unwinding);
     let value = result?;
     for (tmp, path) in staged {
         tmp.persist(&path)?;
     }
     Ok(value)
+}
+
+/// Ends the set if `f` panics (its temporaries are then removed).
+struct EndSet;
+
+impl Drop for EndSet {
+    fn drop(&mut self) {
+        drop(STAGED.take());
+    }
 }
 
 /// Fails when `path` cannot be written by [`write_atomic`]: its folder is
@@ -91,9 +102,9 @@ pub fn check_writable(path: &Path) -> std::io::Result<()> {
     match destination(path)? {
         Destination::Device(_) => Ok(()),
         Destination::File(path) => {
-            let probe = temp_path(&path);
-            std::fs::File::create(&probe)?;
-            std::fs::remove_file(&probe)
+            // Registered and removed on drop, like any temporary.
+            let probe = TempFile::new(temp_path(&path));
+            std::fs::File::create(probe.path()).map(drop)
         }
     }
 }
