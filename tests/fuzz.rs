@@ -255,6 +255,7 @@ fn fuzz<T, E: std::fmt::Display>(
     std::fs::create_dir_all(&dir).unwrap();
     let start = Instant::now();
     let (mut tried, mut accepted) = (0, 0);
+    let mut slowest = (Duration::ZERO, 0);
     while tried < cases && start.elapsed() < budget {
         RUNNING.set((name, tried));
         let seed = &seeds[tried % seeds.len()];
@@ -265,25 +266,17 @@ fn fuzz<T, E: std::fmt::Display>(
         };
         let path = dir.join(format!("case-{tried}.{name}"));
         std::fs::write(&path, &input).unwrap();
+        let t0 = Instant::now();
         let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
             run(&input, &path).map(drop).map_err(|e| e.to_string())
         }));
-        let problem = match &result {
-            Err(_) => Some("panicked".to_string()),
-            Ok(Err(m)) if m.trim().is_empty() => Some("an empty error message".to_string()),
-            Ok(Err(m)) if names_file && !m.contains(&path.display().to_string()) => {
-                Some(format!("an error not naming the file: {m}"))
-            }
-            _ => None,
-        };
-        if let Some(problem) = problem {
-            let saved = root("target/fuzz-failures").join(format!("{name}-{tried}"));
-            std::fs::create_dir_all(saved.parent().unwrap()).unwrap();
-            std::fs::write(&saved, &input).unwrap();
-            panic!(
-                "{name} case {tried}: {problem} (input saved as {})",
-                saved.display()
-            );
+        slowest = slowest.max((t0.elapsed(), tried));
+        if let Some(problem) = problem(&result, names_file.then_some(&path)) {
+            let saved = save(&format!("{name}-{tried}"), &input);
+            panic!("{name} case {tried}: {problem} (input saved as {saved})");
+        }
+        if slowest.1 == tried && slowest.0 > Duration::from_secs(1) {
+            save(&format!("{name}-slowest"), &input);
         }
         let _ = std::fs::remove_file(&path);
         accepted += matches!(result, Ok(Ok(()))) as usize;
@@ -291,10 +284,42 @@ fn fuzz<T, E: std::fmt::Display>(
     }
     let _ = std::fs::remove_dir_all(&dir);
     println!(
-        "fuzz {name}: {tried} cases ({accepted} accepted, the rest clean errors) in {:.2} s",
-        start.elapsed().as_secs_f64()
+        "fuzz {name}: {tried} cases ({accepted} accepted, the rest clean errors) in {:.2} s; \
+         slowest case {} ({:.3} s{})",
+        start.elapsed().as_secs_f64(),
+        slowest.1,
+        slowest.0.as_secs_f64(),
+        if slowest.0 > Duration::from_secs(1) {
+            ", saved as target/fuzz-failures/NAME-slowest"
+        } else {
+            ""
+        }
     );
     assert!(tried > 0, "{name}: no case ran");
+}
+
+/// What is wrong with a case's outcome, if anything: a panic, an empty
+/// message, or (for a file reader) a message not naming `path`.
+fn problem(
+    result: &std::thread::Result<Result<(), String>>,
+    path: Option<&PathBuf>,
+) -> Option<String> {
+    match result {
+        Err(_) => Some("panicked".to_string()),
+        Ok(Err(m)) if m.trim().is_empty() => Some("an empty error message".to_string()),
+        Ok(Err(m)) if path.is_some_and(|p| !m.contains(&p.display().to_string())) => {
+            Some(format!("an error not naming the file: {m}"))
+        }
+        _ => None,
+    }
+}
+
+/// Keeps an input as `target/fuzz-failures/NAME`; returns that path.
+fn save(name: &str, input: &[u8]) -> String {
+    let saved = root("target/fuzz-failures").join(name);
+    std::fs::create_dir_all(saved.parent().unwrap()).unwrap();
+    std::fs::write(&saved, input).unwrap();
+    saved.display().to_string()
 }
 
 fn hash(s: &str) -> u64 {
