@@ -197,7 +197,7 @@ pub fn trace_file(scene: &Scene, path: &Path, mode: Mode) -> Result<TraceOutput,
             break;
         }
     }
-    if total % RAY_BYTES != 0 {
+    if !total.is_multiple_of(RAY_BYTES) {
         return Err(partial_ray(path, total));
     }
     Ok(out)
