@@ -257,33 +257,56 @@ fn r22_signal_child() {
     panic!("the signal should have ended the process");
 }
 
+/// Runs [`r22_signal_child`] writing into `dir` and waits until its
+/// temporary exists; with `ignore_sigint` it starts with SIGINT ignored,
+/// as a command started in the background does.
+fn signal_child(dir: &Path, ignore_sigint: bool) -> std::process::Child {
+    use std::os::unix::process::CommandExt;
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    cmd.args(["r22_signal_child", "--exact", "--nocapture"])
+        .env("SYLVA_SIGNAL_CHILD", dir)
+        .stdout(Stdio::piped());
+    if ignore_sigint {
+        // SAFETY: signal(2) is async-signal-safe, as pre_exec requires.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::signal(libc::SIGINT, libc::SIG_IGN);
+                Ok(())
+            })
+        };
+    }
+    let mut child = cmd.spawn().unwrap();
+    let out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let ready = out
+        .lines()
+        .any(|l| l.is_ok_and(|l| l.contains("temporary written")));
+    assert!(ready, "the child did not start its write");
+    assert_eq!(names_in(dir).len(), 1, "{:?}", names_in(dir));
+    child
+}
+
+fn kill(child: &std::process::Child, signal: libc::c_int) {
+    // SAFETY: signals a child of this process.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, signal) }, 0);
+}
+
 /// SIGINT and SIGTERM during a write remove the temporary and exit with
-/// 130 and 143.
+/// 130 and 143; a SIGINT ignored from the start stays ignored.
 #[test]
 fn r22_signals_remove_temporaries() {
     for (signal, status) in [(libc::SIGINT, 130), (libc::SIGTERM, 143)] {
         let dir = temp_dir(&format!("signal-{signal}"));
-        let mut child = Command::new(std::env::current_exe().unwrap())
-            .args([
-                "r22_signal_child",
-                "--exact",
-                "--nocapture",
-                "--test-threads=1",
-            ])
-            .env("SYLVA_SIGNAL_CHILD", &dir)
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let out = std::io::BufReader::new(child.stdout.take().unwrap());
-        let ready = out
-            .lines()
-            .any(|l| l.is_ok_and(|l| l.contains("temporary written")));
-        assert!(ready, "the child did not start its write");
-        assert_eq!(names_in(&dir).len(), 1, "{:?}", names_in(&dir));
-        // SAFETY: signals a child of this process.
-        assert_eq!(unsafe { libc::kill(child.id() as i32, signal) }, 0);
-        let code = child.wait().unwrap().code();
-        assert_eq!(code, Some(status));
+        let mut child = signal_child(&dir, false);
+        kill(&child, signal);
+        assert_eq!(child.wait().unwrap().code(), Some(status));
         assert!(names_in(&dir).is_empty(), "{:?}", names_in(&dir));
     }
+    let dir = temp_dir("signal-ignored");
+    let mut child = signal_child(&dir, true);
+    kill(&child, libc::SIGINT);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert!(child.try_wait().unwrap().is_none(), "SIGINT was ignored");
+    kill(&child, libc::SIGTERM);
+    assert_eq!(child.wait().unwrap().code(), Some(143));
+    assert!(names_in(&dir).is_empty(), "{:?}", names_in(&dir));
 }

@@ -4,7 +4,8 @@
 //! while it lives, removed when dropped unless it was renamed into place.
 //! [`remove_on_signals`] installs handlers for SIGINT and SIGTERM that
 //! remove the registered files and exit with 128 + the signal's number
-//! (130, 143), as a shell reports a process killed by it.
+//! (130, 143), as a shell reports a process killed by it. A signal the
+//! process inherited as ignored stays ignored.
 //!
 //! A signal handler may only do async-signal-safe work, so the handler
 //! writes the signal's number to a pipe, and a thread waiting on that pipe
@@ -92,18 +93,34 @@ pub fn remove_on_signals() -> std::io::Result<()> {
         .name("signal cleanup".into())
         .spawn(move || wait_and_clean(read))?;
     for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: a zeroed sigaction is valid; the handler only calls
-        // write(2), which is async-signal-safe.
-        let rc = unsafe {
-            let mut action: libc::sigaction = std::mem::zeroed();
-            action.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-            action.sa_flags = libc::SA_RESTART;
-            libc::sigemptyset(&mut action.sa_mask);
-            libc::sigaction(sig, &action, std::ptr::null_mut())
-        };
-        if rc != 0 {
+        catch(sig)?;
+    }
+    Ok(())
+}
+
+/// Sends `sig` to [`on_signal`], unless it is ignored: a command started
+/// in the background (`&` in a script, `nohup`) inherits SIGINT ignored,
+/// and keeps it so.
+fn catch(sig: libc::c_int) -> std::io::Result<()> {
+    // SAFETY: zeroed sigactions are valid; sigaction(2) with a null new
+    // action only reads the current one; the handler only calls write(2),
+    // which is async-signal-safe.
+    let rc = unsafe {
+        let mut old: libc::sigaction = std::mem::zeroed();
+        if libc::sigaction(sig, std::ptr::null(), &mut old) != 0 {
             return Err(std::io::Error::last_os_error());
         }
+        if old.sa_sigaction == libc::SIG_IGN {
+            return Ok(());
+        }
+        let mut action: libc::sigaction = std::mem::zeroed();
+        action.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+        action.sa_flags = libc::SA_RESTART;
+        libc::sigemptyset(&mut action.sa_mask);
+        libc::sigaction(sig, &action, std::ptr::null_mut())
+    };
+    if rc != 0 {
+        return Err(std::io::Error::last_os_error());
     }
     Ok(())
 }
