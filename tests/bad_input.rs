@@ -139,6 +139,9 @@ fn r22_pipes_are_read_as_streams() {
         let writer = fifo(&pipe, std::fs::read(&file).unwrap());
         assert_eq!(instance_file::read(&pipe).unwrap(), list, "{name}");
         writer.join().unwrap();
+        // Not opened again (with its writer gone, that would wait forever).
+        let at = instance_file::first_use(&pipe, &list, 1).unwrap();
+        assert!(at.ends_with(": record 1"), "{at}");
     }
     let pipe = dir.join("mesh.ply");
     let text = format!(

@@ -132,12 +132,17 @@ pub fn read(path: &Path) -> Result<InstanceList, InstanceFileError> {
 /// Where `list` (read from `path`) first uses prototype `index`:
 /// `"PATH:LINE"` for a text file, `"PATH: record K"` for a binary one;
 /// `None` when no record uses it. For error messages: a text file is read
-/// again to find the line.
+/// again to find the line (a pipe, which cannot be, gets the record).
 pub fn first_use(path: &Path, list: &InstanceList, index: usize) -> Option<String> {
     let k = list
         .records
         .iter()
         .position(|r| r.prototype as usize == index)?;
+    // A pipe cannot be read again (and opening a FIFO with no writer left
+    // would wait forever): name the record.
+    if !std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
+        return Some(format!("{}: record {k}", path.display()));
+    }
     let binary = File::open(path).ok().and_then(|mut f| {
         let mut head = [0u8; 8];
         f.read_exact(&mut head).ok().map(|_| &head == MAGIC)
