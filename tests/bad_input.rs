@@ -313,3 +313,44 @@ fn r22_signals_remove_temporaries() {
     assert_eq!(child.wait().unwrap().code(), Some(143));
     assert!(names_in(&dir).is_empty(), "{:?}", names_in(&dir));
 }
+
+/// `simulate` reads its ecosystem once: an invalid one piped in is
+/// reported with its line (the error path used to read the file again,
+/// found the pipe empty and lost the line; a FIFO would have made it wait
+/// for a writer that was gone).
+#[test]
+fn r22_an_ecosystem_from_a_pipe_is_read_once() {
+    let dir = temp_dir("eco-pipe");
+    let eco = "[terrain]\nsize = [20.0, 20.0]\nresolution = 1\n[simulation]\nmode = \"poisson\"\n";
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args([
+            "simulate",
+            "/dev/stdin",
+            "-o",
+            dir.join("p.inst").to_str().unwrap(),
+        ])
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(eco.as_bytes())
+        .unwrap();
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed().as_secs() > 60 {
+            child.kill().unwrap();
+            panic!("simulate hung on its error path");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("/dev/stdin:3:"),
+        "{err}"
+    );
+}

@@ -55,7 +55,8 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         "--map-width {}: must be in 16..=16384",
         args.map_width
     );
-    let mut file = EcosystemFile::load(&args.file).map_err(|e| in_file(e, &args.file))?;
+    let (text, mut file) = load(&args.file)?;
+    let in_file = |e| in_file(e, &args.file, &text);
     let mut inputs = file.input_files();
     inputs.push(args.file.clone());
     super::check_outputs(&outputs, &inputs)?;
@@ -77,8 +78,8 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     }
     file.simulation
         .validate()
-        .map_err(|error| in_file(error.into(), &args.file))?;
-    let eco = file.build().map_err(|e| in_file(e, &args.file))?;
+        .map_err(|error| in_file(error.into()))?;
+    let eco = file.build().map_err(in_file)?;
     let unit = if eco.simulation.mode == Mode::Simulate {
         "years"
     } else {
@@ -102,7 +103,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             bar.set_position(p.done);
             bar.set_message(format!("{} plants", p.plants));
         })
-        .map_err(|e| in_file(e, &args.file))?;
+        .map_err(in_file)?;
     bar.finish_and_clear();
     let grown = start.elapsed().as_secs_f64();
     for w in &result.warnings {
@@ -155,15 +156,31 @@ fn write_outputs(
     Ok(())
 }
 
+/// The ecosystem file's text, read once (a pipe cannot be read again for
+/// an error's line, and is bounded by `sylva::input`), and its parsed form.
+fn load(path: &std::path::Path) -> anyhow::Result<(String, EcosystemFile)> {
+    let text = sylva::input::read_to_string(path).map_err(|source| {
+        sylva::ecosystem::EcosystemError::Io {
+            path: path.to_owned(),
+            source,
+        }
+    })?;
+    let base = path.parent().unwrap_or(std::path::Path::new("."));
+    let file = EcosystemFile::parse(&text, path, base).map_err(|e| in_file(e, path, &text))?;
+    Ok((text, file))
+}
+
 /// A validation error with the ecosystem file's name (the checks run on
-/// parsed values and do not know it).
-fn in_file(e: sylva::ecosystem::EcosystemError, path: &std::path::Path) -> anyhow::Error {
+/// parsed values and do not know it) and, from its `text`, the line.
+fn in_file(
+    e: sylva::ecosystem::EcosystemError,
+    path: &std::path::Path,
+    text: &str,
+) -> anyhow::Error {
     match e {
         sylva::ecosystem::EcosystemError::Invalid { error, .. } => {
             // With the field's line when the file sets it on one.
-            let at = std::fs::read_to_string(path)
-                .ok()
-                .and_then(|text| sylva::scene::field_line(&text, &error.field));
+            let at = sylva::scene::field_line(text, &error.field);
             match at {
                 Some((line, column)) => {
                     anyhow::anyhow!("{}:{line}:{column}: {error}", path.display())
