@@ -409,25 +409,19 @@ fn fuzz_obj() {
 
 #[test]
 fn fuzz_instance_files() {
-    use sylva::geometry::instance_file::{self, InstanceList, InstanceRecord};
+    use sylva::geometry::instance_file;
     let dir = std::env::temp_dir().join(format!("sylva-fuzz-inst-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let list = InstanceList {
-        prototypes: vec!["oak:0".into(), "grass:2".into()],
-        records: (0..5)
-            .map(|i| InstanceRecord {
-                prototype: i % 2,
-                world_from_object: [
-                    2.0, 0.0, 0.0, i as f32, 0.0, 2.0, 0.0, 1.5, 0.0, 0.0, 2.0, -3.0,
-                ],
-            })
-            .collect(),
-    };
-    let mut seeds = Vec::new();
-    for name in ["a.inst", "a.instb"] {
-        instance_file::write(&dir.join(name), &list).unwrap();
-        seeds.push(std::fs::read(dir.join(name)).unwrap());
-    }
+    // The text seed as written by hand, the binary one converted from it.
+    let text = "# prototype m00 .. m23\noak:0 2 0 0 0 0 2 0 1.5 0 0 2 -3\n\
+        grass:2 0.5 0 0 1 0 0.5 0 0 0 0 0.5 2   # a comment\n\noak:0 1 0 0 9 0 1 0 0 0 0 1 0\n";
+    std::fs::write(dir.join("a.inst"), text).unwrap();
+    let list = instance_file::read(&dir.join("a.inst")).unwrap();
+    instance_file::write(&dir.join("a.instb"), &list).unwrap();
+    let seeds = vec![
+        text.as_bytes().to_vec(),
+        std::fs::read(dir.join("a.instb")).unwrap(),
+    ];
     let _ = std::fs::remove_dir_all(&dir);
     let words: Vec<&str> = "SYLVINST|#| |oak:0|1e-30".split('|').collect();
     for ext in ["inst", "instb"] {
