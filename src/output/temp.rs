@@ -76,8 +76,15 @@ pub fn live() -> Vec<PathBuf> {
 /// do nothing).
 pub fn remove_on_signals() -> std::io::Result<()> {
     let mut fds = [0; 2];
-    // SAFETY: `fds` has room for the two descriptors pipe() writes.
-    if unsafe { libc::pipe(fds.as_mut_ptr()) } != 0 {
+    // Closed in child processes; the handler's end never blocks (a signal
+    // arriving with the pipe full changes nothing: one is enough).
+    // SAFETY: `fds` has room for the two descriptors pipe2() writes, and
+    // fcntl() sets a flag on one of them.
+    let ok = unsafe {
+        libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) == 0
+            && libc::fcntl(fds[1], libc::F_SETFL, libc::O_NONBLOCK) == 0
+    };
+    if !ok {
         return Err(std::io::Error::last_os_error());
     }
     // SAFETY: pipe() just returned both descriptors, owned by nobody else.
