@@ -546,3 +546,45 @@ fn emissive_quad_lights_the_floor_with_the_form_factor() {
         );
     }
 }
+
+/// Two facing slabs with kr = kt = 1 (every reflection and refraction at
+/// full weight) and max_depth 1024: the tree of rays would double at every
+/// level (2^1024 rays); a camera sample's rays are capped, so the render
+/// ends with a ray count within the cap per sample.
+#[test]
+fn whitted_trees_of_full_reflection_and_refraction_are_bounded() {
+    let text = r#"
+        [render]
+        width = 4
+        height = 4
+        spp = 1
+        integrator = "whitted"
+        max_depth = 1024
+        filter = "box"
+        [camera]
+        position = [0.0, 0.0, 0.0]
+        look_at = [0.0, 0.0, -1.0]
+        fov = 20.0
+        [sky]
+        color = [0.5, 0.5, 0.5]
+        [[material]]
+        name = "both"
+        type = "phong"
+        kd = [0.0, 0.0, 0.0]
+        ks = [0.0, 0.0, 0.0]
+        kr = [1.0, 1.0, 1.0]
+        kt = [1.0, 1.0, 1.0]
+        ior = 1.0
+        [[box]]
+        min = [-5.0, -5.0, -3.0]
+        max = [5.0, 5.0, -2.0]
+        material = "both"
+        [[box]]
+        min = [-5.0, -5.0, 2.0]
+        max = [5.0, 5.0, 3.0]
+        material = "both"
+    "#;
+    let film = render(text, &temp_dir("whitted-bounded"), 1);
+    assert!(film.rays >= 16 * 1000, "{}", film.rays);
+    assert!(film.rays <= 16 * ((1 << 14) + 1024), "{}", film.rays);
+}

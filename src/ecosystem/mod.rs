@@ -413,7 +413,7 @@ pub struct Ecosystem {
 impl EcosystemFile {
     /// Reads and validates an ecosystem file.
     pub fn load(path: &Path) -> Result<Self, EcosystemError> {
-        let text = std::fs::read_to_string(path).map_err(|source| EcosystemError::Io {
+        let text = crate::input::read_to_string(path).map_err(|source| EcosystemError::Io {
             path: path.to_owned(),
             source,
         })?;

@@ -107,15 +107,15 @@ fn valid_name(name: &str) -> bool {
     !name.is_empty() && !name.contains(|c: char| c.is_whitespace() || c == '#')
 }
 
-/// Reads a text or binary instance file (detected by the magic).
+/// Reads a text or binary instance file (detected by the magic), or a pipe
+/// (read to its end, see [`crate::input`]).
 pub fn read(path: &Path) -> Result<InstanceList, InstanceFileError> {
     let io = |source| InstanceFileError::Io {
         path: path.to_owned(),
         source,
     };
-    let file = File::open(path).map_err(io)?;
-    let len = file.metadata().map_err(io)?.len();
-    let mut r = BufReader::with_capacity(1 << 20, file);
+    let input = crate::input::open(path).map_err(io)?;
+    let (len, mut r) = (input.len, BufReader::with_capacity(1 << 20, input.reader));
     let head = r.fill_buf().map_err(io)?;
     if head.starts_with(MAGIC) {
         read_binary(path, r, len)
@@ -132,12 +132,17 @@ pub fn read(path: &Path) -> Result<InstanceList, InstanceFileError> {
 /// Where `list` (read from `path`) first uses prototype `index`:
 /// `"PATH:LINE"` for a text file, `"PATH: record K"` for a binary one;
 /// `None` when no record uses it. For error messages: a text file is read
-/// again to find the line.
+/// again to find the line (a pipe, which cannot be, gets the record).
 pub fn first_use(path: &Path, list: &InstanceList, index: usize) -> Option<String> {
     let k = list
         .records
         .iter()
         .position(|r| r.prototype as usize == index)?;
+    // A pipe cannot be read again (and opening a FIFO with no writer left
+    // would wait forever): name the record.
+    if !std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
+        return Some(format!("{}: record {k}", path.display()));
+    }
     let binary = File::open(path).ok().and_then(|mut f| {
         let mut head = [0u8; 8];
         f.read_exact(&mut head).ok().map(|_| &head == MAGIC)
@@ -248,7 +253,8 @@ fn read_binary(path: &Path, mut r: impl Read, len: u64) -> Result<InstanceList, 
             "claims {np} prototypes, more than the file can hold"
         )));
     }
-    let mut prototypes = Vec::with_capacity(np as usize);
+    // A name takes more memory than file: reserve no more than a few.
+    let mut prototypes = Vec::with_capacity(np.min(1024) as usize);
     for i in 0..np {
         read_exact(&mut b4, "prototype names")?;
         let n = u32::from_le_bytes(b4) as u64;

@@ -591,6 +591,12 @@ pub fn load_exr(path: &Path) -> Result<(usize, usize, Vec<Vec3>), SkyError> {
             path: path.to_path_buf(),
         });
     }
+    // The exr crate allocates what the header declares: check it against
+    // the file's size first.
+    crate::output::exr::check_exr_file(path).map_err(|message| SkyError::Exr {
+        path: path.to_path_buf(),
+        message,
+    })?;
     struct Pixels {
         width: usize,
         height: usize,

@@ -107,7 +107,12 @@ impl Whitted {
                 color += il * (c.kd * n_dot_l + c.ks * spec);
             }
         }
-        if depth >= self.max_depth {
+        // The tree of reflections and refractions doubles with each level
+        // where both are strong (kr = kt = 1 keeps every weight at 1):
+        // a camera sample's rays are capped so no accepted scene runs
+        // exponentially long. The cap is met in the same order for any
+        // thread count, so images stay deterministic.
+        if depth >= self.max_depth || out.rays >= RAYS_PER_SAMPLE {
             return color;
         }
         // --- Reflection and refraction ---
@@ -136,6 +141,10 @@ impl Whitted {
         color
     }
 }
+
+/// Most rays one camera sample may trace (the tree's branches past it are
+/// cut): a full tree of reflection and refraction 13 levels deep.
+const RAYS_PER_SAMPLE: u32 = 1 << 14;
 
 /// Solid angle a non-delta light's sample stands for, so that radiance
 /// times it is the irradiance the light delivers at normal incidence.

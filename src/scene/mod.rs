@@ -308,7 +308,7 @@ pub fn field_at(text: &str, offset: usize) -> String {
 
 /// Reads and parses a scene file (no validation beyond the types).
 pub fn load(path: &Path) -> Result<LoadedScene, SceneError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+    let text = crate::input::read_to_string(path).map_err(|source| SceneError::Io {
         path: path.to_path_buf(),
         source,
     })?;
