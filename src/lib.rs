@@ -1,6 +1,6 @@
 //! Sylva: a ray tracer for very large plant ecosystems.
 //!
-//! The pipeline, one module per stage (see `DESIGN.md` in the shared folder):
+//! The pipeline, one module per stage (see `docs/DESIGN.md`):
 //! `scene` (file format) -> `lsystem` (plants) -> `ecosystem` (placement)
 //! -> `lod` -> `accel` (BVH) -> `render` (integrators) -> `output` (images).
 

@@ -205,10 +205,10 @@ pub fn bench_rays(side: f32) -> (Vec<Ray>, Vec<Ray>) {
 /// split planes of a uniform square pass through it, so the trees nearest
 /// the eye are spread over four subtrees whose boxes all hold the eye, and
 /// a ray walks each of them down to the leaves around it. On the 10^5
-/// forest, with the seventh session's SAH TLAS, a ray from the centre
+/// forest, with the SAH TLAS, a ray from the centre
 /// visits 19.8 TLAS nodes and enters 11.8 instances; from (0.49, 0.51),
-/// 14 m away, 8.3 nodes and as many instances (11.9). The README has
-/// figures from several places.
+/// 14 m away, 8.3 nodes and as many instances (11.9); docs/PERFORMANCE.md
+/// has figures from several places.
 ///
 /// # Panics
 /// When the variable is set to anything but two fractions in `0..=1` (a

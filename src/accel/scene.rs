@@ -76,8 +76,7 @@ pub const MAX_INSTANCES: usize = wide::MAX_FIRST as usize;
 
 /// Above this many instances [`TlasQuality::High`] builds the TLAS
 /// top-down with binned SAH (`accel::sah`) instead of obvhs's PLOC (the
-/// other qualities use SAH at every size). On the bench forest (fourth
-/// session) the SAH tree traced 1.2x faster than PLOC's at 3 x 10^5, 1.5x
+/// other qualities use SAH at every size). On the bench forest the SAH tree traced 1.2x faster than PLOC's at 3 x 10^5, 1.5x
 /// at 10^6 and 1.9x at 10^7, where it also built in the same time with a
 /// 25% lower peak.
 pub const SAH_MIN_INSTANCES: usize = 1 << 17;
@@ -96,14 +95,14 @@ pub const FAST_SAMPLE: usize = 1 << 11;
 /// the bench forest (examples/traversal_probe, build time and Mrays/s on 2
 /// threads, random / coherent order, the first 300,000 rays from the eye
 /// at the centre and at (0.37, 0.41) of the square, `SYLVA_BENCH_EYE`;
-/// single runs of a noisy hour, seventh session, so about +-10%):
+/// single runs on a shared 2-core AMD EPYC, so about +-10%):
 ///
 /// | quality | build | 10^5: build; centre; (0.37, 0.41) | 10^6: build; centre; (0.37, 0.41) |
 /// |---|---|---|---|
 /// | `High` | PLOC (obvhs slow preset) and reinsertion over the whole tree up to [`SAH_MIN_INSTANCES`], SAH above | 0.17-0.20 s; 2.05 / 2.20; 3.13 / 3.41 | 0.39-0.41 s; 1.79 / 1.97; 2.40 / 2.59 |
 /// | `Balanced` | SAH, binning samples of [`SAH_SAMPLE`] | 0.04 s; 1.86 / 1.98; 3.00 / 3.86 | 0.45 s; 1.83 / 1.94; 2.58 / 2.79 |
 /// | `Fast` | SAH, binning samples of [`FAST_SAMPLE`] | 0.04 s; 1.89 / 2.04; 2.65 / 3.88 | 0.39-0.41 s; 2.03 / 2.26; 2.15 / 2.68 |
-/// | (`Balanced` to the sixth session: PLOC, reinsertion ratio 0.2, up to [`SAH_MIN_INSTANCES`]) | | 0.07-0.08 s; 1.83 / 1.85; 2.77 / 3.27 | 1.04-1.29 s (PLOC at 10^6); 1.36 / 1.28; 2.03 / 2.64 |
+/// | (PLOC, reinsertion ratio 0.2, up to [`SAH_MIN_INSTANCES`], for comparison) | | 0.07-0.08 s; 1.83 / 1.85; 2.77 / 3.27 | 1.04-1.29 s (PLOC at 10^6); 1.36 / 1.28; 2.03 / 2.64 |
 ///
 /// Per ray at 10^5, the SAH tree visits 15-26% fewer TLAS nodes than the
 /// PLOC one and enters 2-7% fewer instances (19.8 against 23.3 nodes from
@@ -111,7 +110,7 @@ pub const FAST_SAMPLE: usize = 1 << 11;
 /// first split planes pass through the eye, which makes any of these trees
 /// slower there and the ranking between them partly luck (at 10^6 `Fast`'s
 /// coarser planes happened to miss the eye); off the centre `Fast` traces
-/// slowest and `High` and `Balanced` about alike. Reinsertion after the SAH build (fourth session):
+/// slowest and `High` and `Balanced` about alike. Reinsertion after the SAH build:
 /// ratio 0.2 changed nothing at 10^6 for 0.2 s more, ratio 1.0 made rays
 /// 10-20% slower.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -19,7 +19,7 @@ pub struct InfoArgs {
     /// instances, rays a little slower; `high`, about 4x the build time up
     /// to 2^17 instances, rays about as fast on a forest. (Balanced and fast
     /// bin SAH on samples of 2^15 and 2^11 instances; high uses obvhs's PLOC
-    /// with reinsertion; see the README.)
+    /// with reinsertion; see docs/DESIGN.md.)
     #[arg(long, value_parser = ["fast", "balanced", "high"])]
     pub tlas: Option<String>,
     /// Worker threads, 1..=1024 (default: all cores).

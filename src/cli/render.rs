@@ -37,6 +37,7 @@ pub struct RenderArgs {
     pub height: Option<u32>,
     /// Level of detail: `on` picks each instance's level from its projected
     /// error (`[lod] pixel_error`), `off` renders everything at full detail.
+    /// Default: on when the file has a `[lod]` table, else off.
     #[arg(long, value_parser = ["on", "off"])]
     pub lod: Option<String>,
     /// Build quality of the top-level BVH over the instances: `balanced`
@@ -44,7 +45,7 @@ pub struct RenderArgs {
     /// instances, rays a little slower; `high`, about 4x the build time up
     /// to 2^17 instances, rays about as fast on a forest. (Balanced and fast
     /// bin SAH on samples of 2^15 and 2^11 instances; high uses obvhs's PLOC
-    /// with reinsertion; see the README.)
+    /// with reinsertion; see docs/DESIGN.md.)
     #[arg(long, value_parser = ["fast", "balanced", "high"])]
     pub tlas: Option<String>,
     /// Print nothing but errors.

@@ -186,22 +186,23 @@ impl LodChain {
             // expectation; rescale each slot's leaves about their bases so
             // the level's leaf area equals the full level's exactly.
             let leaves = leaf_components(&mesh);
-            let mut cov_err = 0.0;
             if keep < 1.0 {
                 compensate_area(&mut mesh, &leaves, &leaf_area0);
-                // Equal area is not equal coverage (fewer, larger leaves
-                // overlap differently): measure it, and where it is off by
-                // more than the tolerance, match it.
-                let measured = coverage(&mesh, bounds0);
-                cov_err = measured.error_against(&full) as f32;
-                if (measured.midrange_ratio(&full) - 1.0).abs() > COVERAGE_TOLERANCE {
-                    let (m, c) =
-                        calibrate(|f| scale_leaves(&mesh, &leaves, f), 1.0, bounds0, &full);
-                    (mesh, cov_err) = (m, c.error_against(&full) as f32);
-                }
-                if cov_err > MAX_COVERAGE_ERROR {
-                    break;
-                }
+            }
+            // -- Coverage -------------------------------------------------
+            // Equal area is not equal coverage (fewer, larger leaves overlap
+            // differently), and pruned twigs or blades take coverage away:
+            // measure every level; where leaves were thinned and the
+            // coverage is off, rescale them to match; a level still off
+            // ends the chain.
+            let measured = coverage(&mesh, bounds0);
+            let mut cov_err = measured.error_against(&full) as f32;
+            if keep < 1.0 && (measured.midrange_ratio(&full) - 1.0).abs() > COVERAGE_TOLERANCE {
+                let (m, c) = calibrate(|f| scale_leaves(&mesh, &leaves, f), 1.0, bounds0, &full);
+                (mesh, cov_err) = (m, c.error_against(&full) as f32);
+            }
+            if cov_err > MAX_COVERAGE_ERROR {
+                break;
             }
             // -- Error ------------------------------------------------------
             let bark = ClosestPoint::new(&mesh, |s| s == SLOT_BARK);

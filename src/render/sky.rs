@@ -77,7 +77,7 @@ pub const NOMINAL_SUN_IRRADIANCE: f32 = 1000.0;
 /// importance-sample it (its radiance is evaluated exactly). 64 x 32 keeps
 /// the sampling tables at 8 KB each, in the cache beside a forest's
 /// traversal: against 256 x 128, 1.06-1.07x faster renders of the issue-5
-/// forest with the same noise (README, "Kept (ninth session)").
+/// forest with the same noise (docs/PERFORMANCE.md).
 const PREETHAM_TABLE: (usize, usize) = (64, 32);
 
 /// Largest environment map accepted, in pixels (keeps memory bounded).

@@ -456,7 +456,11 @@ pub fn build(
 
     // --- Prototypes and their placements ---
     let lod_desc = f.lod.as_ref().map(|l| l.get_ref());
-    let lod_enabled = overrides.lod.unwrap_or(lod_desc.is_none_or(|l| l.enabled));
+    // Off unless the file has a [lod] table: on the default forest, the
+    // peers' 10^5 forest and the 10^7 stress ecosystem, LOD (now keeping
+    // coverage) saved no time once its build is counted and took more
+    // memory (docs/PERFORMANCE.md, "Level of detail").
+    let lod_enabled = overrides.lod.unwrap_or(lod_desc.is_some_and(|l| l.enabled));
     let pixel_error = lod_desc.map_or(1.0, |l| l.pixel_error);
     if let Some(l) = &f.lod
         && !(pixel_error >= 0.0 && pixel_error.is_finite())
