@@ -3,11 +3,12 @@
 //! `cargo bench --bench ecosystem` runs scaled-down cases (100k plants for
 //! 10 years, 1M Poisson-disk plants) so a sample takes seconds. The full
 //! targets (1M plants for 100 years, 10M plants placed) are measured on the
-//! CLI with the ecosystem files in `ecosystems/`:
+//! CLI with the benchmark inputs in `benches/inputs/` (ecosystem files for
+//! `simulate`, not scenes):
 //!
 //! ```text
-//! /usr/bin/time -v target/release/sylva simulate ecosystems/bench_simulate_1m.toml -o /tmp/b.instb
-//! /usr/bin/time -v target/release/sylva simulate ecosystems/bench_poisson_10m.toml -o /tmp/p.instb
+//! /usr/bin/time -v target/release/sylva simulate benches/inputs/bench_simulate_1m.toml -o /tmp/b.instb
+//! /usr/bin/time -v target/release/sylva simulate benches/inputs/bench_poisson_10m.toml -o /tmp/p.instb
 //! ```
 //!
 //! Set `SYLVA_BENCH_FULL=1` to run the full-size cases under criterion too.
@@ -19,7 +20,7 @@ use sylva::ecosystem::{EcosystemFile, Mode};
 
 fn load(name: &str) -> EcosystemFile {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("ecosystems")
+        .join("benches/inputs")
         .join(name);
     EcosystemFile::load(&path).expect("bench ecosystem file")
 }

@@ -360,3 +360,34 @@ fn range_errors_point_at_the_field_line() {
         assert!(e.contains(&want), "{key}: {e} (want {want})");
     }
 }
+
+/// Every file under `ecosystems/` is a scene the README's render command
+/// takes: it loads, validates (a `[render]` and a `[camera]` among the
+/// rest) and, but for the 10^7-instance stress scene, builds at 8x8 with
+/// every input it names present. Benchmark inputs that are not scenes
+/// live in `benches/inputs/`.
+#[test]
+fn every_ecosystem_file_is_a_complete_scene() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("ecosystems");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("toml") {
+            continue;
+        }
+        seen += 1;
+        let scene = sylva::scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        if path.file_name().and_then(|n| n.to_str()) == Some("stress.toml") {
+            continue;
+        }
+        let overrides = sylva::scene::Overrides {
+            width: Some(8),
+            height: Some(8),
+            ..Default::default()
+        };
+        if let Err(e) = sylva::scene::build(&scene, &overrides) {
+            panic!("{}: {e}", path.display());
+        }
+    }
+    assert!(seen >= 4, "{seen}");
+}

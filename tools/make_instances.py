@@ -5,7 +5,7 @@ square, with random yaw and scale 0.7..1.3 (fixed seed).
 
     tools/make_instances.py N OUT.instb [SIDE_M]
 
-Used by ecosystems/bench_instances_1m.toml (10^6 instances from a file to
+Used by benches/inputs/bench_instances_1m.toml (10^6 instances from a file to
 the first pixel).
 """
 import math
