@@ -42,7 +42,7 @@ LAYERS = [
     ["accel"],
     ["geometry"],
     ["output"],
-    ["sys"],
+    ["sys", "input"],
 ]
 
 RANK = {m: i for i, layer in enumerate(LAYERS) for m in layer}
