@@ -14,3 +14,4 @@ pub mod lsystem;
 pub mod output;
 pub mod render;
 pub mod scene;
+pub mod sys;

@@ -423,22 +423,46 @@ fn select_level_matches_hand_computed_footprints() {
     let cam = Camera::new(Vec3::ZERO, Vec3::Z, Vec3::Y, 60.0, 1500, 1000, 0.0, 1.0);
     assert!((cam.pixel_footprint(100.0) - 0.115_470_05).abs() < 1e-6);
     let e = [0.0, 0.01, 0.02, 0.04];
-    assert_eq!(select_level(&e, 1.0, 100.0, &cam, 1.0), 3);
+    assert_eq!(
+        select_level(&e, 1.0, 100.0, cam.pixel_footprint(1.0), 1.0),
+        3
+    );
     // 0.3 px: budget 0.03464 m, so 0.02 fits and 0.04 does not.
-    assert_eq!(select_level(&e, 1.0, 100.0, &cam, 0.3), 2);
+    assert_eq!(
+        select_level(&e, 1.0, 100.0, cam.pixel_footprint(1.0), 0.3),
+        2
+    );
     // 0.1 px: budget 0.011547 m.
-    assert_eq!(select_level(&e, 1.0, 100.0, &cam, 0.1), 1);
+    assert_eq!(
+        select_level(&e, 1.0, 100.0, cam.pixel_footprint(1.0), 0.1),
+        1
+    );
     // 0.05 px: budget 0.0057735 m, below every coarser level.
-    assert_eq!(select_level(&e, 1.0, 100.0, &cam, 0.05), 0);
+    assert_eq!(
+        select_level(&e, 1.0, 100.0, cam.pixel_footprint(1.0), 0.05),
+        0
+    );
     // A 10x instance: errors 0.1, 0.2, 0.4 m against 0.11547 m.
-    assert_eq!(select_level(&e, 10.0, 100.0, &cam, 1.0), 1);
+    assert_eq!(
+        select_level(&e, 10.0, 100.0, cam.pixel_footprint(1.0), 1.0),
+        1
+    );
     // At 10 m a pixel is 0.011547 m.
-    assert_eq!(select_level(&e, 1.0, 10.0, &cam, 1.0), 1);
-    assert_eq!(select_level(&e, 1.0, 0.0, &cam, 1.0), 0);
-    assert_eq!(select_level(&e, 1.0, f32::NAN, &cam, 1.0), 0);
-    assert_eq!(select_level(&[0.0], 1.0, 1e9, &cam, 1.0), 0);
+    assert_eq!(
+        select_level(&e, 1.0, 10.0, cam.pixel_footprint(1.0), 1.0),
+        1
+    );
+    assert_eq!(select_level(&e, 1.0, 0.0, cam.pixel_footprint(1.0), 1.0), 0);
+    assert_eq!(
+        select_level(&e, 1.0, f32::NAN, cam.pixel_footprint(1.0), 1.0),
+        0
+    );
+    assert_eq!(
+        select_level(&[0.0], 1.0, 1e9, cam.pixel_footprint(1.0), 1.0),
+        0
+    );
     // Far enough, the coarsest.
-    assert_eq!(select_level(&e, 1.0, 1e6, &cam, 1.0), 3);
+    assert_eq!(select_level(&e, 1.0, 1e6, cam.pixel_footprint(1.0), 1.0), 3);
 }
 
 #[test]
@@ -472,9 +496,13 @@ fn selected_level_never_gets_finer_with_distance() {
     let mut seen = vec![false; e.len()];
     for k in 0..400 {
         let d = 0.5 * 1.05f32.powi(k);
-        let l = select_level(&e, 1.0, d, &cam, 1.0);
+        let l = select_level(&e, 1.0, d, cam.pixel_footprint(1.0), 1.0);
         assert!(l >= last, "distance {d}: level {l} after {last}");
-        assert_eq!(select_level(&e, 2.0, 2.0 * d, &cam, 1.0), l, "distance {d}");
+        assert_eq!(
+            select_level(&e, 2.0, 2.0 * d, cam.pixel_footprint(1.0), 1.0),
+            l,
+            "distance {d}"
+        );
         seen[l] = true;
         last = l;
     }

@@ -168,31 +168,7 @@ pub enum BenchError {
     Output(#[from] crate::output::OutputError),
 }
 
-/// 75% of `MemTotal` from `/proc/meminfo`.
-pub fn default_memory_limit() -> Option<u64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let kb = proc_kb(&info, "MemTotal:")?;
-    Some(kb * 1024 / 4 * 3)
-}
-
-fn proc_kb(text: &str, key: &str) -> Option<u64> {
-    let line = text.lines().find(|l| l.starts_with(key))?;
-    line.split_whitespace().nth(1)?.parse().ok()
-}
-
-/// Resident set now and its peak (`VmRSS`, `VmHWM`) in bytes.
-pub fn rss() -> (u64, u64) {
-    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    (
-        proc_kb(&s, "VmRSS:").unwrap_or(0) * 1024,
-        proc_kb(&s, "VmHWM:").unwrap_or(0) * 1024,
-    )
-}
-
-/// Resets `VmHWM` to the current RSS (Linux >= 4.0); false if refused.
-pub fn reset_peak_rss() -> bool {
-    std::fs::write("/proc/self/clear_refs", b"5").is_ok()
-}
+pub use crate::sys::{default_memory_limit, reset_peak_rss, rss};
 
 /// The instance counts: `min`, every `10^(k / steps_per_decade)` strictly
 /// between, and `max`.
@@ -841,7 +817,8 @@ pub fn run_sweep(
                         .map(|(e, _)| (centre - *e).length())
                         .fold(f32::INFINITY, f32::min);
                     let d = (near - radii[p] * scale).max(0.0);
-                    let level = select_level(&chains[p].errors(), scale, d, &cam, 1.0);
+                    let level =
+                        select_level(&chains[p].errors(), scale, d, cam.pixel_footprint(1.0), 1.0);
                     inst.with_blas(lod_base[p] + level as u32)
                 })
                 .collect();

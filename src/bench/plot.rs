@@ -1,6 +1,6 @@
 //! Log-log line plots with decade ticks, one line per metric and a legend,
 //! drawn with the `image` crate and the small bitmap font and line helpers
-//! of [`crate::ecosystem::stats`] (shared, not copied).
+//! of [`crate::output::draw`] (shared with the ecosystem plots).
 //!
 //! ```
 //! use sylva::bench::plot::{Panel, log_log};
@@ -13,7 +13,7 @@
 use image::{Rgb, RgbImage};
 
 use super::SweepResult;
-use crate::ecosystem::stats::{hline, line, palette, text, text_width, vline};
+use crate::output::draw::{hline, line, palette, text, text_width, vline};
 
 /// One panel: a title, an x-axis label and named series of (x, y) points
 /// (non-positive or non-finite points are left out).

@@ -103,7 +103,7 @@ pub(crate) fn check_inputs(
     sim: &SimulationDesc,
 ) -> Result<Vec<Warning>, EcosystemError> {
     sim.validate()?;
-    if let Some(limit) = crate::bench::default_memory_limit() {
+    if let Some(limit) = crate::sys::default_memory_limit() {
         let need = sim.max_plants.saturating_mul(super::BYTES_PER_PLANT);
         if need > limit {
             return Err(super::ValidationError::new(

@@ -11,7 +11,7 @@
 //! let chain = LodChain::from_lsystem(&lsys, &string, 5)?;
 //! println!("{:?} triangles, errors {:?}", chain.triangle_counts(), chain.errors());
 //! # let camera: sylva::render::camera::Camera = todo!();
-//! let level = select_level(&chain.errors(), 1.0, 120.0, &camera, 1.0);
+//! let level = select_level(&chain.errors(), 1.0, 120.0, camera.pixel_footprint(1.0), 1.0);
 //! # Ok(()) }
 //! ```
 //!

@@ -9,6 +9,7 @@
 //! temporaries are known to [`temp`], which removes them on SIGINT and
 //! SIGTERM.
 
+pub mod draw;
 pub mod exr;
 pub mod png;
 pub mod temp;

@@ -83,7 +83,14 @@ pub fn choose_level(
         .max(m.z_axis.length());
     let center = world_from_object.transform_point3(proto.center);
     let distance = ((center - camera.position).length() - proto.radius * scale).max(0.0);
-    crate::lod::select_level(&proto.errors, scale, distance, camera, policy.pixel_error)
+    let per_metre = camera.pixel_footprint(1.0);
+    crate::lod::select_level(
+        &proto.errors,
+        scale,
+        distance,
+        per_metre,
+        policy.pixel_error,
+    )
 }
 
 #[cfg(test)]

@@ -1,0 +1,42 @@
+//! What the operating system says about this process and machine: the
+//! memory a run may use, and the resident set (Linux `/proc`). A base
+//! module: every stage may ask it, it asks nobody.
+
+/// 75% of `MemTotal` from `/proc/meminfo`.
+pub fn default_memory_limit() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kb = proc_kb(&info, "MemTotal:")?;
+    Some(kb * 1024 / 4 * 3)
+}
+
+fn proc_kb(text: &str, key: &str) -> Option<u64> {
+    let line = text.lines().find(|l| l.starts_with(key))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Resident set now and its peak (`VmRSS`, `VmHWM`) in bytes.
+pub fn rss() -> (u64, u64) {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    (
+        proc_kb(&s, "VmRSS:").unwrap_or(0) * 1024,
+        proc_kb(&s, "VmHWM:").unwrap_or(0) * 1024,
+    )
+}
+
+/// Resets `VmHWM` to the current RSS (Linux >= 4.0); false if refused.
+pub fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", b"5").is_ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn proc_fields_are_read_in_kilobytes() {
+        let text = "MemTotal:       24576000 kB\nVmRSS:\t  1234 kB\n";
+        assert_eq!(proc_kb(text, "MemTotal:"), Some(24_576_000));
+        assert_eq!(proc_kb(text, "VmRSS:"), Some(1234));
+        assert_eq!(proc_kb(text, "VmHWM:"), None);
+    }
+}
