@@ -184,18 +184,20 @@ fn element_rank(i: usize) -> (u64, usize) {
     (z ^ (z >> 31), i)
 }
 
+/// The root of `x` in the union-find forest `p`, halving paths on the way.
+pub(crate) fn find(p: &mut [u32], mut x: u32) -> u32 {
+    while p[x as usize] != x {
+        p[x as usize] = p[p[x as usize] as usize];
+        x = p[x as usize];
+    }
+    x
+}
+
 /// Triangles of each connected component, components in order of their
 /// first triangle. Vertices are joined by index and by identical position.
 fn components(mesh: &Mesh) -> Vec<Vec<usize>> {
     let n = mesh.positions.len();
     let mut parent: Vec<u32> = (0..n as u32).collect();
-    fn find(p: &mut [u32], mut x: u32) -> u32 {
-        while p[x as usize] != x {
-            p[x as usize] = p[p[x as usize] as usize];
-            x = p[x as usize];
-        }
-        x
-    }
     let union = |p: &mut Vec<u32>, a: u32, b: u32| {
         let (a, b) = (find(p, a), find(p, b));
         if a != b {

@@ -1,7 +1,7 @@
 //! Building LOD chains: re-tessellating an L-system string coarser, or
 //! simplifying an imported mesh.
 
-use super::aggregate::{Aggregate, COVERAGE_TOLERANCE, calibrate};
+use super::aggregate::{Aggregate, COVERAGE_TOLERANCE, calibrate, find};
 use super::coverage::coverage;
 use super::measure::{ClosestPoint, max_distance, sample_points};
 use super::simplify::{Simplifier, finite_error};
@@ -422,13 +422,6 @@ pub(crate) struct Leaves {
 pub(crate) fn leaf_components(mesh: &Mesh) -> Leaves {
     let n = mesh.positions.len();
     let mut parent: Vec<u32> = (0..n as u32).collect();
-    fn find(p: &mut [u32], mut x: u32) -> u32 {
-        while p[x as usize] != x {
-            p[x as usize] = p[p[x as usize] as usize];
-            x = p[x as usize];
-        }
-        x
-    }
     let mut in_leaf = vec![u16::MAX; n];
     for (t, tri) in mesh.triangles.iter().enumerate() {
         let s = mesh.slot(t);
