@@ -8,9 +8,9 @@
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use glam::{Affine3A, Vec2, Vec3, Vec3A};
 use rayon::prelude::*;
-use sylva::accel::{Blas, Instance, Ray, Scene};
+use sylva::accel::{Blas, Instance, Ray, TwoLevelBvh};
 use sylva::render::sampler::Sampler;
-use sylva::render::sampling::{Frame, cosine_hemisphere};
+use sylva::render::warp::{Frame, cosine_hemisphere};
 
 /// A torus of `nu * nv * 2` triangles with a deterministic bump pattern.
 fn bumpy_torus(nu: u32, nv: u32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
@@ -64,7 +64,7 @@ fn bench(c: &mut Criterion) {
     });
     let blas = Blas::build(&positions, &triangles);
     let inst = Instance::new(&Affine3A::IDENTITY, 0).unwrap();
-    let scene = Scene::build(vec![blas], vec![inst], Vec::new());
+    let scene = TwoLevelBvh::build(vec![blas], vec![inst], Vec::new());
 
     let n_rays = 1 << 20;
     let primary = rays_primary(n_rays);

@@ -22,8 +22,8 @@ fn inputs() -> Vec<(f32, Vec2, Vec3, Vec3)> {
                 ((i as u32).wrapping_mul(2_654_435_761).wrapping_add(k * 97) % 65_536) as f32
                     / 65_536.0
             };
-            let wo = sylva::render::sampling::uniform_sphere(Vec2::new(f(1), f(2)));
-            let wl = sylva::render::sampling::uniform_sphere(Vec2::new(f(3), f(4)));
+            let wo = sylva::render::warp::uniform_sphere(Vec2::new(f(1), f(2)));
+            let wl = sylva::render::warp::uniform_sphere(Vec2::new(f(3), f(4)));
             (f(5), Vec2::new(f(6), f(7)), wo, wl)
         })
         .collect()

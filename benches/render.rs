@@ -3,7 +3,7 @@
 //! The scene: the three `sylva bench` tree prototypes (grown from
 //! `ecosystems/plants` with seed 1, one BLAS each, no LOD), `N` = 10^5
 //! instances with random yaw and scale 0.7..1.3 over a 1 km square
-//! ([`sylva::accel::forest::instances`], seed 1), the analytic ground quad,
+//! ([`sylva::bench::forest::instances`], seed 1), the analytic ground quad,
 //! the `sylva bench` camera (from the square's centre, 20 m up, 45 degrees
 //! down, vertical fov 50), a 0.53 degree sun of 1000 W/m^2 plus a Preetham
 //! sky (turbidity 3) for the same sun; bark and ground diffuse, foliage a
@@ -22,9 +22,9 @@
 //! A/B runs); `SYLVA_RENDER_REPEATS` repeats the render and prints every run.
 //! `SYLVA_RENDER_SPP`, `SYLVA_RENDER_SEED` and `SYLVA_RENDER_SYNTHETIC=1`
 //! (the procedural 6.0k / 11.7k / 17.8k-triangle trees of
-//! `sylva::accel::forest::tree`, all bark) and `SYLVA_BENCH_EYE=fx,fz`
+//! `sylva::bench::forest::tree`, all bark) and `SYLVA_BENCH_EYE=fx,fz`
 //! (the camera above `(fx, fz)` of the square instead of its centre, which
-//! the TLAS's first split planes pass through; `forest::bench_eye`) vary
+//! the TLAS's first split planes pass through; `benches/support/eye.rs`) vary
 //! the render (3.05-3.17 CPU-s per M samples from either place at 320 x
 //! 180: this camera looks down on the canopy from 20 m);
 //! `SYLVA_RENDER_REFERENCE=FILE` writes the colour as raw f32 RGB when FILE
@@ -49,7 +49,7 @@
 //! 0.49-0.55 M with the grammar trees (3.65-4.00); 3.1-3.3 rays a sample.
 //!
 //! 2 cores at 3.9 CPU-s per M samples is 0.51 M samples/s; traversal
-//! (`Scene::intersect` + `Scene::occluded`) is about 80% of the render's
+//! (`TwoLevelBvh::intersect` + `TwoLevelBvh::occluded`) is about 80% of the render's
 //! CPU time, shading, sampling and the integrator the rest.
 
 use criterion::{Criterion, Throughput};
@@ -58,13 +58,16 @@ use rayon::prelude::*;
 use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
-use sylva::accel::{Blas, Scene, forest};
+use sylva::accel::{Blas, TwoLevelBvh};
+use sylva::bench::forest;
+#[path = "support/eye.rs"]
+mod eye;
 use sylva::accel::{Hit, PACKET, Ray};
 use sylva::bench::{Prototypes, cpu_seconds, ground, prototype_meshes, to_sun};
 use sylva::render::light::Light;
 use sylva::render::material::{Material, MaterialDesc};
-use sylva::render::sampling::Distribution1D;
 use sylva::render::sky::{PreethamSky, Sky};
+use sylva::render::warp::Distribution1D;
 use sylva::render::world::{ShadingMesh, World};
 use sylva::render::{FilmSettings, IntegratorKind, filter::Filter, render_world};
 
@@ -119,7 +122,7 @@ fn forest_world(instances: usize, width: u32, height: u32) -> World {
         })
         .collect();
     let inst = forest::instances(1, instances, SIDE, blas.len() as u32);
-    let accel = Scene::build(blas, inst, vec![ground(SIDE)]);
+    let accel = TwoLevelBvh::build(blas, inst, vec![ground(SIDE)]);
     let sun = to_sun();
     let mut w = World {
         accel,
@@ -136,7 +139,7 @@ fn forest_world(instances: usize, width: u32, height: u32) -> World {
         sky: Some(Sky::Preetham(PreethamSky::new(3.0, sun, 1.0))),
         sun: None,
         sky_light: None,
-        camera: sylva::bench::camera_at(SIDE, forest::bench_eye(), width, height),
+        camera: sylva::bench::camera_at(SIDE, eye::bench_eye(), width, height),
         origin: glam::DVec3::ZERO,
         ray_offset_scale: 1.0,
     };

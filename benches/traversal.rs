@@ -6,7 +6,7 @@
 //!
 //! `cargo bench --bench traversal` (criterion prints Melem/s = Mrays/s);
 //! `SYLVA_BENCH_EYE=0.37,0.41` moves the eye off the centre of the square
-//! (`sylva::accel::forest::bench_eye`).
+//! (`benches/support/eye.rs`).
 
 use std::time::Duration;
 
@@ -14,8 +14,13 @@ use criterion::{
     BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
 };
 use rayon::prelude::*;
-use sylva::accel::reference::{RefBlas, RefScene};
-use sylva::accel::{Blas, Ray, Scene, TlasOptions, forest};
+#[path = "../tests/support/reference.rs"]
+mod reference;
+use reference::{RefBlas, RefScene};
+#[path = "support/eye.rs"]
+mod eye;
+use sylva::accel::{Blas, Ray, TlasOptions, TwoLevelBvh};
+use sylva::bench::forest;
 
 const INSTANCES: usize = 100_000;
 const SIDE: f32 = 1000.0;
@@ -31,7 +36,7 @@ fn make_forest(n: usize) -> forest::BenchForest {
 
 /// (random, coherent) order.
 fn rays() -> (Vec<Ray>, Vec<Ray>) {
-    let (coherent, random) = forest::bench_rays(SIDE);
+    let (coherent, random) = forest::bench_rays(SIDE, eye::bench_eye());
     (random, coherent)
 }
 
@@ -59,24 +64,23 @@ fn traversal(c: &mut Criterion) {
         .map(|m| RefBlas::build(&m.positions, &m.triangles))
         .collect();
     let reference = RefScene::build(ref_blas, f.instances.clone(), vec![]);
-    let with = |preset: obvhs::BvhBuildParams, leaf: u32, fill: bool| {
+    let with = |preset: obvhs::BvhBuildParams, leaf: u32| {
         let options = TlasOptions {
             build: obvhs::BvhBuildParams {
                 max_prims_per_leaf: leaf,
                 pre_split: false,
                 ..preset
             },
-            fill_nodes_first: fill,
             sah_above: usize::MAX,
             ..TlasOptions::default()
         };
-        Scene::build_with(blas.clone(), f.instances.clone(), vec![], options)
+        TwoLevelBvh::build_with(blas.clone(), f.instances.clone(), vec![], options)
     };
-    let fast1 = with(obvhs::BvhBuildParams::fast_build(), 1, false);
-    let slow1 = with(obvhs::BvhBuildParams::slow_build(), 1, false);
+    let fast1 = with(obvhs::BvhBuildParams::fast_build(), 1);
+    let slow1 = with(obvhs::BvhBuildParams::slow_build(), 1);
     // obvhs's PLOC TLAS (with reinsertion), for comparison with the
     // default SAH build.
-    let ploc = Scene::build_with(
+    let ploc = TwoLevelBvh::build_with(
         blas.clone(),
         f.instances.clone(),
         vec![],
@@ -85,7 +89,7 @@ fn traversal(c: &mut Criterion) {
             ..TlasOptions::default()
         },
     );
-    let wide4 = Scene::build(blas.clone(), f.instances.clone(), vec![]);
+    let wide4 = TwoLevelBvh::build(blas.clone(), f.instances.clone(), vec![]);
     let m = wide4.memory();
     eprintln!(
         "forest: {} instances, {} unique / {} effective triangles, avx2 {}; B/instance (record + TLAS): default {:.1}, fast leaf1 {:.1}, slow leaf1 {:.1}, PLOC TLAS {:.1}",
@@ -152,7 +156,7 @@ fn builds(c: &mut Criterion) {
         b.iter(|| pool.install(|| RefBlas::build(&big.positions, &big.triangles)))
     });
     g.bench_function("tlas_1e5", |b| {
-        b.iter(|| pool.install(|| Scene::build(blas.clone(), f.instances.clone(), vec![])))
+        b.iter(|| pool.install(|| TwoLevelBvh::build(blas.clone(), f.instances.clone(), vec![])))
     });
     g.finish();
 }

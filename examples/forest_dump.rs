@@ -20,7 +20,7 @@
 //! ```
 //!
 //! Sylva traces the ray files as parsed back from their bytes, through
-//! `sylva::bench::trace::trace_rays` (the `sylva trace` path), on a 2-thread
+//! `sylva::bench::replay::trace_rays` (the `sylva trace` path), on a 2-thread
 //! rayon pool; Mrays/s is wall time, the median of 5 runs.
 
 use std::io::Write;
@@ -28,8 +28,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use sylva::accel::{Blas, Instance, Ray, Scene, forest};
-use sylva::bench::trace::{Mode, TraceOutput, parse_rays, trace_rays, write_hits, write_rays};
+use sylva::accel::{Blas, Instance, Ray, TwoLevelBvh};
+use sylva::bench::forest;
+#[path = "../benches/support/eye.rs"]
+mod eye;
+use sylva::bench::replay::{Mode, TraceOutput, parse_rays, trace_rays, write_hits, write_rays};
 
 /// A `kB` field of /proc/self/status, in bytes (0 where unavailable).
 fn status_bytes(field: &str) -> u64 {
@@ -97,7 +100,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Five closest-hit runs: median Mrays/s wall, median Mrays per 2
 /// CPU-seconds, and the last run's output.
-fn time_trace(scene: &Scene, recs: &[[f32; 6]]) -> (f64, f64, TraceOutput) {
+fn time_trace(scene: &TwoLevelBvh, recs: &[[f32; 6]]) -> (f64, f64, TraceOutput) {
     let (mut times, mut cpu) = (Vec::new(), Vec::new());
     let mut out = TraceOutput::default();
     for _ in 0..5 {
@@ -147,14 +150,14 @@ fn main() -> anyhow::Result<()> {
         .collect();
     let blas_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let scene = Scene::build(blas, instances, vec![]);
+    let scene = TwoLevelBvh::build(blas, instances, vec![]);
     let tlas_s = t1.elapsed().as_secs_f64();
     let (hwm, rss1) = (status_bytes("VmHWM"), status_bytes("VmRSS"));
     let rss_per_inst = hwm.saturating_sub(rss0) as f64 / (n + 1) as f64;
     let rss_after_per_inst = rss1.saturating_sub(rss0) as f64 / (n + 1) as f64;
     let mem = scene.memory();
 
-    let (coherent, random) = forest::bench_rays(side);
+    let (coherent, random) = forest::bench_rays(side, eye::bench_eye());
     let mut report = format!(
         "instances {}\nside {side}\nblas_build_s {blas_s:.4}\ntlas_build_s {tlas_s:.4}\n\
          bytes_per_instance {:.1}\nrss_delta_per_instance {rss_per_inst:.1}\n\

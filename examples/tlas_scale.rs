@@ -8,7 +8,8 @@
 use std::time::Instant;
 
 use glam::Affine3A;
-use sylva::accel::{Blas, Instance, Scene, forest};
+use sylva::accel::{Blas, Instance, TwoLevelBvh};
+use sylva::bench::forest;
 
 fn main() {
     let n: usize = std::env::args()
@@ -54,7 +55,7 @@ fn main() {
     let mut instances = forest::instances(42, n, side, 3);
     instances.push(Instance::new(&Affine3A::IDENTITY, 0).unwrap());
     let (t1, c1) = (Instant::now(), sylva::bench::cpu_seconds());
-    let scene = Scene::build_with(blas, instances, vec![], options);
+    let scene = TwoLevelBvh::build_with(blas, instances, vec![], options);
     let build = t1.elapsed();
     let cpu = sylva::bench::cpu_seconds() - c1;
     let m = scene.memory();

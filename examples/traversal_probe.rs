@@ -15,8 +15,13 @@
 use std::time::Instant;
 
 use rayon::prelude::*;
-use sylva::accel::reference::{RefBlas, RefScene};
-use sylva::accel::{Blas, Ray, Scene, TlasQuality, TraversalCounts, forest};
+#[path = "../benches/support/eye.rs"]
+mod eye;
+#[path = "../tests/support/reference.rs"]
+mod reference;
+use reference::{RefBlas, RefScene};
+use sylva::accel::{Blas, Ray, TlasQuality, TraversalCounts, TwoLevelBvh};
+use sylva::bench::forest;
 
 fn measure(name: &str, rays: &[Ray], order: &str, f: &(dyn Fn(&Ray) -> bool + Sync)) {
     let (w0, c0) = (Instant::now(), sylva::bench::cpu_seconds());
@@ -39,7 +44,7 @@ fn main() {
     let configs: Vec<String> = args.collect();
     let want = |c: &str| configs.is_empty() || configs.iter().any(|x| x == c);
     let f = forest::bench_forest(n);
-    let (mut coherent, mut random) = forest::bench_rays(f.side);
+    let (mut coherent, mut random) = forest::bench_rays(f.side, eye::bench_eye());
     // SYLVA_PROBE_RAYS=k keeps the first k rays of each order (for runs
     // under valgrind, which counts instructions instead of timing them).
     if let Some(k) = std::env::var("SYLVA_PROBE_RAYS")
@@ -66,13 +71,13 @@ fn main() {
         }
     }
     let leaf = |k: u32| {
-        Scene::build_with(blas.clone(), instances.clone(), vec![], {
-            let mut o = Scene::default_tlas_params();
+        TwoLevelBvh::build_with(blas.clone(), instances.clone(), vec![], {
+            let mut o = TwoLevelBvh::default_tlas_params();
             o.build.max_prims_per_leaf = k;
             o
         })
     };
-    let s = Scene::build(blas.clone(), instances.clone(), vec![]);
+    let s = TwoLevelBvh::build(blas.clone(), instances.clone(), vec![]);
     let m = s.memory();
     println!(
         "{:.1} B/instance, BLAS nodes {} B, tris {} B",
@@ -116,7 +121,7 @@ fn main() {
     // Builds the TLAS with `o`, prints build time and bytes, traces both orders.
     let tlas_run = |name: &str, o: sylva::accel::TlasOptions| {
         let t = std::time::Instant::now();
-        let s = Scene::build_with(blas.clone(), instances.clone(), vec![], o);
+        let s = TwoLevelBvh::build_with(blas.clone(), instances.clone(), vec![], o);
         println!(
             "{name}: built in {:.2} s, {:.1} B/instance",
             t.elapsed().as_secs_f64(),
@@ -154,26 +159,22 @@ fn main() {
             }
         }
     }
-    for (name, preset, leaf, fill) in [
-        ("tlasmed", obvhs::BvhBuildParams::medium_build(), 1, false),
-        ("tlasslow", obvhs::BvhBuildParams::slow_build(), 1, false),
-        ("slow4fill", obvhs::BvhBuildParams::slow_build(), 4, true),
-        ("slow4", obvhs::BvhBuildParams::slow_build(), 4, false),
-        ("slow2fill", obvhs::BvhBuildParams::slow_build(), 2, true),
-        ("vf4fill", obvhs::BvhBuildParams::very_fast_build(), 4, true),
-        ("slow6", obvhs::BvhBuildParams::slow_build(), 6, false),
-        ("slow8", obvhs::BvhBuildParams::slow_build(), 8, false),
-        ("med4", obvhs::BvhBuildParams::medium_build(), 4, false),
-        ("med6", obvhs::BvhBuildParams::medium_build(), 6, false),
-        ("fast6", obvhs::BvhBuildParams::fast_build(), 6, false),
-        ("vf2", obvhs::BvhBuildParams::very_fast_build(), 2, false),
-        ("fast2", obvhs::BvhBuildParams::fast_build(), 2, false),
-        ("med2", obvhs::BvhBuildParams::medium_build(), 2, false),
-        ("slow2", obvhs::BvhBuildParams::slow_build(), 2, false),
+    for (name, preset, leaf) in [
+        ("tlasmed", obvhs::BvhBuildParams::medium_build(), 1),
+        ("tlasslow", obvhs::BvhBuildParams::slow_build(), 1),
+        ("slow4", obvhs::BvhBuildParams::slow_build(), 4),
+        ("slow6", obvhs::BvhBuildParams::slow_build(), 6),
+        ("slow8", obvhs::BvhBuildParams::slow_build(), 8),
+        ("med4", obvhs::BvhBuildParams::medium_build(), 4),
+        ("med6", obvhs::BvhBuildParams::medium_build(), 6),
+        ("fast6", obvhs::BvhBuildParams::fast_build(), 6),
+        ("vf2", obvhs::BvhBuildParams::very_fast_build(), 2),
+        ("fast2", obvhs::BvhBuildParams::fast_build(), 2),
+        ("med2", obvhs::BvhBuildParams::medium_build(), 2),
+        ("slow2", obvhs::BvhBuildParams::slow_build(), 2),
     ] {
         if want(name) {
-            let mut o = Scene::default_tlas_params();
-            o.fill_nodes_first = fill;
+            let mut o = TwoLevelBvh::default_tlas_params();
             o.build = obvhs::BvhBuildParams {
                 max_prims_per_leaf: leaf,
                 pre_split: false,
@@ -202,7 +203,7 @@ fn main() {
             .and_then(|r| r.trim_start_matches('r').parse().ok())
             .unwrap_or(0.01);
         let u128 = it.next() == Some("u128");
-        let mut o = Scene::default_tlas_params();
+        let mut o = TwoLevelBvh::default_tlas_params();
         o.build.ploc_search_distance = dist;
         o.build.reinsertion_batch_ratio = ratio;
         o.build.search_depth_threshold = 2;
@@ -212,7 +213,7 @@ fn main() {
             obvhs::ploc::SortPrecision::U64
         };
         let t = std::time::Instant::now();
-        let s = Scene::build_with(blas.clone(), instances.clone(), vec![], o);
+        let s = TwoLevelBvh::build_with(blas.clone(), instances.clone(), vec![], o);
         println!("{c}: built in {:.2} s", t.elapsed().as_secs_f64());
         for (o, r) in orders {
             measure(c, r, o, &|r| s.intersect(r).is_hit());
@@ -236,7 +237,7 @@ fn main() {
                 .map(|m| Blas::build_with(&m.positions, &m.triangles, preset))
                 .collect();
             let bt = t.elapsed().as_secs_f64();
-            let s = Scene::build(b, instances.clone(), vec![]);
+            let s = TwoLevelBvh::build(b, instances.clone(), vec![]);
             let m = s.memory();
             println!(
                 "{name}: BLAS built in {bt:.2} s, nodes {} B, tris {} B",
@@ -261,7 +262,7 @@ fn main() {
                 )
             })
             .collect();
-        let s = Scene::build(b4, instances.clone(), vec![]);
+        let s = TwoLevelBvh::build(b4, instances.clone(), vec![]);
         for (o, r) in orders {
             measure("blas4", r, o, &|r| s.intersect(r).is_hit());
         }

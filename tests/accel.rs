@@ -3,8 +3,10 @@
 use glam::{Affine3A, DVec3, Quat, Vec3, Vec3A};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
-use sylva::accel::reference::{RefBlas, RefScene};
-use sylva::accel::{AccelError, Blas, Hit, Instance, Ray, Scene};
+#[path = "support/reference.rs"]
+mod reference;
+use reference::{RefBlas, RefScene};
+use sylva::accel::{AccelError, Blas, Hit, Instance, Ray, TwoLevelBvh};
 use sylva::geometry::primitives::Analytic;
 
 // ---- brute force in f64 ----------------------------------------------------
@@ -129,8 +131,8 @@ fn random_ray(rng: &mut Pcg64Mcg, extent: f32) -> Ray {
     Ray::new(o, d, 0.0, f32::INFINITY)
 }
 
-fn single(blas: Blas) -> Scene {
-    Scene::build(
+fn single(blas: Blas) -> TwoLevelBvh {
+    TwoLevelBvh::build(
         vec![blas],
         vec![Instance::new(&Affine3A::IDENTITY, 0).unwrap()],
         vec![],
@@ -227,7 +229,7 @@ fn two_level_matches_flattened_single_level() {
         instances.push(Instance::new(&m, (i % 3) as u32).unwrap());
         transforms.push(m);
     }
-    let scene = Scene::build(blas, instances.clone(), vec![]);
+    let scene = TwoLevelBvh::build(blas, instances.clone(), vec![]);
     let ref_blas = meshes.iter().map(|(p, t)| RefBlas::build(p, t)).collect();
     let reference = RefScene::build(ref_blas, instances.clone(), vec![]);
 
@@ -303,7 +305,7 @@ fn rotation_and_nonuniform_scale_give_exact_hits_and_normals() {
     let m = Affine3A::from_translation(Vec3::new(1.0, 2.0, 3.0))
         * Affine3A::from_rotation_x(30f32.to_radians())
         * Affine3A::from_scale(Vec3::new(4.0, 2.0, 0.25));
-    let scene = Scene::build(vec![blas], vec![Instance::new(&m, 0).unwrap()], vec![]);
+    let scene = TwoLevelBvh::build(vec![blas], vec![Instance::new(&m, 0).unwrap()], vec![]);
     // World plane: through (1,2,3), normal R_x(30) * z = (0, -sin30, cos30).
     let n = Vec3::new(0.0, -0.5, 3f32.sqrt() / 2.0);
     let target = m.transform_point3(Vec3::new(0.3, 0.6, 0.0));
@@ -342,7 +344,7 @@ fn any_hit_agrees_with_closest_hit() {
         center: Vec3::new(0.0, 0.0, 0.0),
         radius: 0.7,
     }];
-    let scene = Scene::build(blas, instances, analytic);
+    let scene = TwoLevelBvh::build(blas, instances, analytic);
     let (mut occ, mut free) = (0, 0);
     for _ in 0..5000 {
         let mut ray = random_ray(&mut rng, 4.0);
@@ -376,7 +378,7 @@ fn analytic_primitives_and_meshes_share_closest_hit() {
         center: Vec3::new(0.0, 0.0, 3.0),
         radius: 1.0,
     };
-    let scene = Scene::build(vec![blas], vec![inst], vec![sphere]);
+    let scene = TwoLevelBvh::build(vec![blas], vec![inst], vec![sphere]);
     // From +z: sphere first (t = 10 - 4 = 6 with |d| = 1).
     let h = scene.intersect(&Ray::new(
         Vec3A::new(0.0, 0.0, 10.0),
@@ -409,7 +411,7 @@ fn hit_distance_is_in_units_of_the_direction() {
     let blas = Blas::build(&pos, &[[0, 1, 2]]);
     // Instance scaled by 5: local direction shrinks, t must not change.
     let m = Affine3A::from_scale(Vec3::splat(5.0));
-    let scene = Scene::build(vec![blas], vec![Instance::new(&m, 0).unwrap()], vec![]);
+    let scene = TwoLevelBvh::build(vec![blas], vec![Instance::new(&m, 0).unwrap()], vec![]);
     for len in [0.25f32, 1.0, 3.0] {
         let d = Vec3A::new(0.0, 0.0, -len);
         let h = scene.intersect(&Ray::new(Vec3A::new(0.0, 0.0, 12.0), d, 0.0, f32::INFINITY));
@@ -439,13 +441,13 @@ fn down(x: f32, y: f32) -> Ray {
 
 #[test]
 fn empty_scene_misses() {
-    let scene = Scene::build(vec![], vec![], vec![]);
+    let scene = TwoLevelBvh::build(vec![], vec![], vec![]);
     let h = scene.intersect(&down(0.0, 0.0));
     assert!(!h.is_hit() && h.t == f32::INFINITY);
     assert!(!scene.occluded(&down(0.0, 0.0)));
     assert_eq!(scene.memory().instances, 0);
     // An empty BLAS, instanced, and an instance of a BLAS that does not exist.
-    let scene = Scene::build(
+    let scene = TwoLevelBvh::build(
         vec![Blas::build(&[], &[])],
         vec![
             Instance::new(&Affine3A::IDENTITY, 0).unwrap(),
@@ -490,7 +492,7 @@ fn identical_boxes_build_and_answer() {
     let h = scene.intersect(&down(0.2, 0.2));
     assert!(h.is_hit() && (h.t - 5.0).abs() < 1e-6 && h.prim < 1000);
     let inst = vec![Instance::new(&Affine3A::IDENTITY, 0).unwrap(); 1000];
-    let scene = Scene::build(vec![Blas::build(&pos, &tris[..1])], inst, vec![]);
+    let scene = TwoLevelBvh::build(vec![Blas::build(&pos, &tris[..1])], inst, vec![]);
     let h = scene.intersect(&down(0.2, 0.2));
     assert!(h.is_hit() && (h.t - 5.0).abs() < 1e-6 && h.instance < 1000 && h.prim == 0);
     assert!(scene.occluded(&down(0.2, 0.2)));
@@ -534,7 +536,7 @@ fn memory_report_counts() {
     let inst: Vec<Instance> = (0..10)
         .map(|i| Instance::new(&Affine3A::from_translation(Vec3::X * i as f32 * 2.0), 0).unwrap())
         .collect();
-    let scene = Scene::build(blas, inst, vec![]);
+    let scene = TwoLevelBvh::build(blas, inst, vec![]);
     let m = scene.memory();
     assert_eq!(m.instances, 10);
     assert_eq!(m.instance_bytes, 500); // 48-byte rows + u16 BLAS index
@@ -556,19 +558,19 @@ fn memory_report_counts() {
 #[test]
 fn builds_and_hits_are_deterministic() {
     // Enough instances for obvhs's PLOC to go parallel.
-    let tree = sylva::accel::forest::tree(3, 600);
+    let tree = sylva::bench::forest::tree(3, 600);
     let build = || {
         let blas = vec![Blas::build(&tree.positions, &tree.triangles)];
-        Scene::build(
+        TwoLevelBvh::build(
             blas,
-            sylva::accel::forest::instances(9, 20_000, 300.0, 1),
+            sylva::bench::forest::instances(9, 20_000, 300.0, 1),
             vec![],
         )
     };
     let (a, b) = (build(), build());
     assert_eq!(a.memory(), b.memory());
     let eye = Vec3::new(150.0, 1.7, 150.0);
-    let rays = sylva::accel::forest::camera_rays(64, 32, eye, eye + Vec3::X, 60.0);
+    let rays = sylva::bench::forest::camera_rays(64, 32, eye, eye + Vec3::X, 60.0);
     let mut hits = 0;
     for r in &rays {
         let (ha, hb) = (a.intersect(r), b.intersect(r));
@@ -593,8 +595,8 @@ fn traversal_counts_follow_the_work_done() {
     let blas = Blas::build(&pos, &[[0, 1, 2], [0, 2, 3]]);
     let at =
         |x: f32| Instance::new(&Affine3A::from_translation(Vec3::new(x, 0.0, 0.0)), 0).unwrap();
-    let one = Scene::build(vec![blas.clone()], vec![at(10.0)], vec![]);
-    let two = Scene::build(vec![blas], vec![at(0.0), at(10.0)], vec![]);
+    let one = TwoLevelBvh::build(vec![blas.clone()], vec![at(10.0)], vec![]);
+    let two = TwoLevelBvh::build(vec![blas], vec![at(0.0), at(10.0)], vec![]);
     let ray = |x: f32| {
         Ray::new(
             Vec3A::new(x, 0.5, 5.0),
@@ -662,13 +664,13 @@ fn tlas_qualities_give_the_same_hits() {
         sah_sample: 16,
         ..fast
     };
-    let scenes: Vec<Scene> = [
+    let scenes: Vec<TwoLevelBvh> = [
         TlasOptions::with_quality(TlasQuality::High),
         TlasOptions::default(),
         sampled,
     ]
     .into_iter()
-    .map(|o| Scene::build_with(blas.clone(), instances.clone(), vec![], o))
+    .map(|o| TwoLevelBvh::build_with(blas.clone(), instances.clone(), vec![], o))
     .collect();
     let mut hits = 0;
     for _ in 0..2000 {
@@ -696,8 +698,8 @@ fn tlas_qualities_give_the_same_hits() {
 fn packets_match_single_rays() {
     use sylva::accel::PACKET;
     let trees = [
-        sylva::accel::forest::tree(1, 900),
-        sylva::accel::forest::tree(2, 1500),
+        sylva::bench::forest::tree(1, 900),
+        sylva::bench::forest::tree(2, 1500),
     ];
     let blas = trees
         .iter()
@@ -708,9 +710,9 @@ fn packets_match_single_rays() {
         edge_u: Vec3::new(0.0, 0.0, 200.0),
         edge_v: Vec3::new(200.0, 0.0, 0.0),
     };
-    let scene = Scene::build(
+    let scene = TwoLevelBvh::build(
         blas,
-        sylva::accel::forest::instances(5, 4000, 200.0, 2),
+        sylva::bench::forest::instances(5, 4000, 200.0, 2),
         vec![ground],
     );
     let mut rng = Pcg64Mcg::seed_from_u64(17);

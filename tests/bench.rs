@@ -9,8 +9,9 @@ use std::process::Command;
 use glam::{Affine3A, DVec3, EulerRot, Quat, Vec3, Vec3A};
 use rand::RngExt;
 use rand_pcg::Pcg64Mcg;
-use sylva::accel::{Ray, forest};
-use sylva::bench::trace::{self, Mode};
+use sylva::accel::Ray;
+use sylva::bench::forest;
+use sylva::bench::replay::{self, Mode};
 use sylva::bench::{BenchError, Prototypes, SweepConfig};
 use sylva::geometry::{Analytic, Mesh};
 
@@ -256,7 +257,7 @@ fn trace_agrees_with_brute_force_closest_and_any_hit() {
     let (scene, tris, analytic) = brute_scene(&dir);
     let rays = random_rays(3000, 9);
     let rays_path = dir.join("rays.f32");
-    trace::write_rays(&rays_path, &rays).unwrap();
+    replay::write_rays(&rays_path, &rays).unwrap();
     let hits_path = dir.join("hits.f32");
     let out = sylva(&[
         "trace",
@@ -350,7 +351,7 @@ fn nan_and_degenerate_rays_are_counted_as_misses() {
         [0.0, 0.0, 0.0, 0.0, 0.0, 1.0], // misses
     ];
     let rays_path = dir.join("rays.f32");
-    trace::write_rays(&rays_path, &rays).unwrap();
+    replay::write_rays(&rays_path, &rays).unwrap();
     let hits_path = dir.join("hits.f32");
     let out = sylva(&[
         "trace",
@@ -379,7 +380,7 @@ fn nan_and_degenerate_rays_are_counted_as_misses() {
     )
     .unwrap()
     .0;
-    let lib = trace::trace_rays(&world.accel, world.origin, &rays, Mode::Closest);
+    let lib = replay::trace_rays(&world.accel, world.origin, &rays, Mode::Closest);
     assert_eq!((lib.hits, lib.invalid), (1, 4));
 }
 
@@ -400,7 +401,7 @@ fn ray_file_not_a_multiple_of_24_bytes_is_rejected() {
         "{err}"
     );
     assert!(matches!(
-        trace::check_ray_file(&rays),
+        replay::check_ray_file(&rays),
         Err(BenchError::Invalid { .. })
     ));
     // A missing ray file names itself too.
@@ -414,7 +415,7 @@ fn trace_into_an_unwritable_folder_fails_before_tracing() {
     let scene = dir.join("scene.toml");
     std::fs::write(&scene, SPHERE_SCENE).unwrap();
     let rays = dir.join("rays.f32");
-    trace::write_rays(&rays, &[[0.0, 0.0, 0.0, 0.0, 0.0, -1.0]]).unwrap();
+    replay::write_rays(&rays, &[[0.0, 0.0, 0.0, 0.0, 0.0, -1.0]]).unwrap();
     // A folder below a regular file cannot exist, even for root.
     let blocker = dir.join("a_file");
     std::fs::write(&blocker, b"x").unwrap();
@@ -905,7 +906,7 @@ fn outputs_never_overwrite_inputs_or_each_other() {
     let scene = dir.join("scene.toml");
     std::fs::write(&scene, SPHERE_SCENE).unwrap();
     let rays = dir.join("rays.f32");
-    trace::write_rays(&rays, &[[0.0, 0.0, 0.0, 0.0, 0.0, -1.0]]).unwrap();
+    replay::write_rays(&rays, &[[0.0, 0.0, 0.0, 0.0, 0.0, -1.0]]).unwrap();
     fails(
         &["trace", s(&scene), "--rays", s(&rays), "--hits", s(&rays)],
         "would overwrite the input",

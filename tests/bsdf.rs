@@ -585,8 +585,8 @@ fn reciprocity_where_it_holds() {
     let mut rng = Pcg32::seed_from_u64(29);
     for m in &cases {
         for _ in 0..2000 {
-            let a = sylva::render::sampling::uniform_sphere(Vec2::new(rng.random(), rng.random()));
-            let b = sylva::render::sampling::uniform_sphere(Vec2::new(rng.random(), rng.random()));
+            let a = sylva::render::warp::uniform_sphere(Vec2::new(rng.random(), rng.random()));
+            let b = sylva::render::warp::uniform_sphere(Vec2::new(rng.random(), rng.random()));
             if a.z.abs() < 0.05 || b.z.abs() < 0.05 {
                 continue;
             }
@@ -612,8 +612,8 @@ fn opaque_materials_look_the_same_from_both_sides() {
         metal("gold", 0.3),
     ] {
         for _ in 0..500 {
-            let wo = sylva::render::sampling::uniform_sphere(Vec2::new(rng.random(), rng.random()));
-            let wi = sylva::render::sampling::uniform_sphere(Vec2::new(rng.random(), rng.random()));
+            let wo = sylva::render::warp::uniform_sphere(Vec2::new(rng.random(), rng.random()));
+            let wi = sylva::render::warp::uniform_sphere(Vec2::new(rng.random(), rng.random()));
             assert!(
                 (m.eval(wo, wi) - m.eval(flip(wo), flip(wi)))
                     .abs()

@@ -482,8 +482,8 @@ fn fuzz_exr() {
 
 #[test]
 fn fuzz_rays() {
-    use sylva::bench::trace::{Mode, trace_file};
-    let scene = sylva::accel::Scene::build(
+    use sylva::bench::replay::{Mode, trace_file};
+    let scene = sylva::accel::TwoLevelBvh::build(
         vec![],
         vec![],
         vec![sylva::geometry::Analytic::Sphere {

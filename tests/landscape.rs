@@ -11,8 +11,8 @@ use sylva::accel::{self, Ray};
 use sylva::geometry::{Analytic, Mesh};
 use sylva::render::camera::Camera;
 use sylva::render::material::Material;
-use sylva::render::sampling::Distribution1D;
 use sylva::render::spawn::{shadow_ray, spawn_ray};
+use sylva::render::warp::Distribution1D;
 use sylva::render::world::{ShadingMesh, World};
 use sylva::render::{Film, FilmSettings, filter::Filter, render_world};
 
@@ -217,7 +217,7 @@ fn images_converge_as_ray_offsets_shrink() {
 fn world_of(mesh: Mesh, instances: Vec<accel::Instance>, ground: Analytic) -> World {
     let blas = accel::Blas::build(&mesh.positions, &mesh.triangles);
     let mut w = World {
-        accel: accel::Scene::build(vec![blas], instances, vec![ground]),
+        accel: accel::TwoLevelBvh::build(vec![blas], instances, vec![ground]),
         shading: vec![ShadingMesh {
             mesh,
             slot_materials: vec![0],
@@ -425,7 +425,7 @@ fn a_leaf_a_millimetre_above_another_shadows_it_10_km_out() {
 fn seen_coverage(mesh: &Mesh, center: Vec3, radius: f32, eye: Vec3) -> f64 {
     let blas = accel::Blas::build(&mesh.positions, &mesh.triangles);
     let inst = accel::Instance::new(&Affine3A::IDENTITY, 0).unwrap();
-    let scene = accel::Scene::build(vec![blas], vec![inst], vec![]);
+    let scene = accel::TwoLevelBvh::build(vec![blas], vec![inst], vec![]);
     let f = (center - eye).normalize();
     let u = f.any_orthonormal_vector();
     let v = f.cross(u);

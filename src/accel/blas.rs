@@ -1,5 +1,5 @@
 //! Bottom-level BVH over one mesh's triangles: obvhs PLOC build, then the
-//! 8-wide layout of `wide.rs` with full-precision child boxes (`NodeF`:
+//! 8-wide layout of `wide.rs` with full-precision child boxes (`FloatNode`:
 //! measured faster than the quantised TLAS layout here, for a few hundred
 //! kilobytes per prototype) and leaves of up to two blocks of four
 //! triangles (`Tri4`, precomputed edges in SoA), tested together in one
@@ -21,7 +21,7 @@ use super::wide::{self, Wide, WideNode};
 /// triangles are stored and never hit.
 #[derive(Clone)]
 pub struct Blas {
-    pub(crate) wide: Wide<wide::NodeF>,
+    pub(crate) wide: Wide<wide::FloatNode>,
     pub(crate) tris: Vec<Tri4>,
     bounds: Aabb,
     triangle_count: usize,
@@ -139,7 +139,7 @@ impl Blas {
             if boxes.len() <= SAH_COLLAPSE_MAX_TRIANGLES {
                 wide::widen_sah(&bvh, MAX_LEAF_TRIS, emit)
             } else {
-                wide::widen(&bvh, false, 0, emit)
+                wide::widen(&bvh, 0, emit)
             }
         };
         // A block after the last, never hit (all zero): `pair` of a leaf's
@@ -186,7 +186,7 @@ impl Blas {
     }
 
     pub fn node_bytes(&self) -> usize {
-        self.wide.nodes.len() * std::mem::size_of::<wide::NodeF>()
+        self.wide.nodes.len() * std::mem::size_of::<wide::FloatNode>()
     }
 
     pub fn triangle_bytes(&self) -> usize {
@@ -208,7 +208,7 @@ impl Blas {
 
 /// The three corners of a triangle, or None if an index is out of range or a
 /// corner is not finite.
-pub(crate) fn triangle_corners(positions: &[Vec3], t: &[u32; 3]) -> Option<[Vec3; 3]> {
+pub fn triangle_corners(positions: &[Vec3], t: &[u32; 3]) -> Option<[Vec3; 3]> {
     let c = [
         *positions.get(t[0] as usize)?,
         *positions.get(t[1] as usize)?,

@@ -1,4 +1,4 @@
-//! The instance record: 52 bytes, no heap data (a built [`super::Scene`]
+//! The instance record: 52 bytes, no heap data (a built [`super::TwoLevelBvh`]
 //! stores it as 48-byte rows plus a `u16` BLAS index: 50 bytes).
 //!
 //! An instance stores only what traversal needs: the instance-from-world

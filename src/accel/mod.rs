@@ -3,10 +3,10 @@
 //!
 //! * [`Blas`]: one per mesh (per prototype and LOD), built once and shared.
 //! * [`Instance`]: 52 bytes, the instance-from-world 3x4 map and a BLAS
-//!   index (stored in a [`Scene`] as 48 + 2 bytes).
-//! * [`Scene`]: the TLAS over instance world bounds, the BLAS list and the
-//!   analytic primitives; [`Scene::intersect`] (closest hit) and
-//!   [`Scene::occluded`] (any hit, for shadow rays).
+//!   index (stored in a [`TwoLevelBvh`] as 48 + 2 bytes).
+//! * [`TwoLevelBvh`]: the TLAS over instance world bounds, the BLAS list and the
+//!   analytic primitives; [`TwoLevelBvh::intersect`] (closest hit) and
+//!   [`TwoLevelBvh::occluded`] (any hit, for shadow rays).
 //!
 //! Rays are transformed into instance space per candidate instance and never
 //! normalised, so a hit distance in instance space is the world distance in
@@ -30,31 +30,29 @@
 //!
 //! ```
 //! use glam::{Affine3A, Vec3, Vec3A};
-//! use sylva::accel::{Blas, Instance, Ray, Scene};
+//! use sylva::accel::{Blas, Instance, Ray, TwoLevelBvh};
 //! let blas = Blas::build(&[Vec3::ZERO, Vec3::X, Vec3::Y], &[[0, 1, 2]]);
 //! let inst = Instance::new(&Affine3A::from_translation(Vec3::new(0.0, 0.0, -5.0)), 0).unwrap();
-//! let scene = Scene::build(vec![blas], vec![inst], vec![]);
+//! let scene = TwoLevelBvh::build(vec![blas], vec![inst], vec![]);
 //! let hit = scene.intersect(&Ray::new(Vec3A::new(0.25, 0.25, 0.0), -Vec3A::Z, 0.0, f32::INFINITY));
 //! assert!(hit.is_hit() && (hit.t - 5.0).abs() < 1e-5 && hit.prim == 0 && hit.instance == 0);
 //! ```
 
 mod blas;
-pub mod forest;
 mod instance;
-pub mod reference;
 mod sah;
-mod scene;
 mod traverse;
+mod two_level;
 mod wide;
 
-pub use blas::{Blas, HIGH_QUALITY_TRIANGLES};
+pub use blas::{Blas, HIGH_QUALITY_TRIANGLES, triangle_corners};
 pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
-pub use scene::{
-    MAX_BLAS, MAX_INSTANCES, MemoryReport, PACKET, SAH_MIN_INSTANCES, Scene, TLAS_LEAF_INSTANCES,
-    TlasOptions, TlasQuality,
-};
 pub use traverse::TraversalCounts;
+pub use two_level::{
+    MAX_BLAS, MAX_INSTANCES, MemoryReport, PACKET, SAH_MIN_INSTANCES, TLAS_LEAF_INSTANCES,
+    TlasOptions, TlasQuality, TwoLevelBvh, local_ray, world_box,
+};
 
 /// A closest-hit record, lean: shading is computed once, after traversal.
 #[derive(Clone, Copy, Debug, PartialEq)]

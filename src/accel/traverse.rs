@@ -18,7 +18,7 @@ use std::mem::MaybeUninit;
 
 use glam::Vec3A;
 
-use super::wide::{Node, NodeF, is_leaf};
+use super::wide::{FloatNode, QuantizedNode, is_leaf};
 
 /// Four triangles in SoA: corner 0 and the edges to corners 1 and 2, in the
 /// mesh's corner order (so barycentrics refer to the original corners), and
@@ -99,12 +99,12 @@ pub(crate) trait Isa {
     ///
     /// # Safety
     /// The instruction set must be available.
-    unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]);
+    unsafe fn node(n: &QuantizedNode, r: &RayK) -> (u32, [u32; 8]);
     /// The same for a full-precision node.
     ///
     /// # Safety
     /// The instruction set must be available.
-    unsafe fn node_f(n: &NodeF, r: &RayK) -> (u32, [u32; 8]);
+    unsafe fn node_f(n: &FloatNode, r: &RayK) -> (u32, [u32; 8]);
     /// Lane k set when triangle k is hit within [tmin, tmax]; t, u, v per lane.
     ///
     /// # Safety
@@ -185,7 +185,7 @@ pub(crate) trait Isa {
 pub(crate) const PUSH_SLACK: usize = 8;
 
 /// Work done by traversal, summed over the rays of
-/// [`Scene::intersect_counted`](super::Scene::intersect_counted).
+/// [`TwoLevelBvh::intersect_counted`](super::TwoLevelBvh::intersect_counted).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TraversalCounts {
     pub rays: u64,
@@ -261,7 +261,7 @@ impl<I> Counting<I> {
 
 impl<I: Isa> Isa for Counting<I> {
     #[inline(always)]
-    unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
+    unsafe fn node(n: &QuantizedNode, r: &RayK) -> (u32, [u32; 8]) {
         let out = unsafe { I::node(n, r) };
         Self::bump(|c| {
             c.tlas_nodes += 1;
@@ -270,7 +270,7 @@ impl<I: Isa> Isa for Counting<I> {
         out
     }
     #[inline(always)]
-    unsafe fn node_f(n: &NodeF, r: &RayK) -> (u32, [u32; 8]) {
+    unsafe fn node_f(n: &FloatNode, r: &RayK) -> (u32, [u32; 8]) {
         let out = unsafe { I::node_f(n, r) };
         Self::bump(|c| {
             c.blas_nodes += 1;
@@ -309,7 +309,7 @@ pub(crate) struct Scalar;
 #[allow(clippy::needless_range_loop)] // lanes indexed in step across arrays
 impl Isa for Scalar {
     #[inline(always)]
-    unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
+    unsafe fn node(n: &QuantizedNode, r: &RayK) -> (u32, [u32; 8]) {
         let mut a = [0.0f32; 3];
         let mut b = [0.0f32; 3];
         for axis in 0..3 {
@@ -334,7 +334,7 @@ impl Isa for Scalar {
     }
 
     #[inline(always)]
-    unsafe fn node_f(n: &NodeF, r: &RayK) -> (u32, [u32; 8]) {
+    unsafe fn node_f(n: &FloatNode, r: &RayK) -> (u32, [u32; 8]) {
         let mut keys = [0u32; 8];
         let mut mask = 0u32;
         for k in 0..8 {
@@ -407,7 +407,7 @@ mod avx2 {
     use std::arch::x86_64::*;
 
     use super::{EDGE_SLACK, Entry, Isa, ROBUST_ULPS, RayK, Tri4};
-    use crate::accel::wide::{Node, NodeF};
+    use crate::accel::wide::{FloatNode, QuantizedNode};
 
     /// AVX2 + FMA: 8 child boxes in one 256-bit register per plane, 4
     /// triangles in 128-bit lanes.
@@ -545,7 +545,7 @@ mod avx2 {
 
     impl Isa for Avx2 {
         #[inline(always)]
-        unsafe fn node(n: &Node, r: &RayK) -> (u32, [u32; 8]) {
+        unsafe fn node(n: &QuantizedNode, r: &RayK) -> (u32, [u32; 8]) {
             unsafe {
                 let ([ix, iy, iz], [ox, oy, oz]) = lanes(r);
                 // origin + q*s - o, times inv  ==  q*(s*inv) + origin*inv - o*inv:
@@ -579,7 +579,7 @@ mod avx2 {
         }
 
         #[inline(always)]
-        unsafe fn node_f(n: &NodeF, r: &RayK) -> (u32, [u32; 8]) {
+        unsafe fn node_f(n: &FloatNode, r: &RayK) -> (u32, [u32; 8]) {
             unsafe {
                 let ([ix, iy, iz], [ox, oy, oz]) = lanes(r);
                 let plane = |p: usize| _mm256_load_ps(n.b[p].as_ptr());
@@ -731,7 +731,7 @@ pub(crate) trait TestNode {
     fn children(&self) -> &[u32; 8];
 }
 
-impl TestNode for Node {
+impl TestNode for QuantizedNode {
     #[inline(always)]
     unsafe fn test<I: Isa>(&self, r: &RayK) -> (u32, [u32; 8]) {
         unsafe { I::node(self, r) }
@@ -746,7 +746,7 @@ impl TestNode for Node {
     }
 }
 
-impl TestNode for NodeF {
+impl TestNode for FloatNode {
     #[inline(always)]
     unsafe fn test<I: Isa>(&self, r: &RayK) -> (u32, [u32; 8]) {
         unsafe { I::node_f(self, r) }
@@ -858,7 +858,7 @@ pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
-    use crate::accel::wide::{Node, NodeF};
+    use crate::accel::wide::{FloatNode, QuantizedNode};
     use rand::{RngExt, SeedableRng};
 
     fn rnd(r: &mut rand_pcg::Pcg64Mcg) -> f32 {
@@ -917,7 +917,7 @@ mod tests {
         let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(5);
         let (mut node_hits, mut tri_hits) = (0, 0);
         for _ in 0..20000 {
-            let mut n = Node {
+            let mut n = QuantizedNode {
                 origin: [rnd(&mut r), rnd(&mut r), rnd(&mut r)],
                 scale: [1.0 / 64.0, 1.0 / 128.0, 1.0 / 32.0],
                 q: [[0; 8]; 6],
@@ -955,7 +955,7 @@ mod tests {
             // The same boxes at full precision: both paths agree, and with
             // the quantised test (tiny boxes may differ by the rounding of
             // the two slab formulas; these are not tiny).
-            let mut nf = <NodeF as crate::accel::wide::WideNode>::empty();
+            let mut nf = <FloatNode as crate::accel::wide::WideNode>::empty();
             for k in (0..8).filter(|k| n.valid() & (1 << k) != 0) {
                 let b = n.child_box(k);
                 nf.child[k] = k as u32;

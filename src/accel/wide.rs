@@ -4,7 +4,7 @@
 //! 8-wide nodes: for a BLAS by an SAH-optimal dynamic program
 //! ([`widen_sah`]), for the TLAS by repeatedly opening the child with the
 //! largest surface area ([`widen`]). BLAS nodes keep full-precision boxes
-//! ([`NodeF`]); TLAS nodes ([`Node`]) quantise each child box to 8 bits per
+//! ([`FloatNode`]); TLAS nodes ([`QuantizedNode`]) quantise each child box to 8 bits per
 //! plane against the node's own box, with a power-of-two step per axis.
 //! One node is 104 bytes, 8-byte aligned; the 72 bytes the box test reads
 //! come first and span at most two cache lines:
@@ -41,7 +41,7 @@ pub(crate) const INLINE_STACK: usize = 256;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(8))]
-pub(crate) struct Node {
+pub(crate) struct QuantizedNode {
     pub origin: [f32; 3],
     /// Per-axis step, a power of two.
     pub scale: [f32; 3],
@@ -50,9 +50,9 @@ pub(crate) struct Node {
     pub child: [u32; WIDTH],
 }
 
-const _: () = assert!(std::mem::size_of::<Node>() == 104);
+const _: () = assert!(std::mem::size_of::<QuantizedNode>() == 104);
 
-impl Node {
+impl QuantizedNode {
     /// Bit k set when child slot k is used.
     #[inline(always)]
     pub fn valid(&self) -> u8 {
@@ -93,11 +93,11 @@ pub(crate) fn exp2i(e: i8) -> f32 {
 }
 
 /// A wide tree: its nodes (root at 0, none when empty) and the stack depth
-/// traversal needs. `N` is the node layout: quantised [`Node`] (the TLAS,
-/// where bytes per instance count) or full-precision [`NodeF`] (BLAS, where
+/// traversal needs. `N` is the node layout: quantised [`QuantizedNode`] (the TLAS,
+/// where bytes per instance count) or full-precision [`FloatNode`] (BLAS, where
 /// a few hundred kilobytes buy tighter boxes and a shorter test).
 #[derive(Clone, Debug)]
-pub(crate) struct Wide<N = Node> {
+pub(crate) struct Wide<N = QuantizedNode> {
     pub nodes: Vec<N>,
     /// Traversal stack entries needed: at most 7 pending per inner level.
     pub stack_needed: usize,
@@ -123,21 +123,21 @@ pub(crate) trait WideNode: Copy + Send {
     fn child_box(&self, k: usize) -> Aabb;
 }
 
-impl WideNode for Node {
+impl WideNode for QuantizedNode {
     fn empty() -> Self {
-        Node::empty()
+        QuantizedNode::empty()
     }
     fn from_children(children: &[(Aabb, u32)]) -> Self {
-        Node::quantise(children)
+        QuantizedNode::quantise(children)
     }
     fn valid(&self) -> u8 {
-        Node::valid(self)
+        QuantizedNode::valid(self)
     }
     fn child_mut(&mut self, k: usize) -> &mut u32 {
         &mut self.child[k]
     }
     fn child_box(&self, k: usize) -> Aabb {
-        Node::child_box(self, k)
+        QuantizedNode::child_box(self, k)
     }
 }
 
@@ -147,14 +147,14 @@ impl WideNode for Node {
 /// hi = -inf), which no ray enters, and reference `u32::MAX`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(32))]
-pub(crate) struct NodeF {
+pub(crate) struct FloatNode {
     pub b: [[f32; WIDTH]; 6],
     pub child: [u32; WIDTH],
 }
 
-const _: () = assert!(std::mem::size_of::<NodeF>() == 224);
+const _: () = assert!(std::mem::size_of::<FloatNode>() == 224);
 
-impl WideNode for NodeF {
+impl WideNode for FloatNode {
     fn empty() -> Self {
         let mut b = [[0.0f32; WIDTH]; 6];
         for (p, plane) in b.iter_mut().enumerate() {
@@ -164,13 +164,13 @@ impl WideNode for NodeF {
                 f32::NEG_INFINITY
             }; WIDTH];
         }
-        NodeF {
+        FloatNode {
             b,
             child: [u32::MAX; WIDTH],
         }
     }
     fn from_children(children: &[(Aabb, u32)]) -> Self {
-        let mut n = NodeF::empty();
+        let mut n = FloatNode::empty();
         for (k, (bx, r)) in children.iter().enumerate() {
             for axis in 0..3 {
                 n.b[2 * axis][k] = bx.min[axis];
@@ -196,14 +196,14 @@ impl WideNode for NodeF {
     }
 }
 
-impl Node {
-    fn empty() -> Node {
+impl QuantizedNode {
+    fn empty() -> QuantizedNode {
         let mut q = [[0u8; WIDTH]; 6];
         for (p, plane) in q.iter_mut().enumerate() {
             // inverted box: lo = 255, hi = 0
             *plane = [if p % 2 == 0 { 255 } else { 0 }; WIDTH];
         }
-        Node {
+        QuantizedNode {
             origin: [0.0; 3],
             scale: [0.0; 3],
             q,
@@ -212,8 +212,8 @@ impl Node {
     }
 
     /// Fills the node from its children's boxes and references.
-    fn quantise(children: &[(Aabb, u32)]) -> Node {
-        let mut n = Node::empty();
+    fn quantise(children: &[(Aabb, u32)]) -> QuantizedNode {
+        let mut n = QuantizedNode::empty();
         let bounds = children.iter().fold(Aabb::INVALID, |a, (b, _)| a.union(b));
         for axis in 0..3 {
             let lo = bounds.min[axis];
@@ -271,13 +271,8 @@ impl Node {
 /// instance indices) to the vector it is given and returns the leaf's child
 /// reference relative to that vector. Returns the tree and the items.
 ///
-/// By default each wide node opens its largest inner child until it has 8
-/// children (top-down, by surface area). With `fill_first`, which binary
-/// nodes disappear is decided bottom-up instead: a binary node takes over
-/// its children's child lists whenever the union still fits in 8 slots
-/// (both children if possible, else the one with the larger surface area),
-/// so nodes are as full as the tree allows: fewer bytes, but a few more
-/// nodes visited per ray.
+/// Each wide node opens its largest inner child until it has 8 children
+/// (top-down, by surface area).
 ///
 /// The top two levels' subtrees are converted in parallel and concatenated
 /// (indices shifted), so a 10^7-instance TLAS converts on all threads.
@@ -290,11 +285,10 @@ impl Node {
 /// as small as the byte budget allows).
 pub(crate) fn widen<N: WideNode, T: Send>(
     bvh: &Bvh2,
-    fill_first: bool,
     group: u32,
     emit_leaf: impl Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
 ) -> (Wide<N>, Vec<T>) {
-    widen_with(bvh, fill_first, group, None, emit_leaf)
+    widen_with(bvh, group, None, emit_leaf)
 }
 
 /// [`widen`] with the wide nodes' children and the leaves chosen by the
@@ -306,12 +300,11 @@ pub(crate) fn widen_sah<N: WideNode, T: Send>(
     emit_leaf: impl Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
 ) -> (Wide<N>, Vec<T>) {
     let dp = (!bvh.nodes.is_empty()).then(|| SahCollapse::new(bvh, max_leaf));
-    widen_with(bvh, false, 0, dp.as_ref(), emit_leaf)
+    widen_with(bvh, 0, dp.as_ref(), emit_leaf)
 }
 
 fn widen_with<N: WideNode, T: Send>(
     bvh: &Bvh2,
-    fill_first: bool,
     group: u32,
     dp: Option<&SahCollapse>,
     emit_leaf: impl Fn(&[u32], &mut Vec<T>) -> u32 + Sync,
@@ -320,14 +313,12 @@ fn widen_with<N: WideNode, T: Send>(
         return (Wide::default(), Vec::new());
     }
     // The SAH collapse decides the children itself: no greedy counts.
-    let (counts, below, slots) = match dp {
+    let (counts, below) = match dp {
         Some(_) => Default::default(),
-        None => bottom_up(bvh, fill_first, group),
+        None => bottom_up(bvh, group),
     };
     let cx = Cx {
         bvh,
-        fill_first,
-        slots: &slots,
         counts: &counts,
         below: &below,
         group,
@@ -344,7 +335,6 @@ fn widen_with<N: WideNode, T: Send>(
     )
 }
 
-const MERGED: u8 = 0x80;
 const PAR_LEVELS: usize = 2;
 
 /// A converted subtree: its nodes (root first) and items, with indices local to it.
@@ -357,13 +347,10 @@ struct Part<N, T> {
 
 struct Cx<'a, F> {
     bvh: &'a Bvh2,
-    fill_first: bool,
-    slots: &'a [u8],
     /// Primitives below each binary node, saturated at `group + 1` (empty
     /// when not grouping).
     counts: &'a [u8],
-    /// Wide leaves below each binary node, saturated at `WIDTH + 1` (empty
-    /// with `fill_first`).
+    /// Wide leaves below each binary node, saturated at `WIDTH + 1`.
     below: &'a [u8],
     group: u32,
     dp: Option<&'a SahCollapse>,
@@ -428,20 +415,6 @@ impl<F> Cx<'_, F> {
             let k = dp.choice[b as usize][WIDTH] as usize;
             dp.expand(bvh, root.first_index, k, kids);
             dp.expand(bvh, root.first_index + 1, WIDTH - k, kids);
-        } else if self.fill_first {
-            // Gather the children through merged binary nodes.
-            todo.clear();
-            todo.push(root.first_index + 1);
-            todo.push(root.first_index);
-            while let Some(c) = todo.pop() {
-                let cn = &bvh.nodes[c as usize];
-                if !self.is_wide_leaf(c) && self.slots[c as usize] & MERGED != 0 {
-                    todo.push(cn.first_index + 1);
-                    todo.push(cn.first_index);
-                } else {
-                    kids.push(c);
-                }
-            }
         } else {
             // Top-down: a child whose whole subtree fits in the free slots
             // is flattened into this node (so small subtrees do not become
@@ -614,12 +587,9 @@ fn shift(r: u32, node_off: u32, item_off: u32) -> u32 {
 
 /// One bottom-up pass over the binary tree (post-order; the top levels
 /// in parallel): per node the primitives below it, saturated at
-/// `group + 1` (when grouping), the wide leaves below it saturated at
-/// `WIDTH + 1` (top-down conversion), and the merge decision of the fill-first
-/// conversion: the wide children the node brings when merged into its
-/// parent (bits 0..4) and whether it is merged (bit 7). Empty vectors for
-/// what is not asked for.
-fn bottom_up(bvh: &Bvh2, fill_first: bool, group: u32) -> (Vec<u8>, Vec<u8>, Vec<u8>) {
+/// `group + 1` (when grouping; else empty) and the wide leaves below it
+/// saturated at `WIDTH + 1`.
+fn bottom_up(bvh: &Bvh2, group: u32) -> (Vec<u8>, Vec<u8>) {
     use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
     // Saturated counts fit a byte: group is at most MAX_LEAF_ITEMS.
     let cap = (group + 1).min(u8::MAX as u32) as u8;
@@ -627,13 +597,7 @@ fn bottom_up(bvh: &Bvh2, fill_first: bool, group: u32) -> (Vec<u8>, Vec<u8>, Vec
     let counts: Vec<AtomicU8> = (0..if group > 0 { n } else { 0 })
         .map(|_| AtomicU8::new(0))
         .collect();
-    // Leaves count 1 and are never merged.
-    let slots: Vec<AtomicU8> = (0..if fill_first { n } else { 0 })
-        .map(|_| AtomicU8::new(1))
-        .collect();
-    let below: Vec<AtomicU8> = (0..if fill_first { 0 } else { n })
-        .map(|_| AtomicU8::new(1))
-        .collect();
+    let below: Vec<AtomicU8> = (0..n).map(|_| AtomicU8::new(1)).collect();
     let wide_leaf = |c: usize| {
         bvh.nodes[c].is_leaf() || (group > 0 && (counts[c].load(Relaxed) as u32) <= group)
     };
@@ -654,45 +618,14 @@ fn bottom_up(bvh: &Bvh2, fill_first: bool, group: u32) -> (Vec<u8>, Vec<u8>, Vec
         if wide_leaf(v as usize) {
             return;
         }
-        if !fill_first {
-            let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
-            let w = (below[a].load(Relaxed) + below[b].load(Relaxed)).min(WIDTH as u8 + 1);
-            below[v as usize].store(w, Relaxed);
-            return;
-        }
         let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
-        let inner = |c: usize| !wide_leaf(c);
-        let (ca, cb) = (slots[a].load(Relaxed) & 0x7f, slots[b].load(Relaxed) & 0x7f);
-        let w = WIDTH as u8;
-        let (ma, mb) = if inner(a) && inner(b) && ca + cb <= w {
-            (true, true)
-        } else {
-            let area = |c: usize| bvh.nodes[c].aabb().half_area();
-            let a_first = area(a) >= area(b);
-            let fit_a = inner(a) && ca < w;
-            let fit_b = inner(b) && cb < w;
-            match (fit_a, fit_b) {
-                (true, true) if a_first => (true, false),
-                (true, true) => (false, true),
-                (fa, fb) => (fa, fb),
-            }
-        };
-        if ma {
-            slots[a].fetch_or(MERGED, Relaxed);
-        }
-        if mb {
-            slots[b].fetch_or(MERGED, Relaxed);
-        }
-        slots[v as usize].store(
-            (if ma { ca } else { 1 }) + (if mb { cb } else { 1 }),
-            Relaxed,
-        );
+        let w = (below[a].load(Relaxed) + below[b].load(Relaxed)).min(WIDTH as u8 + 1);
+        below[v as usize].store(w, Relaxed);
     };
     post_order_par(bvh, 0, 0, &visit);
     (
         counts.into_iter().map(AtomicU8::into_inner).collect(),
         below.into_iter().map(AtomicU8::into_inner).collect(),
-        slots.into_iter().map(AtomicU8::into_inner).collect(),
     )
 }
 
@@ -852,7 +785,7 @@ mod tests {
             let max = min + Vec3A::new(0.1 * f, 1e-4, 0.0);
             kids.push((Aabb::new(min, max), k));
         }
-        let n = Node::quantise(&kids);
+        let n = QuantizedNode::quantise(&kids);
         assert_eq!(n.valid(), 0xff);
         let node = kids.iter().fold(Aabb::INVALID, |a, (b, _)| a.union(b));
         for (k, (b, r)) in kids.iter().enumerate() {
@@ -873,7 +806,7 @@ mod tests {
             );
             assert_eq!(n.child[k], *r);
         }
-        let partial = Node::quantise(&kids[..3]);
+        let partial = QuantizedNode::quantise(&kids[..3]);
         assert_eq!(partial.valid(), 0b111);
     }
 
@@ -890,7 +823,7 @@ mod tests {
     /// SAH cost of a wide tree in the collapse's model: each node's area
     /// times `SAH_NODE`, each leaf's times `SAH_LEAF` (areas from the
     /// parent's child boxes; the root's from the union of its children).
-    fn sah(w: &Wide<NodeF>) -> f64 {
+    fn sah(w: &Wide<FloatNode>) -> f64 {
         let root = &w.nodes[0];
         let all = (0..WIDTH).fold(Aabb::INVALID, |a, k| {
             if root.child[k] == u32::MAX {
@@ -946,8 +879,8 @@ mod tests {
                 out.extend_from_slice(p);
                 leaf_ref(first, p.len() as u32)
             };
-            let (greedy, gp): (Wide<NodeF>, _) = widen(&bvh, false, 0, emit);
-            let (dp, dpp): (Wide<NodeF>, _) = widen_sah(&bvh, leaf, emit);
+            let (greedy, gp): (Wide<FloatNode>, _) = widen(&bvh, 0, emit);
+            let (dp, dpp): (Wide<FloatNode>, _) = widen_sah(&bvh, leaf, emit);
             let (g, d) = (sah(&greedy), sah(&dp));
             assert!(
                 d <= g * (1.0 + 1e-5),

@@ -5,7 +5,7 @@
 //! `ecosystems/plants/*.lsys` with seed 1, one BLAS each, built once), a
 //! ground quad and a fixed camera; the instance count runs over log steps
 //! from `min` to `max`. Placement is random but deterministic (keyed by
-//! (seed, index), [`crate::accel::forest::instances`]: yaw, scale 0.7..1.3)
+//! (seed, index), [`crate::bench::forest::instances`]: yaw, scale 0.7..1.3)
 //! over a square whose side grows with the count, `side = sqrt(n /
 //! DENSITY)`, so that the density stays constant and what the camera sees
 //! (from the centre of the square, 20 m up, looking 45 degrees down)
@@ -47,8 +47,9 @@
 //! print!("{}", result.table());
 //! ```
 
+pub mod forest;
 pub mod plot;
-pub mod trace;
+pub mod replay;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -56,15 +57,15 @@ use std::time::Instant;
 use glam::{Affine3A, Vec2, Vec3, Vec3A};
 use rayon::prelude::*;
 
-use crate::accel::{Blas, Hit, Instance, Ray, Scene, forest};
+use crate::accel::{Blas, Hit, Instance, Ray, TwoLevelBvh};
 use crate::geometry::{Analytic, Mesh};
 use crate::lod::{LodChain, select_level};
 use crate::lsystem::{Detail, LSystem};
 use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::Material;
-use crate::render::sampling::Distribution1D;
 use crate::render::spawn::shadow_ray;
+use crate::render::warp::Distribution1D;
 use crate::render::world::{ShadingMesh, World};
 use crate::render::{FilmSettings, IntegratorKind, filter::Filter};
 
@@ -95,7 +96,7 @@ pub const GRAMMAR_SEED: u64 = 1;
 pub enum Prototypes {
     /// [`GRAMMARS`] in this folder (normally `ecosystems/plants`).
     Grammars(PathBuf),
-    /// Procedural trees of [`crate::accel::forest::tree`] (6.0k, 11.7k,
+    /// Procedural trees of [`crate::bench::forest::tree`] (6.0k, 11.7k,
     /// 17.8k triangles): no files needed, for tests.
     Synthetic,
 }
@@ -511,7 +512,7 @@ fn materials() -> Vec<Material> {
 }
 
 /// A render world over `accel` (whose analytic primitive 0 is the ground).
-fn world(accel: Scene, shading: Vec<ShadingMesh>, side: f32) -> World {
+fn world(accel: TwoLevelBvh, shading: Vec<ShadingMesh>, side: f32) -> World {
     let mut w = World {
         accel,
         shading,
@@ -737,7 +738,7 @@ pub fn run_sweep(
         let instances = forest::instances(cfg.seed, n as usize, side, blas.len() as u32);
         event(Event::Stage(1));
         let t = Instant::now();
-        let accel = Scene::build(blas.clone(), instances, vec![ground(side)]);
+        let accel = TwoLevelBvh::build(blas.clone(), instances, vec![ground(side)]);
         let tlas_build_s = t.elapsed().as_secs_f64();
         let mem = accel.memory();
         let w = world(accel, std::mem::take(&mut shading), side);
@@ -824,7 +825,7 @@ pub fn run_sweep(
                 .collect();
             let World { shading: back, .. } = w;
             shading = back;
-            let accel = Scene::build(lod_blas.clone(), lod_instances, vec![ground(side)]);
+            let accel = TwoLevelBvh::build(lod_blas.clone(), lod_instances, vec![ground(side)]);
             let tris = accel.memory().effective_triangles;
             let lw = world(accel, std::mem::take(&mut lod_shading), side);
             let (p, sh, _) = trace_throughput(&lw, &rays);
@@ -931,7 +932,7 @@ fn flat_baseline(w: &World, side: f32, rays: &[Ray]) -> (f64, f64, f64, f64) {
         });
     let blas = Blas::build(&positions, &triangles);
     drop((positions, triangles));
-    let scene = Scene::build(
+    let scene = TwoLevelBvh::build(
         vec![blas],
         vec![Instance::new(&Affine3A::IDENTITY, 0).expect("identity")],
         vec![ground(side)],

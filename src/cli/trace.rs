@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::Args;
-use sylva::bench::trace::{self, Mode};
+use sylva::bench::replay::{self, Mode};
 
 use super::with_threads;
 
@@ -36,7 +36,7 @@ pub struct TraceArgs {
 
 pub fn run(args: TraceArgs) -> Result<()> {
     // Cheap checks first: the ray file's size and the output folder.
-    trace::check_ray_file(&args.rays)?;
+    replay::check_ray_file(&args.rays)?;
     if let Some(h) = &args.hits {
         super::check_outputs(&[h], &[&args.file, &args.rays])?;
     }
@@ -57,7 +57,7 @@ pub fn run(args: TraceArgs) -> Result<()> {
         for w in &report.warnings {
             eprintln!("warning: {w}");
         }
-        let out = trace::trace_file(&world.accel, world.origin, &args.rays, mode)?;
+        let out = replay::trace_file(&world.accel, world.origin, &args.rays, mode)?;
         Ok((out, build))
     })??;
     let count = out.t.len();
@@ -81,7 +81,7 @@ pub fn run(args: TraceArgs) -> Result<()> {
         }
     );
     if let Some(h) = &args.hits {
-        trace::write_hits(h, &out.t)?;
+        replay::write_hits(h, &out.t)?;
         println!("wrote {}", h.display());
     }
     Ok(())

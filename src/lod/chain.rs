@@ -7,7 +7,7 @@ use super::measure::{ClosestPoint, max_distance, sample_points};
 use super::simplify::{Simplifier, finite_error};
 use super::{LodChain, LodError, LodLevel, MAX_COVERAGE_ERROR, MIN_TRIANGLES};
 use crate::geometry::Mesh;
-use crate::lsystem::geometry::SLOT_BARK;
+use crate::lsystem::tessellate::SLOT_BARK;
 use crate::lsystem::{Detail, LSystem, ModuleString};
 use glam::Vec3;
 

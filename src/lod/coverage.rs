@@ -5,7 +5,7 @@
 //! Halstead, Planck and Ryu 2007: pruning must preserve the object's
 //! appearance, not only its shape).
 
-use crate::accel::{Blas, Instance, Ray, Scene};
+use crate::accel::{Blas, Instance, Ray, TwoLevelBvh};
 use crate::geometry::Mesh;
 use glam::{Affine3A, Vec3, Vec3A};
 use obvhs::BvhBuildParams;
@@ -50,7 +50,7 @@ pub fn coverage(mesh: &Mesh, bounds: (Vec3, Vec3)) -> Coverage {
     let Ok(inst) = Instance::new(&Affine3A::IDENTITY, 0) else {
         return none;
     };
-    let scene = Scene::build(vec![blas], vec![inst], vec![]);
+    let scene = TwoLevelBvh::build(vec![blas], vec![inst], vec![]);
     let dirs = directions();
     // Collected in order and summed in order: the same value for any
     // thread count.
@@ -120,7 +120,7 @@ impl Coverage {
 
 /// Fraction of a `GRID` x `GRID` grid of rays along `d` over the box's
 /// projection that hits `scene`.
-fn coverage_along(scene: &Scene, (lo, hi): (Vec3, Vec3), d: Vec3) -> f64 {
+fn coverage_along(scene: &TwoLevelBvh, (lo, hi): (Vec3, Vec3), d: Vec3) -> f64 {
     let c = 0.5 * (lo + hi);
     let radius = 0.5 * (hi - lo).length();
     let u = d.any_orthonormal_vector();
@@ -155,10 +155,10 @@ fn coverage_along(scene: &Scene, (lo, hi): (Vec3, Vec3), d: Vec3) -> f64 {
 mod tests {
     use super::*;
 
-    fn scene_of(mesh: &Mesh) -> Scene {
+    fn scene_of(mesh: &Mesh) -> TwoLevelBvh {
         let blas = Blas::build(&mesh.positions, &mesh.triangles);
         let inst = Instance::new(&Affine3A::IDENTITY, 0).unwrap();
-        Scene::build(vec![blas], vec![inst], vec![])
+        TwoLevelBvh::build(vec![blas], vec![inst], vec![])
     }
 
     /// A unit square in the y = 0 plane, inside a 2 x 2 box: from above it

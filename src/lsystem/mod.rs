@@ -47,8 +47,8 @@
 
 pub mod derive;
 pub(crate) mod expr;
-pub mod geometry;
 pub mod parse;
+pub mod tessellate;
 pub mod turtle;
 
 use std::fmt;
@@ -56,7 +56,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 pub use derive::{DEFAULT_MODULE_LIMIT, WORK_PER_MODULE_LIMIT};
-pub use geometry::Detail;
+pub use tessellate::Detail;
 pub use turtle::TRIANGLE_LIMIT;
 pub use turtle::{Stats, TurtleParams};
 

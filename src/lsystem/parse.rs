@@ -14,7 +14,7 @@
 //! turtle symbols, names in expressions.
 
 use super::expr::{CompileError, Compiler, Expr, Pool};
-use super::geometry::SURFACE_NAMES;
+use super::tessellate::SURFACE_NAMES;
 use super::turtle::TurtleParams;
 use super::{Error, ModuleString};
 use std::collections::HashMap;

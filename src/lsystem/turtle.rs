@@ -30,8 +30,8 @@
 //! `~(petal)` 2 (flower), unless `'` chose a slot.
 
 use super::expr::EvalError;
-use super::geometry::{Builder, Detail, SLOT_BARK, SLOT_LEAF};
 use super::parse::sym;
+use super::tessellate::{Builder, Detail, SLOT_BARK, SLOT_LEAF};
 use super::{Error, LSystem, ModuleString};
 use crate::geometry::Mesh;
 use glam::{Quat, Vec3};

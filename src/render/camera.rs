@@ -10,7 +10,7 @@
 //! focus_distance = 6.0       # optional, default |look_at - position|
 //! ```
 
-use super::sampling::concentric_disk;
+use super::warp::concentric_disk;
 use glam::{Vec2, Vec3};
 
 /// A perspective camera with an optional thin lens.

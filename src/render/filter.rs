@@ -7,7 +7,7 @@
 //! The filter is a separable Gaussian (sigma 0.5 pixel, radius 1.5 pixels)
 //! tabulated for inversion; `box` and `tent` are offered for comparison.
 
-use super::sampling::Distribution1D;
+use super::warp::Distribution1D;
 use glam::Vec2;
 
 #[derive(Clone, Debug)]

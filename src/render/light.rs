@@ -22,7 +22,7 @@
 //! intensity = [50.0, 50.0, 50.0]  # W/sr
 //! ```
 
-use super::sampling::{Frame, uniform_cone, uniform_cone_pdf, uniform_triangle};
+use super::warp::{Frame, uniform_cone, uniform_cone_pdf, uniform_triangle};
 use glam::{Vec2, Vec3};
 
 /// A light sample as seen from a shading point.

@@ -87,7 +87,7 @@
 use crate::render::microfacet::{
     Ggx, fresnel_conductor, fresnel_dielectric, fresnel_schlick, reflect, reflect_z, refract_z,
 };
-use crate::render::sampling::{Frame, cosine_hemisphere};
+use crate::render::warp::{Frame, cosine_hemisphere};
 use glam::{Vec2, Vec3};
 use serde::Deserialize;
 use std::f32::consts::PI;

@@ -12,9 +12,9 @@ pub mod material;
 pub mod microfacet;
 pub mod path;
 pub mod sampler;
-pub mod sampling;
 pub mod sky;
 pub mod spawn;
+pub mod warp;
 pub mod whitted;
 pub mod world;
 

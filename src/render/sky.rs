@@ -56,7 +56,7 @@
 //! ```
 
 use crate::render::material::luminance;
-use crate::render::sampling::{Distribution2D, UNIFORM_SPHERE_PDF, uniform_sphere};
+use crate::render::warp::{Distribution2D, UNIFORM_SPHERE_PDF, uniform_sphere};
 use glam::{Vec2, Vec3};
 use serde::Deserialize;
 use std::f32::consts::PI;

@@ -71,7 +71,7 @@ impl Whitted {
         // Shade the side the ray arrived on.
         let entering = v.dot(s.ng) >= 0.0;
         let n = if entering { s.ns } else { -s.ns };
-        let frame = super::sampling::Frame::from_z(s.ns);
+        let frame = super::warp::Frame::from_z(s.ns);
         let mut color = material.emitted(frame.to_local(v));
         let ambient = world
             .sky

@@ -6,9 +6,9 @@
 use super::camera::Camera;
 use super::light::Light;
 use super::material::Material;
-use super::sampling::Distribution1D;
 use super::sky::Sky;
 use super::spawn::{gamma, instanced_point};
+use super::warp::Distribution1D;
 use crate::accel::{self, Hit, Ray};
 use crate::geometry::{Analytic, Mesh};
 use glam::{DVec3, Vec2, Vec3};
@@ -50,7 +50,7 @@ pub struct Surface {
 
 /// Everything the integrators read.
 pub struct World {
-    pub accel: accel::Scene,
+    pub accel: accel::TwoLevelBvh,
     pub shading: Vec<ShadingMesh>,
     pub analytic_materials: Vec<u32>,
     pub materials: Vec<Material>,
@@ -111,7 +111,7 @@ impl World {
     }
 
     /// Closest hits of up to [`accel::PACKET`] rays at once (a pixel's
-    /// camera rays): [`accel::Scene::intersect_packet`].
+    /// camera rays): [`accel::TwoLevelBvh::intersect_packet`].
     #[inline]
     pub fn intersect_packet(&self, rays: &[Ray], hits: &mut [Hit]) {
         #[cfg(feature = "ray-log")]
@@ -318,7 +318,7 @@ mod tests {
         let blas = accel::Blas::build(&mesh.positions, &mesh.triangles);
         let inst = accel::Instance::new(&world_from, 0).unwrap();
         let world = World {
-            accel: accel::Scene::build(vec![blas], vec![inst], vec![]),
+            accel: accel::TwoLevelBvh::build(vec![blas], vec![inst], vec![]),
             shading: vec![ShadingMesh {
                 mesh,
                 slot_materials: vec![0],

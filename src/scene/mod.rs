@@ -81,7 +81,7 @@ use crate::geometry::{self, Analytic, Mesh};
 use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::Material;
-use crate::render::sampling::Distribution1D;
+use crate::render::warp::Distribution1D;
 use crate::render::world::World;
 use glam::{Affine3A, Vec3};
 use std::collections::HashMap;
@@ -802,7 +802,7 @@ pub fn build(
     lap(&mut report, "level of detail and BLAS");
     check_counts(&scene.path, blases.len(), instances.len())?;
     let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
-    let accel = accel::Scene::build_with(
+    let accel = accel::TwoLevelBvh::build_with(
         blases,
         instances,
         analytic,

@@ -81,7 +81,7 @@ fn lod_levels_for_plant(
 ) -> Result<Vec<Level>, String> {
     if !lod {
         let (mesh, _) = lsys
-            .mesh(string, &crate::lsystem::geometry::Detail::full())
+            .mesh(string, &crate::lsystem::tessellate::Detail::full())
             .map_err(|e| e.to_string())?;
         return Ok(vec![Level { mesh, error: 0.0 }]);
     }

@@ -8,7 +8,7 @@
 #   tools/embree/pinned.sh [instances] [rounds]      (default: 100000 4)
 #
 # SYLVA_BENCH_EYE=fx,fz moves the eye off the centre of the square (for
-# both, through the dump; see sylva::accel::forest::bench_eye).
+# both, through the dump; see sylva::bench::forest::bench_eye).
 #
 # Embree (tools/embree/forest_bench.c, FOREST_BENCH_THREADS=1) traces the
 # dump of examples/forest_dump; meanwhile examples/traversal_probe (same

@@ -1,21 +1,23 @@
 //! The baseline: obvhs's own closure traversal (Bvh2 TLAS over instance
 //! world boxes, CwBvh BLAS, precomputed-edge Möller–Trumbore), as measured
 //! in OBVHS.md section 8. Kept for benches and as a second opinion in
-//! tests; renderers use [`super::Scene`].
+//! tests; renderers use `sylva::accel::TwoLevelBvh`.
+//!
+//! Shared by tests/, benches/ and examples/ through `#[path]`; each uses a
+//! part of it.
+#![allow(dead_code)]
 
 use std::time::Duration;
 
 use glam::{Vec3, Vec3A};
 use rayon::prelude::*;
 
-use super::blas::triangle_corners;
-use super::scene::{local_ray, world_box};
-use super::{Hit, Instance};
-use crate::geometry::primitives::Analytic;
 use obvhs::{
     BvhBuildParams, aabb::Aabb, bvh2::Bvh2, bvh2::builder::build_bvh2, cwbvh::CwBvh,
     cwbvh::builder::build_cwbvh, ray::Ray, ray::RayHit,
 };
+use sylva::accel::{Hit, Instance, local_ray, triangle_corners, world_box};
+use sylva::geometry::primitives::Analytic;
 
 /// A triangle with precomputed edges, corners in the mesh's order.
 #[derive(Clone, Copy, Debug)]

@@ -4,7 +4,7 @@
 //! camera rays. Deterministic: everything is keyed by (seed, index).
 //!
 //! ```
-//! use sylva::accel::forest;
+//! use sylva::bench::forest;
 //! let tree = forest::tree(1, 6000);
 //! assert!((tree.triangles.len() as i64 - 6000).abs() <= 2);
 //! let inst = forest::instances(7, 10, 100.0, 3);
@@ -16,7 +16,7 @@ use rand::RngExt;
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
 
-use super::{Instance, Ray};
+use crate::accel::{Instance, Ray};
 
 /// Positions and triangles of one mesh.
 #[derive(Clone, Debug, Default)]
@@ -186,44 +186,27 @@ pub fn bench_forest(n: usize) -> BenchForest {
 }
 
 /// The bench's 1000 x 1000 pinhole rays over a forest of side `side`, from
-/// eye height at the centre (60 degree fov), as (coherent scanline order,
-/// shuffled with seed 7). `SYLVA_BENCH_EYE=fx,fz` puts the eye at
-/// `(fx * side, 1.7, fz * side)` instead (see [`bench_eye`]).
-pub fn bench_rays(side: f32) -> (Vec<Ray>, Vec<Ray>) {
-    let (fx, fz) = bench_eye();
+/// eye height at `eye` (fractions of the side; see [`parse_eye`]), 60
+/// degree fov, as (coherent scanline order, shuffled with seed 7).
+///
+/// The centre (0.5, 0.5) is a hard place for Sylva's TLAS builds, which
+/// split ranges at their exact middle (Embree's binning misses it by
+/// 0.5%): the first split planes of a uniform square pass through it, so
+/// the trees nearest the eye are spread over four subtrees whose boxes all
+/// hold the eye, and a ray walks each of them down to the leaves around
+/// it. On the 10^5 forest, with the SAH TLAS, a ray from the centre visits
+/// 19.8 TLAS nodes and enters 11.8 instances; from (0.49, 0.51), 14 m
+/// away, 8.3 nodes and as many instances (11.9); docs/PERFORMANCE.md has
+/// figures from several places.
+pub fn bench_rays(side: f32, (fx, fz): (f32, f32)) -> (Vec<Ray>, Vec<Ray>) {
     let eye = Vec3::new(fx * side, 1.7, fz * side);
     let coherent = camera_rays(1000, 1000, eye, eye + Vec3::new(1.0, 0.05, 0.3), 60.0);
     let random = shuffled(&coherent, 7);
     (coherent, random)
 }
 
-/// Where the bench eye stands, as fractions of the square's side: (0.5,
-/// 0.5), or `SYLVA_BENCH_EYE=fx,fz`.
-///
-/// The centre is a hard place for Sylva's TLAS builds, which split ranges
-/// at their exact middle (Embree's binning misses it by 0.5%): the first
-/// split planes of a uniform square pass through it, so the trees nearest
-/// the eye are spread over four subtrees whose boxes all hold the eye, and
-/// a ray walks each of them down to the leaves around it. On the 10^5
-/// forest, with the SAH TLAS, a ray from the centre
-/// visits 19.8 TLAS nodes and enters 11.8 instances; from (0.49, 0.51),
-/// 14 m away, 8.3 nodes and as many instances (11.9); docs/PERFORMANCE.md
-/// has figures from several places.
-///
-/// # Panics
-/// When the variable is set to anything but two fractions in `0..=1` (a
-/// bench setting, read once before any work).
-pub fn bench_eye() -> (f32, f32) {
-    match std::env::var("SYLVA_BENCH_EYE") {
-        Ok(v) => parse_eye(&v).unwrap_or_else(|| {
-            panic!("SYLVA_BENCH_EYE={v}: expected two fractions in 0..1, like 0.37,0.41")
-        }),
-        Err(_) => (0.5, 0.5),
-    }
-}
-
-/// `"fx,fz"` as two fractions in `0..=1`.
-fn parse_eye(v: &str) -> Option<(f32, f32)> {
+/// `"fx,fz"` (the benches' `SYLVA_BENCH_EYE`) as two fractions in `0..=1`.
+pub fn parse_eye(v: &str) -> Option<(f32, f32)> {
     let (a, b) = v.split_once(',')?;
     let (x, z): (f32, f32) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
     ((0.0..=1.0).contains(&x) && (0.0..=1.0).contains(&z)).then_some((x, z))

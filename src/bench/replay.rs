@@ -20,11 +20,11 @@
 //! *invalid*: it is counted, reported, and written as a miss (`+inf`).
 //!
 //! ```
-//! use sylva::bench::trace::{Mode, parse_rays, trace_rays};
-//! use sylva::accel::Scene;
+//! use sylva::bench::replay::{Mode, parse_rays, trace_rays};
+//! use sylva::accel::TwoLevelBvh;
 //! use sylva::geometry::Analytic;
 //! use glam::Vec3;
-//! let scene = Scene::build(vec![], vec![],
+//! let scene = TwoLevelBvh::build(vec![], vec![],
 //!     vec![Analytic::Sphere { center: Vec3::new(0.0, 0.0, -5.0), radius: 1.0 }]);
 //! let bytes: Vec<u8> = [0.0f32, 0.0, 0.0, 0.0, 0.0, -2.0, f32::NAN, 0.0, 0.0, 0.0, 0.0, 1.0]
 //!     .iter().flat_map(|x| x.to_le_bytes()).collect();
@@ -42,7 +42,7 @@ use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
 
 use super::BenchError;
-use crate::accel::{Ray, Scene};
+use crate::accel::{Ray, TwoLevelBvh};
 
 /// Bytes per ray in a ray file.
 pub const RAY_BYTES: u64 = 24;
@@ -120,7 +120,12 @@ fn to_ray(r: &[f32; 6], origin: DVec3) -> Option<Ray> {
 }
 
 /// Traces a batch in parallel.
-pub fn trace_rays(scene: &Scene, origin: DVec3, rays: &[[f32; 6]], mode: Mode) -> TraceOutput {
+pub fn trace_rays(
+    scene: &TwoLevelBvh,
+    origin: DVec3,
+    rays: &[[f32; 6]],
+    mode: Mode,
+) -> TraceOutput {
     let start = Instant::now();
     let mut t = vec![f32::INFINITY; rays.len()];
     let (hits, invalid) = t
@@ -166,7 +171,7 @@ pub fn trace_rays(scene: &Scene, origin: DVec3, rays: &[[f32; 6]], mode: Mode) -
 /// bytes of it); a trailing partial ray is an error. Rays are in the scene
 /// file's coordinates, moved by `origin` into the world's.
 pub fn trace_file(
-    scene: &Scene,
+    scene: &TwoLevelBvh,
     origin: DVec3,
     path: &Path,
     mode: Mode,

@@ -34,12 +34,12 @@ use crate::geometry::primitives::Analytic;
 mod packet;
 #[cfg(target_arch = "x86_64")]
 pub use packet::PACKET;
-/// Rays per [`Scene::intersect_packet`] call.
+/// Rays per [`TwoLevelBvh::intersect_packet`] call.
 #[cfg(not(target_arch = "x86_64"))]
 pub const PACKET: usize = 8;
 
 #[cfg(not(target_arch = "x86_64"))]
-impl Scene {
+impl TwoLevelBvh {
     /// Packets need AVX2: never here.
     pub fn packets(&self) -> bool {
         false
@@ -139,11 +139,6 @@ pub struct TlasOptions {
     /// ratio; collapse is not used); `max_prims_per_leaf` is the most
     /// instances per leaf, clamped to 1..=8.
     pub build: BvhBuildParams,
-    /// Merge binary nodes bottom-up to fill wide nodes instead of the
-    /// top-down conversion. Measured on the 10^5 bench forest: the same
-    /// bytes (63 per instance) but about 30% slower traversal, so it is off
-    /// by default and kept for comparison (examples/traversal_probe).
-    pub fill_nodes_first: bool,
     /// With more instances than this, the binary tree is built top-down
     /// with binned SAH (`accel::sah`, no reinsertion after it) instead of
     /// with obvhs's PLOC and reinsertion (`build`); `usize::MAX` never.
@@ -183,14 +178,13 @@ impl TlasOptions {
         };
         TlasOptions {
             build,
-            fill_nodes_first: false,
             sah_above,
             sah_sample,
         }
     }
 }
 
-/// Bytes and counts of a built [`Scene`].
+/// Bytes and counts of a built [`TwoLevelBvh`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct MemoryReport {
     /// Instance records (a 48-byte matrix plus a 2-byte BLAS index each).
@@ -228,9 +222,9 @@ impl MemoryReport {
 /// Instanced meshes plus analytic primitives.
 ///
 /// Instances whose BLAS index is out of range or whose BLAS holds no
-/// triangle are kept (see [`Scene::instance`]) but are not in the TLAS (they
-/// can never be hit); [`Scene::skipped_instances`] counts them.
-pub struct Scene {
+/// triangle are kept (see [`TwoLevelBvh::instance`]) but are not in the TLAS (they
+/// can never be hit); [`TwoLevelBvh::skipped_instances`] counts them.
+pub struct TwoLevelBvh {
     blas: Vec<Blas>,
     /// instance_from_world per instance, by columns (what traversal reads).
     cols: Vec<Cols>,
@@ -248,8 +242,12 @@ pub struct Scene {
     avx2: bool,
 }
 
-impl Scene {
-    pub fn build(blas: Vec<Blas>, instances: Vec<Instance>, analytic: Vec<Analytic>) -> Scene {
+impl TwoLevelBvh {
+    pub fn build(
+        blas: Vec<Blas>,
+        instances: Vec<Instance>,
+        analytic: Vec<Analytic>,
+    ) -> TwoLevelBvh {
         Self::build_with(blas, instances, analytic, TlasOptions::default())
     }
 
@@ -268,13 +266,13 @@ impl Scene {
         instances: Vec<Instance>,
         analytic: Vec<Analytic>,
         options: TlasOptions,
-    ) -> Scene {
+    ) -> TwoLevelBvh {
         assert!(blas.len() <= MAX_BLAS, "more than {MAX_BLAS} BLAS");
         assert!(
             instances.len() <= MAX_INSTANCES,
             "more than {MAX_INSTANCES} instances"
         );
-        let (params, self_fill) = (options.build, options.fill_nodes_first);
+        let params = options.build;
         // PLOC's leaf nodes straight from the instances, in parallel: world
         // boxes from the BLAS root's child boxes (tight under rotation), the
         // instance id as the node's index. No separate box array: at 10^6
@@ -330,7 +328,7 @@ impl Scene {
                 bvh
             };
             // Leaves hold instance ids already (primitive_indices).
-            wide::widen(&bvh, self_fill, group, |prims, out: &mut Vec<u32>| {
+            wide::widen(&bvh, group, |prims, out: &mut Vec<u32>| {
                 let first = out.len() as u32;
                 out.extend_from_slice(prims);
                 wide::leaf_ref(first, prims.len() as u32)
@@ -339,7 +337,7 @@ impl Scene {
         let analytic_boxes: Vec<Aabb> = analytic.iter().map(|a| a.aabb()).collect();
         let bounds = analytic_boxes.iter().fold(bounds, |a, b| a.union(b));
         let blas_stack = blas.iter().map(|b| b.wide.stack_needed).max().unwrap_or(0);
-        Scene {
+        TwoLevelBvh {
             blas,
             cols,
             blas_ids,
@@ -369,7 +367,7 @@ impl Scene {
         self.intersect_with::<Scalar>(ray, hit)
     }
 
-    /// [`Scene::intersect`] (same instruction set) that also adds the work
+    /// [`TwoLevelBvh::intersect`] (same instruction set) that also adds the work
     /// it did to `counts`: for analysis (examples/traversal_probe
     /// `counts`), slower than the plain path.
     pub fn intersect_counted(&self, ray: &Ray, counts: &mut TraversalCounts) -> Hit {
@@ -629,7 +627,7 @@ impl Scene {
             .sum();
         MemoryReport {
             instance_bytes: self.cols.len() * (std::mem::size_of::<Cols>() + 2),
-            tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<wide::Node>()
+            tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<wide::QuantizedNode>()
                 + self.tlas_ids.len() * 4,
             blas_node_bytes: self.blas.iter().map(|b| b.node_bytes()).sum(),
             blas_triangle_bytes: self.blas.iter().map(|b| b.triangle_bytes()).sum(),
@@ -783,7 +781,7 @@ impl Cols {
 
 /// The ray in instance space; direction not normalised, so t carries across.
 #[inline(always)]
-pub(crate) fn local_ray(inst: &Instance, r: &Ray) -> Ray {
+pub fn local_ray(inst: &Instance, r: &Ray) -> Ray {
     Ray::new(
         inst.point_to_instance(r.origin),
         inst.vector_to_instance(r.direction),
@@ -793,7 +791,7 @@ pub(crate) fn local_ray(inst: &Instance, r: &Ray) -> Ray {
 }
 
 /// World AABB of an instance-space box: its 8 corners through world_from_instance.
-pub(crate) fn world_box(inst: &Instance, b: &Aabb) -> Aabb {
+pub fn world_box(inst: &Instance, b: &Aabb) -> Aabb {
     transform_box(&inst.world_from_instance(), b, 4.0 * f32::EPSILON)
 }
 

@@ -20,9 +20,9 @@
 use std::arch::x86_64::*;
 use std::mem::MaybeUninit;
 
-use super::{Cols, Scene, stack};
+use super::{Cols, TwoLevelBvh, stack};
 use crate::accel::traverse::{TestNode, Tri4, moller_trumbore, slabs};
-use crate::accel::wide::{Node, NodeF, is_leaf, leaf_range};
+use crate::accel::wide::{FloatNode, QuantizedNode, is_leaf, leaf_range};
 use crate::accel::{Hit, Ray};
 
 /// Rays per packet.
@@ -130,7 +130,7 @@ trait PacketNode: TestNode {
     unsafe fn test_lanes(&self, r: &Lanes, active: u8) -> ([u8; 8], [__m256; 8]);
 }
 
-impl PacketNode for Node {
+impl PacketNode for QuantizedNode {
     #[inline(always)]
     unsafe fn test_lanes(&self, r: &Lanes, active: u8) -> ([u8; 8], [__m256; 8]) {
         unsafe {
@@ -154,7 +154,7 @@ impl PacketNode for Node {
     }
 }
 
-impl PacketNode for NodeF {
+impl PacketNode for FloatNode {
     #[inline(always)]
     unsafe fn test_lanes(&self, r: &Lanes, active: u8) -> ([u8; 8], [__m256; 8]) {
         unsafe {
@@ -283,15 +283,15 @@ unsafe fn triangle(b: &Tri4, k: usize, r: &mut Lanes, active: u8, best: &mut Bes
     }
 }
 
-impl Scene {
-    /// Whether [`Scene::intersect_packet`] traces its rays together (the CPU
+impl TwoLevelBvh {
+    /// Whether [`TwoLevelBvh::intersect_packet`] traces its rays together (the CPU
     /// has AVX2 and FMA) rather than one at a time.
     pub fn packets(&self) -> bool {
         self.avx2
     }
 
     /// The closest hit of each of up to [`PACKET`] rays, as
-    /// [`Scene::intersect`] finds it one ray at a time (but for exact ties
+    /// [`TwoLevelBvh::intersect`] finds it one ray at a time (but for exact ties
     /// between triangles). Pays for rays that leave one point in nearly one
     /// direction; other rays are better traced one by one.
     ///
