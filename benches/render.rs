@@ -142,6 +142,7 @@ fn forest_world(instances: usize, width: u32, height: u32) -> World {
         camera: sylva::bench::camera_at(SIDE, eye::bench_eye(), width, height),
         origin: glam::DVec3::ZERO,
         ray_offset_scale: 1.0,
+        atmosphere: None,
     };
     w.finish_lights();
     w

@@ -3,6 +3,7 @@
 //! [`render_world`] matches the integrator once and runs the
 //! monomorphised tile loop of [`film::render`].
 
+pub mod atmosphere;
 pub mod camera;
 pub mod film;
 pub mod filter;

@@ -2,6 +2,7 @@
 //! importance sampling (Veach's power heuristic) over the sun, the sky and
 //! area lights; Russian roulette after three bounces; any-hit shadow rays.
 
+use super::atmosphere::{Atmosphere, Flight, MAX_COMPONENTS, MediumPoint};
 use super::integrator::{Integrator, SampleResult};
 use super::light::Light;
 use super::material::Material;
@@ -46,6 +47,54 @@ impl PathTracer {
         sampler: &mut Sampler,
         rays: &mut u32,
     ) -> Vec3 {
+        self.direct_light(
+            world,
+            s.p,
+            |wi| material.eval(wo_local, frame.to_local(wi)),
+            |wi| material.pdf(wo_local, frame.to_local(wi)),
+            |wi, distance| shadow_ray(s, wi, distance),
+            sampler,
+            rays,
+        )
+    }
+
+    /// Direct light at a point of the medium, through its phase function.
+    fn next_event_in_medium(
+        &self,
+        world: &World,
+        atmosphere: &Atmosphere,
+        m: &MediumPoint,
+        p: Vec3,
+        dir: Vec3,
+        sampler: &mut Sampler,
+        rays: &mut u32,
+    ) -> Vec3 {
+        self.direct_light(
+            world,
+            p,
+            |wi| atmosphere.phase(m, dir, wi).0,
+            |wi| atmosphere.phase(m, dir, wi).1,
+            |wi, distance| Ray::new(p.into(), wi.into(), 0.0, distance * (1.0 - 1e-4)),
+            sampler,
+            rays,
+        )
+    }
+
+    /// Direct light at `p` from one light chosen by power: `eval` and
+    /// `pdf` give the scattering function's value and sampling density for
+    /// a world direction toward the light, `shadow` the ray that must be
+    /// unoccluded. Light from a finite distance crosses the medium.
+    #[allow(clippy::too_many_arguments)]
+    fn direct_light(
+        &self,
+        world: &World,
+        p: Vec3,
+        eval: impl Fn(Vec3) -> Vec3,
+        pdf: impl Fn(Vec3) -> f32,
+        shadow: impl Fn(Vec3, f32) -> Ray,
+        sampler: &mut Sampler,
+        rays: &mut u32,
+    ) -> Vec3 {
         if world.lights.is_empty() {
             return Vec3::ZERO;
         }
@@ -55,19 +104,19 @@ impl PathTracer {
             return Vec3::ZERO;
         }
         let light = &world.lights[li];
-        let (wi, distance, radiance, pdf, delta, wi_local, f) = match light {
+        let (wi, distance, mut radiance, light_pdf, delta, f) = match light {
             Light::Sky => {
                 let Some(sky) = world.sky.as_ref() else {
                     return Vec3::ZERO;
                 };
-                // The BSDF first: half the sky's directions are below an
-                // opaque surface, and the sky model costs more than `eval`.
+                // The scattering function first: half the sky's directions
+                // are below an opaque surface, and the sky model costs more
+                // than `eval`.
                 let (wi, pdf) = sky.sample_direction(u);
                 if pdf <= 0.0 {
                     return Vec3::ZERO;
                 }
-                let wi_local = frame.to_local(wi);
-                let f = material.eval(wo_local, wi_local);
+                let f = eval(wi);
                 if f == Vec3::ZERO {
                     return Vec3::ZERO;
                 }
@@ -75,40 +124,36 @@ impl PathTracer {
                 if radiance == Vec3::ZERO {
                     return Vec3::ZERO;
                 }
-                (wi, f32::INFINITY, radiance, pdf, false, wi_local, f)
+                (wi, f32::INFINITY, radiance, pdf, false, f)
             }
             _ => {
-                let Some(ls) = light.sample(s.p, u) else {
+                let Some(ls) = light.sample(p, u) else {
                     return Vec3::ZERO;
                 };
                 if ls.pdf <= 0.0 || ls.radiance == Vec3::ZERO {
                     return Vec3::ZERO;
                 }
-                let wi_local = frame.to_local(ls.wi);
-                let f = material.eval(wo_local, wi_local);
+                let f = eval(ls.wi);
                 if f == Vec3::ZERO {
                     return Vec3::ZERO;
                 }
-                (
-                    ls.wi,
-                    ls.distance,
-                    ls.radiance,
-                    ls.pdf,
-                    ls.delta,
-                    wi_local,
-                    f,
-                )
+                (ls.wi, ls.distance, ls.radiance, ls.pdf, ls.delta, f)
             }
         };
         *rays += 1;
-        if world.occluded(&shadow_ray(s, wi, distance)) {
+        if world.occluded(&shadow(wi, distance)) {
             return Vec3::ZERO;
         }
-        let light_pdf = pdf * p_choose;
+        if let Some(atmosphere) = world.atmosphere.as_ref()
+            && distance.is_finite()
+        {
+            radiance *= atmosphere.transmittance(p, wi, distance);
+        }
+        let light_pdf = light_pdf * p_choose;
         let weight = if delta {
             1.0
         } else {
-            power_heuristic(light_pdf, material.pdf(wo_local, wi_local))
+            power_heuristic(light_pdf, pdf(wi))
         };
         f * radiance * (weight / light_pdf)
     }
@@ -163,6 +208,49 @@ impl PathTracer {
             out.rays += 1;
             let hit = first.take().unwrap_or_else(|| world.intersect(&ray));
             let dir = Vec3::from(ray.direction);
+            // --- The medium up to the hit: pass, or scatter in the air ---
+            if hit.is_hit()
+                && let Some(atmosphere) = world.atmosphere.as_ref()
+            {
+                let origin = Vec3::from(ray.origin);
+                match Self::fly(atmosphere, origin, dir, hit.t, sampler) {
+                    Flight::Passed { weight } => beta *= weight,
+                    Flight::Scattered { t, weight } => {
+                        beta *= weight;
+                        if depth >= self.max_depth {
+                            break;
+                        }
+                        let p = origin + t * dir;
+                        let m = atmosphere.at(p);
+                        radiance += beta
+                            * self.next_event_in_medium(
+                                world,
+                                atmosphere,
+                                &m,
+                                p,
+                                dir,
+                                sampler,
+                                &mut out.rays,
+                            );
+                        let wi =
+                            atmosphere.sample_phase(&m, dir, sampler.next_f32(), sampler.next_2d());
+                        let (f, pdf) = atmosphere.phase(&m, dir, wi);
+                        if pdf <= 0.0 {
+                            break;
+                        }
+                        beta *= f / pdf;
+                        specular = false;
+                        prev_pdf = pdf;
+                        prev_p = p;
+                        ray = Ray::new(p.into(), wi.into(), 0.0, f32::INFINITY);
+                        depth += 1;
+                        if !self.survives_roulette(depth, &mut beta, sampler) {
+                            break;
+                        }
+                        continue;
+                    }
+                }
+            }
             // --- Escaped: sky and sun ---
             if !hit.is_hit() {
                 let le = world.environment(dir, true);
@@ -240,16 +328,41 @@ impl PathTracer {
             let wi = frame.to_world(bs.wi).normalize();
             ray = spawn_ray(&s, wi, f32::INFINITY);
             depth += 1;
-            // --- Russian roulette ---
-            if depth >= self.rr_depth {
-                let q = (1.0 - beta.max_element()).max(0.05);
-                if sampler.next_f32() < q {
-                    break;
-                }
-                beta /= 1.0 - q;
+            if !self.survives_roulette(depth, &mut beta, sampler) {
+                break;
             }
         }
         out.radiance = radiance;
         out
+    }
+
+    /// Russian roulette from `rr_depth` on: false ends the path; a path
+    /// that goes on carries the weight of those that did not.
+    #[inline]
+    fn survives_roulette(&self, depth: u32, beta: &mut Vec3, sampler: &mut Sampler) -> bool {
+        if depth >= self.rr_depth {
+            let q = (1.0 - beta.max_element()).max(0.05);
+            if sampler.next_f32() < q {
+                return false;
+            }
+            *beta /= 1.0 - q;
+        }
+        true
+    }
+
+    /// A free flight through the medium over `[0, t_end]` of a unit ray.
+    fn fly(
+        atmosphere: &Atmosphere,
+        origin: Vec3,
+        dir: Vec3,
+        t_end: f32,
+        sampler: &mut Sampler,
+    ) -> Flight {
+        let u_channel = sampler.next_f32();
+        let mut u = [0.0f32; MAX_COMPONENTS];
+        for x in u.iter_mut().take(atmosphere.components.len()) {
+            *x = sampler.next_f32();
+        }
+        atmosphere.sample_flight(origin, dir, t_end, u_channel, &u)
     }
 }

@@ -16,6 +16,7 @@
 //! per pixel give soft shadows. Recursion stops at the depth limit or when
 //! the ray's contribution to the pixel falls below `threshold`.
 
+use super::atmosphere::Atmosphere;
 use super::integrator::{Integrator, SampleResult};
 use super::light::Light;
 use super::sampler::Sampler;
@@ -55,11 +56,30 @@ impl Whitted {
     ) -> Vec3 {
         out.rays += 1;
         let hit = first.unwrap_or_else(|| world.intersect(ray));
-        let dir = Vec3::from(ray.direction);
         if !hit.is_hit() {
-            return world.environment(dir, false);
+            return world.environment(Vec3::from(ray.direction), false);
         }
-        let s = world.surface(ray, &hit);
+        let color = self.shade(world, ray, &hit, depth, weight, sampler, out);
+        match world.atmosphere.as_ref() {
+            Some(atmosphere) => through_air(world, atmosphere, ray, hit.t, color),
+            None => color,
+        }
+    }
+
+    /// Radiance leaving the hit `hit` of `ray` toward the ray's origin.
+    #[allow(clippy::too_many_arguments)]
+    fn shade(
+        &self,
+        world: &World,
+        ray: &Ray,
+        hit: &Hit,
+        depth: u32,
+        weight: f32,
+        sampler: &mut Sampler,
+        out: &mut SampleResult,
+    ) -> Vec3 {
+        let dir = Vec3::from(ray.direction);
+        let s = world.surface(ray, hit);
         let material = &world.materials[s.material as usize];
         if depth == 0 {
             out.albedo = material.albedo();
@@ -140,6 +160,37 @@ impl Whitted {
         }
         color
     }
+}
+
+/// `color` seen through the air over the first `t` of `ray`: attenuated,
+/// plus the single scattering of the sun and the sky's average radiance.
+fn through_air(world: &World, atmosphere: &Atmosphere, ray: &Ray, t: f32, color: Vec3) -> Vec3 {
+    let (o, d) = (Vec3::from(ray.origin), Vec3::from(ray.direction));
+    let sun = world.sun.and_then(|i| match world.lights[i] {
+        Light::Sun {
+            to_sun,
+            cos_max,
+            radiance,
+            ..
+        } if cos_max >= 1.0 => Some((to_sun, radiance)),
+        Light::Sun {
+            to_sun,
+            cos_max,
+            radiance,
+            ..
+        } => Some((
+            to_sun,
+            radiance * 2.0 * std::f32::consts::PI * (1.0 - cos_max),
+        )),
+        _ => None,
+    });
+    let ambient = world
+        .sky
+        .as_ref()
+        .map(|s| s.average())
+        .unwrap_or(Vec3::ZERO);
+    atmosphere.transmittance(o, d, t) * color
+        + atmosphere.single_scattering(o, d, t, sun.as_slice(), ambient)
 }
 
 /// Most rays one camera sample may trace (the tree's branches past it are

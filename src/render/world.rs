@@ -3,6 +3,7 @@
 //! materials, the lights and the camera. Built by `scene::build` and
 //! read-only while rendering.
 
+use super::atmosphere::Atmosphere;
 use super::camera::Camera;
 use super::light::Light;
 use super::material::Material;
@@ -72,6 +73,8 @@ pub struct World {
     /// Multiplies every hit point's error bound (1 in renders; the tests
     /// raise it to show that images do not depend on the offsets).
     pub ray_offset_scale: f32,
+    /// The air between surfaces (`[atmosphere]`), if any.
+    pub atmosphere: Option<Atmosphere>,
 }
 
 impl World {
@@ -334,6 +337,7 @@ mod tests {
             camera: Camera::new(Vec3::Z, Vec3::ZERO, Vec3::Y, 45.0, 4, 4, 0.0, 1.0),
             origin: DVec3::ZERO,
             ray_offset_scale: 1.0,
+            atmosphere: None,
         };
         let (b1, b2) = (0.25f32, 0.5f32);
         let target = world_from.transform_point3(Vec3::X * b1 + Vec3::Y * b2);

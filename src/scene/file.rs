@@ -5,6 +5,7 @@
 use crate::ecosystem::terrain::TerrainDesc;
 use crate::ecosystem::{SimulationDesc, SpeciesDesc};
 use crate::render::IntegratorKind;
+use crate::render::atmosphere::AtmosphereDesc;
 use crate::render::material::MaterialDesc;
 use crate::render::sky::SkyDesc;
 use serde::Deserialize;
@@ -19,6 +20,9 @@ pub struct SceneFile {
     pub sun: Option<Spanned<SunDesc>>,
     #[serde(default)]
     pub sky: Option<Spanned<SkyDesc>>,
+    /// The air: aerial perspective and fog.
+    #[serde(default)]
+    pub atmosphere: Option<Spanned<AtmosphereDesc>>,
     #[serde(default, rename = "material")]
     pub materials: Vec<Spanned<MaterialDesc>>,
     #[serde(default, rename = "mesh")]

@@ -799,6 +799,14 @@ pub fn build(
         lights.push(light);
     }
 
+    let atmosphere = match &f.atmosphere {
+        Some(desc) => Some(
+            desc.get_ref()
+                .build(origin.y)
+                .map_err(|e| scene.error_at(desc.span(), format!("atmosphere: {e}")))?,
+        ),
+        None => None,
+    };
     lap(&mut report, "level of detail and BLAS");
     check_counts(&scene.path, blases.len(), instances.len())?;
     let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
@@ -823,6 +831,7 @@ pub fn build(
         camera,
         origin,
         ray_offset_scale: 1.0,
+        atmosphere,
     };
     world.finish_lights();
     Ok((world, report))
