@@ -833,7 +833,7 @@ fn doc_snippet_materials_all_build() {
     // The module doc's TOML is the format's reference: it must stay valid.
     let src = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/src/render/material.rs"
+        "/src/render/material/desc.rs"
     ))
     .unwrap();
     let start = src.find("//! ```toml\n").unwrap() + "//! ```toml\n".len();
