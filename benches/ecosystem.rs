@@ -16,13 +16,15 @@
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use sylva::ecosystem::{EcosystemFile, Mode};
+use sylva::ecosystem::{EcosystemParams, Mode};
 
-fn load(name: &str) -> EcosystemFile {
+fn load(name: &str) -> EcosystemParams {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("benches/inputs")
         .join(name);
-    EcosystemFile::load(&path).expect("bench ecosystem file")
+    let scene = sylva::scene::load(&path).expect("bench ecosystem file");
+    let params = scene.ecosystem_params().expect("valid ecosystem tables");
+    params.expect("a [terrain] table")
 }
 
 fn full() -> bool {

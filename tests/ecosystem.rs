@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec2;
 use sylva::ecosystem::placement::poisson_disk;
 use sylva::ecosystem::{
-    ClusterDesc, ClusterKernel, EcosystemError, EcosystemFile, Mode, Plant, SimulationDesc,
+    ClusterDesc, ClusterKernel, EcosystemError, EcosystemParams, Mode, Plant, SimulationDesc,
     Species, SpeciesEcology, Terrain, TerrainDesc, Trapezoid, Warning, placement, simulate,
     to_instances,
 };
@@ -372,7 +372,7 @@ mode = "poisson"
 "#,
         map.file_name().unwrap().to_str().unwrap()
     );
-    let f = EcosystemFile::parse(&text, Path::new("fern.toml"), map.parent().unwrap()).unwrap();
+    let f = parse_at(&text, &map.parent().unwrap().join("fern.toml")).unwrap();
     let eco = f.build().unwrap();
     let r = eco.run(|_| {}).unwrap();
     let left = r.plants.iter().filter(|p| p.position.x < -1.0).count();
@@ -428,11 +428,17 @@ fn noise_terrain_is_seeded() {
 
 const MINIMAL: &str = r#"
 [render]
+width = 64
+height = 36
 spp = 16
 [camera]
 position = [0.0, 2.0, 10.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 40.0
 [[material]]
 name = "bark"
+type = "diffuse"
+color = [0.4, 0.3, 0.2]
 
 [terrain]
 size = [50.0, 50.0]
@@ -454,19 +460,30 @@ steps = 5
 initial_plants = 50
 "#;
 
-fn parse(text: &str) -> Result<EcosystemFile, EcosystemError> {
-    EcosystemFile::parse(text, Path::new("test.toml"), Path::new("."))
+/// The simulator's parameters of a scene file's text, as `sylva simulate`
+/// reads them; an error as the user sees it.
+fn parse_at(text: &str, path: &Path) -> Result<EcosystemParams, String> {
+    let scene = sylva::scene::parse(path, text.to_string()).map_err(|e| e.to_string())?;
+    let params = scene.ecosystem_params().map_err(|e| e.to_string())?;
+    Ok(params.expect("the text has a [terrain]"))
 }
 
+fn parse(text: &str) -> Result<EcosystemParams, String> {
+    parse_at(text, Path::new("test.toml"))
+}
+
+/// The field a validation error names: `test.toml:LINE:COLUMN: FIELD: why`.
 fn invalid_field(text: &str) -> String {
-    match parse(text).and_then(|f| f.build()) {
-        Err(EcosystemError::Invalid { error, .. }) => error.field,
-        other => panic!("expected a validation error, got {other:?}"),
+    let message = parse(text).map(|_| ()).unwrap_err();
+    let rest = message.splitn(4, ':').nth(3).unwrap_or_default();
+    match rest.trim_start().split_once(": ") {
+        Some((field, _)) if message.starts_with("test.toml:") => field.to_string(),
+        _ => panic!("expected a validation error at a line, got {message}"),
     }
 }
 
 #[test]
-fn file_ignores_other_tables_and_runs() {
+fn simulate_reads_the_scene_files_own_tables_and_runs() {
     let f = parse(MINIMAL).unwrap();
     let eco = f.build().unwrap();
     assert_eq!(eco.species[0].variants, 2);
@@ -480,7 +497,8 @@ fn file_ignores_other_tables_and_runs() {
 #[test]
 fn the_meadow_example_parses() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("ecosystems/meadow.toml");
-    let f = EcosystemFile::load(&path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let f = parse_at(&text, &path).unwrap();
     assert_eq!(f.species.len(), 3);
     let eco = f.build().unwrap();
     assert!(eco.species.iter().any(|s| s.ecology.shade_tolerance >= 0.5));

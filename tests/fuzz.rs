@@ -353,10 +353,10 @@ fn fuzz_scene_files() {
         .collect();
     fuzz("toml", &seeds, &words, true, |bytes, path| {
         let text = String::from_utf8_lossy(bytes).into_owned();
-        let scene = sylva::scene::parse(path, text.clone()).map_err(|e| e.to_string())?;
+        let scene = sylva::scene::parse(path, text).map_err(|e| e.to_string())?;
         let _ = scene.input_files();
-        let base = root("ecosystems");
-        sylva::ecosystem::EcosystemFile::parse(&text, path, &base).map_err(|e| e.to_string())
+        let _ = scene.render();
+        scene.ecosystem_params().map_err(|e| e.to_string())
     });
 }
 

@@ -30,7 +30,7 @@ fn temp_dir(name: &str) -> PathBuf {
 /// world's offsets scaled by `offset_scale`.
 fn render(text: &str, dir: &Path, lod: bool, spp: u32, offset_scale: f32) -> Film {
     let scene = sylva::scene::parse(&dir.join("scene.toml"), text.to_string()).unwrap();
-    let r = scene.file.render.get_ref();
+    let r = scene.render().unwrap().get_ref();
     let settings = FilmSettings {
         width: r.width,
         height: r.height,

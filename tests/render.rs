@@ -8,7 +8,7 @@ use sylva::render::{Film, FilmSettings, filter::Filter, render_world};
 
 fn render(text: &str, dir: &Path, threads: usize) -> Film {
     let scene = sylva::scene::parse(&dir.join("scene.toml"), text.to_string()).unwrap();
-    let r = scene.file.render.get_ref();
+    let r = scene.render().unwrap().get_ref();
     let settings = FilmSettings {
         width: r.width,
         height: r.height,

@@ -613,6 +613,24 @@ fn trace_throughput(world: &World, rays: &[Ray]) -> (f64, f64, f64) {
     )
 }
 
+/// The prototypes of the sweep, built once: one BLAS and shading mesh per
+/// prototype, and with LOD on, a chain of levels with one BLAS each.
+struct SweepPrototypes {
+    blas: Vec<Blas>,
+    /// Seconds to build `blas`.
+    blas_build_s: f64,
+    /// Lent to each step's world and taken back.
+    shading: Vec<ShadingMesh>,
+    /// Each prototype's reach from its base (largest horizontal radius or
+    /// height), for the LOD distance.
+    radii: Vec<f32>,
+    chains: Vec<LodChain>,
+    lod_blas: Vec<Blas>,
+    /// `lod_base[p]` is the first LOD BLAS of prototype p.
+    lod_base: Vec<u32>,
+    lod_shading: Vec<ShadingMesh>,
+}
+
 /// Runs the sweep; `event` reports progress.
 pub fn run_sweep(
     cfg: &SweepConfig,
@@ -625,8 +643,59 @@ pub fn run_sweep(
             value: 0,
         });
     }
+    let (mut protos, mut result) = sweep_prototypes(cfg)?;
 
-    // --- Prototypes: meshes and their BLAS, built once ---
+    // --- The memory check of the first step ---
+    let (base, _) = rss();
+    let mut per = FIRST_STEP_BYTES_PER_INSTANCE;
+    let needed = base + steps[0] * per;
+    if needed > cfg.memory_limit {
+        return Err(BenchError::LimitTooSmall {
+            limit: cfg.memory_limit,
+            count: steps[0],
+            needed,
+            base,
+            per,
+        });
+    }
+
+    for (index, &n) in steps.iter().enumerate() {
+        let (now, _) = rss();
+        let estimate = now + n * per;
+        if estimate > cfg.memory_limit {
+            result.stopped = Some(format!(
+                "stopped before {n} instances: estimated {estimate} bytes > limit {} bytes",
+                cfg.memory_limit
+            ));
+            break;
+        }
+        event(Event::Step {
+            index,
+            total: steps.len(),
+            count: n,
+        });
+        result.peak_is_per_step = reset_peak_rss();
+        let (rss_before, _) = rss();
+        let row = measure_step(cfg, &mut protos, n, rss_before, &mut result.notes, event);
+        // Peak bytes per instance of this step (the flat baseline aside),
+        // the estimate for the next one.
+        let step_peak = if result.peak_is_per_step {
+            row.peak_rss_bytes.saturating_sub(rss_before)
+        } else {
+            row.rss_bytes.saturating_sub(rss_before)
+        };
+        per = (step_peak / n)
+            .max(row.bytes_per_instance as u64 + 52)
+            .max(64);
+        event(Event::Done(&row));
+        result.rows.push(row);
+    }
+    Ok(result)
+}
+
+/// The prototypes' meshes, BLAS and LOD chains, and the result's
+/// prototype figures and notes.
+fn sweep_prototypes(cfg: &SweepConfig) -> Result<(SweepPrototypes, SweepResult), BenchError> {
     let meshes = prototype_meshes(&cfg.prototypes)?;
     let t0 = Instant::now();
     let blas: Vec<Blas> = meshes
@@ -645,8 +714,7 @@ pub fn run_sweep(
             .collect(),
         ..SweepResult::default()
     };
-    // LOD chains, one BLAS per level; `lod_base[p]` is the first BLAS of
-    // prototype p.
+    // LOD chains, one BLAS per level.
     let chains: Vec<LodChain> = if cfg.lod {
         prototype_lod_chains(&cfg.prototypes, &meshes)?
     } else {
@@ -691,7 +759,7 @@ pub fn run_sweep(
             RAY_SIDE
         ));
     }
-    let mut shading: Vec<ShadingMesh> = meshes
+    let shading: Vec<ShadingMesh> = meshes
         .into_iter()
         .map(|(_, mesh)| ShadingMesh {
             mesh,
@@ -699,182 +767,178 @@ pub fn run_sweep(
             slot_materials: vec![0, 1, 1],
         })
         .collect();
+    let protos = SweepPrototypes {
+        blas,
+        blas_build_s,
+        shading,
+        radii,
+        chains,
+        lod_blas,
+        lod_base,
+        lod_shading,
+    };
+    Ok((protos, result))
+}
 
-    // --- The memory check of the first step ---
-    let (base, _) = rss();
-    let mut per = FIRST_STEP_BYTES_PER_INSTANCE;
-    let needed = base + steps[0] * per;
-    if needed > cfg.memory_limit {
-        return Err(BenchError::LimitTooSmall {
-            limit: cfg.memory_limit,
-            count: steps[0],
-            needed,
-            base,
-            per,
-        });
-    }
+/// One step of the sweep: `n` instances placed, the TLAS built, rays and
+/// paths traced, then the flat baseline and the LOD run if asked.
+fn measure_step(
+    cfg: &SweepConfig,
+    protos: &mut SweepPrototypes,
+    n: u64,
+    rss_before: u64,
+    notes: &mut Vec<String>,
+    event: &mut dyn FnMut(Event),
+) -> Row {
+    let side = ((n as f64) / DENSITY).sqrt() as f32;
 
-    for (index, &n) in steps.iter().enumerate() {
-        let (now, _) = rss();
-        let estimate = now + n * per;
-        if estimate > cfg.memory_limit {
-            result.stopped = Some(format!(
-                "stopped before {n} instances: estimated {estimate} bytes > limit {} bytes",
-                cfg.memory_limit
-            ));
-            break;
-        }
-        event(Event::Step {
-            index,
-            total: steps.len(),
-            count: n,
-        });
-        result.peak_is_per_step = reset_peak_rss();
-        let (rss_before, _) = rss();
-        let side = ((n as f64) / DENSITY).sqrt() as f32;
+    // --- Place and build the TLAS ---
+    event(Event::Stage(0));
+    let instances = forest::instances(cfg.seed, n as usize, side, protos.blas.len() as u32);
+    event(Event::Stage(1));
+    let t = Instant::now();
+    let accel = TwoLevelBvh::build(protos.blas.clone(), instances, vec![ground(side)]);
+    let tlas_build_s = t.elapsed().as_secs_f64();
+    let mem = accel.memory();
+    let w = world(accel, std::mem::take(&mut protos.shading), side);
 
-        // --- Place and build the TLAS ---
-        event(Event::Stage(0));
-        let instances = forest::instances(cfg.seed, n as usize, side, blas.len() as u32);
-        event(Event::Stage(1));
-        let t = Instant::now();
-        let accel = TwoLevelBvh::build(blas.clone(), instances, vec![ground(side)]);
-        let tlas_build_s = t.elapsed().as_secs_f64();
-        let mem = accel.memory();
-        let w = world(accel, std::mem::take(&mut shading), side);
+    // --- Rays ---
+    event(Event::Stage(2));
+    let rays = primary_rays(side);
+    let (primary_mrays, shadow_mrays, hit_fraction) = trace_throughput(&w, &rays);
+    event(Event::Stage(3));
 
-        // --- Rays ---
-        event(Event::Stage(2));
-        let rays = primary_rays(side);
-        let (primary_mrays, shadow_mrays, hit_fraction) = trace_throughput(&w, &rays);
-        event(Event::Stage(3));
+    // --- Path tracing with the real integrator ---
+    event(Event::Stage(4));
+    let path_samples_per_s = path_throughput(&w);
+    let (rss_bytes, peak_rss_bytes) = rss();
 
-        // --- Path tracing with the real integrator ---
-        event(Event::Stage(4));
-        let settings = FilmSettings {
-            width: PATH_SIDE,
-            height: PATH_SIDE,
-            spp: PATH_SPP,
-            seed: 1,
-            filter: Filter::default(),
-        };
-        let t = Instant::now();
-        let film = crate::render::render_world(
-            &w,
-            IntegratorKind::Path,
-            PATH_DEPTH,
-            &settings,
-            &|_, _| {},
+    // --- Flattened baseline ---
+    event(Event::Stage(5));
+    let eff_tris = mem.effective_triangles;
+    let flat_need = rss_bytes + eff_tris * FLAT_BYTES_PER_TRIANGLE;
+    let flat = if !cfg.flat {
+        None
+    } else if eff_tris > cfg.flat_max_triangles {
+        note_once(
+            notes,
+            format!(
+                "flat baseline skipped from {n} instances: {eff_tris} triangles > --flat-max-triangles {}",
+                cfg.flat_max_triangles
+            ),
         );
-        std::hint::black_box(&film.color);
-        let path_samples_per_s =
-            (PATH_SIDE * PATH_SIDE * PATH_SPP) as f64 / t.elapsed().as_secs_f64();
-        let (rss_bytes, peak_rss_bytes) = rss();
+        None
+    } else if flat_need > cfg.memory_limit {
+        note_once(
+            notes,
+            format!(
+                "flat baseline skipped from {n} instances: estimated {flat_need} bytes > limit {}",
+                cfg.memory_limit
+            ),
+        );
+        None
+    } else {
+        Some(flat_baseline(&w, side, &rays))
+    };
 
-        // --- Flattened baseline ---
-        event(Event::Stage(5));
-        let eff_tris = mem.effective_triangles;
-        let flat_need = rss_bytes + eff_tris * FLAT_BYTES_PER_TRIANGLE;
-        let flat = if !cfg.flat {
-            None
-        } else if eff_tris > cfg.flat_max_triangles {
-            note_once(
-                &mut result.notes,
-                format!(
-                    "flat baseline skipped from {n} instances: {eff_tris} triangles > --flat-max-triangles {}",
-                    cfg.flat_max_triangles
-                ),
-            );
-            None
-        } else if flat_need > cfg.memory_limit {
-            note_once(
-                &mut result.notes,
-                format!(
-                    "flat baseline skipped from {n} instances: estimated {flat_need} bytes > limit {}",
-                    cfg.memory_limit
-                ),
-            );
-            None
-        } else {
-            Some(flat_baseline(&w, side, &rays))
-        };
-        // --- LOD on: each instance switches to its level's BLAS ---
-        event(Event::Stage(6));
-        let lod = if cfg.lod {
-            // Resolution and fov of one view, at each view's eye.
-            let cam = camera(side, RAY_SIDE / 4, RAY_SIDE / 4);
-            let eyes = view_eyes(side);
-            let lod_instances: Vec<Instance> = (0..w.accel.instance_count() as u32)
-                .into_par_iter()
-                .map(|i| {
-                    let inst = w.accel.instance(i);
-                    let p = inst.blas() as usize;
-                    let m = inst.world_from_instance();
-                    let scale = m.matrix3.x_axis.length();
-                    let centre = Vec3::from(m.translation);
-                    // Distance to the nearest of the views' eyes.
-                    let near = eyes
-                        .iter()
-                        .map(|(e, _)| (centre - *e).length())
-                        .fold(f32::INFINITY, f32::min);
-                    let d = (near - radii[p] * scale).max(0.0);
-                    let level =
-                        select_level(&chains[p].errors(), scale, d, cam.pixel_footprint(1.0), 1.0);
-                    inst.with_blas(lod_base[p] + level as u32)
-                })
-                .collect();
-            let World { shading: back, .. } = w;
-            shading = back;
-            let accel = TwoLevelBvh::build(lod_blas.clone(), lod_instances, vec![ground(side)]);
-            let tris = accel.memory().effective_triangles;
-            let lw = world(accel, std::mem::take(&mut lod_shading), side);
-            let (p, sh, _) = trace_throughput(&lw, &rays);
-            let World { shading: back, .. } = lw;
-            lod_shading = back;
-            Some((p, sh, tris))
-        } else {
-            let World { shading: back, .. } = w;
-            shading = back;
-            None
-        };
+    // --- LOD on: each instance switches to its level's BLAS ---
+    event(Event::Stage(6));
+    let lod = if cfg.lod {
+        Some(lod_throughput(protos, w, side, &rays))
+    } else {
+        let World { shading: back, .. } = w;
+        protos.shading = back;
+        None
+    };
 
-        let row = Row {
-            instances: n,
-            side_m: side as f64,
-            tlas_build_s,
-            blas_build_s,
-            bytes_per_instance: mem.bytes_per_instance(),
-            accel_bytes: mem.total_bytes() as u64,
-            effective_triangles: eff_tris,
-            rss_bytes,
-            rss_growth_bytes: rss_bytes as i64 - rss_before as i64,
-            peak_rss_bytes,
-            primary_mrays,
-            primary_hit_fraction: hit_fraction,
-            shadow_mrays,
-            path_samples_per_s,
-            flat_build_s: flat.map(|f| f.0),
-            flat_bytes_per_instance: flat.map(|f| f.1 / n as f64),
-            flat_primary_mrays: flat.map(|f| f.2),
-            flat_shadow_mrays: flat.map(|f| f.3),
-            lod_primary_mrays: lod.map(|l| l.0),
-            lod_shadow_mrays: lod.map(|l| l.1),
-            lod_effective_triangles: lod.map(|l| l.2),
-        };
-        // Peak bytes per instance of this step (the flat baseline aside),
-        // the estimate for the next one.
-        let step_peak = if result.peak_is_per_step {
-            peak_rss_bytes.saturating_sub(rss_before)
-        } else {
-            rss_bytes.saturating_sub(rss_before)
-        };
-        per = (step_peak / n)
-            .max(mem.bytes_per_instance() as u64 + 52)
-            .max(64);
-        event(Event::Done(&row));
-        result.rows.push(row);
+    Row {
+        instances: n,
+        side_m: side as f64,
+        tlas_build_s,
+        blas_build_s: protos.blas_build_s,
+        bytes_per_instance: mem.bytes_per_instance(),
+        accel_bytes: mem.total_bytes() as u64,
+        effective_triangles: eff_tris,
+        rss_bytes,
+        rss_growth_bytes: rss_bytes as i64 - rss_before as i64,
+        peak_rss_bytes,
+        primary_mrays,
+        primary_hit_fraction: hit_fraction,
+        shadow_mrays,
+        path_samples_per_s,
+        flat_build_s: flat.map(|f| f.0),
+        flat_bytes_per_instance: flat.map(|f| f.1 / n as f64),
+        flat_primary_mrays: flat.map(|f| f.2),
+        flat_shadow_mrays: flat.map(|f| f.3),
+        lod_primary_mrays: lod.map(|l| l.0),
+        lod_shadow_mrays: lod.map(|l| l.1),
+        lod_effective_triangles: lod.map(|l| l.2),
     }
-    Ok(result)
+}
+
+/// Camera samples per second of the path tracer on a `PATH_SIDE` square
+/// image at `PATH_SPP` samples.
+fn path_throughput(w: &World) -> f64 {
+    let settings = FilmSettings {
+        width: PATH_SIDE,
+        height: PATH_SIDE,
+        spp: PATH_SPP,
+        seed: 1,
+        filter: Filter::default(),
+    };
+    let t = Instant::now();
+    let film =
+        crate::render::render_world(w, IntegratorKind::Path, PATH_DEPTH, &settings, &|_, _| {});
+    std::hint::black_box(&film.color);
+    (PATH_SIDE * PATH_SIDE * PATH_SPP) as f64 / t.elapsed().as_secs_f64()
+}
+
+/// Primary and shadow Mrays/s and the effective triangles with every
+/// instance at the LOD level its distance to the nearest view selects.
+/// The full-detail world is dropped (its shading meshes handed back)
+/// before the LOD one is built.
+fn lod_throughput(
+    protos: &mut SweepPrototypes,
+    w: World,
+    side: f32,
+    rays: &[Ray],
+) -> (f64, f64, u64) {
+    // Resolution and fov of one view, at each view's eye.
+    let cam = camera(side, RAY_SIDE / 4, RAY_SIDE / 4);
+    let eyes = view_eyes(side);
+    let lod_instances: Vec<Instance> = (0..w.accel.instance_count() as u32)
+        .into_par_iter()
+        .map(|i| {
+            let inst = w.accel.instance(i);
+            let p = inst.blas() as usize;
+            let m = inst.world_from_instance();
+            let scale = m.matrix3.x_axis.length();
+            let centre = Vec3::from(m.translation);
+            // Distance to the nearest of the views' eyes.
+            let near = eyes
+                .iter()
+                .map(|(e, _)| (centre - *e).length())
+                .fold(f32::INFINITY, f32::min);
+            let d = (near - protos.radii[p] * scale).max(0.0);
+            let level = select_level(
+                &protos.chains[p].errors(),
+                scale,
+                d,
+                cam.pixel_footprint(1.0),
+                1.0,
+            );
+            inst.with_blas(protos.lod_base[p] + level as u32)
+        })
+        .collect();
+    let World { shading: back, .. } = w;
+    protos.shading = back;
+    let accel = TwoLevelBvh::build(protos.lod_blas.clone(), lod_instances, vec![ground(side)]);
+    let tris = accel.memory().effective_triangles;
+    let lw = world(accel, std::mem::take(&mut protos.lod_shading), side);
+    let (p, sh, _) = trace_throughput(&lw, rays);
+    let World { shading: back, .. } = lw;
+    protos.lod_shading = back;
+    (p, sh, tris)
 }
 
 fn note_once(notes: &mut Vec<String>, s: String) {

@@ -84,7 +84,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let mut inputs = scene.input_files();
     inputs.push(args.file.clone());
     super::check_outputs(&outputs, &inputs)?;
-    let r = scene.file.render.get_ref();
+    let r = scene.render()?.get_ref();
     let settings = FilmSettings {
         width: args.width.unwrap_or(r.width),
         height: args.height.unwrap_or(r.height),

@@ -7,7 +7,8 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use sylva::ecosystem::{EcosystemFile, Mode, stats, write_instances};
+use sylva::ecosystem::{EcosystemError, EcosystemParams, Mode, stats, write_instances};
+use sylva::scene::LoadedScene;
 
 /// Arguments of `sylva simulate`.
 #[derive(Args, Debug)]
@@ -55,9 +56,9 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         "--map-width {}: must be in 16..=16384",
         args.map_width
     );
-    let (text, mut file) = load(&args.file)?;
-    let in_file = |e| in_file(e, &args.file, &text);
-    let mut inputs = file.input_files();
+    let (scene, mut params) = load(&args.file)?;
+    let in_file = |e| in_file(e, &scene);
+    let mut inputs = scene.input_files();
     inputs.push(args.file.clone());
     super::check_outputs(&outputs, &inputs)?;
     for (flag, p) in [("--plot", &args.plot), ("--map", &args.map)] {
@@ -71,15 +72,16 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     }
     if let Some(s) = args.steps {
         anyhow::ensure!(s <= 100_000, "--steps {s}: at most 100000 years");
-        file.simulation.steps = s;
+        params.simulation.steps = s;
     }
     if let Some(s) = args.seed {
-        file.simulation.seed = s;
+        params.simulation.seed = s;
     }
-    file.simulation
+    params
+        .simulation
         .validate()
         .map_err(|error| in_file(error.into()))?;
-    let eco = file.build().map_err(in_file)?;
+    let eco = params.build().map_err(in_file)?;
     let unit = if eco.simulation.mode == Mode::Simulate {
         "years"
     } else {
@@ -156,46 +158,28 @@ fn write_outputs(
     Ok(())
 }
 
-/// The ecosystem file's text, read once (a pipe cannot be read again for
-/// an error's line, and is bounded by `sylva::input`), and its parsed form.
-fn load(path: &std::path::Path) -> anyhow::Result<(String, EcosystemFile)> {
-    let text = sylva::input::read_to_string(path).map_err(|source| {
-        sylva::ecosystem::EcosystemError::Io {
-            path: path.to_owned(),
-            source,
-        }
+/// The ecosystem file, read once (a pipe cannot be read again for an
+/// error's line, and is bounded by `sylva::input`), and the simulator's
+/// parameters from it.
+fn load(path: &std::path::Path) -> anyhow::Result<(LoadedScene, EcosystemParams)> {
+    let scene = sylva::scene::load(path)?;
+    let params = scene.ecosystem_params()?.ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: no [terrain] table: simulate grows [[species]] on a terrain",
+            path.display()
+        )
     })?;
-    let base = path.parent().unwrap_or(std::path::Path::new("."));
-    let file = EcosystemFile::parse(&text, path, base).map_err(|e| in_file(e, path, &text))?;
-    Ok((text, file))
+    Ok((scene, params))
 }
 
-/// A validation error with the ecosystem file's name (the checks run on
-/// parsed values and do not know it) and, from its `text`, the line.
-fn in_file(
-    e: sylva::ecosystem::EcosystemError,
-    path: &std::path::Path,
-    text: &str,
-) -> anyhow::Error {
+/// An ecosystem error with the file's name (the checks run on parsed
+/// values and do not know it) and, for a field, its line.
+fn in_file(e: EcosystemError, scene: &LoadedScene) -> anyhow::Error {
     match e {
-        sylva::ecosystem::EcosystemError::Invalid { error, .. } => {
-            // With the field's line when the file sets it on one.
-            let at = sylva::scene::field_line(text, &error.field);
-            match at {
-                Some((line, column)) => {
-                    anyhow::anyhow!("{}:{line}:{column}: {error}", path.display())
-                }
-                None => sylva::ecosystem::EcosystemError::Invalid {
-                    file: Some(path.to_path_buf()),
-                    error,
-                }
-                .into(),
-            }
-        }
+        EcosystemError::Invalid { error, .. } => scene.validation_error(&error).into(),
         // Errors about a map name the image: say which file named it.
-        e @ (sylva::ecosystem::EcosystemError::Heightmap { .. }
-        | sylva::ecosystem::EcosystemError::Image { .. }) => {
-            anyhow::anyhow!("{}: {e}", path.display())
+        e @ (EcosystemError::Heightmap { .. } | EcosystemError::Image { .. }) => {
+            anyhow::anyhow!("{}: {e}", scene.path.display())
         }
         other => other.into(),
     }

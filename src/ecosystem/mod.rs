@@ -9,9 +9,9 @@
 //!   thinned by density maps and the preference curves; see [`placement`].
 //! * `"clustered"`: a Thomas (Gaussian) or Matern (disk) cluster process.
 //!
-//! The ecosystem file is the scene file: this module reads `[terrain]`,
-//! `[[species]]` and `[simulation]` and ignores the other tables (`[render]`,
-//! `[camera]`, ...), which belong to the scene loader.
+//! The ecosystem file is the scene file, read by [`crate::scene`] (one
+//! serde model, `scene::SceneFile`): its `[terrain]`, `[[species]]` and
+//! `[simulation]` tables reach this module as [`EcosystemParams`].
 //!
 //! ```toml
 //! [terrain]
@@ -318,63 +318,27 @@ impl SimulationDesc {
     }
 }
 
-/// One `[[species]]` entry. Keys used by other stages are accepted so the
-/// file keeps one shape.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct SpeciesDesc {
+/// A species as the simulator takes it: a `[[species]]` entry of the
+/// scene file without what other stages read (grammar, mesh, materials).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpeciesParams {
     pub name: String,
     pub ecology: SpeciesEcology,
-    #[serde(default)]
-    pub grammar: Option<PathBuf>,
-    #[serde(default)]
-    pub variants: Option<u32>,
-    #[serde(default)]
-    pub mesh: Option<PathBuf>,
-    #[serde(default)]
-    pub materials: Option<toml::Table>,
+    /// Number of prototypes to draw from (>= 1).
+    pub variants: u16,
 }
 
-/// The parts of an ecosystem file this stage reads. Other top-level tables
-/// are ignored (no `deny_unknown_fields` here on purpose).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-pub struct EcosystemFile {
+/// Everything the simulator takes from a scene file: `[terrain]`, the
+/// species and `[simulation]`. The scene module reads the file and fills
+/// it ([`crate::scene`]); this module never sees the file itself.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EcosystemParams {
     pub terrain: TerrainDesc,
-    #[serde(default)]
-    pub species: Vec<SpeciesDesc>,
-    #[serde(default)]
+    pub species: Vec<SpeciesParams>,
     pub simulation: SimulationDesc,
-    /// Folder relative paths resolve against.
-    #[serde(skip)]
+    /// Folder relative paths (heightmap, moisture and density maps)
+    /// resolve against.
     pub base_dir: PathBuf,
-}
-
-impl EcosystemFile {
-    /// Every file the ecosystem reads (grammars, meshes, maps), resolved
-    /// against `base_dir`: outputs must not overwrite them.
-    pub fn input_files(&self) -> Vec<PathBuf> {
-        input_files(&self.terrain, &self.species, &self.simulation)
-            .into_iter()
-            .map(|p| self.base_dir.join(p))
-            .collect()
-    }
-}
-
-/// The files named by a terrain, species and simulation, as written.
-pub fn input_files<'a>(
-    terrain: &'a TerrainDesc,
-    species: impl IntoIterator<Item = &'a SpeciesDesc>,
-    simulation: &'a SimulationDesc,
-) -> Vec<&'a Path> {
-    let mut out: Vec<&Path> = Vec::new();
-    out.extend(terrain.heightmap.as_ref().map(|h| h.path.as_path()));
-    out.extend(terrain.moisture_map.as_deref());
-    out.extend(simulation.density_map.as_deref());
-    for sp in species {
-        out.extend(sp.grammar.as_deref());
-        out.extend(sp.mesh.as_deref());
-    }
-    out
 }
 
 /// A species ready to simulate.
@@ -410,36 +374,9 @@ pub struct Ecosystem {
     pub density: Option<GreyMap>,
 }
 
-impl EcosystemFile {
-    /// Reads and validates an ecosystem file.
-    pub fn load(path: &Path) -> Result<Self, EcosystemError> {
-        let text = crate::input::read_to_string(path).map_err(|source| EcosystemError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
-        let base = path.parent().unwrap_or(Path::new(".")).to_owned();
-        Self::parse(&text, path, &base)
-    }
-
-    /// Parses `text`; `path` names the file in errors.
-    pub fn parse(text: &str, path: &Path, base_dir: &Path) -> Result<Self, EcosystemError> {
-        let mut f: Self = toml::from_str(text).map_err(|e| {
-            let (line, column, message) = crate::scene::toml_error(text, &e);
-            EcosystemError::Parse {
-                path: path.to_owned(),
-                line,
-                column,
-                message,
-            }
-        })?;
-        f.base_dir = base_dir.to_owned();
-        f.validate().map_err(|error| EcosystemError::Invalid {
-            file: Some(path.to_owned()),
-            error,
-        })?;
-        Ok(f)
-    }
-
+impl EcosystemParams {
+    /// Checks every value, naming the field path (`species[1].ecology.
+    /// lifespan`) of the first wrong one.
     pub fn validate(&self) -> Result<(), ValidationError> {
         self.terrain.validate()?;
         self.simulation.validate()?;
@@ -466,44 +403,6 @@ impl EcosystemFile {
                 ));
             }
             s.ecology.validate(&format!("{field}.ecology"))?;
-            // As the scene loader reads them, so that `simulate` accepts
-            // only what `render` does.
-            if s.grammar.is_some() && s.mesh.is_some() {
-                return Err(ValidationError::new(
-                    format!("{field}.grammar"),
-                    "give a grammar or a mesh, not both",
-                ));
-            }
-            if let Some(k) = s.materials.as_ref().and_then(|t| {
-                t.keys()
-                    .find(|k| !["bark", "leaf", "flower"].contains(&k.as_str()))
-            }) {
-                return Err(ValidationError::new(
-                    format!("{field}.materials"),
-                    format!("unknown slot \"{k}\" (bark, leaf, flower)"),
-                ));
-            }
-            match (s.variants, s.ecology.variants) {
-                (Some(0), _) => {
-                    return Err(ValidationError::new(
-                        format!("{field}.variants"),
-                        "must be at least 1",
-                    ));
-                }
-                (Some(a), Some(b)) if a != b as u32 => {
-                    return Err(ValidationError::new(
-                        format!("{field}.ecology.variants"),
-                        format!("{b} differs from the species' variants = {a}"),
-                    ));
-                }
-                (Some(a), _) if a > u16::MAX as u32 => {
-                    return Err(ValidationError::new(
-                        format!("{field}.variants"),
-                        "more than 65535",
-                    ));
-                }
-                _ => {}
-            }
         }
         Ok(())
     }
@@ -514,12 +413,7 @@ impl EcosystemFile {
         let mut species = Vec::with_capacity(self.species.len());
         for s in &self.species {
             let mut sp = Species::new(s.name.clone(), s.ecology.clone());
-            sp.variants = s
-                .ecology
-                .variants
-                .or(s.variants.map(|v| v as u16))
-                .unwrap_or(1)
-                .max(1);
+            sp.variants = s.variants.max(1);
             if let Some(p) = &s.ecology.density_map {
                 sp.density = Some(GreyMap::load(&self.base_dir.join(p))?);
             }

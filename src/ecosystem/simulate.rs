@@ -185,6 +185,33 @@ struct Params {
     stress: f32,
 }
 
+impl Params {
+    fn of(s: &Species) -> Self {
+        let e = &s.ecology;
+        Params {
+            h_per_r: e.max_height / e.max_radius,
+            tolerance: e.shade_tolerance,
+            r0: e.seedling_radius(),
+            lifespan: e.lifespan,
+            maturity: e.maturity_age(),
+            seeds: e.seeds_per_year,
+            dispersal: e.dispersal(),
+            mortality: e.mortality,
+            stress: e.stress_mortality,
+        }
+    }
+}
+
+/// The buffers one step reuses: the competition grid and its scratch
+/// space, the per-plant fate flags, query discs and seed counts.
+struct StepBuffers {
+    grid: MultiGrid,
+    scratch: Vec<SimPlant>,
+    flags: Vec<AtomicU8>,
+    discs: Vec<[f32; 4]>,
+    seed_counts: Vec<u32>,
+}
+
 /// Runs the competition model for `sim.steps` years.
 ///
 /// `progress` is called after every step. Errors come from invalid
@@ -204,28 +231,94 @@ pub fn simulate(
             warnings,
         });
     }
-    let params: Vec<Params> = species
+    let params: Vec<Params> = species.iter().map(Params::of).collect();
+    let origin = terrain.min_corner();
+    let mut plants = initial_seedlings(terrain, species, &params, sim, &mut warnings);
+
+    let max_r = species
         .iter()
-        .map(|s| {
-            let e = &s.ecology;
-            Params {
-                h_per_r: e.max_height / e.max_radius,
-                tolerance: e.shade_tolerance,
-                r0: e.seedling_radius(),
-                lifespan: e.lifespan,
-                maturity: e.maturity_age(),
-                seeds: e.seeds_per_year,
-                dispersal: e.dispersal(),
-                mortality: e.mortality,
-                stress: e.stress_mortality,
+        .map(|s| s.ecology.max_radius)
+        .fold(0.0f32, f32::max);
+    let min_r0 = params.iter().map(|p| p.r0).fold(f32::MAX, f32::min);
+    let mut buf = StepBuffers {
+        grid: MultiGrid::new(origin, terrain.size, 2.0 * min_r0, max_r),
+        scratch: Vec::new(),
+        flags: Vec::new(),
+        discs: Vec::new(),
+        seed_counts: Vec::new(),
+    };
+    record(&mut stats, 0, &plants, species.len());
+    let mut cap_warned = false;
+
+    for step in 0..sim.steps {
+        compete(&mut plants, &params, &mut buf);
+        fate_and_growth(&mut plants, species, &params, sim.seed, step, &mut buf);
+        let survivors = plants.iter().filter(|p| p.r > 0.0).count() as u64;
+        record(&mut stats, step + 1, &plants, species.len());
+
+        // --- seeding -------------------------------------------------------------
+        let mut seedlings: Vec<SimPlant> = Vec::new();
+        if step + 1 < sim.steps {
+            let total: u64 = buf.seed_counts.iter().map(|&c| c as u64).sum();
+            let room = sim.max_plants.saturating_sub(survivors);
+            if total > room && !cap_warned {
+                warnings.push(Warning::CapReached {
+                    step: step + 1,
+                    max_plants: sim.max_plants,
+                });
+                cap_warned = true;
             }
-        })
+            let keep = if total == 0 {
+                0.0
+            } else {
+                (room as f64 / total as f64).min(1.0) as f32
+            };
+            if keep > 0.0 {
+                let sowing = Sowing {
+                    terrain,
+                    species,
+                    params: &params,
+                    keep,
+                    seed: sim.seed,
+                    step,
+                };
+                seedlings = sowing.seedlings(&plants, &buf.seed_counts);
+            }
+            seedlings.truncate(room as usize);
+        }
+        plants.retain(|p| p.r > 0.0);
+        plants.extend_from_slice(&seedlings);
+        progress(Progress {
+            done: step as u64 + 1,
+            total: sim.steps as u64,
+            plants: plants.len() as u64,
+        });
+    }
+
+    let out = plants
+        .par_iter()
+        .map(|p| finish(terrain, &species[p.species as usize], p))
         .collect();
+    Ok(SimResult {
+        plants: out,
+        stats,
+        warnings,
+    })
+}
+
+/// The first seedlings: `initial_plants` (or `initial_density` times the
+/// area) per species, capped by `max_plants`, each placed by rejection on
+/// the site's suitability.
+fn initial_seedlings(
+    terrain: &Terrain,
+    species: &[Species],
+    params: &[Params],
+    sim: &SimulationDesc,
+    warnings: &mut Vec<Warning>,
+) -> Vec<SimPlant> {
     let seed = sim.seed;
     let area = terrain.size.x * terrain.size.y;
     let origin = terrain.min_corner();
-
-    // --- initial seedlings --------------------------------------------------
     let requested = match (sim.initial_plants, sim.initial_density) {
         (Some(n), _) => n,
         (None, Some(d)) => (d as f64 * area as f64).round() as u64,
@@ -276,181 +369,165 @@ pub fn simulate(
             .collect();
         plants.extend_from_slice(&placed);
     }
+    plants
+}
 
-    let max_r = species
-        .iter()
-        .map(|s| s.ecology.max_radius)
-        .fold(0.0f32, f32::max);
-    let min_r0 = params.iter().map(|p| p.r0).fold(f32::MAX, f32::min);
-    let mut grid = MultiGrid::new(origin, terrain.size, 2.0 * min_r0, max_r);
-    let mut scratch = Vec::new();
-    let mut flags: Vec<AtomicU8> = Vec::new();
-    let mut discs: Vec<[f32; 4]> = Vec::new();
-    let mut seed_counts: Vec<u32> = Vec::new();
-    record(&mut stats, 0, &plants, species.len());
-    let mut cap_warned = false;
-
-    for step in 0..sim.steps {
-        // --- competition on the state at the start of the step ---------------
-        grid.rebuild(&mut plants, &mut scratch, |p| (p.x, p.z, p.r));
-        let n = plants.len();
-        flags.truncate(n);
-        flags.par_iter().for_each(|f| f.store(0, Relaxed));
-        flags.resize_with(n, || AtomicU8::new(0));
-        // The query reads 16-byte discs (x, z, r, vigour); the full plant
-        // only for overlapping pairs.
-        plants
-            .par_iter()
-            .map(|p| {
-                [
-                    p.x,
-                    p.z,
-                    p.r,
-                    p.r * params[p.species as usize].h_per_r * p.fitness,
-                ]
-            })
-            .collect_into_vec(&mut discs);
-        {
-            let plants = &plants;
-            let discs = &discs;
-            let flags = &flags;
-            let grid = &grid;
-            let params = &params;
-            for (li, lvl) in grid.levels().iter().enumerate() {
-                let start = lvl.items.start;
-                lvl.items
-                    .clone()
-                    .into_par_iter()
-                    .with_min_len(256)
-                    .for_each(|i| {
-                        let [x, z, r, vi] = discs[i];
-                        let mut own = 0u8;
-                        grid.for_each_near(0..=li, x, z, r, |j| {
-                            let [qx, qz, qr, vj] = discs[j];
-                            let (dx, dz) = (qx - x, qz - z);
-                            let reach = r + qr;
-                            if dx * dx + dz * dz >= reach * reach || j == i {
-                                return;
-                            }
-                            let (p, q) = (&plants[i], &plants[j]);
-                            let hi = r * params[p.species as usize].h_per_r;
-                            let hj = qr * params[q.species as usize].h_per_r;
-                            if beats(q, j, vj, p, i, vi) {
-                                own |= if hj >= OVERTOP * hi { SHADED } else { CROWDED };
-                            } else if j < start {
-                                // A smaller-level neighbour never queries us: judge it here.
-                                let e = if hi >= OVERTOP * hj { SHADED } else { CROWDED };
-                                flags[j].fetch_or(e, Relaxed);
-                            }
-                        });
-                        if own != 0 {
-                            flags[i].fetch_or(own, Relaxed);
-                        }
-                    });
-            }
-        }
-
-        // --- fate, growth, seed counts ----------------------------------------
-        seed_counts.clear();
-        seed_counts.resize(n, 0);
-        plants
-            .par_iter_mut()
-            .zip(seed_counts.par_iter_mut())
-            .enumerate()
-            .with_min_len(1024)
-            .for_each(|(i, (p, seeds))| {
-                let f = flags[i].load(Relaxed);
-                if f & CROWDED != 0 {
-                    p.r = -1.0;
-                    return;
-                }
-                let pr = &params[p.species as usize];
-                let eco = &species[p.species as usize].ecology;
-                let mut g = rng(key(seed, STREAM_FATE, step as u64, i as u64));
-                p.age += 1.0;
-                let shaded = f & SHADED != 0;
-                let mut p_die = pr.mortality + pr.stress * (1.0 - p.fitness);
-                if shaded {
-                    p_die += 1.0 - pr.tolerance;
-                }
-                if p.age > p.lifespan || g.random::<f32>() < p_die {
-                    p.r = -1.0;
-                    return;
-                }
-                let light = if shaded { pr.tolerance } else { 1.0 };
-                p.r = eco.grow(p.r, 1.0, p.fitness * vigour_factor(p.tag) * light);
-                if p.age >= pr.maturity && pr.seeds > 0.0 {
-                    let e = pr.seeds * p.fitness * light;
-                    let whole = e.floor();
-                    *seeds = whole as u32 + u32::from(g.random::<f32>() < e - whole);
+/// Competition on the state at the start of a step: every overlapping
+/// pair is judged once, the loser flagged `SHADED` (overtopped) or
+/// `CROWDED` (killed) in `buf.flags`.
+fn compete(plants: &mut Vec<SimPlant>, params: &[Params], buf: &mut StepBuffers) {
+    buf.grid
+        .rebuild(plants, &mut buf.scratch, |p| (p.x, p.z, p.r));
+    let n = plants.len();
+    buf.flags.truncate(n);
+    buf.flags.par_iter().for_each(|f| f.store(0, Relaxed));
+    buf.flags.resize_with(n, || AtomicU8::new(0));
+    // The query reads 16-byte discs (x, z, r, vigour); the full plant
+    // only for overlapping pairs.
+    plants
+        .par_iter()
+        .map(|p| {
+            [
+                p.x,
+                p.z,
+                p.r,
+                p.r * params[p.species as usize].h_per_r * p.fitness,
+            ]
+        })
+        .collect_into_vec(&mut buf.discs);
+    let plants = &plants[..];
+    let discs = &buf.discs;
+    let flags = &buf.flags;
+    let grid = &buf.grid;
+    for (li, lvl) in grid.levels().iter().enumerate() {
+        let start = lvl.items.start;
+        lvl.items
+            .clone()
+            .into_par_iter()
+            .with_min_len(256)
+            .for_each(|i| {
+                let [x, z, r, vi] = discs[i];
+                let mut own = 0u8;
+                grid.for_each_near(0..=li, x, z, r, |j| {
+                    let [qx, qz, qr, vj] = discs[j];
+                    let (dx, dz) = (qx - x, qz - z);
+                    let reach = r + qr;
+                    if dx * dx + dz * dz >= reach * reach || j == i {
+                        return;
+                    }
+                    let (p, q) = (&plants[i], &plants[j]);
+                    let hi = r * params[p.species as usize].h_per_r;
+                    let hj = qr * params[q.species as usize].h_per_r;
+                    if beats(q, j, vj, p, i, vi) {
+                        own |= if hj >= OVERTOP * hi { SHADED } else { CROWDED };
+                    } else if j < start {
+                        // A smaller-level neighbour never queries us: judge it here.
+                        let e = if hi >= OVERTOP * hj { SHADED } else { CROWDED };
+                        flags[j].fetch_or(e, Relaxed);
+                    }
+                });
+                if own != 0 {
+                    flags[i].fetch_or(own, Relaxed);
                 }
             });
-
-        let survivors = plants.iter().filter(|p| p.r > 0.0).count() as u64;
-        record(&mut stats, step + 1, &plants, species.len());
-
-        // --- seeding -------------------------------------------------------------
-        let mut seedlings: Vec<SimPlant> = Vec::new();
-        if step + 1 < sim.steps {
-            let total: u64 = seed_counts.iter().map(|&c| c as u64).sum();
-            let room = sim.max_plants.saturating_sub(survivors);
-            if total > room && !cap_warned {
-                warnings.push(Warning::CapReached {
-                    step: step + 1,
-                    max_plants: sim.max_plants,
-                });
-                cap_warned = true;
-            }
-            let keep = if total == 0 {
-                0.0
-            } else {
-                (room as f64 / total as f64).min(1.0) as f32
-            };
-            if keep > 0.0 {
-                let chunks: Vec<Vec<SimPlant>> = plants
-                    .par_chunks(CHUNK)
-                    .zip(seed_counts.par_chunks(CHUNK))
-                    .enumerate()
-                    .map(|(c, (ps, counts))| {
-                        let mut out = Vec::new();
-                        for (k, (p, &count)) in ps.iter().zip(counts).enumerate() {
-                            if count == 0 {
-                                continue;
-                            }
-                            let i = c * CHUNK + k;
-                            sow(
-                                terrain, species, &params, p, count, keep, seed, step, i, &mut out,
-                            );
-                        }
-                        out
-                    })
-                    .collect();
-                let len = chunks.iter().map(Vec::len).sum();
-                seedlings.reserve_exact(len);
-                for c in &chunks {
-                    seedlings.extend_from_slice(c);
-                }
-            }
-            seedlings.truncate(room as usize);
-        }
-        plants.retain(|p| p.r > 0.0);
-        plants.extend_from_slice(&seedlings);
-        progress(Progress {
-            done: step as u64 + 1,
-            total: sim.steps as u64,
-            plants: plants.len() as u64,
-        });
     }
+}
 
-    let out = plants
-        .par_iter()
-        .map(|p| finish(terrain, &species[p.species as usize], p))
-        .collect();
-    Ok(SimResult {
-        plants: out,
-        stats,
-        warnings,
-    })
+/// Each plant's fate after competition (crowded out, dead of age, stress
+/// or shade, or grown a year) and its seed count in `buf.seed_counts`;
+/// the dead get radius -1.
+fn fate_and_growth(
+    plants: &mut [SimPlant],
+    species: &[Species],
+    params: &[Params],
+    seed: u64,
+    step: u32,
+    buf: &mut StepBuffers,
+) {
+    let flags = &buf.flags;
+    buf.seed_counts.clear();
+    buf.seed_counts.resize(plants.len(), 0);
+    plants
+        .par_iter_mut()
+        .zip(buf.seed_counts.par_iter_mut())
+        .enumerate()
+        .with_min_len(1024)
+        .for_each(|(i, (p, seeds))| {
+            let f = flags[i].load(Relaxed);
+            if f & CROWDED != 0 {
+                p.r = -1.0;
+                return;
+            }
+            let pr = &params[p.species as usize];
+            let eco = &species[p.species as usize].ecology;
+            let mut g = rng(key(seed, STREAM_FATE, step as u64, i as u64));
+            p.age += 1.0;
+            let shaded = f & SHADED != 0;
+            let mut p_die = pr.mortality + pr.stress * (1.0 - p.fitness);
+            if shaded {
+                p_die += 1.0 - pr.tolerance;
+            }
+            if p.age > p.lifespan || g.random::<f32>() < p_die {
+                p.r = -1.0;
+                return;
+            }
+            let light = if shaded { pr.tolerance } else { 1.0 };
+            p.r = eco.grow(p.r, 1.0, p.fitness * vigour_factor(p.tag) * light);
+            if p.age >= pr.maturity && pr.seeds > 0.0 {
+                let e = pr.seeds * p.fitness * light;
+                let whole = e.floor();
+                *seeds = whole as u32 + u32::from(g.random::<f32>() < e - whole);
+            }
+        });
+}
+
+/// What sowing a step's seeds needs: every parent keeps `keep` of its seeds.
+struct Sowing<'a> {
+    terrain: &'a Terrain,
+    species: &'a [Species],
+    params: &'a [Params],
+    keep: f32,
+    seed: u64,
+    step: u32,
+}
+
+impl Sowing<'_> {
+    /// The step's seedlings, in parent order, sown in parallel chunks.
+    fn seedlings(&self, plants: &[SimPlant], seed_counts: &[u32]) -> Vec<SimPlant> {
+        let chunks: Vec<Vec<SimPlant>> = plants
+            .par_chunks(CHUNK)
+            .zip(seed_counts.par_chunks(CHUNK))
+            .enumerate()
+            .map(|(c, (ps, counts))| {
+                let mut out = Vec::new();
+                for (k, (p, &count)) in ps.iter().zip(counts).enumerate() {
+                    if count == 0 {
+                        continue;
+                    }
+                    let i = c * CHUNK + k;
+                    sow(
+                        self.terrain,
+                        self.species,
+                        self.params,
+                        p,
+                        count,
+                        self.keep,
+                        self.seed,
+                        self.step,
+                        i,
+                        &mut out,
+                    );
+                }
+                out
+            })
+            .collect();
+        let len = chunks.iter().map(Vec::len).sum();
+        let mut seedlings = Vec::with_capacity(len);
+        for c in &chunks {
+            seedlings.extend_from_slice(c);
+        }
+        seedlings
+    }
 }
 
 /// `a` (index `ia`, vigour `va`) dominates `b`: higher vigour, then larger,

@@ -24,170 +24,201 @@ pub fn read_obj_from<R: BufRead>(
     reader: R,
     path: &Path,
 ) -> Result<(Mesh, LoadReport, Vec<String>), MeshError> {
-    let err = |line: usize, message: String| MeshError::Parse {
-        path: path.to_path_buf(),
-        line,
-        message,
-    };
-    let (mut v, mut vt, mut vn) = (Vec::<Vec3>::new(), Vec::<Vec2>::new(), Vec::<Vec3>::new());
-    let mut mesh = Mesh::new();
-    let mut report = LoadReport::default();
-    let mut slots: Vec<String> = Vec::new();
-    let mut slot_of: HashMap<String, u16> = HashMap::new();
-    let mut slot = 0u16;
-    let mut uses_slots = false;
-    let mut map: HashMap<(u32, u32, u32), u32> = HashMap::new();
-    let mut uses_uv = false;
-    let mut uses_n = false;
-    let mut corners: Vec<(u32, u32, u32)> = Vec::new();
-    let mut face: Vec<u32> = Vec::new();
+    let mut obj = ObjReader::default();
     for (i, line) in reader.lines().enumerate() {
-        let line_no = i + 1;
         let line = line.map_err(|source| MeshError::Io {
             path: path.to_path_buf(),
             source,
         })?;
+        obj.statement(&line).map_err(|message| MeshError::Parse {
+            path: path.to_path_buf(),
+            line: i + 1,
+            message,
+        })?;
+    }
+    Ok(obj.finish())
+}
+
+/// The state of an OBJ file being read: its vertex attributes as
+/// declared, the mesh of unique corners built so far and the material
+/// slots.
+#[derive(Default)]
+struct ObjReader {
+    v: Vec<Vec3>,
+    vt: Vec<Vec2>,
+    vn: Vec<Vec3>,
+    mesh: Mesh,
+    report: LoadReport,
+    slots: Vec<String>,
+    slot_of: HashMap<String, u16>,
+    slot: u16,
+    uses_slots: bool,
+    /// The mesh vertex of each (position, uv, normal) corner triple.
+    map: HashMap<(u32, u32, u32), u32>,
+    uses_uv: bool,
+    uses_n: bool,
+    corners: Vec<(u32, u32, u32)>,
+    face: Vec<u32>,
+}
+
+impl ObjReader {
+    /// One line; an error is a message about it.
+    fn statement(&mut self, line: &str) -> Result<(), String> {
         let line = line.split('#').next().unwrap_or("");
         let mut words = line.split_whitespace();
-        let Some(kw) = words.next() else { continue };
-        let floats = |words: std::str::SplitWhitespace, n: usize| -> Result<Vec<f32>, MeshError> {
-            let vals: Vec<f32> = words
-                .take(n)
-                .map(|w| {
-                    w.parse::<f32>()
-                        .map_err(|_| err(line_no, format!("{w:?} is not a number")))
-                })
-                .collect::<Result<_, _>>()?;
-            if vals.len() < n.min(2) {
-                return Err(err(line_no, format!("{kw} needs {n} numbers")));
-            }
-            if vals.iter().any(|x| !x.is_finite()) {
-                return Err(err(line_no, format!("{kw} has a non-finite value")));
-            }
-            Ok(vals)
+        let Some(kw) = words.next() else {
+            return Ok(());
         };
         match kw {
             "v" => {
-                let f = floats(words, 3)?;
+                let f = floats(kw, words, 3)?;
                 if f.len() < 3 {
-                    return Err(err(line_no, "v needs 3 numbers".into()));
+                    return Err("v needs 3 numbers".into());
                 }
-                v.push(Vec3::new(f[0], f[1], f[2]));
+                self.v.push(Vec3::new(f[0], f[1], f[2]));
             }
             "vt" => {
-                let f = floats(words, 2)?;
-                vt.push(Vec2::new(f[0], f.get(1).copied().unwrap_or(0.0)));
+                let f = floats(kw, words, 2)?;
+                self.vt
+                    .push(Vec2::new(f[0], f.get(1).copied().unwrap_or(0.0)));
             }
             "vn" => {
-                let f = floats(words, 3)?;
+                let f = floats(kw, words, 3)?;
                 if f.len() < 3 {
-                    return Err(err(line_no, "vn needs 3 numbers".into()));
+                    return Err("vn needs 3 numbers".into());
                 }
-                vn.push(Vec3::new(f[0], f[1], f[2]).normalize_or_zero());
+                self.vn
+                    .push(Vec3::new(f[0], f[1], f[2]).normalize_or_zero());
             }
-            "usemtl" => {
-                let name = words.next().unwrap_or("").to_string();
-                slot = match slot_of.get(&name) {
-                    Some(&p) => p,
-                    None if slots.len() > u16::MAX as usize => {
-                        return Err(err(
-                            line_no,
-                            format!(
-                                "more than {} materials (usemtl names)",
-                                u16::MAX as usize + 1
-                            ),
-                        ));
-                    }
-                    None => {
-                        let p = slots.len() as u16;
-                        slot_of.insert(name.clone(), p);
-                        slots.push(name);
-                        p
-                    }
-                };
-                uses_slots = true;
-            }
-            "f" => {
-                corners.clear();
-                for w in words {
-                    let mut parts = w.split('/');
-                    let resolve =
-                        |s: Option<&str>, len: usize, what: &str| -> Result<u32, MeshError> {
-                            match s {
-                                None | Some("") => Ok(u32::MAX),
-                                Some(s) => {
-                                    let k: i64 = s
-                                        .parse()
-                                        .map_err(|_| err(line_no, format!("bad index {s:?}")))?;
-                                    let idx = if k < 0 { len as i64 + k } else { k - 1 };
-                                    if idx < 0 || idx >= len as i64 {
-                                        return Err(err(
-                                            line_no,
-                                            format!("{what} index {k} out of range (have {len})"),
-                                        ));
-                                    }
-                                    Ok(idx as u32)
-                                }
-                            }
-                        };
-                    let pi = resolve(parts.next(), v.len(), "vertex")?;
-                    if pi == u32::MAX {
-                        return Err(err(
-                            line_no,
-                            format!("face corner {w:?} has no vertex index"),
-                        ));
-                    }
-                    let ti = resolve(parts.next(), vt.len(), "texture")?;
-                    let ni = resolve(parts.next(), vn.len(), "normal")?;
-                    uses_uv |= ti != u32::MAX;
-                    uses_n |= ni != u32::MAX;
-                    corners.push((pi, ti, ni));
-                }
-                if corners.len() < 3 {
-                    return Err(err(line_no, "a face needs at least 3 corners".into()));
-                }
-                face.clear();
-                for &c in &corners {
-                    let next = mesh.positions.len() as u32;
-                    let id = *map.entry(c).or_insert_with(|| {
-                        mesh.positions.push(v[c.0 as usize]);
-                        mesh.uvs.push(if c.1 == u32::MAX {
-                            Vec2::ZERO
-                        } else {
-                            vt[c.1 as usize]
-                        });
-                        mesh.normals.push(if c.2 == u32::MAX {
-                            Vec3::ZERO
-                        } else {
-                            vn[c.2 as usize]
-                        });
-                        next
-                    });
-                    face.push(id);
-                }
-                for k in 1..face.len() - 1 {
-                    let tri = [face[0], face[k], face[k + 1]];
-                    if is_degenerate(&mesh.positions, tri) {
-                        report.degenerate += 1;
-                        continue;
-                    }
-                    mesh.triangles.push(tri);
-                    mesh.material_slots.push(slot);
-                }
-            }
+            "usemtl" => self.usemtl(words.next().unwrap_or(""))?,
+            "f" => self.face(words)?,
             _ => {}
         }
+        Ok(())
     }
-    if !uses_uv {
-        mesh.uvs.clear();
+
+    /// `usemtl name`: later faces use the slot of `name`, numbered in order
+    /// of first use.
+    fn usemtl(&mut self, name: &str) -> Result<(), String> {
+        self.slot = match self.slot_of.get(name) {
+            Some(&p) => p,
+            None if self.slots.len() > u16::MAX as usize => {
+                return Err(format!(
+                    "more than {} materials (usemtl names)",
+                    u16::MAX as usize + 1
+                ));
+            }
+            None => {
+                let p = self.slots.len() as u16;
+                self.slot_of.insert(name.to_string(), p);
+                self.slots.push(name.to_string());
+                p
+            }
+        };
+        self.uses_slots = true;
+        Ok(())
     }
-    if !uses_n {
-        mesh.normals.clear();
+
+    /// `f` with its corners: a fan of triangles, zero-area ones counted and
+    /// dropped.
+    fn face(&mut self, words: std::str::SplitWhitespace) -> Result<(), String> {
+        self.corners.clear();
+        for w in words {
+            let mut parts = w.split('/');
+            let pi = corner_index(parts.next(), self.v.len(), "vertex")?;
+            if pi == u32::MAX {
+                return Err(format!("face corner {w:?} has no vertex index"));
+            }
+            let ti = corner_index(parts.next(), self.vt.len(), "texture")?;
+            let ni = corner_index(parts.next(), self.vn.len(), "normal")?;
+            self.uses_uv |= ti != u32::MAX;
+            self.uses_n |= ni != u32::MAX;
+            self.corners.push((pi, ti, ni));
+        }
+        if self.corners.len() < 3 {
+            return Err("a face needs at least 3 corners".into());
+        }
+        self.face.clear();
+        let mesh = &mut self.mesh;
+        for &c in &self.corners {
+            let next = mesh.positions.len() as u32;
+            let id = *self.map.entry(c).or_insert_with(|| {
+                mesh.positions.push(self.v[c.0 as usize]);
+                mesh.uvs.push(if c.1 == u32::MAX {
+                    Vec2::ZERO
+                } else {
+                    self.vt[c.1 as usize]
+                });
+                mesh.normals.push(if c.2 == u32::MAX {
+                    Vec3::ZERO
+                } else {
+                    self.vn[c.2 as usize]
+                });
+                next
+            });
+            self.face.push(id);
+        }
+        let face = &self.face;
+        for k in 1..face.len() - 1 {
+            let tri = [face[0], face[k], face[k + 1]];
+            if is_degenerate(&mesh.positions, tri) {
+                self.report.degenerate += 1;
+                continue;
+            }
+            mesh.triangles.push(tri);
+            mesh.material_slots.push(self.slot);
+        }
+        Ok(())
     }
-    if !uses_slots {
-        mesh.material_slots.clear();
+
+    /// The mesh without the attributes no face used, the report and the
+    /// slot names.
+    fn finish(mut self) -> (Mesh, LoadReport, Vec<String>) {
+        if !self.uses_uv {
+            self.mesh.uvs.clear();
+        }
+        if !self.uses_n {
+            self.mesh.normals.clear();
+        }
+        if !self.uses_slots {
+            self.mesh.material_slots.clear();
+        }
+        (self.mesh, self.report, self.slots)
     }
-    Ok((mesh, report, slots))
+}
+
+/// Up to `n` finite numbers after keyword `kw` (at least `min(n, 2)`).
+fn floats(kw: &str, words: std::str::SplitWhitespace, n: usize) -> Result<Vec<f32>, String> {
+    let vals: Vec<f32> = words
+        .take(n)
+        .map(|w| {
+            w.parse::<f32>()
+                .map_err(|_| format!("{w:?} is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    if vals.len() < n.min(2) {
+        return Err(format!("{kw} needs {n} numbers"));
+    }
+    if vals.iter().any(|x| !x.is_finite()) {
+        return Err(format!("{kw} has a non-finite value"));
+    }
+    Ok(vals)
+}
+
+/// A corner's 1-based (or negative, from the end) index into `len`
+/// declared values, 0-based; `u32::MAX` when absent.
+fn corner_index(s: Option<&str>, len: usize, what: &str) -> Result<u32, String> {
+    match s {
+        None | Some("") => Ok(u32::MAX),
+        Some(s) => {
+            let k: i64 = s.parse().map_err(|_| format!("bad index {s:?}"))?;
+            let idx = if k < 0 { len as i64 + k } else { k - 1 };
+            if idx < 0 || idx >= len as i64 {
+                return Err(format!("{what} index {k} out of range (have {len})"));
+            }
+            Ok(idx as u32)
+        }
+    }
 }
 
 #[cfg(test)]

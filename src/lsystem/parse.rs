@@ -263,6 +263,29 @@ struct RawModule<'a> {
     args: Vec<(&'a str, usize)>,
 }
 
+/// A production's left side: contexts, predecessor and condition, and
+/// the names of its formal parameters by slot.
+struct LeftSide {
+    lc: Vec<PatMod>,
+    pred: PatMod,
+    rc: Vec<PatMod>,
+    cond: Option<Expr>,
+    vars: Vec<String>,
+}
+
+/// The first byte `c` in `b[from..to]` outside parentheses.
+fn top_level(b: &[u8], from: usize, to: usize, c: u8) -> Option<usize> {
+    let mut depth = 0i32;
+    (from..to).find(|&i| {
+        match b[i] {
+            b'(' => depth += 1,
+            b')' => depth -= 1,
+            _ => {}
+        }
+        depth == 0 && b[i] == c
+    })
+}
+
 struct Parser {
     file: PathBuf,
     symbols: Vec<String>,
@@ -370,41 +393,7 @@ impl Parser {
         }
         // Directives start with '#'; anything else after '#' is a comment.
         if let Some(rest) = body.strip_prefix('#') {
-            let word_len = rest
-                .find(|c: char| !c.is_ascii_alphabetic())
-                .unwrap_or(rest.len());
-            let word = &rest[..word_len];
-            let arg_start = lead + 1 + word_len;
-            let arg_end = t[arg_start..].find('#').map_or(t.len(), |k| arg_start + k);
-            let arg = &t[arg_start..arg_end];
-            return match word {
-                "define" => self.define(line, arg_start, arg),
-                "ignore" | "consider" => {
-                    let off = arg
-                        .find(|c: char| c != ':' && !c.is_whitespace())
-                        .unwrap_or(arg.len());
-                    let mods = self.split_modules(line, arg_start + off, arg_end)?;
-                    for m in mods {
-                        if !m.args.is_empty() {
-                            return Err(self.syntax(
-                                line,
-                                m.start,
-                                m.end - m.start,
-                                "parameters are not allowed here",
-                            ));
-                        }
-                        let list = if word == "ignore" {
-                            &mut self.ignore
-                        } else {
-                            &mut self.consider
-                        };
-                        list.push(m.name.to_string());
-                    }
-                    Ok(())
-                }
-                "include" => Err(self.syntax(line, lead, body.len(), "#include is not supported")),
-                _ => Ok(()),
-            };
+            return self.directive(line, lead, rest);
         }
         let end = t.find('#').unwrap_or(t.len());
         let content = t[..end].trim_end();
@@ -420,110 +409,15 @@ impl Parser {
             return Err(self.syntax(line, lead, content.len() - lead, "text after `endlsystem`"));
         }
         // Headers: `key: value`.
-        if let Some(colon) = content.find(':') {
-            let key: String = content[..colon]
-                .split_whitespace()
-                .collect::<Vec<_>>()
-                .join(" ")
-                .to_ascii_lowercase();
-            let vstart = colon + 1;
-            let value = &content[vstart..];
-            match key.as_str() {
-                "axiom" | "ω" | "omega" => {
-                    let s = self.constant_string(line, vstart, content.len())?;
-                    self.check_brackets_axiom(line, &s)?;
-                    for i in 0..s.syms.len() {
-                        let n = (s.starts[i + 1] - s.starts[i]) as u8;
-                        self.produced.push((s.syms[i], n, usize::MAX, false));
-                    }
-                    self.axiom = Some((s, line.no));
-                    return Ok(());
-                }
-                "derivation length" | "derivation_length" => {
-                    let v = self.constant(line, vstart, value)?;
-                    if !(0.0..=1e6).contains(&v) || v.fract() != 0.0 {
-                        return Err(self.syntax(
-                            line,
-                            vstart,
-                            value.len(),
-                            "derivation length must be a whole number from 0 to 1000000",
-                        ));
-                    }
-                    self.derivation_length = v as u32;
-                    return Ok(());
-                }
-                "production" | "productions" => {
-                    self.section = Section::Productions;
-                    return Ok(());
-                }
-                "interpretation" | "homomorphism" => {
-                    self.section = Section::Interpretation;
-                    return Ok(());
-                }
-                "decomposition" => {
-                    return Err(self.syntax(
-                        line,
-                        lead,
-                        colon - lead,
-                        "decomposition rules are not supported",
-                    ));
-                }
-                "maximum depth" => {
-                    let v = self.constant(line, vstart, value)?;
-                    if !(1.0..=64.0).contains(&v) {
-                        return Err(self.syntax(
-                            line,
-                            vstart,
-                            value.len(),
-                            "maximum depth must be 1 to 64",
-                        ));
-                    }
-                    self.interp_depth = v as u32;
-                    return Ok(());
-                }
-                "lsystem" | "seed" | "consider" => return Ok(()),
-                "angle" | "step" | "width" | "elasticity" | "width decrement" => {
-                    let v = self.constant(line, vstart, value)?;
-                    self.defines.push((key.replace(' ', "_"), v));
-                    return Ok(());
-                }
-                "tropism" => {
-                    let mut off = vstart;
-                    let mut parts = Vec::new();
-                    for piece in value.split(',').flat_map(|s| s.split_whitespace()) {
-                        let at = content[off..].find(piece).map_or(off, |k| off + k);
-                        parts.push(self.constant(line, at, piece)?);
-                        off = at + piece.len();
-                    }
-                    if parts.len() != 3 {
-                        return Err(self.syntax(
-                            line,
-                            vstart,
-                            value.len(),
-                            "tropism takes three numbers: x y z",
-                        ));
-                    }
-                    for (n, v) in ["tropism_x", "tropism_y", "tropism_z"].iter().zip(parts) {
-                        self.defines.push((n.to_string(), v));
-                    }
-                    return Ok(());
-                }
-                _ => {}
-            }
+        if let Some(colon) = content.find(':')
+            && self.header(line, lead, content, colon)?
+        {
+            return Ok(());
         }
         if let Some(rest) = content.trim_start().strip_prefix("module")
             && rest.starts_with(|c: char| c.is_whitespace())
         {
-            for word in rest.split(|c: char| c == ',' || c.is_whitespace()) {
-                let name = word.split('(').next().unwrap_or("");
-                if !name.is_empty() {
-                    self.intern(name);
-                    if name.chars().count() > 1 && !self.multi.iter().any(|m| m == name) {
-                        self.multi.push(name.to_string());
-                    }
-                }
-            }
-            self.multi.sort_by_key(|n| std::cmp::Reverse(n.len()));
+            self.module_declaration(rest);
             return Ok(());
         }
         match self.section {
@@ -535,6 +429,157 @@ impl Parser {
                 "expected a header (`Axiom:`, `derivation length:`, `production:`) or `#define`",
             )),
         }
+    }
+
+    /// `#define`, `#ignore`, `#consider` (`rest` follows the `#`); other
+    /// words after `#` make a comment.
+    fn directive(&mut self, line: &Line, lead: usize, rest: &str) -> Result<(), Error> {
+        let t = line.text;
+        let word_len = rest
+            .find(|c: char| !c.is_ascii_alphabetic())
+            .unwrap_or(rest.len());
+        let word = &rest[..word_len];
+        let arg_start = lead + 1 + word_len;
+        let arg_end = t[arg_start..].find('#').map_or(t.len(), |k| arg_start + k);
+        let arg = &t[arg_start..arg_end];
+        match word {
+            "define" => self.define(line, arg_start, arg),
+            "ignore" | "consider" => {
+                let off = arg
+                    .find(|c: char| c != ':' && !c.is_whitespace())
+                    .unwrap_or(arg.len());
+                let mods = self.split_modules(line, arg_start + off, arg_end)?;
+                for m in mods {
+                    if !m.args.is_empty() {
+                        return Err(self.syntax(
+                            line,
+                            m.start,
+                            m.end - m.start,
+                            "parameters are not allowed here",
+                        ));
+                    }
+                    let list = if word == "ignore" {
+                        &mut self.ignore
+                    } else {
+                        &mut self.consider
+                    };
+                    list.push(m.name.to_string());
+                }
+                Ok(())
+            }
+            "include" => Err(self.syntax(line, lead, rest.len() + 1, "#include is not supported")),
+            _ => Ok(()),
+        }
+    }
+
+    /// A `key: value` header line; `false` when `key` is no header (the
+    /// line may be a production with a condition).
+    fn header(
+        &mut self,
+        line: &Line,
+        lead: usize,
+        content: &str,
+        colon: usize,
+    ) -> Result<bool, Error> {
+        let key: String = content[..colon]
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ")
+            .to_ascii_lowercase();
+        let vstart = colon + 1;
+        let value = &content[vstart..];
+        match key.as_str() {
+            "axiom" | "ω" | "omega" => {
+                let s = self.constant_string(line, vstart, content.len())?;
+                self.check_brackets_axiom(line, &s)?;
+                for i in 0..s.syms.len() {
+                    let n = (s.starts[i + 1] - s.starts[i]) as u8;
+                    self.produced.push((s.syms[i], n, usize::MAX, false));
+                }
+                self.axiom = Some((s, line.no));
+            }
+            "derivation length" | "derivation_length" => {
+                let v = self.constant(line, vstart, value)?;
+                if !(0.0..=1e6).contains(&v) || v.fract() != 0.0 {
+                    return Err(self.syntax(
+                        line,
+                        vstart,
+                        value.len(),
+                        "derivation length must be a whole number from 0 to 1000000",
+                    ));
+                }
+                self.derivation_length = v as u32;
+            }
+            "production" | "productions" => self.section = Section::Productions,
+            "interpretation" | "homomorphism" => self.section = Section::Interpretation,
+            "decomposition" => {
+                return Err(self.syntax(
+                    line,
+                    lead,
+                    colon - lead,
+                    "decomposition rules are not supported",
+                ));
+            }
+            "maximum depth" => {
+                let v = self.constant(line, vstart, value)?;
+                if !(1.0..=64.0).contains(&v) {
+                    return Err(self.syntax(
+                        line,
+                        vstart,
+                        value.len(),
+                        "maximum depth must be 1 to 64",
+                    ));
+                }
+                self.interp_depth = v as u32;
+            }
+            "lsystem" | "seed" | "consider" => {}
+            "angle" | "step" | "width" | "elasticity" | "width decrement" => {
+                let v = self.constant(line, vstart, value)?;
+                self.defines.push((key.replace(' ', "_"), v));
+            }
+            "tropism" => self.tropism(line, content, vstart)?,
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// `tropism: x y z` (or `x, y, z`), from byte `vstart` of `content`.
+    fn tropism(&mut self, line: &Line, content: &str, vstart: usize) -> Result<(), Error> {
+        let value = &content[vstart..];
+        let mut off = vstart;
+        let mut parts = Vec::new();
+        for piece in value.split(',').flat_map(|s| s.split_whitespace()) {
+            let at = content[off..].find(piece).map_or(off, |k| off + k);
+            parts.push(self.constant(line, at, piece)?);
+            off = at + piece.len();
+        }
+        if parts.len() != 3 {
+            return Err(self.syntax(
+                line,
+                vstart,
+                value.len(),
+                "tropism takes three numbers: x y z",
+            ));
+        }
+        for (n, v) in ["tropism_x", "tropism_y", "tropism_z"].iter().zip(parts) {
+            self.defines.push((n.to_string(), v));
+        }
+        Ok(())
+    }
+
+    /// `module A B(2) ...`: names of modules, multi-character ones matched
+    /// longest first when splitting successors.
+    fn module_declaration(&mut self, rest: &str) {
+        for word in rest.split(|c: char| c == ',' || c.is_whitespace()) {
+            let name = word.split('(').next().unwrap_or("");
+            if !name.is_empty() {
+                self.intern(name);
+                if name.chars().count() > 1 && !self.multi.iter().any(|m| m == name) {
+                    self.multi.push(name.to_string());
+                }
+            }
+        }
+        self.multi.sort_by_key(|n| std::cmp::Reverse(n.len()));
     }
 
     fn lookup_define(&self, name: &str) -> Option<f32> {
@@ -705,10 +750,61 @@ impl Parser {
     }
 
     fn production(&mut self, line: &Line, content: &str) -> Result<(), Error> {
-        let lead = content.len() - content.trim_start().len();
         let text = content.trim().to_string();
         let b = content.as_bytes();
-        // The arrow, outside parentheses: `-->` preferred over `->`.
+        let (arrow, arrow_len) = self.arrow(line, content)?;
+        let left = self.left_side(line, content, arrow)?;
+        // Right side.
+        let rstart = arrow + arrow_len;
+        let pcolon = top_level(b, rstart, b.len(), b':');
+        let succ_end = pcolon.unwrap_or(b.len());
+        let prob = match pcolon {
+            Some(c) => Some(self.compile_expr(line, &content[c + 1..], c + 1, &left.vars)?),
+            None => None,
+        };
+        let mods = self.split_modules(line, rstart, succ_end)?;
+        let succ_text = content[rstart..succ_end].trim();
+        let is_empty = succ_text.is_empty() || succ_text == "*" || succ_text == "ε";
+        let mut succ = Successor::default();
+        if !is_empty {
+            succ = self.successor(line, &mods, &left.vars, &text)?;
+        }
+        if let Err(m) = bracket_balance(&succ.syms) {
+            return Err(Error::Production {
+                file: self.file.clone(),
+                line: line.no,
+                production: text,
+                message: format!("the successor {m}"),
+            });
+        }
+        succ.constant = self.constant_successor(&succ);
+        let key: String = content[..arrow]
+            .chars()
+            .filter(|c| !c.is_whitespace())
+            .collect();
+        let prod = Production {
+            line: line.no,
+            text,
+            lc: left.lc,
+            pred: left.pred,
+            rc: left.rc,
+            cond: left.cond,
+            succ,
+            prob,
+            nvars: left.vars.len(),
+            key,
+        };
+        if self.section == Section::Interpretation {
+            self.interp.prods.push(prod);
+        } else {
+            self.rules.prods.push(prod);
+        }
+        Ok(())
+    }
+
+    /// The production's arrow outside parentheses, `-->` preferred over
+    /// `->`: its byte offset and length.
+    fn arrow(&self, line: &Line, content: &str) -> Result<(usize, usize), Error> {
         // By character: a byte offset inside a multi-byte character is no
         // place to slice at.
         let find_arrow = |pat: &str| {
@@ -723,44 +819,36 @@ impl Parser {
             }
             None
         };
-        let (arrow, arrow_len) = match find_arrow("-->") {
-            Some(i) => (i, 3),
-            None => match find_arrow("->") {
-                Some(i) => (i, 2),
-                None => {
-                    return Err(self.syntax(
-                        line,
-                        lead,
-                        content.len() - lead,
-                        "expected a production `pred --> successor`",
-                    ));
-                }
-            },
-        };
-        let top_level = |from: usize, to: usize, c: u8| -> Option<usize> {
-            let mut depth = 0i32;
-            (from..to).find(|&i| {
-                match b[i] {
-                    b'(' => depth += 1,
-                    b')' => depth -= 1,
-                    _ => {}
-                }
-                depth == 0 && b[i] == c
-            })
-        };
-        // Left side.
-        let colon = top_level(0, arrow, b':');
+        match (find_arrow("-->"), find_arrow("->")) {
+            (Some(i), _) => Ok((i, 3)),
+            (None, Some(i)) => Ok((i, 2)),
+            (None, None) => {
+                let lead = content.len() - content.trim_start().len();
+                Err(self.syntax(
+                    line,
+                    lead,
+                    content.len() - lead,
+                    "expected a production `pred --> successor`",
+                ))
+            }
+        }
+    }
+
+    /// The left side before `arrow`: `lc < pred > rc : cond`.
+    fn left_side(&mut self, line: &Line, content: &str, arrow: usize) -> Result<LeftSide, Error> {
+        let b = content.as_bytes();
+        let colon = top_level(b, 0, arrow, b':');
         let pat_end = colon.unwrap_or(arrow);
-        let lt = top_level(0, pat_end, b'<');
-        let gt = top_level(lt.map_or(0, |i| i + 1), pat_end, b'>');
+        let lt = top_level(b, 0, pat_end, b'<');
+        let gt = top_level(b, lt.map_or(0, |i| i + 1), pat_end, b'>');
         let pred_start = lt.map_or(0, |i| i + 1);
         let pred_end = gt.unwrap_or(pat_end);
-        let mut var_names: Vec<String> = Vec::new();
+        let mut vars: Vec<String> = Vec::new();
         let lc = match lt {
-            Some(i) => self.pattern(line, 0, i, &mut var_names, false)?,
+            Some(i) => self.pattern(line, 0, i, &mut vars, false)?,
             None => Vec::new(),
         };
-        let pred_mods = self.pattern(line, pred_start, pred_end, &mut var_names, false)?;
+        let pred_mods = self.pattern(line, pred_start, pred_end, &mut vars, false)?;
         if pred_mods.len() != 1 {
             let at = pred_start
                 + (content[pred_start..pred_end].len()
@@ -774,40 +862,48 @@ impl Parser {
         }
         let pred = pred_mods[0];
         let rc = match gt {
-            Some(i) => self.pattern(line, i + 1, pat_end, &mut var_names, true)?,
+            Some(i) => self.pattern(line, i + 1, pat_end, &mut vars, true)?,
             None => Vec::new(),
         };
-        let lookup = |n: &str| var_names.iter().position(|v| v == n).map(|i| i as u16);
         let cond = match colon {
-            Some(c) => {
-                let ctext = &content[c + 1..arrow];
-                if ctext.trim() == "*" {
-                    None
-                } else {
-                    let consts = |n: &str| find_define(&self.defines, n);
-                    Some(
-                        Compiler::compile(&mut self.pool, ctext, &lookup, &consts)
-                            .map_err(|e| self.compile_err(line, c + 1, e))?,
-                    )
-                }
+            Some(c) if content[c + 1..arrow].trim() != "*" => {
+                Some(self.compile_expr(line, &content[c + 1..arrow], c + 1, &vars)?)
             }
-            None => None,
+            _ => None,
         };
-        // Right side.
-        let rstart = arrow + arrow_len;
-        let pcolon = top_level(rstart, b.len(), b':');
-        let succ_end = pcolon.unwrap_or(b.len());
-        let prob = match pcolon {
-            Some(c) => {
-                let consts = |n: &str| find_define(&self.defines, n);
-                Some(
-                    Compiler::compile(&mut self.pool, &content[c + 1..], &lookup, &consts)
-                        .map_err(|e| self.compile_err(line, c + 1, e))?,
-                )
-            }
-            None => None,
-        };
-        let mods = self.split_modules(line, rstart, succ_end)?;
+        Ok(LeftSide {
+            lc,
+            pred,
+            rc,
+            cond,
+            vars,
+        })
+    }
+
+    /// An expression over the production's formal parameters `vars` and
+    /// the `#define`d constants; `at` is its byte offset for errors.
+    fn compile_expr(
+        &mut self,
+        line: &Line,
+        text: &str,
+        at: usize,
+        vars: &[String],
+    ) -> Result<Expr, Error> {
+        let lookup = |n: &str| vars.iter().position(|v| v == n).map(|i| i as u16);
+        let consts = |n: &str| find_define(&self.defines, n);
+        Compiler::compile(&mut self.pool, text, &lookup, &consts)
+            .map_err(|e| self.compile_err(line, at, e))
+    }
+
+    /// The successor's modules, their parameters compiled; `text` is the
+    /// production, for errors.
+    fn successor(
+        &mut self,
+        line: &Line,
+        mods: &[RawModule],
+        vars: &[String],
+        text: &str,
+    ) -> Result<Successor, Error> {
         let mut succ = Successor::default();
         let interp = self.section == Section::Interpretation;
         let prod_index = if interp {
@@ -815,117 +911,93 @@ impl Parser {
         } else {
             self.rules.prods.len()
         };
-        let succ_text = content[rstart..succ_end].trim();
-        let is_empty = succ_text.is_empty() || succ_text == "*" || succ_text == "ε";
-        if !is_empty {
-            for m in &mods {
-                let id = self.intern(m.name);
-                if m.args.len() > 255 {
-                    return Err(self.syntax(
-                        line,
-                        m.start,
-                        m.end - m.start,
-                        "more than 255 parameters",
-                    ));
-                }
-                for (k, (a, off)) in m.args.iter().enumerate() {
-                    if k == 0
-                        && id == sym::TILDE
-                        && lookup(a.trim()).is_none()
-                        && let Some(i) = surface_index(a)
-                    {
-                        let e =
-                            Compiler::compile(&mut self.pool, &i.to_string(), &|_| None, &|_| None)
-                                .expect("a number compiles");
-                        succ.exprs.push(e);
-                        continue;
-                    }
-                    if k == 0
-                        && id == sym::TILDE
-                        && lookup(a.trim()).is_none()
-                        && is_identifier(a.trim())
-                        && self.lookup_define(a.trim()).is_none()
-                    {
-                        return Err(self.syntax(
-                            line,
-                            *off + (a.len() - a.trim_start().len()),
-                            a.trim().len(),
-                            format!("unknown surface (known: {})", SURFACE_NAMES.join(", ")),
-                        ));
-                    }
-                    let consts = |n: &str| find_define(&self.defines, n);
-                    let e = Compiler::compile(&mut self.pool, a, &lookup, &consts)
-                        .map_err(|e| self.compile_err(line, *off, e))?;
-                    succ.exprs.push(e);
-                }
-                let n = m.args.len();
-                let err = || Error::Production {
-                    file: self.file.clone(),
-                    line: line.no,
-                    production: text.clone(),
-                    message: format!(
-                        "`{}` takes at most {} parameter(s), given {}",
-                        m.name,
-                        if id < sym::COUNT {
-                            builtin_max_params(id)
-                        } else {
-                            0
-                        },
-                        n
-                    ),
-                };
-                self.check_builtin_arity(id, n, err)?;
-                succ.syms.push(id);
-                succ.nparams.push(n as u8);
-                if !interp {
-                    self.produced.push((id, n as u8, prod_index, false));
-                }
+        for m in mods {
+            let id = self.intern(m.name);
+            if m.args.len() > 255 {
+                return Err(self.syntax(
+                    line,
+                    m.start,
+                    m.end - m.start,
+                    "more than 255 parameters",
+                ));
             }
-        }
-        if let Err(m) = bracket_balance(&succ.syms) {
-            return Err(Error::Production {
+            for (k, (a, off)) in m.args.iter().enumerate() {
+                let e = if k == 0 && id == sym::TILDE {
+                    self.surface_arg(line, a, *off, vars)?
+                } else {
+                    self.compile_expr(line, a, *off, vars)?
+                };
+                succ.exprs.push(e);
+            }
+            let n = m.args.len();
+            let err = || Error::Production {
                 file: self.file.clone(),
                 line: line.no,
-                production: text,
-                message: format!("the successor {m}"),
-            });
-        }
-        if succ.exprs.iter().all(|&e| self.pool.constant(e).is_some()) {
-            let mut s = ModuleString::new(Arc::new(Vec::new()));
-            let mut k = 0;
-            for (i, &id) in succ.syms.iter().enumerate() {
-                let n = succ.nparams[i] as usize;
-                let vals: Vec<f32> = succ.exprs[k..k + n]
-                    .iter()
-                    .map(|&e| self.pool.constant(e).unwrap())
-                    .collect();
-                k += n;
-                s.push(id, &vals);
+                production: text.to_string(),
+                message: format!(
+                    "`{}` takes at most {} parameter(s), given {}",
+                    m.name,
+                    if id < sym::COUNT {
+                        builtin_max_params(id)
+                    } else {
+                        0
+                    },
+                    n
+                ),
+            };
+            self.check_builtin_arity(id, n, err)?;
+            succ.syms.push(id);
+            succ.nparams.push(n as u8);
+            if !interp {
+                self.produced.push((id, n as u8, prod_index, false));
             }
-            succ.constant = Some(s);
         }
-        let key: String = content[..arrow]
-            .chars()
-            .filter(|c| !c.is_whitespace())
-            .collect();
-        let prod = Production {
-            line: line.no,
-            text,
-            lc,
-            pred,
-            rc,
-            cond,
-            succ,
-            prob,
-            nvars: var_names.len(),
-            key,
-        };
-        if interp {
-            self.interp.prods.push(prod);
-        } else {
-            self.rules.prods.push(prod);
+        Ok(succ)
+    }
+
+    /// The first parameter of `~`: a surface by name (or an expression).
+    fn surface_arg(
+        &mut self,
+        line: &Line,
+        a: &str,
+        off: usize,
+        vars: &[String],
+    ) -> Result<Expr, Error> {
+        let is_var = vars.iter().any(|v| v == a.trim());
+        if !is_var && let Some(i) = surface_index(a) {
+            let e = Compiler::compile(&mut self.pool, &i.to_string(), &|_| None, &|_| None)
+                .expect("a number compiles");
+            return Ok(e);
         }
-        Ok(())
+        if !is_var && is_identifier(a.trim()) && self.lookup_define(a.trim()).is_none() {
+            return Err(self.syntax(
+                line,
+                off + (a.len() - a.trim_start().len()),
+                a.trim().len(),
+                format!("unknown surface (known: {})", SURFACE_NAMES.join(", ")),
+            ));
+        }
+        self.compile_expr(line, a, off, vars)
+    }
+
+    /// The successor as a module string when every parameter is a
+    /// constant (copied as is by the derivation).
+    fn constant_successor(&self, succ: &Successor) -> Option<ModuleString> {
+        if !succ.exprs.iter().all(|&e| self.pool.constant(e).is_some()) {
+            return None;
+        }
+        let mut s = ModuleString::new(Arc::new(Vec::new()));
+        let mut k = 0;
+        for (i, &id) in succ.syms.iter().enumerate() {
+            let n = succ.nparams[i] as usize;
+            let vals: Vec<f32> = succ.exprs[k..k + n]
+                .iter()
+                .map(|&e| self.pool.constant(e).unwrap())
+                .collect();
+            k += n;
+            s.push(id, &vals);
+        }
+        Some(s)
     }
 
     /// Parses a left-side pattern, giving each formal parameter a slot.

@@ -129,12 +129,12 @@ struct State {
 
 const NO_TUBE: u32 = u32::MAX;
 
-/// Interprets `string` (after the grammar's `interpretation:` rules) and
-/// tessellates it at `detail`.
 /// Most triangles a grammar's mesh may have (2^24; the plants here have
 /// 10^4 to 10^5, and a BLAS over this many takes about 2 GB to build).
 pub const TRIANGLE_LIMIT: usize = 1 << 24;
 
+/// Interprets `string` (after the grammar's `interpretation:` rules) and
+/// tessellates it at `detail`.
 pub fn interpret(
     lsys: &LSystem,
     string: &ModuleString,
@@ -164,23 +164,8 @@ fn run(
     })?;
     let mapped = lsys.interpretation(string)?;
     let s = mapped.as_ref().unwrap_or(string);
-    let tp = lsys.turtle;
-    let mut b = Builder::new(detail);
-    b.stats.modules = string.len();
-    let mut st = State {
-        pos: Vec3::ZERO,
-        h: Vec3::Y,
-        l: Vec3::NEG_X,
-        u: Vec3::Z,
-        width: tp.width,
-        material: None,
-        tube: NO_TUBE,
-    };
-    let mut stack: Vec<State> = Vec::new();
-    let mut polys: Vec<(usize, Option<u16>)> = Vec::new();
-    let mut verts: Vec<Vec3> = Vec::new();
-    let default_angle = tp.angle.to_radians();
-    let tropism = tp.elasticity != 0.0 && tp.tropism != Vec3::ZERO;
+    let mut turtle = Turtle::new(lsys.turtle, detail);
+    turtle.b.stats.modules = string.len();
     let turtle_err = |i: usize, message: &str| {
         let mut text = String::new();
         let _ = s.write_module(&mut text, i);
@@ -192,7 +177,7 @@ fn run(
         }
     };
     for i in 0..s.len() {
-        if b.mesh.triangles.len() > TRIANGLE_LIMIT {
+        if turtle.b.mesh.triangles.len() > TRIANGLE_LIMIT {
             return Err(turtle_err(
                 i,
                 &format!(
@@ -205,47 +190,70 @@ fn run(
         if id >= sym::COUNT {
             continue;
         }
-        let p = s.params(i);
-        let angle = || p.first().map_or(default_angle, |a| a.to_radians());
+        turtle
+            .module(id, s.params(i))
+            .map_err(|m| turtle_err(i, m))?;
+    }
+    let (mut mesh, frame, mut stats) = turtle.finish();
+    if mesh.positions.iter().any(|p| !p.is_finite()) || !frame.position.is_finite() {
+        return Err(Error::Invalid {
+            file: lsys.file.clone(),
+            message: EvalError::NotFinite
+                .describe()
+                .replace("a parameter", "the turtle position"),
+        });
+    }
+    if mesh.material_slots.iter().all(|&m| m == 0) {
+        mesh.material_slots.clear();
+    }
+    stats.triangles = mesh.triangles.len();
+    stats.vertices = mesh.positions.len();
+    Ok((mesh, stats, frame))
+}
+
+/// The turtle while it interprets a string: its state, the branch stack,
+/// the open polygons and the mesh being built.
+struct Turtle {
+    b: Builder,
+    tp: TurtleParams,
+    st: State,
+    stack: Vec<State>,
+    /// Open polygons: the first vertex in `verts` and the material.
+    polys: Vec<(usize, Option<u16>)>,
+    verts: Vec<Vec3>,
+    default_angle: f32,
+    tropism: bool,
+}
+
+impl Turtle {
+    fn new(tp: TurtleParams, detail: &Detail) -> Self {
+        Turtle {
+            b: Builder::new(detail),
+            tp,
+            st: State {
+                pos: Vec3::ZERO,
+                h: Vec3::Y,
+                l: Vec3::NEG_X,
+                u: Vec3::Z,
+                width: tp.width,
+                material: None,
+                tube: NO_TUBE,
+            },
+            stack: Vec::new(),
+            polys: Vec::new(),
+            verts: Vec::new(),
+            default_angle: tp.angle.to_radians(),
+            tropism: tp.elasticity != 0.0 && tp.tropism != Vec3::ZERO,
+        }
+    }
+
+    /// Interprets one built-in module with parameters `p`; an error is a
+    /// message about it.
+    fn module(&mut self, id: u16, p: &[f32]) -> Result<(), &'static str> {
+        let st = &mut self.st;
+        let angle = || p.first().map_or(self.default_angle, |a| a.to_radians());
         match id {
-            sym::F | sym::G | sym::F_MOVE => {
-                let len = p.first().copied().unwrap_or(tp.step);
-                let in_poly = !polys.is_empty();
-                let from = st.pos;
-                st.pos += st.h * len;
-                if in_poly {
-                    if id != sym::G {
-                        verts.push(st.pos);
-                    }
-                    continue;
-                }
-                if id == sym::F_MOVE {
-                    b.end_tube(st.tube);
-                    st.tube = NO_TUBE;
-                    continue;
-                }
-                if st.width < b.min_width() || len == 0.0 {
-                    b.end_tube(st.tube);
-                    st.tube = NO_TUBE;
-                    if len != 0.0 {
-                        b.stats.segments_pruned += 1;
-                    }
-                } else {
-                    let dir = if len > 0.0 { st.h } else { -st.h };
-                    let material = st.material.unwrap_or(SLOT_BARK);
-                    st.tube = b.segment(st.tube, from, dir, len.abs(), st.width, st.l, material);
-                }
-                if tropism {
-                    let axis = st.h.cross(tp.tropism);
-                    let a = tp.elasticity * axis.length();
-                    if a.abs() > 1e-9 {
-                        let q = Quat::from_axis_angle(axis.normalize(), a);
-                        st.h = q * st.h;
-                        st.l = q * st.l;
-                    }
-                }
-                orthonormalize(&mut st);
-            }
+            sym::F | sym::G | sym::F_MOVE => self.forward(id, p),
             sym::PLUS => turn(&mut st.h, &mut st.l, angle()),
             sym::MINUS => turn(&mut st.h, &mut st.l, -angle()),
             sym::AMP => {
@@ -266,20 +274,20 @@ fn run(
                 }
             }
             sym::LBRACKET => {
-                stack.push(st);
+                self.stack.push(*st);
                 st.tube = NO_TUBE;
             }
             sym::RBRACKET => {
-                let Some(top) = stack.pop() else {
-                    return Err(turtle_err(i, "`]` without a matching `[`"));
+                let Some(top) = self.stack.pop() else {
+                    return Err("`]` without a matching `[`");
                 };
-                b.end_tube(st.tube);
-                st = top;
+                self.b.end_tube(st.tube);
+                *st = top;
             }
             sym::BANG => {
                 st.width = match p.first() {
-                    Some(&w) => w * tp.width_scale,
-                    None => st.width * tp.width_decrement,
+                    Some(&w) => w * self.tp.width_scale,
+                    None => st.width * self.tp.width_decrement,
                 };
             }
             sym::QUOTE => {
@@ -288,25 +296,26 @@ fn run(
                     None => st.material.unwrap_or(0).saturating_add(1),
                 });
             }
-            sym::LBRACE => polys.push((verts.len(), st.material)),
-            sym::DOT if !polys.is_empty() => verts.push(st.pos),
+            sym::LBRACE => self.polys.push((self.verts.len(), st.material)),
+            sym::DOT if !self.polys.is_empty() => self.verts.push(st.pos),
             sym::RBRACE => {
-                let Some((start, material)) = polys.pop() else {
-                    return Err(turtle_err(i, "`}` without a matching `{`"));
+                let Some((start, material)) = self.polys.pop() else {
+                    return Err("`}` without a matching `{`");
                 };
-                if verts.len() - start >= 3
-                    && let Some(scale) = b.next_leaf()
+                if self.verts.len() - start >= 3
+                    && let Some(scale) = self.b.next_leaf()
                 {
-                    b.polygon(&verts[start..], scale, material.unwrap_or(SLOT_LEAF));
+                    self.b
+                        .polygon(&self.verts[start..], scale, material.unwrap_or(SLOT_LEAF));
                 }
-                verts.truncate(start);
+                self.verts.truncate(start);
             }
             sym::TILDE => {
                 let surface = p.first().map_or(0, |&v| v.max(0.0) as usize);
                 let size = p.get(1).copied().unwrap_or(1.0);
-                if let Some(scale) = b.next_leaf() {
+                if let Some(scale) = self.b.next_leaf() {
                     let right = st.h.cross(st.u);
-                    b.surface(
+                    self.b.surface(
                         surface,
                         st.pos,
                         right,
@@ -319,34 +328,69 @@ fn run(
             }
             _ => {}
         }
+        Ok(())
     }
-    b.end_tube(st.tube);
-    while let Some(top) = stack.pop() {
-        b.end_tube(top.tube);
+
+    /// `F`, `G` and `f`: a step forward; `F` draws a branch segment
+    /// outside polygons (or pruned below the detail's width), then bends
+    /// towards the tropism vector.
+    fn forward(&mut self, id: u16, p: &[f32]) {
+        let (tp, st, b) = (&self.tp, &mut self.st, &mut self.b);
+        let len = p.first().copied().unwrap_or(tp.step);
+        let in_poly = !self.polys.is_empty();
+        let from = st.pos;
+        st.pos += st.h * len;
+        if in_poly {
+            if id != sym::G {
+                self.verts.push(st.pos);
+            }
+            return;
+        }
+        if id == sym::F_MOVE {
+            b.end_tube(st.tube);
+            st.tube = NO_TUBE;
+            return;
+        }
+        if st.width < b.min_width() || len == 0.0 {
+            b.end_tube(st.tube);
+            st.tube = NO_TUBE;
+            if len != 0.0 {
+                b.stats.segments_pruned += 1;
+            }
+        } else {
+            let dir = if len > 0.0 { st.h } else { -st.h };
+            let material = st.material.unwrap_or(SLOT_BARK);
+            st.tube = b.segment(st.tube, from, dir, len.abs(), st.width, st.l, material);
+        }
+        if self.tropism {
+            let axis = st.h.cross(tp.tropism);
+            let a = tp.elasticity * axis.length();
+            if a.abs() > 1e-9 {
+                let q = Quat::from_axis_angle(axis.normalize(), a);
+                st.h = q * st.h;
+                st.l = q * st.l;
+            }
+        }
+        orthonormalize(st);
     }
-    let frame = Frame {
-        position: st.pos,
-        heading: st.h,
-        left: st.l,
-        up: st.u,
-        width: st.width,
-    };
-    let mut mesh = std::mem::take(&mut b.mesh);
-    if mesh.positions.iter().any(|p| !p.is_finite()) || !frame.position.is_finite() {
-        return Err(Error::Invalid {
-            file: lsys.file.clone(),
-            message: EvalError::NotFinite
-                .describe()
-                .replace("a parameter", "the turtle position"),
-        });
+
+    /// Closes every open tube: the mesh, the final frame and the counts.
+    fn finish(mut self) -> (Mesh, Frame, Stats) {
+        self.b.end_tube(self.st.tube);
+        while let Some(top) = self.stack.pop() {
+            self.b.end_tube(top.tube);
+        }
+        let st = self.st;
+        let frame = Frame {
+            position: st.pos,
+            heading: st.h,
+            left: st.l,
+            up: st.u,
+            width: st.width,
+        };
+        let mesh = std::mem::take(&mut self.b.mesh);
+        (mesh, frame, self.b.stats)
     }
-    if mesh.material_slots.iter().all(|&m| m == 0) {
-        mesh.material_slots.clear();
-    }
-    let mut stats = b.stats;
-    stats.triangles = mesh.triangles.len();
-    stats.vertices = mesh.positions.len();
-    Ok((mesh, stats, frame))
 }
 
 /// Rotates the pair (a, b) by `angle` in their plane: `a` turns towards `b`.

@@ -1,9 +1,12 @@
-//! The serde structs of the scene file, one per table. Every table rejects
-//! unknown fields; tables whose mistakes are found after parsing are kept
-//! `Spanned` so that errors can point at their line.
+//! The serde structs of the scene file, one per table: the one model of the
+//! file that `render`, `info`, `trace` and `simulate` read. Every table
+//! rejects unknown fields; tables whose mistakes are found after parsing
+//! are kept `Spanned` so that errors can point at their line. The tables
+//! that are the simulator's parameters (`[terrain]`, `[species.ecology]`,
+//! `[simulation]`) are the ecosystem module's own parameter structs.
 
 use crate::ecosystem::terrain::TerrainDesc;
-use crate::ecosystem::{SimulationDesc, SpeciesDesc};
+use crate::ecosystem::{SimulationDesc, SpeciesEcology};
 use crate::render::IntegratorKind;
 use crate::render::material::MaterialDesc;
 use crate::render::sky::SkyDesc;
@@ -13,8 +16,13 @@ use toml::Spanned;
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneFile {
-    pub render: Spanned<RenderDesc>,
-    pub camera: Spanned<CameraDesc>,
+    /// Required to render (see [`super::LoadedScene::render`]); `simulate`
+    /// does without.
+    #[serde(default)]
+    pub render: Option<Spanned<RenderDesc>>,
+    /// Required to render, as `[render]`.
+    #[serde(default)]
+    pub camera: Option<Spanned<CameraDesc>>,
     #[serde(default)]
     pub sun: Option<Spanned<SunDesc>>,
     #[serde(default)]
@@ -47,6 +55,23 @@ pub struct SceneFile {
     pub instance_sets: Vec<InstancesDesc>,
     #[serde(default)]
     pub lod: Option<Spanned<LodDesc>>,
+}
+
+/// One `[[species]]` entry: what the plant looks like (a grammar or a
+/// mesh, its material slots) and its ecology.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SpeciesDesc {
+    pub name: String,
+    pub ecology: SpeciesEcology,
+    #[serde(default)]
+    pub grammar: Option<std::path::PathBuf>,
+    #[serde(default)]
+    pub variants: Option<u32>,
+    #[serde(default)]
+    pub mesh: Option<std::path::PathBuf>,
+    #[serde(default)]
+    pub materials: Option<toml::Table>,
 }
 
 fn pixel_error() -> f32 {

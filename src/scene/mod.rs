@@ -70,6 +70,7 @@
 //! ```
 
 pub mod file;
+pub mod params;
 pub mod plants;
 pub mod prototypes;
 
@@ -81,8 +82,9 @@ use crate::geometry::{self, Analytic, Mesh};
 use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::Material;
+use crate::render::sky::Sky;
 use crate::render::warp::Distribution1D;
-use crate::render::world::World;
+use crate::render::world::{ShadingMesh, World};
 use glam::{Affine3A, Vec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -166,20 +168,31 @@ impl LoadedScene {
         if let Some(file) = f.sky.as_ref().and_then(|s| s.get_ref().file.as_ref()) {
             out.push(self.resolve(Path::new(file)));
         }
-        if let Some(t) = &f.terrain {
-            let sim = f
-                .simulation
-                .as_ref()
-                .map(|s| s.get_ref().clone())
-                .unwrap_or_default();
-            let files = crate::ecosystem::input_files(
-                t.get_ref(),
-                f.species.iter().map(|s| s.get_ref()),
-                &sim,
-            );
-            out.extend(files.into_iter().map(|p| self.resolve(p)));
-        }
+        out.extend(self.ecosystem_input_files());
         out
+    }
+
+    /// `[render]`, which rendering needs (`simulate` does not).
+    pub fn render(&self) -> Result<&toml::Spanned<RenderDesc>, SceneError> {
+        self.file
+            .render
+            .as_ref()
+            .ok_or_else(|| self.missing("[render]"))
+    }
+
+    /// `[camera]`, which rendering needs (`simulate` does not).
+    pub fn camera(&self) -> Result<&toml::Spanned<CameraDesc>, SceneError> {
+        self.file
+            .camera
+            .as_ref()
+            .ok_or_else(|| self.missing("[camera]"))
+    }
+
+    fn missing(&self, table: &str) -> SceneError {
+        SceneError::Invalid {
+            path: self.path.clone(),
+            message: format!("no {table} table: rendering needs one"),
+        }
     }
 
     /// An error at a byte span of the file.
@@ -408,22 +421,125 @@ pub fn build(
         report.timings.push((phase, clock.elapsed().as_secs_f64()));
         clock = std::time::Instant::now();
     };
+    let (width, height) = image_size(scene, overrides)?;
+    let (materials, by_name) = build_materials(scene)?;
+    let lookup = |name: &toml::Spanned<String>| lookup_material(scene, &by_name, name);
+
+    // --- Prototypes and their placements ---
+    let policy = lod_policy(scene, overrides)?;
+    // Every [[mesh]] and species variant is at least one prototype level:
+    // too many fail here, before any mesh is loaded.
+    let variants: usize = f
+        .species
+        .iter()
+        .map(|sp| sp.get_ref().variants.unwrap_or(1) as usize)
+        .sum();
+    check_counts(&scene.path, f.meshes.len() + variants, 0)?;
+    let mut protos: Vec<Prototype> = Vec::new();
+    let mut instances: Vec<Instance> = Vec::new();
+    add_meshes(
+        scene,
+        &lookup,
+        policy.enabled,
+        &mut protos,
+        &mut instances,
+        &mut report,
+    )?;
+    lap(&mut report, "meshes");
+    plants::add_ecosystem(
+        scene,
+        &lookup,
+        &mut protos,
+        &mut instances,
+        &mut report,
+        policy.enabled,
+    )?;
+    lap(&mut report, "plants (grow, simulate or place)");
+    for set in &f.instance_sets {
+        plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
+    }
+
+    // --- Camera (level-of-detail selection needs it) ---
+    let (camera, origin) = build_camera(scene, width, height)?;
+    // Everything is stored relative to the camera from here on (see
+    // `build_camera`).
+    for inst in &mut instances {
+        *inst = inst.relative_to(origin);
+    }
+
+    // --- Level of detail per instance; BLAS only for the levels in use ---
+    let (shading, blases, stats) =
+        plants::select_and_build(&protos, &mut instances, &camera, &policy);
+    report.lod = stats;
+
+    let (analytic, analytic_materials) = analytic_shapes(scene, origin, &lookup)?;
+
+    // --- Lights ---
+    let (mut lights, sky) = declared_lights(scene, origin)?;
+    let mut emitters: HashMap<(u32, u32), u32> = HashMap::new();
+    add_emissive_triangles(&shading, &instances, &materials, &mut lights, &mut emitters);
+    let shapes = AnalyticShapes {
+        shapes: &analytic,
+        materials: &analytic_materials,
+    };
+    add_emissive_shapes(shapes, &materials, &mut lights, &mut emitters, &mut report);
+
+    lap(&mut report, "level of detail and BLAS");
+    check_counts(&scene.path, blases.len(), instances.len())?;
+    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
+    let accel = accel::TwoLevelBvh::build_with(
+        blases,
+        instances,
+        analytic,
+        accel::TlasOptions::with_quality(tlas),
+    );
+    lap(&mut report, "TLAS");
+    let mut world = World {
+        accel,
+        shading,
+        analytic_materials,
+        materials,
+        lights,
+        light_distribution: Distribution1D::new(&[]),
+        emitters,
+        sky,
+        sun: None,
+        sky_light: None,
+        camera,
+        origin,
+        ray_offset_scale: 1.0,
+    };
+    world.finish_lights();
+    Ok((world, report))
+}
+
+/// The image size (the file's, or the command line's), checked with the
+/// rest of `[render]`.
+fn image_size(scene: &LoadedScene, overrides: &Overrides) -> Result<(u32, u32), SceneError> {
+    let render = scene.render()?;
     let (width, height) = (
-        overrides.width.unwrap_or(f.render.get_ref().width),
-        overrides.height.unwrap_or(f.render.get_ref().height),
+        overrides.width.unwrap_or(render.get_ref().width),
+        overrides.height.unwrap_or(render.get_ref().height),
     );
     validate_render(scene)?;
     if width as u64 * height as u64 > MAX_PIXELS {
         return Err(scene.error_at(
-            f.render.span(),
+            render.span(),
             format!("render: {width} x {height} is more than {MAX_PIXELS} pixels (8192 x 8192)"),
         ));
     }
+    Ok((width, height))
+}
 
-    // --- Materials ---
+// --- Materials ---
+
+/// Every `[[material]]`, built, and the index of each by name.
+fn build_materials(
+    scene: &LoadedScene,
+) -> Result<(Vec<Material>, HashMap<String, u32>), SceneError> {
     let mut materials: Vec<Material> = Vec::new();
     let mut by_name: HashMap<String, u32> = HashMap::new();
-    for m in &f.materials {
+    for m in &scene.file.materials {
         let built = m
             .get_ref()
             .build()
@@ -439,28 +555,40 @@ pub fn build(
         }
         materials.push(built);
     }
-    let lookup = |name: &toml::Spanned<String>| -> Result<u32, SceneError> {
-        by_name.get(name.get_ref()).copied().ok_or_else(|| {
-            let mut known: Vec<&str> = by_name.keys().map(|s| s.as_str()).collect();
-            known.sort();
-            scene.error_at(
-                name.span(),
-                format!(
-                    "unknown material \"{}\" (defined: {})",
-                    name.get_ref(),
-                    known.join(", ")
-                ),
-            )
-        })
-    };
+    Ok((materials, by_name))
+}
 
-    // --- Prototypes and their placements ---
+/// The index of a named material, or an error listing the defined ones.
+fn lookup_material(
+    scene: &LoadedScene,
+    by_name: &HashMap<String, u32>,
+    name: &toml::Spanned<String>,
+) -> Result<u32, SceneError> {
+    by_name.get(name.get_ref()).copied().ok_or_else(|| {
+        let mut known: Vec<&str> = by_name.keys().map(|s| s.as_str()).collect();
+        known.sort();
+        scene.error_at(
+            name.span(),
+            format!(
+                "unknown material \"{}\" (defined: {})",
+                name.get_ref(),
+                known.join(", ")
+            ),
+        )
+    })
+}
+
+// --- Prototypes ---
+
+/// Level-of-detail selection as `[lod]` and `--lod` ask.
+fn lod_policy(scene: &LoadedScene, overrides: &Overrides) -> Result<LodPolicy, SceneError> {
+    let f = &scene.file;
     let lod_desc = f.lod.as_ref().map(|l| l.get_ref());
     // Off unless the file has a [lod] table: on the default forest, the
     // peers' 10^5 forest and the 10^7 stress ecosystem, LOD (now keeping
     // coverage) saved no time once its build is counted and took more
     // memory (docs/PERFORMANCE.md, "Level of detail").
-    let lod_enabled = overrides.lod.unwrap_or(lod_desc.is_some_and(|l| l.enabled));
+    let enabled = overrides.lod.unwrap_or(lod_desc.is_some_and(|l| l.enabled));
     let pixel_error = lod_desc.map_or(1.0, |l| l.pixel_error);
     if let Some(l) = &f.lod
         && !(pixel_error >= 0.0 && pixel_error.is_finite())
@@ -470,17 +598,22 @@ pub fn build(
             format!("lod: \"pixel_error\" = {pixel_error} must be a number >= 0 (pixels)"),
         ));
     }
-    // Every [[mesh]] and species variant is at least one prototype level:
-    // too many fail here, before any mesh is loaded.
-    let variants: usize = f
-        .species
-        .iter()
-        .map(|sp| sp.get_ref().variants.unwrap_or(1) as usize)
-        .sum();
-    check_counts(&scene.path, f.meshes.len() + variants, 0)?;
-    let mut protos: Vec<Prototype> = Vec::new();
-    let mut instances: Vec<Instance> = Vec::new();
-    for (mi, desc) in f.meshes.iter().enumerate() {
+    Ok(LodPolicy {
+        enabled,
+        pixel_error,
+    })
+}
+
+/// Every `[[mesh]]` as a prototype, placed once unless `place = false`.
+fn add_meshes(
+    scene: &LoadedScene,
+    lookup: &dyn Fn(&toml::Spanned<String>) -> Result<u32, SceneError>,
+    lod_enabled: bool,
+    protos: &mut Vec<Prototype>,
+    instances: &mut Vec<Instance>,
+    report: &mut BuildReport,
+) -> Result<(), SceneError> {
+    for (mi, desc) in scene.file.meshes.iter().enumerate() {
         let path = scene.resolve(desc.file.get_ref());
         let (mesh, slot_names, degenerate) =
             load_mesh(&path).map_err(|e| scene.error_at(desc.file_span(), format!("mesh: {e}")))?;
@@ -497,7 +630,7 @@ pub fn build(
             ));
             continue;
         }
-        let slot_materials = mesh_materials(scene, desc, &slot_names, &lookup)?;
+        let slot_materials = mesh_materials(scene, desc, &slot_names, lookup)?;
         let name = desc.name.clone().unwrap_or_else(|| format!("mesh#{mi}"));
         if protos.iter().any(|p| p.name == name) {
             return Err(scene.error_at(
@@ -522,62 +655,56 @@ pub fn build(
             );
         }
     }
-    lap(&mut report, "meshes");
-    plants::add_ecosystem(
-        scene,
-        &lookup,
-        &mut protos,
-        &mut instances,
-        &mut report,
-        lod_enabled,
-    )?;
-    lap(&mut report, "plants (grow, simulate or place)");
-    for set in &f.instance_sets {
-        plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
-    }
+    Ok(())
+}
 
-    // --- Camera (level-of-detail selection needs it) ---
-    let c = f.camera.get_ref();
+// --- Camera ---
+
+/// The camera, checked, at the render origin, and that origin: the
+/// camera's position in the file's world (f64).
+///
+/// Everything is stored relative to the camera (in f64 as it is moved),
+/// so rounding depends on distances from the camera, not on where the
+/// file's world origin is: the same image at 20 km.
+fn build_camera(
+    scene: &LoadedScene,
+    width: u32,
+    height: u32,
+) -> Result<(Camera, glam::DVec3), SceneError> {
+    let camera = scene.camera()?;
+    let c = camera.get_ref();
     let position = Vec3::from(c.position);
     let look_at = Vec3::from(c.look_at);
     let up = Vec3::from(c.up);
+    let at = |message: String| scene.error_at(camera.span(), message);
     if (look_at - position).length_squared() == 0.0
         || (look_at - position).cross(up).length_squared() == 0.0
     {
-        return Err(scene.error_at(
-            f.camera.span(),
-            "camera: \"look_at\" must differ from \"position\" and not lie along \"up\"",
+        return Err(at(
+            "camera: \"look_at\" must differ from \"position\" and not lie along \"up\"".into(),
         ));
     }
     if !(c.fov > 0.0 && c.fov < 180.0) {
-        return Err(scene.error_at(
-            f.camera.span(),
-            "camera: \"fov\" must be in (0, 180) degrees",
-        ));
+        return Err(at("camera: \"fov\" must be in (0, 180) degrees".into()));
     }
     if !(position.is_finite() && look_at.is_finite() && up.is_finite()) {
-        return Err(scene.error_at(
-            f.camera.span(),
-            "camera: \"position\", \"look_at\" and \"up\" must be finite",
+        return Err(at(
+            "camera: \"position\", \"look_at\" and \"up\" must be finite".into(),
         ));
     }
     if !(c.aperture >= 0.0 && c.aperture.is_finite()) {
-        return Err(scene.error_at(
-            f.camera.span(),
-            format!(
-                "camera: \"aperture\" = {} must be >= 0 (lens radius, m)",
-                c.aperture
-            ),
-        ));
+        return Err(at(format!(
+            "camera: \"aperture\" = {} must be >= 0 (lens radius, m)",
+            c.aperture
+        )));
     }
     if let Some(d) = c.focus_distance
         && c.aperture > 0.0
         && !(d > 0.0 && d.is_finite())
     {
-        return Err(scene.error_at(
-            f.camera.span(),
-            format!("camera: \"focus_distance\" = {d} must be > 0 (m)"),
-        ));
+        return Err(at(format!(
+            "camera: \"focus_distance\" = {d} must be > 0 (m)"
+        )));
     }
     // A pinhole (aperture 0) has no focus: any focus_distance is ignored.
     let focus = match c.focus_distance {
@@ -585,17 +712,10 @@ pub fn build(
         _ => (look_at - position).length(),
     };
     // --- Render origin at the camera ---
-    // Everything is stored relative to the camera from here on (in f64 as
-    // it is moved), so rounding depends on distances from the camera, not
-    // on where the file's world origin is: the same image at 20 km.
     let origin = position.as_dvec3();
-    let rel = |p: Vec3| (p.as_dvec3() - origin).as_vec3();
-    for inst in &mut instances {
-        *inst = inst.relative_to(origin);
-    }
     let camera = Camera::new(
         Vec3::ZERO,
-        rel(look_at),
+        (look_at.as_dvec3() - origin).as_vec3(),
         up,
         c.fov,
         width,
@@ -603,17 +723,20 @@ pub fn build(
         c.aperture.max(0.0),
         focus,
     );
+    Ok((camera, origin))
+}
 
-    // --- Level of detail per instance; BLAS only for the levels in use ---
-    let policy = LodPolicy {
-        enabled: lod_enabled,
-        pixel_error,
-    };
-    let (shading, blases, stats) =
-        plants::select_and_build(&protos, &mut instances, &camera, &policy);
-    report.lod = stats;
+// --- Analytic shapes ---
 
-    // --- Analytic shapes ---
+/// The spheres, boxes, quads and ground square, relative to the render
+/// origin, and the material of each.
+fn analytic_shapes(
+    scene: &LoadedScene,
+    origin: glam::DVec3,
+    lookup: &dyn Fn(&toml::Spanned<String>) -> Result<u32, SceneError>,
+) -> Result<(Vec<Analytic>, Vec<u32>), SceneError> {
+    let f = &scene.file;
+    let rel = |p: Vec3| (p.as_dvec3() - origin).as_vec3();
     let mut analytic: Vec<Analytic> = Vec::new();
     let mut analytic_materials: Vec<u32> = Vec::new();
     let mut push_shape =
@@ -666,42 +789,21 @@ pub fn build(
             &g.material,
         )?;
     }
+    Ok((analytic, analytic_materials))
+}
 
-    // --- Lights ---
+// --- Lights ---
+
+/// The lights the file declares: `[sun]`, `[sky]` (and the sky itself)
+/// and every `[[point_light]]`, in that order.
+fn declared_lights(
+    scene: &LoadedScene,
+    origin: glam::DVec3,
+) -> Result<(Vec<Light>, Option<Sky>), SceneError> {
+    let f = &scene.file;
     let mut lights: Vec<Light> = Vec::new();
-    let mut emitters: HashMap<(u32, u32), u32> = HashMap::new();
-    if let Some(sun_s) = &f.sun {
-        let sun = sun_s.get_ref();
-        let dir = Vec3::from(sun.direction);
-        if !dir.is_finite() || dir.length_squared() == 0.0 {
-            return Err(scene.error_at(
-                sun_s.span(),
-                "sun: field \"direction\" must be a non-zero vector",
-            ));
-        }
-        if sun.irradiance.is_nan()
-            || sun.irradiance < 0.0
-            || !(0.0..=20.0).contains(&sun.angular_diameter)
-        {
-            return Err(scene.error_at(
-                sun_s.span(),
-                "sun: \"irradiance\" must be >= 0 and \"angular_diameter\" within [0, 20] degrees",
-            ));
-        }
-        if !sun.color.iter().all(|c| *c >= 0.0 && c.is_finite()) || !sun.irradiance.is_finite() {
-            return Err(scene.error_at(
-                sun_s.span(),
-                format!(
-                    "sun: \"color\" = {:?} must be finite and >= 0 per channel",
-                    sun.color
-                ),
-            ));
-        }
-        lights.push(Light::sun(
-            dir,
-            Vec3::from(sun.color) * sun.irradiance,
-            sun.angular_diameter,
-        ));
+    if let Some(sun) = &f.sun {
+        lights.push(sun_light(scene, sun)?);
     }
     let sun_dir = f
         .sun
@@ -732,11 +834,59 @@ pub fn build(
                 ),
             ));
         }
+        let position = (Vec3::from(p.position).as_dvec3() - origin).as_vec3();
         lights.push(Light::Point {
-            position: rel(p.position.into()),
+            position,
             intensity: p.intensity.into(),
         });
     }
+    Ok((lights, sky))
+}
+
+/// `[sun]`, checked.
+fn sun_light(scene: &LoadedScene, sun_s: &toml::Spanned<SunDesc>) -> Result<Light, SceneError> {
+    let sun = sun_s.get_ref();
+    let dir = Vec3::from(sun.direction);
+    if !dir.is_finite() || dir.length_squared() == 0.0 {
+        return Err(scene.error_at(
+            sun_s.span(),
+            "sun: field \"direction\" must be a non-zero vector",
+        ));
+    }
+    if sun.irradiance.is_nan()
+        || sun.irradiance < 0.0
+        || !(0.0..=20.0).contains(&sun.angular_diameter)
+    {
+        return Err(scene.error_at(
+            sun_s.span(),
+            "sun: \"irradiance\" must be >= 0 and \"angular_diameter\" within [0, 20] degrees",
+        ));
+    }
+    if !sun.color.iter().all(|c| *c >= 0.0 && c.is_finite()) || !sun.irradiance.is_finite() {
+        return Err(scene.error_at(
+            sun_s.span(),
+            format!(
+                "sun: \"color\" = {:?} must be finite and >= 0 per channel",
+                sun.color
+            ),
+        ));
+    }
+    Ok(Light::sun(
+        dir,
+        Vec3::from(sun.color) * sun.irradiance,
+        sun.angular_diameter,
+    ))
+}
+
+/// A triangle light for every emissive triangle of every instance, keyed
+/// `(instance, triangle)` in `emitters`.
+fn add_emissive_triangles(
+    shading: &[ShadingMesh],
+    instances: &[Instance],
+    materials: &[Material],
+    lights: &mut Vec<Light>,
+    emitters: &mut HashMap<(u32, u32), u32>,
+) {
     let emissive_blas: Vec<bool> = shading
         .iter()
         .map(|sm| {
@@ -762,8 +912,26 @@ pub fn build(
             }
         }
     }
-    for (i, shape) in analytic.iter().enumerate() {
-        let mat = &materials[analytic_materials[i] as usize];
+}
+
+/// The analytic shapes and the material of each.
+#[derive(Clone, Copy)]
+struct AnalyticShapes<'a> {
+    shapes: &'a [Analytic],
+    materials: &'a [u32],
+}
+
+/// A light for every emissive sphere and quad, keyed `(ANALYTIC, shape)`
+/// in `emitters`; emissive boxes only glow, with a warning.
+fn add_emissive_shapes(
+    analytic: AnalyticShapes,
+    materials: &[Material],
+    lights: &mut Vec<Light>,
+    emitters: &mut HashMap<(u32, u32), u32>,
+    report: &mut BuildReport,
+) {
+    for (i, shape) in analytic.shapes.iter().enumerate() {
+        let mat = &materials[analytic.materials[i] as usize];
         if !mat.is_emissive() {
             continue;
         }
@@ -798,39 +966,12 @@ pub fn build(
         emitters.insert((accel::Hit::ANALYTIC, i as u32), lights.len() as u32);
         lights.push(light);
     }
-
-    lap(&mut report, "level of detail and BLAS");
-    check_counts(&scene.path, blases.len(), instances.len())?;
-    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
-    let accel = accel::TwoLevelBvh::build_with(
-        blases,
-        instances,
-        analytic,
-        accel::TlasOptions::with_quality(tlas),
-    );
-    lap(&mut report, "TLAS");
-    let mut world = World {
-        accel,
-        shading,
-        analytic_materials,
-        materials,
-        lights,
-        light_distribution: Distribution1D::new(&[]),
-        emitters,
-        sky,
-        sun: None,
-        sky_light: None,
-        camera,
-        origin,
-        ray_offset_scale: 1.0,
-    };
-    world.finish_lights();
-    Ok((world, report))
 }
 
 fn validate_render(scene: &LoadedScene) -> Result<(), SceneError> {
-    let r = scene.file.render.get_ref();
-    let at = |m: &str| scene.error_at(scene.file.render.span(), m.to_string());
+    let render = scene.render()?;
+    let r = render.get_ref();
+    let at = |m: &str| scene.error_at(render.span(), m.to_string());
     for (name, v) in [("width", r.width), ("height", r.height)] {
         if !(1..=65536).contains(&v) {
             return Err(at(&format!(

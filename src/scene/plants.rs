@@ -30,10 +30,10 @@
 //! pixel_error = 1.0
 //! ```
 
+use super::params::PLANT_SLOTS;
 use super::prototypes::{Level, LodPolicy, Prototype, choose_level};
-use super::{BuildReport, InstancesDesc, LoadedScene, SceneError};
+use super::{BuildReport, InstancesDesc, LoadedScene, SceneError, SpeciesDesc};
 use crate::accel::{Blas, Instance};
-use crate::ecosystem::EcosystemFile;
 use crate::geometry::Mesh;
 use crate::lod::LodChain;
 use crate::lsystem::LSystem;
@@ -55,9 +55,6 @@ pub struct LodStats {
     /// The same at full detail.
     pub effective_triangles_full: u64,
 }
-
-/// Material slots of generated plants, in slot order.
-const PLANT_SLOTS: [&str; 3] = ["bark", "leaf", "flower"];
 
 /// Most levels a chain gets (each about half the triangles of the last).
 pub const MAX_LEVELS: usize = 6;
@@ -119,54 +116,11 @@ pub fn add_ecosystem(
     lod: bool,
 ) -> Result<(), SceneError> {
     let f = &scene.file;
-    if f.terrain.is_none() && f.species.is_empty() {
-        if let Some(sim) = &f.simulation {
-            return Err(scene.error_at(
-                sim.span(),
-                "[simulation] needs a [terrain] and at least one [[species]]",
-            ));
-        }
+    // Parameters come only with a terrain.
+    let (Some(params), Some(terrain)) = (scene.ecosystem_params()?, &f.terrain) else {
         return Ok(());
-    }
-    let Some(terrain) = &f.terrain else {
-        return Err(scene.error_at(
-            f.species[0].span(),
-            "[[species]] need a [terrain] to grow on",
-        ));
     };
-    let eco_file = EcosystemFile {
-        terrain: terrain.get_ref().clone(),
-        species: f.species.iter().map(|s| s.get_ref().clone()).collect(),
-        simulation: f
-            .simulation
-            .as_ref()
-            .map(|s| s.get_ref().clone())
-            .unwrap_or_default(),
-        base_dir: scene.base_dir().to_path_buf(),
-    };
-    // Validation errors name a field path; point at the table it is in.
-    let span_of = |field: &str| -> std::ops::Range<usize> {
-        if let Some(rest) = field.strip_prefix("species[") {
-            let i: usize = rest
-                .split(']')
-                .next()
-                .and_then(|n| n.parse().ok())
-                .unwrap_or(0);
-            if let Some(s) = f.species.get(i) {
-                return s.span();
-            }
-        }
-        if field.starts_with("simulation")
-            && let Some(s) = &f.simulation
-        {
-            return s.span();
-        }
-        terrain.span()
-    };
-    eco_file
-        .validate()
-        .map_err(|e| scene.error_at_field(&e.field, span_of(&e.field), e.to_string()))?;
-    let eco = eco_file
+    let eco = params
         .build()
         .map_err(|e| scene.error_at(terrain.span(), e.to_string()))?;
 
@@ -191,7 +145,7 @@ pub fn add_ecosystem(
     // --- Species variants: grown in parallel, deterministically by seed ---
     // Geometry depends on the simulation seed only: `--seed` changes the
     // sampling, never the plants.
-    let seed = mix64(eco_file.simulation.seed ^ 0x005E_ED0F_91A7);
+    let seed = mix64(params.simulation.seed ^ 0x005E_ED0F_91A7);
     let mut first_proto = Vec::with_capacity(f.species.len());
     let mut jobs: Vec<(usize, u16)> = Vec::new();
     for (si, sp) in eco.species.iter().enumerate() {
@@ -262,7 +216,7 @@ pub fn add_ecosystem(
                 crate::ecosystem::EcosystemError::Invalid { error, .. } => error.field.as_str(),
                 _ => "simulation",
             };
-            scene.error_at_field(field, span_of(field), e.to_string())
+            scene.error_at_field(field, scene.table_span(field), e.to_string())
         })?;
         for w in &result.warnings {
             report.warnings.push(w.to_string());
@@ -290,7 +244,7 @@ pub fn add_ecosystem(
 /// material named like the slot, then to the bark's.
 fn species_materials(
     scene: &LoadedScene,
-    desc: &toml::Spanned<crate::ecosystem::SpeciesDesc>,
+    desc: &toml::Spanned<SpeciesDesc>,
     lookup: &dyn Fn(&toml::Spanned<String>) -> Result<u32, SceneError>,
 ) -> Result<Vec<u32>, SceneError> {
     let sp = desc.get_ref();

@@ -1,0 +1,160 @@
+//! The simulator's parameters from the scene file: `[terrain]`, each
+//! `[[species]]`'s name, variants and ecology, and `[simulation]`, checked
+//! and handed to the ecosystem stage as [`EcosystemParams`]. Both
+//! `sylva render` (through [`super::build`]) and `sylva simulate` take them
+//! from here, so that they accept the same files.
+
+use super::{LoadedScene, SceneError, SpeciesDesc};
+use crate::ecosystem::{EcosystemParams, SpeciesParams, ValidationError};
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+/// Material slots of generated plants, in slot order.
+pub const PLANT_SLOTS: [&str; 3] = ["bark", "leaf", "flower"];
+
+impl SpeciesDesc {
+    /// The checks of the entry that the simulator's parameters do not
+    /// carry (its grammar or mesh, material slots and variant count);
+    /// `field` is its path, `species[i]`.
+    pub fn validate(&self, field: &str) -> Result<(), ValidationError> {
+        if self.grammar.is_some() && self.mesh.is_some() {
+            return Err(ValidationError::new(
+                format!("{field}.grammar"),
+                "give a grammar or a mesh, not both",
+            ));
+        }
+        if let Some(k) = self
+            .materials
+            .as_ref()
+            .and_then(|t| t.keys().find(|k| !PLANT_SLOTS.contains(&k.as_str())))
+        {
+            return Err(ValidationError::new(
+                format!("{field}.materials"),
+                format!("unknown slot \"{k}\" (bark, leaf, flower)"),
+            ));
+        }
+        match (self.variants, self.ecology.variants) {
+            (Some(0), _) => Err(ValidationError::new(
+                format!("{field}.variants"),
+                "must be at least 1",
+            )),
+            (Some(a), Some(b)) if a != b as u32 => Err(ValidationError::new(
+                format!("{field}.ecology.variants"),
+                format!("{b} differs from the species' variants = {a}"),
+            )),
+            (Some(a), _) if a > u16::MAX as u32 => Err(ValidationError::new(
+                format!("{field}.variants"),
+                "more than 65535",
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// What the simulator takes of the entry.
+    pub fn params(&self) -> SpeciesParams {
+        SpeciesParams {
+            name: self.name.clone(),
+            ecology: self.ecology.clone(),
+            variants: self
+                .ecology
+                .variants
+                .or(self.variants.map(|v| v as u16))
+                .unwrap_or(1)
+                .max(1),
+        }
+    }
+}
+
+impl LoadedScene {
+    /// The simulator's parameters, checked; `None` when the file has
+    /// neither a `[terrain]` nor a `[[species]]`. Errors name the file and
+    /// the line of the wrong field (else of its table).
+    pub fn ecosystem_params(&self) -> Result<Option<EcosystemParams>, SceneError> {
+        let f = &self.file;
+        if f.terrain.is_none() && f.species.is_empty() {
+            if let Some(sim) = &f.simulation {
+                return Err(self.error_at(
+                    sim.span(),
+                    "[simulation] needs a [terrain] and at least one [[species]]",
+                ));
+            }
+            return Ok(None);
+        }
+        let Some(terrain) = &f.terrain else {
+            return Err(self.error_at(
+                f.species[0].span(),
+                "[[species]] need a [terrain] to grow on",
+            ));
+        };
+        let params = EcosystemParams {
+            terrain: terrain.get_ref().clone(),
+            species: f.species.iter().map(|s| s.get_ref().params()).collect(),
+            simulation: f
+                .simulation
+                .as_ref()
+                .map(|s| s.get_ref().clone())
+                .unwrap_or_default(),
+            base_dir: self.base_dir().to_path_buf(),
+        };
+        params
+            .validate()
+            .and_then(|()| {
+                f.species
+                    .iter()
+                    .enumerate()
+                    .try_for_each(|(i, s)| s.get_ref().validate(&format!("species[{i}]")))
+            })
+            .map_err(|e| self.validation_error(&e))?;
+        Ok(Some(params))
+    }
+
+    /// A validation error at its field's line, else at the line of the
+    /// table the field is in.
+    pub fn validation_error(&self, e: &ValidationError) -> SceneError {
+        self.error_at_field(&e.field, self.table_span(&e.field), e.to_string())
+    }
+
+    /// The span of the table a field path (`species[2].ecology.lifespan`,
+    /// `simulation.steps`, `terrain.size[0]`) is in.
+    pub(super) fn table_span(&self, field: &str) -> Range<usize> {
+        let f = &self.file;
+        if let Some(rest) = field.strip_prefix("species[") {
+            let i: usize = rest
+                .split(']')
+                .next()
+                .and_then(|n| n.parse().ok())
+                .unwrap_or(0);
+            if let Some(s) = f.species.get(i) {
+                return s.span();
+            }
+        }
+        if field.starts_with("simulation")
+            && let Some(s) = &f.simulation
+        {
+            return s.span();
+        }
+        f.terrain.as_ref().map_or(0..0, |t| t.span())
+    }
+
+    /// The files the ecosystem tables name (heightmap, moisture and
+    /// density maps, the species' grammars and meshes), resolved.
+    pub fn ecosystem_input_files(&self) -> Vec<PathBuf> {
+        let f = &self.file;
+        let mut out: Vec<&Path> = Vec::new();
+        if let Some(t) = &f.terrain {
+            let t = t.get_ref();
+            out.extend(t.heightmap.as_ref().map(|h| h.path.as_path()));
+            out.extend(t.moisture_map.as_deref());
+        }
+        if let Some(s) = &f.simulation {
+            out.extend(s.get_ref().density_map.as_deref());
+        }
+        for sp in &f.species {
+            let sp = sp.get_ref();
+            out.extend(sp.grammar.as_deref());
+            out.extend(sp.mesh.as_deref());
+            out.extend(sp.ecology.density_map.as_deref());
+        }
+        out.into_iter().map(|p| self.resolve(p)).collect()
+    }
+}
