@@ -1011,3 +1011,27 @@ fn poisson_grid_too_fine_names_min_distance() {
         other => panic!("{:?}", other.map(|r| r.plants.len())),
     }
 }
+
+/// `simulate` and `render` read one model of the file: a mistake in a
+/// table only rendering uses is an error for `simulate` too, at its line,
+/// and a file without `[render]` and `[camera]` simulates but does not
+/// render.
+#[test]
+fn simulate_and_render_read_one_model_of_the_file() {
+    let text = MINIMAL.replace("spp = 16", "spp = 16\nsamples = 4");
+    let e = parse(&text).unwrap_err();
+    let line = text.lines().position(|l| l == "samples = 4").unwrap() + 1;
+    assert!(
+        e.starts_with(&format!("test.toml:{line}:")) && e.contains("unknown field `samples`"),
+        "{e}"
+    );
+    let bare = &MINIMAL[MINIMAL.find("[[material]]").unwrap()..];
+    let params = parse(bare).unwrap();
+    assert_eq!(params.species[0].variants, 2);
+    let scene = sylva::scene::parse(Path::new("test.toml"), bare.to_string()).unwrap();
+    let e = sylva::scene::build(&scene, &Default::default())
+        .err()
+        .expect("no [render]: no world")
+        .to_string();
+    assert_eq!(e, "test.toml: no [render] table: rendering needs one");
+}

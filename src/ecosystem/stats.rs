@@ -111,131 +111,186 @@ impl Stats {
     pub fn plot(&self, width: u32, height: u32) -> RgbImage {
         let (width, height) = (width.max(320), height.max(240));
         let mut img = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
-        let n = self.species.len();
-        let last = self.steps.last().copied().unwrap_or(1).max(1) as f32;
         let panel_h = (height - 60) / 2;
-        let left = 80;
-        let right = width - 20;
         let panels = [
             ("PLANTS (LOG SCALE)", 20, true),
             ("MEAN RADIUS (M)", 40 + panel_h, false),
         ];
         for (title, top, counts) in panels {
-            let bottom = top + panel_h - 30;
-            let value = |row: usize, s: usize| {
-                if counts {
-                    self.count(row, s) as f32
-                } else {
-                    self.radius(row, s)
-                }
+            let panel = Panel {
+                top,
+                bottom: top + panel_h - 30,
+                left: 80,
+                right: width - 20,
+                last: self.steps.last().copied().unwrap_or(1).max(1) as f32,
+                counts,
             };
-            let vmax = (0..self.len())
-                .flat_map(|r| (0..n).map(move |s| (r, s)))
-                .map(|(r, s)| value(r, s))
-                .fold(0.0f32, f32::max);
-            // Counts on a log axis (species differ by orders of magnitude),
-            // radii on a linear one.
-            let (ymin, ymax, ticks): (f32, f32, Vec<f32>) = if counts {
-                let top = vmax.max(1.0).log10().ceil().max(1.0);
-                (0.0, top, (0..=top as i32).map(|e| e as f32).collect())
-            } else {
-                let tick = nice_step(vmax.max(1e-6) / 4.0);
-                let top = (vmax / tick).ceil().max(1.0) * tick;
-                let k = (top / tick).round() as i32;
-                (0.0, top, (0..=k).map(|i| i as f32 * tick).collect())
-            };
-            let axis = |v: f32| {
-                if counts {
-                    if v >= 1.0 { v.log10() } else { -0.15 }
-                } else {
-                    v
-                }
-            };
-            let to_px = |step: f32, v: f32| {
-                let x = left as f32 + step / last * (right - left) as f32;
-                let y = bottom as f32 - (axis(v) - ymin) / (ymax - ymin) * (bottom - top) as f32;
-                (x, y.min(bottom as f32 + 4.0))
-            };
-            // Grid lines and y ticks.
-            for &t in &ticks {
-                let y = bottom as f32 - (t - ymin) / (ymax - ymin) * (bottom - top) as f32;
-                hline(&mut img, left, right, y as u32, Rgb([225, 225, 225]));
-                let label = if counts {
-                    fmt_value(10f32.powf(t), 10f32.powf(t).max(1.0))
-                } else {
-                    fmt_value(t, ticks.get(1).copied().unwrap_or(1.0))
-                };
-                text(
-                    &mut img,
-                    left.saturating_sub(6 + text_width(&label)),
-                    (y as u32).saturating_sub(5),
-                    &label,
-                    Rgb([60, 60, 60]),
-                );
-            }
-            let xt = nice_step(last / 6.0);
-            let mut s = 0.0;
-            while s <= last * 1.0001 {
-                let (x, _) = to_px(s, 0.0);
-                vline(&mut img, x as u32, bottom, bottom + 4, Rgb([0, 0, 0]));
-                let label = fmt_value(s, xt);
-                text(
-                    &mut img,
-                    (x as u32).saturating_sub(text_width(&label) / 2),
-                    bottom + 8,
-                    &label,
-                    Rgb([60, 60, 60]),
-                );
-                s += xt;
-            }
-            // Axes.
-            hline(&mut img, left, right, bottom, Rgb([0, 0, 0]));
-            vline(&mut img, left, top, bottom, Rgb([0, 0, 0]));
-            text(
-                &mut img,
-                left + 6,
-                top.saturating_sub(14).max(2),
-                title,
-                Rgb([0, 0, 0]),
-            );
-            if !counts {
-                text(
-                    &mut img,
-                    right - text_width("YEAR"),
-                    bottom + 22,
-                    "YEAR",
-                    Rgb([0, 0, 0]),
-                );
-            }
-            // Lines.
-            for sp in 0..n {
-                let c = palette(sp);
-                for row in 1..self.len() {
-                    let a = to_px(self.steps[row - 1] as f32, value(row - 1, sp));
-                    let b = to_px(self.steps[row] as f32, value(row, sp));
-                    line(&mut img, a, b, c);
-                }
-            }
-            // Legend.
-            if counts {
-                let mut y = top + 6;
-                for (sp, name) in self.species.iter().enumerate() {
-                    let label = name.to_uppercase();
-                    let x = right - 30 - text_width(&label);
-                    for dy in 0..8 {
-                        hline(&mut img, x, x + 16, y + dy, palette(sp));
-                    }
-                    text(&mut img, x + 22, y - 1, &label, Rgb([0, 0, 0]));
-                    y += 16;
-                }
-            }
+            self.draw_panel(&mut img, &panel, title);
         }
         img
+    }
+
+    /// The value a panel plots: plant count or mean radius.
+    fn value(&self, counts: bool, row: usize, s: usize) -> f32 {
+        if counts {
+            self.count(row, s) as f32
+        } else {
+            self.radius(row, s)
+        }
+    }
+
+    /// One panel: grid, ticks, axes, title, a line per species and, for
+    /// counts, the legend.
+    fn draw_panel(&self, img: &mut RgbImage, p: &Panel, title: &str) {
+        let n = self.species.len();
+        let vmax = (0..self.len())
+            .flat_map(|r| (0..n).map(move |s| (r, s)))
+            .map(|(r, s)| self.value(p.counts, r, s))
+            .fold(0.0f32, f32::max);
+        let axis = YAxis::new(p.counts, vmax);
+        self.draw_ticks(img, p, &axis);
+        // Axes.
+        hline(img, p.left, p.right, p.bottom, Rgb([0, 0, 0]));
+        vline(img, p.left, p.top, p.bottom, Rgb([0, 0, 0]));
+        text(
+            img,
+            p.left + 6,
+            p.top.saturating_sub(14).max(2),
+            title,
+            Rgb([0, 0, 0]),
+        );
+        if !p.counts {
+            text(
+                img,
+                p.right - text_width("YEAR"),
+                p.bottom + 22,
+                "YEAR",
+                Rgb([0, 0, 0]),
+            );
+        }
+        // Lines.
+        for sp in 0..n {
+            let c = palette(sp);
+            for row in 1..self.len() {
+                let a = p.to_px(
+                    &axis,
+                    self.steps[row - 1] as f32,
+                    self.value(p.counts, row - 1, sp),
+                );
+                let b = p.to_px(&axis, self.steps[row] as f32, self.value(p.counts, row, sp));
+                line(img, a, b, c);
+            }
+        }
+        // Legend.
+        if p.counts {
+            let mut y = p.top + 6;
+            for (sp, name) in self.species.iter().enumerate() {
+                let label = name.to_uppercase();
+                let x = p.right - 30 - text_width(&label);
+                for dy in 0..8 {
+                    hline(img, x, x + 16, y + dy, palette(sp));
+                }
+                text(img, x + 22, y - 1, &label, Rgb([0, 0, 0]));
+                y += 16;
+            }
+        }
+    }
+
+    /// Grid lines with the y ticks' labels, and the year ticks below.
+    fn draw_ticks(&self, img: &mut RgbImage, p: &Panel, axis: &YAxis) {
+        for &t in &axis.ticks {
+            let y = p.bottom as f32
+                - (t - axis.min) / (axis.max - axis.min) * (p.bottom - p.top) as f32;
+            hline(img, p.left, p.right, y as u32, Rgb([225, 225, 225]));
+            let label = if p.counts {
+                fmt_value(10f32.powf(t), 10f32.powf(t).max(1.0))
+            } else {
+                fmt_value(t, axis.ticks.get(1).copied().unwrap_or(1.0))
+            };
+            text(
+                img,
+                p.left.saturating_sub(6 + text_width(&label)),
+                (y as u32).saturating_sub(5),
+                &label,
+                Rgb([60, 60, 60]),
+            );
+        }
+        let xt = nice_step(p.last / 6.0);
+        let mut s = 0.0;
+        while s <= p.last * 1.0001 {
+            let (x, _) = p.to_px(axis, s, 0.0);
+            vline(img, x as u32, p.bottom, p.bottom + 4, Rgb([0, 0, 0]));
+            let label = fmt_value(s, xt);
+            text(
+                img,
+                (x as u32).saturating_sub(text_width(&label) / 2),
+                p.bottom + 8,
+                &label,
+                Rgb([60, 60, 60]),
+            );
+            s += xt;
+        }
     }
 
     /// Writes the plot as PNG.
     pub fn write_plot(&self, path: &Path, width: u32, height: u32) -> Result<(), EcosystemError> {
         write_png(path, &self.plot(width, height))
+    }
+}
+
+/// Where a panel of the statistics plot is, in pixels, and what it shows.
+struct Panel {
+    top: u32,
+    bottom: u32,
+    left: u32,
+    right: u32,
+    /// The last year, at `right`.
+    last: f32,
+    /// Plant counts (log axis) rather than mean radii.
+    counts: bool,
+}
+
+impl Panel {
+    /// The pixel of `v` at year `step`.
+    fn to_px(&self, axis: &YAxis, step: f32, v: f32) -> (f32, f32) {
+        let x = self.left as f32 + step / self.last * (self.right - self.left) as f32;
+        let y = self.bottom as f32
+            - (axis.of(self.counts, v) - axis.min) / (axis.max - axis.min)
+                * (self.bottom - self.top) as f32;
+        (x, y.min(self.bottom as f32 + 4.0))
+    }
+}
+
+/// A panel's y axis: counts on a log axis (species differ by orders of
+/// magnitude), radii on a linear one.
+struct YAxis {
+    min: f32,
+    max: f32,
+    /// In axis units (decades for counts).
+    ticks: Vec<f32>,
+}
+
+impl YAxis {
+    fn new(counts: bool, vmax: f32) -> Self {
+        let (min, max, ticks) = if counts {
+            let top = vmax.max(1.0).log10().ceil().max(1.0);
+            (0.0, top, (0..=top as i32).map(|e| e as f32).collect())
+        } else {
+            let tick = nice_step(vmax.max(1e-6) / 4.0);
+            let top = (vmax / tick).ceil().max(1.0) * tick;
+            let k = (top / tick).round() as i32;
+            (0.0, top, (0..=k).map(|i| i as f32 * tick).collect())
+        };
+        YAxis { min, max, ticks }
+    }
+
+    /// A value in axis units.
+    fn of(&self, counts: bool, v: f32) -> f32 {
+        if counts {
+            if v >= 1.0 { v.log10() } else { -0.15 }
+        } else {
+            v
+        }
     }
 }
 

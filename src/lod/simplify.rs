@@ -148,51 +148,7 @@ pub struct Simplifier {
 
 impl Simplifier {
     pub fn new(mesh: &Mesh) -> Simplifier {
-        // -- Weld positions within a tolerance ----------------------------
-        // Seams are rarely bit-identical (cos(2 pi) is not 1 in floats):
-        // points closer than 1e-6 of the bounding diagonal are one vertex,
-        // found through a hash of grid cells.
-        let eps = mesh
-            .bounds()
-            .map_or(0.0, |(lo, hi)| (hi - lo).length() * 1e-6)
-            .max(f32::MIN_POSITIVE);
-        // Cells twice the tolerance: a point's neighbours within `eps` lie
-        // in at most 2 cells per axis, so at most 8 lookups.
-        let inv = 0.5 / eps;
-        let cell = |x: f32| (x * inv).floor() as i64;
-        let mut map: HashMap<[i64; 3], Vec<u32>, FastHash> =
-            HashMap::with_capacity_and_hasher(mesh.positions.len(), FastHash);
-        let mut remap = Vec::with_capacity(mesh.positions.len());
-        let mut pos: Vec<Vec3> = Vec::new();
-        let mut rep = Vec::new();
-        for (i, p) in mesh.positions.iter().enumerate() {
-            let lo = (*p - eps).to_array().map(cell);
-            let hi = (*p + eps).to_array().map(cell);
-            let mut found = None;
-            'search: for z in lo[2]..=hi[2] {
-                for y in lo[1]..=hi[1] {
-                    for x in lo[0]..=hi[0] {
-                        let Some(ids) = map.get(&[x, y, z]) else {
-                            continue;
-                        };
-                        for &id in ids {
-                            if pos[id as usize].distance_squared(*p) <= eps * eps {
-                                found = Some(id);
-                                break 'search;
-                            }
-                        }
-                    }
-                }
-            }
-            let id = found.unwrap_or_else(|| {
-                pos.push(*p);
-                rep.push(i as u32);
-                let id = (pos.len() - 1) as u32;
-                map.entry(p.to_array().map(cell)).or_default().push(id);
-                id
-            });
-            remap.push(id);
-        }
+        let (pos, remap, rep) = weld(mesh);
         let mut faces = Vec::with_capacity(mesh.triangles.len());
         let mut slots = Vec::with_capacity(mesh.triangles.len());
         for (t, tri) in mesh.triangles.iter().enumerate() {
@@ -203,63 +159,8 @@ impl Simplifier {
             }
         }
         let n = pos.len();
-        let mut quadrics = vec![Quadric::default(); n];
-        let mut vfaces = vec![Vec::new(); n];
-        // -- Face quadrics ------------------------------------------------
-        for (fi, f) in faces.iter().enumerate() {
-            let [a, b, c] = f.map(|i| pos[i as usize].as_dvec3());
-            let cr = (b - a).cross(c - a);
-            let len = cr.length();
-            if len > 0.0 {
-                let nrm = cr / len;
-                let q = Quadric::plane(nrm, -nrm.dot(a), 0.5 * len);
-                for &i in f {
-                    quadrics[i as usize].add(&q);
-                }
-            }
-            for &i in f {
-                vfaces[i as usize].push(fi as u32);
-            }
-        }
-        // -- Edges and their penalty planes --------------------------------
-        let mut edges: Vec<(u32, u32, u32)> = Vec::with_capacity(faces.len() * 3);
-        for (fi, f) in faces.iter().enumerate() {
-            for k in 0..3 {
-                let (a, b) = (f[k], f[(k + 1) % 3]);
-                edges.push((a.min(b), a.max(b), fi as u32));
-            }
-        }
-        edges.sort_unstable();
-        let mut unique = Vec::with_capacity(edges.len() / 2 + 1);
-        let mut i = 0;
-        while i < edges.len() {
-            let (a, b, f0) = edges[i];
-            let mut j = i + 1;
-            let mut mixed = false;
-            while j < edges.len() && edges[j].0 == a && edges[j].1 == b {
-                mixed |= slots[edges[j].2 as usize] != slots[f0 as usize];
-                j += 1;
-            }
-            let count = j - i;
-            if count != 2 || mixed {
-                let (pa, pb) = (pos[a as usize].as_dvec3(), pos[b as usize].as_dvec3());
-                let e = pb - pa;
-                for &(_, _, f) in &edges[i..j] {
-                    let [x, y, z] = faces[f as usize].map(|v| pos[v as usize].as_dvec3());
-                    let fnorm = (y - x).cross(z - x);
-                    let m = e.cross(fnorm);
-                    let ml = m.length();
-                    if ml > 0.0 {
-                        let m = m / ml;
-                        let q = Quadric::plane(m, -m.dot(pa), BOUNDARY_WEIGHT * e.length_squared());
-                        quadrics[a as usize].add(&q);
-                        quadrics[b as usize].add(&q);
-                    }
-                }
-            }
-            unique.push((a, b));
-            i = j;
-        }
+        let (mut quadrics, vfaces) = face_quadrics(&pos, &faces);
+        let unique = edges_with_penalties(&pos, &faces, &slots, &mut quadrics);
         let uvs = if mesh.has_uvs() {
             rep.iter().map(|&r| mesh.uvs[r as usize]).collect()
         } else {
@@ -514,4 +415,130 @@ pub(crate) fn finite_error(err: f32, mesh: &Mesh) -> f32 {
     } else {
         mesh.bounds().map_or(0.0, |(lo, hi)| (hi - lo).length())
     }
+}
+
+/// Welds positions within a tolerance: the welded positions, the welded
+/// vertex of each input vertex, and the first input vertex of each welded
+/// one.
+///
+/// Seams are rarely bit-identical (cos(2 pi) is not 1 in floats): points
+/// closer than 1e-6 of the bounding diagonal are one vertex, found through
+/// a hash of grid cells.
+fn weld(mesh: &Mesh) -> (Vec<Vec3>, Vec<u32>, Vec<u32>) {
+    let eps = mesh
+        .bounds()
+        .map_or(0.0, |(lo, hi)| (hi - lo).length() * 1e-6)
+        .max(f32::MIN_POSITIVE);
+    // Cells twice the tolerance: a point's neighbours within `eps` lie
+    // in at most 2 cells per axis, so at most 8 lookups.
+    let inv = 0.5 / eps;
+    let cell = |x: f32| (x * inv).floor() as i64;
+    let mut map: HashMap<[i64; 3], Vec<u32>, FastHash> =
+        HashMap::with_capacity_and_hasher(mesh.positions.len(), FastHash);
+    let mut remap = Vec::with_capacity(mesh.positions.len());
+    let mut pos: Vec<Vec3> = Vec::new();
+    let mut rep = Vec::new();
+    for (i, p) in mesh.positions.iter().enumerate() {
+        let lo = (*p - eps).to_array().map(cell);
+        let hi = (*p + eps).to_array().map(cell);
+        let mut found = None;
+        'search: for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let Some(ids) = map.get(&[x, y, z]) else {
+                        continue;
+                    };
+                    for &id in ids {
+                        if pos[id as usize].distance_squared(*p) <= eps * eps {
+                            found = Some(id);
+                            break 'search;
+                        }
+                    }
+                }
+            }
+        }
+        let id = found.unwrap_or_else(|| {
+            pos.push(*p);
+            rep.push(i as u32);
+            let id = (pos.len() - 1) as u32;
+            map.entry(p.to_array().map(cell)).or_default().push(id);
+            id
+        });
+        remap.push(id);
+    }
+    (pos, remap, rep)
+}
+
+/// Each vertex's quadric of its faces' planes (weighted by area) and the
+/// faces around it.
+fn face_quadrics(pos: &[Vec3], faces: &[[u32; 3]]) -> (Vec<Quadric>, Vec<Vec<u32>>) {
+    let n = pos.len();
+    let mut quadrics = vec![Quadric::default(); n];
+    let mut vfaces = vec![Vec::new(); n];
+    for (fi, f) in faces.iter().enumerate() {
+        let [a, b, c] = f.map(|i| pos[i as usize].as_dvec3());
+        let cr = (b - a).cross(c - a);
+        let len = cr.length();
+        if len > 0.0 {
+            let nrm = cr / len;
+            let q = Quadric::plane(nrm, -nrm.dot(a), 0.5 * len);
+            for &i in f {
+                quadrics[i as usize].add(&q);
+            }
+        }
+        for &i in f {
+            vfaces[i as usize].push(fi as u32);
+        }
+    }
+    (quadrics, vfaces)
+}
+
+/// The unique edges, sorted; boundary edges (one face) and edges between
+/// material slots add a penalty plane through the edge, perpendicular to
+/// each face, to both ends' quadrics.
+fn edges_with_penalties(
+    pos: &[Vec3],
+    faces: &[[u32; 3]],
+    slots: &[u16],
+    quadrics: &mut [Quadric],
+) -> Vec<(u32, u32)> {
+    let mut edges: Vec<(u32, u32, u32)> = Vec::with_capacity(faces.len() * 3);
+    for (fi, f) in faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            edges.push((a.min(b), a.max(b), fi as u32));
+        }
+    }
+    edges.sort_unstable();
+    let mut unique = Vec::with_capacity(edges.len() / 2 + 1);
+    let mut i = 0;
+    while i < edges.len() {
+        let (a, b, f0) = edges[i];
+        let mut j = i + 1;
+        let mut mixed = false;
+        while j < edges.len() && edges[j].0 == a && edges[j].1 == b {
+            mixed |= slots[edges[j].2 as usize] != slots[f0 as usize];
+            j += 1;
+        }
+        let count = j - i;
+        if count != 2 || mixed {
+            let (pa, pb) = (pos[a as usize].as_dvec3(), pos[b as usize].as_dvec3());
+            let e = pb - pa;
+            for &(_, _, f) in &edges[i..j] {
+                let [x, y, z] = faces[f as usize].map(|v| pos[v as usize].as_dvec3());
+                let fnorm = (y - x).cross(z - x);
+                let m = e.cross(fnorm);
+                let ml = m.length();
+                if ml > 0.0 {
+                    let m = m / ml;
+                    let q = Quadric::plane(m, -m.dot(pa), BOUNDARY_WEIGHT * e.length_squared());
+                    quadrics[a as usize].add(&q);
+                    quadrics[b as usize].add(&q);
+                }
+            }
+        }
+        unique.push((a, b));
+        i = j;
+    }
+    unique
 }

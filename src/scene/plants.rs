@@ -162,47 +162,13 @@ pub fn add_ecosystem(
     let grown: Vec<Result<Prototype, SceneError>> = jobs
         .par_iter()
         .map(|&(si, v)| {
-            let desc = &f.species[si];
-            let sp = desc.get_ref();
-            let slots = species_slots[si].clone();
-            let levels = match (&sp.grammar, &sp.mesh) {
-                (Some(g), None) => {
-                    let path = scene.resolve(g);
-                    let lsys = LSystem::parse_file(&path)
-                        .map_err(|e| scene.error_at(desc.span(), e.to_string()))?;
-                    let s = mix64(seed ^ mix64(((si as u64) << 16) | v as u64));
-                    let string = lsys.derive(None, s).map_err(|e| {
-                        scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name))
-                    })?;
-                    lod_levels_for_plant(&lsys, &string, lod).map_err(|e| {
-                        scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name))
-                    })?
-                }
-                (None, Some(m)) => {
-                    let (mesh, _, _) = super::load_mesh(&scene.resolve(m)).map_err(|e| {
-                        scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name))
-                    })?;
-                    lod_levels_for_mesh(mesh, lod)
-                }
-                _ => {
-                    return Err(scene.error_at(
-                        desc.span(),
-                        format!(
-                            "species \"{}\": give exactly one of \"grammar\" or \"mesh\"",
-                            sp.name
-                        ),
-                    ));
-                }
+            let variant = Variant {
+                desc: &f.species[si],
+                species: si,
+                variant: v,
+                seed,
             };
-            let mut levels = levels;
-            if levels.first().is_none_or(|l| l.mesh.triangles.is_empty()) {
-                return Err(scene.error_at(
-                    desc.span(),
-                    format!("species \"{}\" grows no geometry", sp.name),
-                ));
-            }
-            normalise_height(&mut levels, sp.ecology.max_height);
-            Ok(Prototype::new(format!("{}:{v}", sp.name), levels, slots))
+            variant.grow(scene, species_slots[si].clone(), lod)
         })
         .collect();
     for g in grown {
@@ -211,30 +177,92 @@ pub fn add_ecosystem(
 
     // --- Plants ---
     if f.simulation.is_some() {
-        let result = eco.run(|_| {}).map_err(|e| {
-            let field = match &e {
-                crate::ecosystem::EcosystemError::Invalid { error, .. } => error.field.as_str(),
-                _ => "simulation",
-            };
-            scene.error_at_field(field, scene.table_span(field), e.to_string())
-        })?;
-        for w in &result.warnings {
-            report.warnings.push(w.to_string());
-        }
-        instances.reserve(result.plants.len());
-        let mut skipped = 0usize;
-        for p in &result.plants {
-            let proto = first_proto[p.species as usize] + p.variant as u32;
-            match Instance::new(&p.world_from_object(), proto) {
-                Ok(i) => instances.push(i),
-                Err(_) => skipped += 1,
+        place_plants(scene, &eco, &first_proto, instances, report)?;
+    }
+    Ok(())
+}
+
+/// One variant of a species to grow.
+struct Variant<'a> {
+    desc: &'a toml::Spanned<SpeciesDesc>,
+    /// Index of the species in the file.
+    species: usize,
+    variant: u16,
+    /// The ecosystem's geometry seed.
+    seed: u64,
+}
+
+impl Variant<'_> {
+    /// The variant's prototype: its grammar derived with its own seed (or
+    /// its mesh), levels of detail, scaled to the species' `max_height`.
+    fn grow(
+        &self,
+        scene: &LoadedScene,
+        slots: Vec<u32>,
+        lod: bool,
+    ) -> Result<Prototype, SceneError> {
+        let (desc, v) = (self.desc, self.variant);
+        let sp = desc.get_ref();
+        let at = |e: String| scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name));
+        let mut levels = match (&sp.grammar, &sp.mesh) {
+            (Some(g), None) => {
+                let path = scene.resolve(g);
+                let lsys = LSystem::parse_file(&path)
+                    .map_err(|e| scene.error_at(desc.span(), e.to_string()))?;
+                let s = mix64(self.seed ^ mix64(((self.species as u64) << 16) | v as u64));
+                let string = lsys.derive(None, s).map_err(|e| at(e.to_string()))?;
+                lod_levels_for_plant(&lsys, &string, lod).map_err(at)?
             }
-        }
-        if skipped > 0 {
-            report.warnings.push(format!(
-                "{skipped} plants with degenerate transforms were skipped"
+            (None, Some(m)) => {
+                let (mesh, _, _) =
+                    super::load_mesh(&scene.resolve(m)).map_err(|e| at(e.to_string()))?;
+                lod_levels_for_mesh(mesh, lod)
+            }
+            _ => return Err(at("give exactly one of \"grammar\" or \"mesh\"".into())),
+        };
+        if levels.first().is_none_or(|l| l.mesh.triangles.is_empty()) {
+            return Err(scene.error_at(
+                desc.span(),
+                format!("species \"{}\" grows no geometry", sp.name),
             ));
         }
+        normalise_height(&mut levels, sp.ecology.max_height);
+        Ok(Prototype::new(format!("{}:{v}", sp.name), levels, slots))
+    }
+}
+
+/// Runs the ecosystem's placement and adds an instance per plant
+/// (`first_proto[s]` is species s's first variant prototype).
+fn place_plants(
+    scene: &LoadedScene,
+    eco: &crate::ecosystem::Ecosystem,
+    first_proto: &[u32],
+    instances: &mut Vec<Instance>,
+    report: &mut BuildReport,
+) -> Result<(), SceneError> {
+    let result = eco.run(|_| {}).map_err(|e| {
+        let field = match &e {
+            crate::ecosystem::EcosystemError::Invalid { error, .. } => error.field.as_str(),
+            _ => "simulation",
+        };
+        scene.error_at_field(field, scene.table_span(field), e.to_string())
+    })?;
+    for w in &result.warnings {
+        report.warnings.push(w.to_string());
+    }
+    instances.reserve(result.plants.len());
+    let mut skipped = 0usize;
+    for p in &result.plants {
+        let proto = first_proto[p.species as usize] + p.variant as u32;
+        match Instance::new(&p.world_from_object(), proto) {
+            Ok(i) => instances.push(i),
+            Err(_) => skipped += 1,
+        }
+    }
+    if skipped > 0 {
+        report.warnings.push(format!(
+            "{skipped} plants with degenerate transforms were skipped"
+        ));
     }
     Ok(())
 }
