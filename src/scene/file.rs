@@ -8,6 +8,7 @@
 use crate::ecosystem::terrain::TerrainDesc;
 use crate::ecosystem::{SimulationDesc, SpeciesEcology};
 use crate::render::IntegratorKind;
+use crate::render::atmosphere::AtmosphereDesc;
 use crate::render::material::MaterialDesc;
 use crate::render::sky::SkyDesc;
 use serde::Deserialize;
@@ -27,6 +28,9 @@ pub struct SceneFile {
     pub sun: Option<Spanned<SunDesc>>,
     #[serde(default)]
     pub sky: Option<Spanned<SkyDesc>>,
+    /// The air: aerial perspective and fog.
+    #[serde(default)]
+    pub atmosphere: Option<Spanned<AtmosphereDesc>>,
     #[serde(default, rename = "material")]
     pub materials: Vec<Spanned<MaterialDesc>>,
     #[serde(default, rename = "mesh")]

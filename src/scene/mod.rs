@@ -484,6 +484,15 @@ pub fn build(
     };
     add_emissive_shapes(shapes, &materials, &mut lights, &mut emitters, &mut report);
 
+    // --- The air ---
+    let atmosphere = match &f.atmosphere {
+        Some(desc) => Some(
+            desc.get_ref()
+                .build(origin.y)
+                .map_err(|e| scene.error_at(desc.span(), format!("atmosphere: {e}")))?,
+        ),
+        None => None,
+    };
     lap(&mut report, "level of detail and BLAS");
     check_counts(&scene.path, blases.len(), instances.len())?;
     let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
@@ -508,6 +517,7 @@ pub fn build(
         camera,
         origin,
         ray_offset_scale: 1.0,
+        atmosphere,
     };
     world.finish_lights();
     Ok((world, report))
