@@ -20,6 +20,8 @@ struct Args {
 enum Command {
     /// Render a scene or ecosystem file to PNG (and EXR).
     Render(cli::render::RenderArgs),
+    /// Merge partial EXRs (tiles, regions, sample ranges) into the image.
+    Merge(cli::merge::MergeArgs),
     /// Compare two linear EXR renders: RMSE and maximum difference.
     Diff(cli::diff::DiffArgs),
     /// Build a scene and print its instance, triangle and memory counts.
@@ -53,6 +55,7 @@ fn main() {
         Command::Render(a) => cli::render::run(a),
         Command::Info(a) => cli::info::run(a),
         Command::Diff(a) => cli::diff::run(a),
+        Command::Merge(a) => cli::merge::run(a),
         Command::Derive(a) => cli::lsys::derive(a),
         Command::Grow(a) => cli::lsys::grow(a),
         Command::Simulate(a) => cli::simulate::run(a),

@@ -51,7 +51,14 @@ pub fn write_exr(path: &Path, layers: &ExrLayers) -> std::result::Result<(), Out
         Encoding::SMALL_LOSSLESS,
         channels,
     );
-    let image = Image::from_layer(layer);
+    write_image(path, &Image::from_layer(layer))
+}
+
+/// One flat-channel EXR image, as the writers here build it.
+pub type FlatImage = Image<Layer<AnyChannels<FlatSamples>>>;
+
+/// Writes an image atomically, naming the path in an error.
+pub fn write_image(path: &Path, image: &FlatImage) -> std::result::Result<(), OutputError> {
     let mut encode_error = None;
     write_atomic_with(path, |w| {
         image.write().to_buffered(w).map_err(|e| {
@@ -90,7 +97,8 @@ pub fn check_exr_file(path: &Path) -> std::result::Result<(), String> {
     check_header(&bytes).map_err(|e| format!("{}: {e}", path.display()))
 }
 
-fn check_header(bytes: &[u8]) -> std::result::Result<(), String> {
+/// Checks every layer's size in an EXR header against the file's length.
+pub fn check_header(bytes: &[u8]) -> std::result::Result<(), String> {
     let meta = exr::meta::MetaData::read_from_buffered(bytes, false).map_err(|e| e.to_string())?;
     for h in &meta.headers {
         check_pixels(h.layer_size.width(), h.layer_size.height(), bytes.len())?;

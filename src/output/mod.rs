@@ -9,8 +9,10 @@
 //! temporaries are known to [`temp`], which removes them on SIGINT and
 //! SIGTERM.
 
+pub mod checkpoint;
 pub mod draw;
 pub mod exr;
+pub mod partial;
 pub mod png;
 pub mod temp;
 

@@ -155,6 +155,72 @@ pub struct CameraDesc {
     /// Distance to the plane in focus; default: the look-at distance.
     #[serde(default)]
     pub focus_distance: Option<f32>,
+    /// An animation: the camera's pose per frame (see
+    /// [`super::camera_path`]).
+    #[serde(default)]
+    pub path: Option<Spanned<CameraPathDesc>>,
+}
+
+fn full_turn() -> f32 {
+    360.0
+}
+
+/// `[camera.path]`: keyframes the camera passes through (a Catmull-Rom
+/// spline in frame time), or a turntable orbit.
+///
+/// ```toml
+/// [camera.path]
+/// frames = 48              # frames 0..48
+/// type = "keyframes"       # or "turntable"
+/// [[camera.path.key]]
+/// frame = 0
+/// position = [0.0, 2.0, 8.0]
+/// look_at = [0.0, 1.0, 0.0]
+/// fov = 40.0               # optional, default [camera] fov
+/// [[camera.path.key]]
+/// frame = 47
+/// position = [6.0, 3.0, 4.0]
+/// look_at = [0.0, 1.0, 0.0]
+///
+/// # type = "turntable": [camera] position orbits `center` (default
+/// # [camera] look_at) about the vertical, `degrees` over `frames` frames
+/// # (default 360: frame `frames` would be frame 0 again).
+/// ```
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraPathDesc {
+    /// Frames in the animation, numbered 0..frames.
+    pub frames: u32,
+    #[serde(rename = "type", default)]
+    pub kind: CameraPathKind,
+    #[serde(default, rename = "key")]
+    pub keys: Vec<CameraKeyDesc>,
+    /// Turntable: the point orbited (default: `[camera] look_at`).
+    #[serde(default)]
+    pub center: Option<[f32; 3]>,
+    /// Turntable: degrees turned over `frames` frames.
+    #[serde(default = "full_turn")]
+    pub degrees: f32,
+}
+
+/// How a camera path moves.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraPathKind {
+    #[default]
+    Keyframes,
+    Turntable,
+}
+
+/// `[[camera.path.key]]`: the camera's pose at one frame.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraKeyDesc {
+    pub frame: u32,
+    pub position: [f32; 3],
+    pub look_at: [f32; 3],
+    #[serde(default)]
+    pub fov: Option<f32>,
 }
 
 fn white() -> [f32; 3] {

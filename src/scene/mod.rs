@@ -69,6 +69,7 @@
 //! intensity = [20.0, 20.0, 20.0]    # W/sr
 //! ```
 
+pub mod camera_path;
 pub mod file;
 pub mod plants;
 pub mod prototypes;
@@ -396,11 +397,56 @@ impl Overrides {
     }
 }
 
-/// Assembles the render world from a loaded scene.
+/// Assembles the render world from a loaded scene, with the file's camera.
 pub fn build(
     scene: &LoadedScene,
     overrides: &Overrides,
 ) -> Result<(World, BuildReport), SceneError> {
+    let mut prepared = prepare(scene, overrides)?;
+    let instances = std::mem::take(&mut prepared.instances);
+    let pose = CameraPose::of_file(scene.file.camera.get_ref());
+    assemble(scene, &prepared, instances, &pose)
+}
+
+/// What a build does not redo when only the camera moves: materials,
+/// prototypes (grown plants, loaded meshes and their detail chains) and
+/// instances placed in world space.
+pub struct Prepared {
+    materials: Vec<Material>,
+    by_name: HashMap<String, u32>,
+    protos: Vec<Prototype>,
+    /// World-space placements (each instance's BLAS field its prototype).
+    pub instances: Vec<Instance>,
+    policy: LodPolicy,
+    width: u32,
+    height: u32,
+    tlas: accel::TlasQuality,
+    report: BuildReport,
+}
+
+/// Where the camera is and what it sees: the part of `[camera]` an
+/// animation path moves.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraPose {
+    pub position: Vec3,
+    pub look_at: Vec3,
+    /// Vertical field of view, degrees.
+    pub fov: f32,
+}
+
+impl CameraPose {
+    pub fn of_file(c: &CameraDesc) -> CameraPose {
+        CameraPose {
+            position: Vec3::from(c.position),
+            look_at: Vec3::from(c.look_at),
+            fov: c.fov,
+        }
+    }
+}
+
+/// The camera-independent first half of [`build`]: grows, simulates and
+/// places the plants and loads the meshes, once for every frame.
+pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, SceneError> {
     let f = &scene.file;
     let mut report = BuildReport::default();
     let mut clock = std::time::Instant::now();
@@ -413,6 +459,7 @@ pub fn build(
         overrides.height.unwrap_or(f.render.get_ref().height),
     );
     validate_render(scene)?;
+    camera_path::validate(scene)?;
     if width as u64 * height as u64 > MAX_PIXELS {
         return Err(scene.error_at(
             f.render.span(),
@@ -536,10 +583,62 @@ pub fn build(
         plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
     }
 
+    let policy = LodPolicy {
+        enabled: lod_enabled,
+        pixel_error,
+    };
+    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
+    Ok(Prepared {
+        materials,
+        by_name,
+        protos,
+        instances,
+        policy,
+        width,
+        height,
+        tlas,
+        report,
+    })
+}
+
+/// The camera-dependent second half of [`build`]: the camera at `pose`,
+/// everything moved to its frame, level of detail, BLAS of the levels in
+/// use, analytic shapes, lights and the TLAS over `instances` (those of
+/// `prepared`, moved or cloned).
+pub fn assemble(
+    scene: &LoadedScene,
+    prepared: &Prepared,
+    mut instances: Vec<Instance>,
+    pose: &CameraPose,
+) -> Result<(World, BuildReport), SceneError> {
+    let f = &scene.file;
+    let mut report = prepared.report.clone();
+    let mut clock = std::time::Instant::now();
+    let mut lap = |report: &mut BuildReport, phase: &'static str| {
+        report.timings.push((phase, clock.elapsed().as_secs_f64()));
+        clock = std::time::Instant::now();
+    };
+    let (width, height) = (prepared.width, prepared.height);
+    let materials = prepared.materials.clone();
+    let by_name = &prepared.by_name;
+    let protos = &prepared.protos;
+    let lookup = |name: &toml::Spanned<String>| -> Result<u32, SceneError> {
+        by_name.get(name.get_ref()).copied().ok_or_else(|| {
+            let mut known: Vec<&str> = by_name.keys().map(|s| s.as_str()).collect();
+            known.sort();
+            scene.error_at(
+                name.span(),
+                format!(
+                    "unknown material \"{}\" (defined: {})",
+                    name.get_ref(),
+                    known.join(", ")
+                ),
+            )
+        })
+    };
     // --- Camera (level-of-detail selection needs it) ---
     let c = f.camera.get_ref();
-    let position = Vec3::from(c.position);
-    let look_at = Vec3::from(c.look_at);
+    let (position, look_at) = (pose.position, pose.look_at);
     let up = Vec3::from(c.up);
     if (look_at - position).length_squared() == 0.0
         || (look_at - position).cross(up).length_squared() == 0.0
@@ -549,7 +648,7 @@ pub fn build(
             "camera: \"look_at\" must differ from \"position\" and not lie along \"up\"",
         ));
     }
-    if !(c.fov > 0.0 && c.fov < 180.0) {
+    if !(pose.fov > 0.0 && pose.fov < 180.0) {
         return Err(scene.error_at(
             f.camera.span(),
             "camera: \"fov\" must be in (0, 180) degrees",
@@ -597,7 +696,7 @@ pub fn build(
         Vec3::ZERO,
         rel(look_at),
         up,
-        c.fov,
+        pose.fov,
         width,
         height,
         c.aperture.max(0.0),
@@ -605,12 +704,8 @@ pub fn build(
     );
 
     // --- Level of detail per instance; BLAS only for the levels in use ---
-    let policy = LodPolicy {
-        enabled: lod_enabled,
-        pixel_error,
-    };
     let (shading, blases, stats) =
-        plants::select_and_build(&protos, &mut instances, &camera, &policy);
+        plants::select_and_build(protos, &mut instances, &camera, &prepared.policy);
     report.lod = stats;
 
     // --- Analytic shapes ---
@@ -801,7 +896,7 @@ pub fn build(
 
     lap(&mut report, "level of detail and BLAS");
     check_counts(&scene.path, blases.len(), instances.len())?;
-    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
+    let tlas = prepared.tlas;
     let accel = accel::Scene::build_with(
         blases,
         instances,
