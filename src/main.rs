@@ -22,6 +22,8 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Merge partial EXRs (tiles, regions, sample ranges) into the image.
     Merge(cli::merge::MergeArgs),
+    /// Write and submit cluster jobs that render tiles and frames and merge them.
+    Farm(cli::farm::FarmArgs),
     /// Compare two linear EXR renders: RMSE and maximum difference.
     Diff(cli::diff::DiffArgs),
     /// Build a scene and print its instance, triangle and memory counts.
@@ -56,6 +58,7 @@ fn main() {
         Command::Info(a) => cli::info::run(a),
         Command::Diff(a) => cli::diff::run(a),
         Command::Merge(a) => cli::merge::run(a),
+        Command::Farm(a) => cli::farm::run(a),
         Command::Derive(a) => cli::lsys::derive(a),
         Command::Grow(a) => cli::lsys::grow(a),
         Command::Simulate(a) => cli::simulate::run(a),

@@ -33,7 +33,7 @@ import sys
 # the base.
 LAYERS = [
     ["cli"],
-    ["bench"],
+    ["bench", "farm"],
     ["scene"],
     ["ecosystem"],
     ["render"],
