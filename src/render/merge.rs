@@ -45,6 +45,12 @@ pub enum MergeError {
         other: PathBuf,
         theirs: String,
     },
+    #[error("{}: region {region} or samples {samples} lie outside the image or its spp, or its pixels do not fill them", path.display())]
+    Outside {
+        path: PathBuf,
+        region: Region,
+        samples: SampleRange,
+    },
     #[error("{} and {} overlap: both hold samples {samples} of pixels {region}", a.display(), b.display())]
     Overlap {
         a: PathBuf,
@@ -93,6 +99,33 @@ pub fn check(parts: &[NamedPart]) -> Result<(), MergeError> {
                     theirs: b,
                 });
             }
+        }
+    }
+    let (w, h) = (first.part.header.width, first.part.header.height);
+    let h_spp = first.part.header.spp;
+    for p in parts {
+        let r = p.region();
+        let filled = match &p.part.pixels {
+            Pixels::Finished(f) => {
+                [f.color.len(), f.albedo.len(), f.normal.len(), f.depth.len()] == [r.pixels(); 4]
+            }
+            Pixels::Sums { sums, depth } => {
+                sums.len() == r.pixels()
+                    && depth.len() == r.pixels() * usize::from(p.samples().start == 0)
+            }
+        };
+        let complete = p.samples() == SampleRange::all(h_spp);
+        if r.check_inside(w, h).is_err()
+            || p.samples().is_empty()
+            || p.samples().end > h_spp
+            || !filled
+            || complete != matches!(p.part.pixels, Pixels::Finished(_))
+        {
+            return Err(MergeError::Outside {
+                path: p.path.clone(),
+                region: r,
+                samples: p.samples(),
+            });
         }
     }
     check_overlaps(parts)?;
