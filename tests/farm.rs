@@ -229,7 +229,7 @@ fn merge_refuses_parts_that_do_not_belong_together() {
     let [a, b]: [Region; 2] = split(9, 7, 2).unwrap().try_into().unwrap();
     let all = SampleRange::all(4);
     let message = |parts: Vec<NamedPart>| -> String {
-        let e: MergeError = merge(parts).err().expect("merge must fail");
+        let e: MergeError = merge(parts).expect_err("merge must fail");
         e.to_string()
     };
     // Another scene file.

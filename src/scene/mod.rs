@@ -486,20 +486,7 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
         }
         materials.push(built);
     }
-    let lookup = |name: &toml::Spanned<String>| -> Result<u32, SceneError> {
-        by_name.get(name.get_ref()).copied().ok_or_else(|| {
-            let mut known: Vec<&str> = by_name.keys().map(|s| s.as_str()).collect();
-            known.sort();
-            scene.error_at(
-                name.span(),
-                format!(
-                    "unknown material \"{}\" (defined: {})",
-                    name.get_ref(),
-                    known.join(", ")
-                ),
-            )
-        })
-    };
+    let lookup = |name: &toml::Spanned<String>| material_index(scene, &by_name, name);
 
     // --- Prototypes and their placements ---
     let lod_desc = f.lod.as_ref().map(|l| l.get_ref());
@@ -622,20 +609,7 @@ pub fn assemble(
     let materials = prepared.materials.clone();
     let by_name = &prepared.by_name;
     let protos = &prepared.protos;
-    let lookup = |name: &toml::Spanned<String>| -> Result<u32, SceneError> {
-        by_name.get(name.get_ref()).copied().ok_or_else(|| {
-            let mut known: Vec<&str> = by_name.keys().map(|s| s.as_str()).collect();
-            known.sort();
-            scene.error_at(
-                name.span(),
-                format!(
-                    "unknown material \"{}\" (defined: {})",
-                    name.get_ref(),
-                    known.join(", ")
-                ),
-            )
-        })
-    };
+    let lookup = |name: &toml::Spanned<String>| material_index(scene, by_name, name);
     // --- Camera (level-of-detail selection needs it) ---
     let c = f.camera.get_ref();
     let (position, look_at) = (pose.position, pose.look_at);
@@ -921,6 +895,26 @@ pub fn assemble(
     };
     world.finish_lights();
     Ok((world, report))
+}
+
+/// The index of the material `name` names, or an error listing the names.
+fn material_index(
+    scene: &LoadedScene,
+    by_name: &HashMap<String, u32>,
+    name: &toml::Spanned<String>,
+) -> Result<u32, SceneError> {
+    by_name.get(name.get_ref()).copied().ok_or_else(|| {
+        let mut known: Vec<&str> = by_name.keys().map(|s| s.as_str()).collect();
+        known.sort();
+        scene.error_at(
+            name.span(),
+            format!(
+                "unknown material \"{}\" (defined: {})",
+                name.get_ref(),
+                known.join(", ")
+            ),
+        )
+    })
 }
 
 fn validate_render(scene: &LoadedScene) -> Result<(), SceneError> {
