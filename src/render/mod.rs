@@ -3,6 +3,7 @@
 //! [`render_world`] matches the integrator once and runs the
 //! monomorphised tile loop of [`film::render`].
 
+pub mod atmosphere;
 pub mod camera;
 pub mod film;
 pub mod filter;
@@ -14,9 +15,9 @@ pub mod microfacet;
 pub mod path;
 pub mod region;
 pub mod sampler;
-pub mod sampling;
 pub mod sky;
 pub mod spawn;
+pub mod warp;
 pub mod whitted;
 pub mod world;
 

@@ -3,12 +3,13 @@
 //! materials, the lights and the camera. Built by `scene::build` and
 //! read-only while rendering.
 
+use super::atmosphere::Atmosphere;
 use super::camera::Camera;
 use super::light::Light;
 use super::material::Material;
-use super::sampling::Distribution1D;
 use super::sky::Sky;
 use super::spawn::{gamma, instanced_point};
+use super::warp::Distribution1D;
 use crate::accel::{self, Hit, Ray};
 use crate::geometry::{Analytic, Mesh};
 use glam::{DVec3, Vec2, Vec3};
@@ -50,7 +51,7 @@ pub struct Surface {
 
 /// Everything the integrators read.
 pub struct World {
-    pub accel: accel::Scene,
+    pub accel: accel::TwoLevelBvh,
     pub shading: Vec<ShadingMesh>,
     pub analytic_materials: Vec<u32>,
     pub materials: Vec<Material>,
@@ -72,6 +73,8 @@ pub struct World {
     /// Multiplies every hit point's error bound (1 in renders; the tests
     /// raise it to show that images do not depend on the offsets).
     pub ray_offset_scale: f32,
+    /// The air between surfaces (`[atmosphere]`), if any.
+    pub atmosphere: Option<Atmosphere>,
 }
 
 impl World {
@@ -111,7 +114,7 @@ impl World {
     }
 
     /// Closest hits of up to [`accel::PACKET`] rays at once (a pixel's
-    /// camera rays): [`accel::Scene::intersect_packet`].
+    /// camera rays): [`accel::TwoLevelBvh::intersect_packet`].
     #[inline]
     pub fn intersect_packet(&self, rays: &[Ray], hits: &mut [Hit]) {
         #[cfg(feature = "ray-log")]
@@ -318,7 +321,7 @@ mod tests {
         let blas = accel::Blas::build(&mesh.positions, &mesh.triangles);
         let inst = accel::Instance::new(&world_from, 0).unwrap();
         let world = World {
-            accel: accel::Scene::build(vec![blas], vec![inst], vec![]),
+            accel: accel::TwoLevelBvh::build(vec![blas], vec![inst], vec![]),
             shading: vec![ShadingMesh {
                 mesh,
                 slot_materials: vec![0],
@@ -334,6 +337,7 @@ mod tests {
             camera: Camera::new(Vec3::Z, Vec3::ZERO, Vec3::Y, 45.0, 4, 4, 0.0, 1.0),
             origin: DVec3::ZERO,
             ray_offset_scale: 1.0,
+            atmosphere: None,
         };
         let (b1, b2) = (0.25f32, 0.5f32);
         let target = world_from.transform_point3(Vec3::X * b1 + Vec3::Y * b2);

@@ -82,7 +82,7 @@ use crate::geometry::{self, Analytic, Mesh};
 use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::Material;
-use crate::render::sampling::Distribution1D;
+use crate::render::warp::Distribution1D;
 use crate::render::world::World;
 use glam::{Affine3A, Vec3};
 use std::collections::HashMap;
@@ -868,10 +868,18 @@ pub fn assemble(
         lights.push(light);
     }
 
+    let atmosphere = match &f.atmosphere {
+        Some(desc) => Some(
+            desc.get_ref()
+                .build(origin.y)
+                .map_err(|e| scene.error_at(desc.span(), format!("atmosphere: {e}")))?,
+        ),
+        None => None,
+    };
     lap(&mut report, "level of detail and BLAS");
     check_counts(&scene.path, blases.len(), instances.len())?;
     let tlas = prepared.tlas;
-    let accel = accel::Scene::build_with(
+    let accel = accel::TwoLevelBvh::build_with(
         blases,
         instances,
         analytic,
@@ -892,6 +900,7 @@ pub fn assemble(
         camera,
         origin,
         ray_offset_scale: 1.0,
+        atmosphere,
     };
     world.finish_lights();
     Ok((world, report))
