@@ -282,7 +282,7 @@ fn mixture_phase_density_matches_its_sampling() {
 fn render(text: &str) -> Film {
     let dir = temp_dir();
     let scene = sylva::scene::parse(&dir.join("scene.toml"), text.to_string()).unwrap();
-    let r = scene.file.render.get_ref();
+    let r = scene.render().unwrap().get_ref();
     let settings = FilmSettings {
         width: r.width,
         height: r.height,

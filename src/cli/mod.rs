@@ -2,8 +2,10 @@
 
 pub mod bench;
 pub mod diff;
+pub mod farm;
 pub mod info;
 pub mod lsys;
+pub mod merge;
 pub mod render;
 pub mod simulate;
 pub mod trace;

@@ -69,6 +69,7 @@
 //! intensity = [20.0, 20.0, 20.0]    # W/sr
 //! ```
 
+pub mod camera_path;
 pub mod file;
 pub mod params;
 pub mod plants;
@@ -409,19 +410,70 @@ impl Overrides {
     }
 }
 
-/// Assembles the render world from a loaded scene.
+/// Assembles the render world from a loaded scene, with the file's camera.
 pub fn build(
     scene: &LoadedScene,
     overrides: &Overrides,
 ) -> Result<(World, BuildReport), SceneError> {
-    let f = &scene.file;
-    let mut report = BuildReport::default();
+    let mut prepared = prepare(scene, overrides)?;
+    let instances = std::mem::take(&mut prepared.instances);
+    let pose = CameraPose::of_file(scene.camera()?.get_ref());
+    assemble(scene, &prepared, instances, &pose)
+}
+
+/// What a build does not redo when only the camera moves: materials,
+/// prototypes (grown plants, loaded meshes and their detail chains) and
+/// instances placed in world space.
+pub struct Prepared {
+    materials: Vec<Material>,
+    by_name: HashMap<String, u32>,
+    protos: Vec<Prototype>,
+    /// World-space placements (each instance's BLAS field its prototype).
+    pub instances: Vec<Instance>,
+    policy: LodPolicy,
+    width: u32,
+    height: u32,
+    tlas: accel::TlasQuality,
+    report: BuildReport,
+}
+
+/// Where the camera is and what it sees: the part of `[camera]` an
+/// animation path moves.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraPose {
+    pub position: Vec3,
+    pub look_at: Vec3,
+    /// Vertical field of view, degrees.
+    pub fov: f32,
+}
+
+impl CameraPose {
+    pub fn of_file(c: &CameraDesc) -> CameraPose {
+        CameraPose {
+            position: Vec3::from(c.position),
+            look_at: Vec3::from(c.look_at),
+            fov: c.fov,
+        }
+    }
+}
+
+/// A phase timer for the build report.
+fn lap_timer() -> impl FnMut(&mut BuildReport, &'static str) {
     let mut clock = std::time::Instant::now();
-    let mut lap = |report: &mut BuildReport, phase: &'static str| {
+    move |report: &mut BuildReport, phase: &'static str| {
         report.timings.push((phase, clock.elapsed().as_secs_f64()));
         clock = std::time::Instant::now();
-    };
+    }
+}
+
+/// The camera-independent first half of [`build`]: grows, simulates and
+/// places the plants and loads the meshes, once for every frame.
+pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, SceneError> {
+    let f = &scene.file;
+    let mut report = BuildReport::default();
+    let mut lap = lap_timer();
     let (width, height) = image_size(scene, overrides)?;
+    camera_path::validate(scene)?;
     let (materials, by_name) = build_materials(scene)?;
     let lookup = |name: &toml::Spanned<String>| lookup_material(scene, &by_name, name);
 
@@ -458,9 +510,39 @@ pub fn build(
     for set in &f.instance_sets {
         plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
     }
+    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
+    Ok(Prepared {
+        materials,
+        by_name,
+        protos,
+        instances,
+        policy,
+        width,
+        height,
+        tlas,
+        report,
+    })
+}
+
+/// The camera-dependent second half of [`build`]: the camera at `pose`,
+/// everything moved to its frame, level of detail, BLAS of the levels in
+/// use, analytic shapes, lights and the TLAS over `instances` (those of
+/// `prepared`, moved or cloned).
+pub fn assemble(
+    scene: &LoadedScene,
+    prepared: &Prepared,
+    mut instances: Vec<Instance>,
+    pose: &CameraPose,
+) -> Result<(World, BuildReport), SceneError> {
+    let f = &scene.file;
+    let mut report = prepared.report.clone();
+    let mut lap = lap_timer();
+    let materials = prepared.materials.clone();
+    let by_name = &prepared.by_name;
+    let lookup = |name: &toml::Spanned<String>| lookup_material(scene, by_name, name);
 
     // --- Camera (level-of-detail selection needs it) ---
-    let (camera, origin) = build_camera(scene, width, height)?;
+    let (camera, origin) = build_camera(scene, prepared.width, prepared.height, pose)?;
     // Everything is stored relative to the camera from here on (see
     // `build_camera`).
     for inst in &mut instances {
@@ -469,7 +551,7 @@ pub fn build(
 
     // --- Level of detail per instance; BLAS only for the levels in use ---
     let (shading, blases, stats) =
-        plants::select_and_build(&protos, &mut instances, &camera, &policy);
+        plants::select_and_build(&prepared.protos, &mut instances, &camera, &prepared.policy);
     report.lod = stats;
 
     let (analytic, analytic_materials) = analytic_shapes(scene, origin, &lookup)?;
@@ -495,12 +577,11 @@ pub fn build(
     };
     lap(&mut report, "level of detail and BLAS");
     check_counts(&scene.path, blases.len(), instances.len())?;
-    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
     let accel = accel::TwoLevelBvh::build_with(
         blases,
         instances,
         analytic,
-        accel::TlasOptions::with_quality(tlas),
+        accel::TlasOptions::with_quality(prepared.tlas),
     );
     lap(&mut report, "TLAS");
     let mut world = World {
@@ -680,11 +761,11 @@ fn build_camera(
     scene: &LoadedScene,
     width: u32,
     height: u32,
+    pose: &CameraPose,
 ) -> Result<(Camera, glam::DVec3), SceneError> {
     let camera = scene.camera()?;
     let c = camera.get_ref();
-    let position = Vec3::from(c.position);
-    let look_at = Vec3::from(c.look_at);
+    let (position, look_at) = (pose.position, pose.look_at);
     let up = Vec3::from(c.up);
     let at = |message: String| scene.error_at(camera.span(), message);
     if (look_at - position).length_squared() == 0.0
@@ -694,7 +775,7 @@ fn build_camera(
             "camera: \"look_at\" must differ from \"position\" and not lie along \"up\"".into(),
         ));
     }
-    if !(c.fov > 0.0 && c.fov < 180.0) {
+    if !(pose.fov > 0.0 && pose.fov < 180.0) {
         return Err(at("camera: \"fov\" must be in (0, 180) degrees".into()));
     }
     if !(position.is_finite() && look_at.is_finite() && up.is_finite()) {
@@ -727,7 +808,7 @@ fn build_camera(
         Vec3::ZERO,
         (look_at.as_dvec3() - origin).as_vec3(),
         up,
-        c.fov,
+        pose.fov,
         width,
         height,
         c.aperture.max(0.0),
