@@ -47,14 +47,14 @@ fn materials(c: &mut Criterion) {
             "conductor gold a=0.2",
             desc("conductor", |d| {
                 d.metal = Some("gold".into());
-                d.roughness = Some(0.2);
+                d.roughness = Some(0.2.into());
             }),
         ),
         (
             "conductor schlick a=0.2",
             desc("conductor", |d| {
-                d.color = Some([0.9, 0.6, 0.3]);
-                d.roughness = Some(0.2);
+                d.color = Some([0.9, 0.6, 0.3].into());
+                d.roughness = Some(0.2.into());
             }),
         ),
         ("dielectric", desc("dielectric", |_| {})),

@@ -89,8 +89,8 @@ fn leaf() -> Material {
     MaterialDesc {
         name: "needles".into(),
         kind: "leaf".into(),
-        color: Some([0.07, 0.16, 0.06]),
-        transmittance: Some([0.05, 0.12, 0.03]),
+        color: Some([0.07, 0.16, 0.06].into()),
+        transmittance: Some([0.05, 0.12, 0.03].into()),
         ..Default::default()
     }
     .build()
@@ -142,6 +142,7 @@ fn forest_world(instances: usize, width: u32, height: u32) -> World {
         camera: sylva::bench::camera_at(SIDE, eye::bench_eye(), width, height),
         origin: glam::DVec3::ZERO,
         ray_offset_scale: 1.0,
+        textures: Default::default(),
     };
     w.finish_lights();
     w

@@ -899,21 +899,21 @@ fn desc_errors_name_material_and_field() {
     assert!(c.build().unwrap_err().to_string().contains("unobtainium"));
     c.metal = Some("Aluminum".into());
     assert!(c.build().is_ok());
-    c.color = Some([0.9, 0.9, 0.9]);
+    c.color = Some([0.9, 0.9, 0.9].into());
     assert_eq!(c.build().unwrap_err().field(), "color");
     let mut c = desc("conductor");
     c.eta = Some([0.2, 0.9, 1.1]);
     assert_eq!(c.build().unwrap_err().field(), "k");
     c.k = Some([3.9, 2.4, 2.1]);
-    c.roughness = Some(1.5);
+    c.roughness = Some(1.5.into());
     assert_eq!(c.build().unwrap_err().field(), "roughness");
-    c.roughness = Some(0.3);
+    c.roughness = Some(0.3.into());
     assert!(matches!(c.build().unwrap(), Material::Conductor(_)));
 
     let mut p = desc("phong");
-    p.kd = Some([0.5, f32::NAN, 0.5]);
+    p.kd = Some([0.5, f32::NAN, 0.5].into());
     assert_eq!(p.build().unwrap_err().field(), "kd");
-    p.kd = Some([0.5, 0.5, 0.5]);
+    p.kd = Some([0.5, 0.5, 0.5].into());
     p.exponent = Some(-1.0);
     assert_eq!(p.build().unwrap_err().field(), "exponent");
 
@@ -926,21 +926,21 @@ fn desc_errors_name_material_and_field() {
 fn leaf_energy_is_enforced_at_build() {
     let mut l = desc("leaf");
     l.name = "oak".into();
-    l.color = Some([0.6, 0.3, 0.1]);
-    l.transmittance = Some([0.5, 0.3, 0.1]);
+    l.color = Some([0.6, 0.3, 0.1].into());
+    l.transmittance = Some([0.5, 0.3, 0.1].into());
     let e = l.build().unwrap_err();
     assert_eq!(e.field(), "transmittance");
     assert!(
         e.to_string()
             .starts_with("material \"oak\": field \"transmittance\"")
     );
-    l.transmittance = Some([0.4, 0.3, 0.1]);
+    l.transmittance = Some([0.4, 0.3, 0.1].into());
     assert!(l.build().is_ok());
-    l.back_color = Some([0.7, 0.1, 0.1]);
+    l.back_color = Some([0.7, 0.1, 0.1].into());
     assert_eq!(l.build().unwrap_err().field(), "back_color");
-    l.back_transmittance = Some([0.3, 0.1, 0.1]);
+    l.back_transmittance = Some([0.3, 0.1, 0.1].into());
     assert!(l.build().is_ok());
-    l.back_transmittance = Some([0.31, 0.1, 0.1]);
+    l.back_transmittance = Some([0.31, 0.1, 0.1].into());
     assert_eq!(l.build().unwrap_err().field(), "back_transmittance");
 }
 

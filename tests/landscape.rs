@@ -233,6 +233,7 @@ fn world_of(mesh: Mesh, instances: Vec<accel::Instance>, ground: Analytic) -> Wo
         camera: Camera::new(Vec3::ZERO, Vec3::Z, Vec3::Y, 45.0, 4, 4, 0.0, 1.0),
         origin: DVec3::ZERO,
         ray_offset_scale: 1.0,
+        textures: Default::default(),
     };
     w.finish_lights();
     w

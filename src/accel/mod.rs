@@ -50,8 +50,8 @@ pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
 pub use traverse::TraversalCounts;
 pub use two_level::{
-    MAX_BLAS, MAX_INSTANCES, MemoryReport, PACKET, SAH_MIN_INSTANCES, TLAS_LEAF_INSTANCES,
-    TlasOptions, TlasQuality, TwoLevelBvh, local_ray, world_box,
+    FilterFn, HitFilter, MAX_BLAS, MAX_INSTANCES, MemoryReport, Opaque, PACKET, SAH_MIN_INSTANCES,
+    TLAS_LEAF_INSTANCES, TlasOptions, TlasQuality, TwoLevelBvh, local_ray, world_box,
 };
 
 /// A closest-hit record, lean: shading is computed once, after traversal.

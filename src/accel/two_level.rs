@@ -52,6 +52,19 @@ impl TwoLevelBvh {
             *h = self.intersect(r);
         }
     }
+
+    /// One ray at a time (see the x86-64 version).
+    pub fn intersect_packet_filtered<F: HitFilter>(
+        &self,
+        rays: &[Ray],
+        hits: &mut [Hit],
+        filter: &F,
+    ) {
+        assert!(rays.len() == hits.len() && rays.len() <= PACKET);
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = self.intersect_filtered(r, filter);
+        }
+    }
 }
 
 /// Instances per TLAS leaf at most. obvhs's PLOC pairs instances first,
@@ -240,6 +253,41 @@ pub struct TwoLevelBvh {
     bounds: Aabb,
     skipped: usize,
     avx2: bool,
+    /// Per BLAS: whether its triangles' hits go through a [`HitFilter`]
+    /// (alpha cut-outs); empty when none does.
+    cutout: Vec<bool>,
+}
+
+/// Decides whether a triangle hit counts: the alpha cut-out test, called
+/// only for the triangles of BLAS marked by [`TwoLevelBvh::set_cutout`].
+/// Chosen at compile time: [`Opaque`] compiles to the plain leaf test.
+pub trait HitFilter {
+    const ACTIVE: bool;
+    /// Whether the hit of triangle `prim` of BLAS `blas` at barycentrics
+    /// `(u, v)` counts. Must be a pure function of its arguments.
+    fn accept(&self, blas: u32, prim: u32, u: f32, v: f32) -> bool;
+}
+
+/// Every hit counts.
+pub struct Opaque;
+
+impl HitFilter for Opaque {
+    const ACTIVE: bool = false;
+    #[inline(always)]
+    fn accept(&self, _: u32, _: u32, _: f32, _: f32) -> bool {
+        true
+    }
+}
+
+/// A closure `(blas, prim, u, v) -> bool` as a [`HitFilter`].
+pub struct FilterFn<F>(pub F);
+
+impl<F: Fn(u32, u32, f32, f32) -> bool> HitFilter for FilterFn<F> {
+    const ACTIVE: bool = true;
+    #[inline(always)]
+    fn accept(&self, blas: u32, prim: u32, u: f32, v: f32) -> bool {
+        (self.0)(blas, prim, u, v)
+    }
 }
 
 impl TwoLevelBvh {
@@ -349,7 +397,77 @@ impl TwoLevelBvh {
             bounds,
             skipped,
             avx2: detect_avx2(),
+            cutout: Vec::new(),
         }
+    }
+
+    /// Marks BLAS `blas` as holding alpha-tested triangles: the
+    /// `*_filtered` queries ask their filter about its hits.
+    pub fn set_cutout(&mut self, blas: usize, on: bool) {
+        if self.cutout.len() < self.blas.len() {
+            self.cutout.resize(self.blas.len(), false);
+        }
+        if let Some(c) = self.cutout.get_mut(blas) {
+            *c = on;
+        }
+        if !self.cutout.iter().any(|&c| c) {
+            self.cutout.clear();
+        }
+    }
+
+    /// Whether any BLAS is marked by [`TwoLevelBvh::set_cutout`].
+    pub fn has_cutouts(&self) -> bool {
+        !self.cutout.is_empty()
+    }
+
+    /// Whether BLAS `blas` is marked by [`TwoLevelBvh::set_cutout`].
+    #[inline(always)]
+    pub fn is_cutout(&self, blas: usize) -> bool {
+        self.cutout.get(blas).copied().unwrap_or(false)
+    }
+
+    /// [`TwoLevelBvh::intersect`] where the hits of marked BLAS count only
+    /// when `filter` accepts them.
+    pub fn intersect_filtered<F: HitFilter>(&self, ray: &Ray, filter: &F) -> Hit {
+        let hit = self.intersect_analytic(ray);
+        if self.tlas.nodes.is_empty() {
+            return hit;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 and FMA were detected at build.
+            return unsafe { self.intersect_filtered_avx2(ray, hit, filter) };
+        }
+        self.intersect_with::<Scalar, F>(ray, hit, filter)
+    }
+
+    /// [`TwoLevelBvh::occluded`] where the hits of marked BLAS count only
+    /// when `filter` accepts them.
+    pub fn occluded_filtered<F: HitFilter>(&self, ray: &Ray, filter: &F) -> bool {
+        if self.occluded_analytic(ray) {
+            return true;
+        }
+        if self.tlas.nodes.is_empty() {
+            return false;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 and FMA were detected at build.
+            return unsafe { self.occluded_filtered_avx2(ray, filter) };
+        }
+        self.occluded_with::<Scalar, F>(ray, filter)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn intersect_filtered_avx2<F: HitFilter>(&self, ray: &Ray, hit: Hit, filter: &F) -> Hit {
+        self.intersect_with::<super::traverse::Avx2, F>(ray, hit, filter)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn occluded_filtered_avx2<F: HitFilter>(&self, ray: &Ray, filter: &F) -> bool {
+        self.occluded_with::<super::traverse::Avx2, F>(ray, filter)
     }
 
     /// Closest hit in `[ray.tmin, ray.tmax]`; on a miss `!is_hit()` and
@@ -364,7 +482,7 @@ impl TwoLevelBvh {
             // SAFETY: AVX2 and FMA were detected at build.
             return unsafe { self.intersect_avx2(ray, hit) };
         }
-        self.intersect_with::<Scalar>(ray, hit)
+        self.intersect_with::<Scalar, Opaque>(ray, hit, &Opaque)
     }
 
     /// [`TwoLevelBvh::intersect`] (same instruction set) that also adds the work
@@ -388,7 +506,7 @@ impl TwoLevelBvh {
             // SAFETY: AVX2 and FMA were detected at build.
             return unsafe { self.intersect_counted_avx2(ray, hit) };
         }
-        self.intersect_with::<Counting<Scalar>>(ray, hit)
+        self.intersect_with::<Counting<Scalar>, Opaque>(ray, hit, &Opaque)
     }
 
     /// Whether anything is hit in `[ray.tmin, ray.tmax]`; stops at the first hit.
@@ -404,7 +522,7 @@ impl TwoLevelBvh {
             // SAFETY: AVX2 and FMA were detected at build.
             return unsafe { self.occluded_avx2(ray) };
         }
-        self.occluded_with::<Scalar>(ray)
+        self.occluded_with::<Scalar, Opaque>(ray, &Opaque)
     }
 
     /// The portable path, whatever the CPU (tests compare it with the SIMD one).
@@ -413,7 +531,7 @@ impl TwoLevelBvh {
         if self.tlas.nodes.is_empty() {
             return hit;
         }
-        self.intersect_with::<Scalar>(ray, hit)
+        self.intersect_with::<Scalar, Opaque>(ray, hit, &Opaque)
     }
 
     /// Whether anything is hit, portable path.
@@ -421,7 +539,7 @@ impl TwoLevelBvh {
         if self.occluded_analytic(ray) {
             return true;
         }
-        !self.tlas.nodes.is_empty() && self.occluded_with::<Scalar>(ray)
+        !self.tlas.nodes.is_empty() && self.occluded_with::<Scalar, Opaque>(ray, &Opaque)
     }
 
     /// Closest analytic hit (a flat list: scenes hold few of them).
@@ -463,23 +581,23 @@ impl TwoLevelBvh {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn intersect_avx2(&self, ray: &Ray, hit: Hit) -> Hit {
-        self.intersect_with::<super::traverse::Avx2>(ray, hit)
+        self.intersect_with::<super::traverse::Avx2, Opaque>(ray, hit, &Opaque)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn intersect_counted_avx2(&self, ray: &Ray, hit: Hit) -> Hit {
-        self.intersect_with::<Counting<super::traverse::Avx2>>(ray, hit)
+        self.intersect_with::<Counting<super::traverse::Avx2>, Opaque>(ray, hit, &Opaque)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn occluded_avx2(&self, ray: &Ray) -> bool {
-        self.occluded_with::<super::traverse::Avx2>(ray)
+        self.occluded_with::<super::traverse::Avx2, Opaque>(ray, &Opaque)
     }
 
     #[inline(always)]
-    fn intersect_with<I: Isa>(&self, ray: &Ray, mut hit: Hit) -> Hit {
+    fn intersect_with<I: Isa, F: HitFilter>(&self, ray: &Ray, mut hit: Hit, filter: &F) -> Hit {
         let mut tbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
         let mut bbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
         let (mut theap, mut bheap) = (Vec::new(), Vec::new());
@@ -492,7 +610,9 @@ impl TwoLevelBvh {
                 let (first, count) = leaf_range(leaf);
                 for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
                     let m = &self.cols[id as usize];
-                    let blas = &self.blas[self.blas_ids[id as usize] as usize];
+                    let blas_id = self.blas_ids[id as usize] as usize;
+                    let blas = &self.blas[blas_id];
+                    let cut = F::ACTIVE && self.is_cutout(blas_id);
                     I::entered();
                     let (lo, ld) = m.ray(r.o, r.d);
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
@@ -504,8 +624,12 @@ impl TwoLevelBvh {
                                 let k = mask.trailing_zeros() as usize;
                                 mask &= mask - 1;
                                 if t[k] <= lr.tmax {
+                                    let prim = pair[k >> 2].id[k & 3];
+                                    if cut && !filter.accept(blas_id as u32, prim, u[k], v[k]) {
+                                        continue;
+                                    }
                                     lr.tmax = t[k];
-                                    best = Some((t[k], u[k], v[k], pair[k >> 2].id[k & 3]));
+                                    best = Some((t[k], u[k], v[k], prim));
                                 }
                             }
                         }
@@ -529,7 +653,7 @@ impl TwoLevelBvh {
     }
 
     #[inline(always)]
-    fn occluded_with<I: Isa>(&self, ray: &Ray) -> bool {
+    fn occluded_with<I: Isa, F: HitFilter>(&self, ray: &Ray, filter: &F) -> bool {
         let mut tbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
         let mut bbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
         let (mut theap, mut bheap) = (Vec::new(), Vec::new());
@@ -543,14 +667,29 @@ impl TwoLevelBvh {
                 let (first, count) = leaf_range(leaf);
                 for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
                     let m = &self.cols[id as usize];
-                    let blas = &self.blas[self.blas_ids[id as usize] as usize];
+                    let blas_id = self.blas_ids[id as usize] as usize;
+                    let blas = &self.blas[blas_id];
+                    let cut = F::ACTIVE && self.is_cutout(blas_id);
                     let (lo, ld) = m.ray(r.o, r.d);
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
                     walk::<I, _, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
                         for (pair, both) in blas.leaf_pairs(leaf) {
-                            if I::tri8(pair, both, lr).0 != 0 {
-                                found = true;
-                                return true;
+                            if !cut {
+                                if I::tri8(pair, both, lr).0 != 0 {
+                                    found = true;
+                                    return true;
+                                }
+                                continue;
+                            }
+                            let (mut mask, _, u, v) = I::tri8(pair, both, lr);
+                            while mask != 0 {
+                                let k = mask.trailing_zeros() as usize;
+                                mask &= mask - 1;
+                                if filter.accept(blas_id as u32, pair[k >> 2].id[k & 3], u[k], v[k])
+                                {
+                                    found = true;
+                                    return true;
+                                }
                             }
                         }
                         false

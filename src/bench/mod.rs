@@ -527,6 +527,7 @@ fn world(accel: TwoLevelBvh, shading: Vec<ShadingMesh>, side: f32) -> World {
         camera: camera(side, PATH_SIDE, PATH_SIDE),
         origin: glam::DVec3::ZERO,
         ray_offset_scale: 1.0,
+        textures: Default::default(),
     };
     w.finish_lights();
     w

@@ -228,6 +228,16 @@ pub fn print_world_summary(
         human_bytes(m.total_bytes() as u64),
         (m.instance_bytes + m.tlas_bytes) as f64 / m.instances.max(1) as f64
     ));
+    if report.texture_files > 0 || report.texture_bytes > 0 {
+        say(format!(
+            "textures: {} files, {} with mip levels and tangents; {} BLAS alpha-tested",
+            report.texture_files,
+            human_bytes(report.texture_bytes as u64),
+            (0..world.shading.len())
+                .filter(|&b| world.accel.is_cutout(b))
+                .count()
+        ));
+    }
 }
 
 /// Image formats an output path may name.

@@ -5,6 +5,7 @@ pub mod mesh;
 pub mod obj;
 pub mod ply;
 pub mod primitives;
+pub mod tangent;
 
 pub use mesh::{Mesh, MeshStats};
 pub use primitives::Analytic;

@@ -14,6 +14,7 @@ pub mod path;
 pub mod sampler;
 pub mod sky;
 pub mod spawn;
+pub mod texture;
 pub mod warp;
 pub mod whitted;
 pub mod world;

@@ -159,6 +159,9 @@ impl PathTracer {
         let mut prev_pdf = 0.0f32;
         let mut prev_p = Vec3::from(ray.origin);
         let mut depth = 0;
+        // Path length so far: the ray cone's width at a hit is the
+        // camera's pixel footprint at that distance (texture/cone.rs).
+        let mut travelled = 0.0f32;
         loop {
             out.rays += 1;
             let hit = first.take().unwrap_or_else(|| world.intersect(&ray));
@@ -176,8 +179,13 @@ impl PathTracer {
                 }
                 break;
             }
-            let s = world.surface(&ray, &hit);
-            let material = &world.materials[s.material as usize];
+            let mut s = world.surface(&ray, &hit);
+            travelled += hit.t;
+            let cone = world.camera.pixel_footprint(travelled);
+            let textured = world.textured_material(&ray, &hit, &mut s, cone);
+            let material = textured
+                .as_ref()
+                .unwrap_or(&world.materials[s.material as usize]);
             let frame = Frame::from_z(s.ns);
             let wo_local = frame.to_local(-dir);
             if depth == 0 {

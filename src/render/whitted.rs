@@ -50,6 +50,7 @@ impl Whitted {
         first: Option<Hit>,
         depth: u32,
         weight: f32,
+        travelled: f32,
         sampler: &mut Sampler,
         out: &mut SampleResult,
     ) -> Vec3 {
@@ -59,8 +60,14 @@ impl Whitted {
         if !hit.is_hit() {
             return world.environment(dir, false);
         }
-        let s = world.surface(ray, &hit);
-        let material = &world.materials[s.material as usize];
+        let mut s = world.surface(ray, &hit);
+        // The ray cone's width: the camera's pixel spread over the path.
+        let travelled = travelled + hit.t;
+        let cone = world.camera.pixel_footprint(travelled);
+        let textured = world.textured_material(ray, &hit, &mut s, cone);
+        let material = textured
+            .as_ref()
+            .unwrap_or(&world.materials[s.material as usize]);
         if depth == 0 {
             out.albedo = material.albedo();
             out.normal = s.ns;
@@ -124,7 +131,8 @@ impl Whitted {
                     let w = weight * c.kt.max_element();
                     if w >= self.threshold {
                         let tr = spawn_ray(&s, t, f32::INFINITY);
-                        color += c.kt * self.trace(world, &tr, None, depth + 1, w, sampler, out);
+                        color += c.kt
+                            * self.trace(world, &tr, None, depth + 1, w, travelled, sampler, out);
                     }
                 }
                 // Total internal reflection sends the transmitted part back.
@@ -135,7 +143,7 @@ impl Whitted {
             let w = weight * kr.max_element();
             if w >= self.threshold {
                 let rr = spawn_ray(&s, reflect(dir, n), f32::INFINITY);
-                color += kr * self.trace(world, &rr, None, depth + 1, w, sampler, out);
+                color += kr * self.trace(world, &rr, None, depth + 1, w, travelled, sampler, out);
             }
         }
         color
@@ -218,7 +226,7 @@ impl Whitted {
             depth: f32::INFINITY,
             ..Default::default()
         };
-        out.radiance = self.trace(world, &ray, first, 0, 1.0, sampler, &mut out);
+        out.radiance = self.trace(world, &ray, first, 0, 1.0, 0.0, sampler, &mut out);
         out
     }
 }

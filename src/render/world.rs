@@ -5,13 +5,14 @@
 
 use super::camera::Camera;
 use super::light::Light;
-use super::material::Material;
+use super::material::{Material, MaterialTextures};
 use super::sky::Sky;
 use super::spawn::{gamma, instanced_point};
+use super::texture::{Footprint, TextureSet};
 use super::warp::Distribution1D;
 use crate::accel::{self, Hit, Ray};
 use crate::geometry::{Analytic, Mesh};
-use glam::{DVec3, Vec2, Vec3};
+use glam::{DVec3, Vec2, Vec3, Vec4};
 use std::collections::HashMap;
 
 /// Shading data for one BLAS: the mesh it was built from (normals, UVs,
@@ -29,10 +30,24 @@ impl ShadingMesh {
     }
 }
 
+/// What the textured materials of a world read: the textures (each file
+/// once), each material's bindings, and the tangents of the meshes that
+/// a normal-mapped material covers. All empty in a world without
+/// textures, which then renders exactly as before textures existed.
+#[derive(Clone, Debug, Default)]
+pub struct SurfaceTextures {
+    pub set: TextureSet,
+    /// Per material (empty: no material reads a texture).
+    pub materials: Vec<MaterialTextures>,
+    /// Per BLAS: per-vertex tangents (`xyz`, handedness sign in `w`) when
+    /// one of its materials has a normal map; empty otherwise.
+    pub tangents: Vec<Vec<Vec4>>,
+}
+
 /// The integrator's view of a surface point, built once per hit. Texture
-/// coordinates are not in it: no material reads them yet, and fetching
-/// three UVs is three more cache misses per hit on a large forest; ask
-/// [`World::uv`] when one does.
+/// coordinates are not in it: fetching three UVs is three more cache
+/// misses per hit on a large forest, so only a material that reads a
+/// texture asks for them ([`World::textured_material`]).
 #[derive(Clone, Copy, Debug)]
 pub struct Surface {
     pub p: Vec3,
@@ -72,6 +87,7 @@ pub struct World {
     /// Multiplies every hit point's error bound (1 in renders; the tests
     /// raise it to show that images do not depend on the offsets).
     pub ray_offset_scale: f32,
+    pub textures: SurfaceTextures,
 }
 
 impl World {
@@ -107,7 +123,77 @@ impl World {
     pub fn intersect(&self, ray: &Ray) -> Hit {
         #[cfg(feature = "ray-log")]
         ray_log::record(false, ray);
+        if self.accel.has_cutouts() {
+            return self.accel.intersect_filtered(ray, &self.cutout_filter());
+        }
         self.accel.intersect(ray)
+    }
+
+    /// The alpha test of cut-out materials, as traversal asks it.
+    #[inline(always)]
+    fn cutout_filter(&self) -> accel::FilterFn<impl Fn(u32, u32, f32, f32) -> bool + '_> {
+        accel::FilterFn(|blas, prim, u, v| self.alpha_passes(blas, prim, u, v))
+    }
+
+    /// Whether a hit on triangle `prim` of BLAS `blas` at barycentrics
+    /// `(b1, b2)` counts: false where its material's cut-out coverage
+    /// (read at the finest level) is below the threshold. A pure function
+    /// of the hit, so images do not depend on the thread count.
+    #[inline]
+    pub fn alpha_passes(&self, blas: u32, prim: u32, b1: f32, b2: f32) -> bool {
+        let sm = &self.shading[blas as usize];
+        let mat = sm.material_of(prim as usize) as usize;
+        let Some(cut) = self.textures.materials.get(mat).and_then(|t| t.alpha) else {
+            return true;
+        };
+        let uv = mesh_uv(&sm.mesh, prim as usize, b1, b2);
+        self.textures.set.get(cut.texture).coverage(uv) >= cut.threshold
+    }
+
+    /// The material at a hit with its textures looked up for a ray cone
+    /// `cone_width` wide there (world units), and `s.ns` bent by its normal
+    /// map; `None` when the material reads no texture (then use
+    /// `materials[s.material]` as it is).
+    pub fn textured_material(
+        &self,
+        ray: &Ray,
+        hit: &Hit,
+        s: &mut Surface,
+        cone_width: f32,
+    ) -> Option<Material> {
+        let tex = self.textures.materials.get(s.material as usize)?;
+        if tex.fields.is_empty() && tex.normal_map.is_none() {
+            return None;
+        }
+        let base = &self.materials[s.material as usize];
+        if hit.instance == Hit::ANALYTIC {
+            let uv = Vec2::new(hit.u, hit.v);
+            return Some(tex.resolve(base, &self.textures.set, uv, Footprint::SHARP));
+        }
+        let inst = self.accel.instance(hit.instance);
+        let blas = inst.blas() as usize;
+        let m = &self.shading[blas].mesh;
+        let tri = m.triangles[hit.prim as usize].map(|i| i as usize);
+        let uvs = if m.has_uvs() {
+            tri.map(|i| m.uvs[i])
+        } else {
+            [Vec2::ZERO, Vec2::X, Vec2::Y]
+        };
+        let b = [1.0 - hit.u - hit.v, hit.u, hit.v];
+        let uv = uvs[0] * b[0] + uvs[1] * b[1] + uvs[2] * b[2];
+        let world_from = inst.instance_from_world().inverse();
+        let corners = tri.map(|i| world_from.transform_vector3(m.positions[i]));
+        let dir = Vec3::from(ray.direction).normalize_or_zero();
+        let fp = Footprint::of_triangle(corners, uvs, cone_width, dir.dot(s.ng));
+        if let Some(map) = tex.normal_map
+            && let Some(t) = self.textures.tangents.get(blas).filter(|t| !t.is_empty())
+        {
+            let tangent = t[tri[0]] * b[0] + t[tri[1]] * b[1] + t[tri[2]] * b[2];
+            let texel = self.textures.set.get(map).eval(uv, fp);
+            let tangent_world = world_from.transform_vector3(tangent.truncate());
+            s.ns = super::texture::normal_map::bend(s.ns, tangent_world, tangent.w, texel);
+        }
+        Some(tex.resolve(base, &self.textures.set, uv, fp))
     }
 
     /// Closest hits of up to [`accel::PACKET`] rays at once (a pixel's
@@ -118,6 +204,11 @@ impl World {
         for r in rays {
             ray_log::record(false, r);
         }
+        if self.accel.has_cutouts() {
+            return self
+                .accel
+                .intersect_packet_filtered(rays, hits, &self.cutout_filter());
+        }
         self.accel.intersect_packet(rays, hits)
     }
 
@@ -125,6 +216,9 @@ impl World {
     pub fn occluded(&self, ray: &Ray) -> bool {
         #[cfg(feature = "ray-log")]
         ray_log::record(true, ray);
+        if self.accel.has_cutouts() {
+            return self.accel.occluded_filtered(ray, &self.cutout_filter());
+        }
         self.accel.occluded(ray)
     }
 
@@ -220,12 +314,7 @@ impl World {
         }
         let inst = self.accel.instance(hit.instance);
         let m = &self.shading[inst.blas() as usize].mesh;
-        let (b1, b2) = (hit.u, hit.v);
-        if !m.has_uvs() {
-            return Vec2::new(b1, b2);
-        }
-        let [i0, i1, i2] = m.triangles[hit.prim as usize].map(|i| i as usize);
-        m.uvs[i0] * (1.0 - b1 - b2) + m.uvs[i1] * b1 + m.uvs[i2] * b2
+        mesh_uv(m, hit.prim as usize, hit.u, hit.v)
     }
 
     /// Radiance arriving along an escaping ray direction `w` (unit): the
@@ -241,6 +330,17 @@ impl World {
         }
         l
     }
+}
+
+/// A triangle's interpolated UVs at barycentrics `(b1, b2)`; the
+/// barycentrics themselves when the mesh has no UVs.
+#[inline]
+fn mesh_uv(m: &Mesh, prim: usize, b1: f32, b2: f32) -> Vec2 {
+    if !m.has_uvs() {
+        return Vec2::new(b1, b2);
+    }
+    let [i0, i1, i2] = m.triangles[prim].map(|i| i as usize);
+    m.uvs[i0] * (1.0 - b1 - b2) + m.uvs[i1] * b1 + m.uvs[i2] * b2
 }
 
 /// The rays an integrator traces, recorded in order on the calling thread
@@ -334,6 +434,7 @@ mod tests {
             camera: Camera::new(Vec3::Z, Vec3::ZERO, Vec3::Y, 45.0, 4, 4, 0.0, 1.0),
             origin: DVec3::ZERO,
             ray_offset_scale: 1.0,
+            textures: SurfaceTextures::default(),
         };
         let (b1, b2) = (0.25f32, 0.5f32);
         let target = world_from.transform_point3(Vec3::X * b1 + Vec3::Y * b2);

@@ -80,9 +80,10 @@ use crate::accel::{self, Instance};
 use crate::geometry::{self, Analytic, Mesh};
 use crate::render::camera::Camera;
 use crate::render::light::Light;
-use crate::render::material::Material;
+use crate::render::material::{Material, MaterialTextures};
 use crate::render::warp::Distribution1D;
 use crate::render::world::World;
+use crate::render::world::{ShadingMesh, SurfaceTextures};
 use glam::{Affine3A, Vec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -352,6 +353,10 @@ pub struct BuildReport {
     pub lod: plants::LodStats,
     /// Seconds spent in each phase of the build, in order.
     pub timings: Vec<(&'static str, f64)>,
+    /// Bytes of textures (mip levels included) and vertex tangents.
+    pub texture_bytes: usize,
+    /// Image files loaded as textures (each once).
+    pub texture_files: usize,
 }
 
 /// Options from the command line that override the file.
@@ -420,14 +425,16 @@ pub fn build(
         ));
     }
 
-    // --- Materials ---
+    // --- Materials and the textures they read (each file once) ---
     let mut materials: Vec<Material> = Vec::new();
+    let mut textures = SurfaceTextures::default();
     let mut by_name: HashMap<String, u32> = HashMap::new();
     for m in &f.materials {
-        let built = m
+        let (built, bound) = m
             .get_ref()
-            .build()
+            .build_textured(&mut textures.set, scene.base_dir())
             .map_err(|e| scene.error_at(m.span(), e.to_string()))?;
+        textures.materials.push(bound);
         if by_name
             .insert(m.get_ref().name.clone(), materials.len() as u32)
             .is_some()
@@ -802,13 +809,24 @@ pub fn build(
     lap(&mut report, "level of detail and BLAS");
     check_counts(&scene.path, blases.len(), instances.len())?;
     let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
-    let accel = accel::TwoLevelBvh::build_with(
+    let mut accel = accel::TwoLevelBvh::build_with(
         blases,
         instances,
         analytic,
         accel::TlasOptions::with_quality(tlas),
     );
     lap(&mut report, "TLAS");
+    if textures.materials.iter().all(|t| t.is_empty()) {
+        textures.materials.clear();
+    }
+    bind_mesh_textures(&mut textures, &shading, &mut accel);
+    report.texture_bytes = textures.set.memory_bytes()
+        + textures
+            .tangents
+            .iter()
+            .map(|t| t.len() * 16)
+            .sum::<usize>();
+    report.texture_files = textures.set.file_count();
     let mut world = World {
         accel,
         shading,
@@ -823,6 +841,7 @@ pub fn build(
         camera,
         origin,
         ray_offset_scale: 1.0,
+        textures,
     };
     world.finish_lights();
     Ok((world, report))
@@ -875,6 +894,37 @@ pub fn load_mesh(path: &Path) -> Result<(Mesh, Vec<String>, usize), SceneError> 
             path: path.to_path_buf(),
             message: "unknown mesh format (expected .ply or .obj)".into(),
         }),
+    }
+}
+
+/// Marks the BLAS whose materials cut out for the alpha test, and builds
+/// vertex tangents for the meshes a normal-mapped material covers.
+fn bind_mesh_textures(
+    textures: &mut SurfaceTextures,
+    shading: &[ShadingMesh],
+    accel: &mut accel::TwoLevelBvh,
+) {
+    if textures.materials.is_empty() {
+        return;
+    }
+    let uses = |sm: &ShadingMesh, pick: fn(&MaterialTextures) -> bool| {
+        sm.slot_materials
+            .iter()
+            .any(|&m| textures.materials.get(m as usize).is_some_and(pick))
+    };
+    let mut tangents = Vec::with_capacity(shading.len());
+    for (b, sm) in shading.iter().enumerate() {
+        if uses(sm, |t| t.alpha.is_some()) {
+            accel.set_cutout(b, true);
+        }
+        tangents.push(if uses(sm, |t| t.normal_map.is_some()) {
+            crate::geometry::tangent::vertex_tangents(&sm.mesh)
+        } else {
+            Vec::new()
+        });
+    }
+    if tangents.iter().any(|t| !t.is_empty()) {
+        textures.tangents = tangents;
     }
 }
 

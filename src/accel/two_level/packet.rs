@@ -20,7 +20,7 @@
 use std::arch::x86_64::*;
 use std::mem::MaybeUninit;
 
-use super::{Cols, TwoLevelBvh, stack};
+use super::{Cols, HitFilter, Opaque, TwoLevelBvh, stack};
 use crate::accel::traverse::{TestNode, Tri4, moller_trumbore, slabs};
 use crate::accel::wide::{FloatNode, QuantizedNode, is_leaf, leaf_range};
 use crate::accel::{Hit, Ray};
@@ -253,6 +253,21 @@ unsafe fn walk<N: PacketNode>(
 /// as near) become its closest.
 #[inline(always)]
 unsafe fn triangle(b: &Tri4, k: usize, r: &mut Lanes, active: u8, best: &mut Best, inst: u32) {
+    unsafe { triangle_with::<false>(b, k, r, active, best, inst, &|_, _, _| true) }
+}
+
+/// [`triangle`] where a lane's hit counts only when `accept(prim, u, v)`
+/// (the alpha cut-out of a marked BLAS).
+#[inline(always)]
+unsafe fn triangle_with<const CUT: bool>(
+    b: &Tri4,
+    k: usize,
+    r: &mut Lanes,
+    active: u8,
+    best: &mut Best,
+    inst: u32,
+    accept: &impl Fn(u32, f32, f32) -> bool,
+) {
     unsafe {
         let s = |a: &[[f32; 4]; 3], axis: usize| _mm256_set1_ps(a[axis][k]);
         let (e1x, e1y, e1z) = (s(&b.e1, 0), s(&b.e1, 1), s(&b.e1, 2));
@@ -271,13 +286,32 @@ unsafe fn triangle(b: &Tri4, k: usize, r: &mut Lanes, active: u8, best: &mut Bes
         }
         let inv = _mm256_div_ps(_mm256_set1_ps(1.0), ad);
         let t = _mm256_mul_ps(tt, inv);
+        let (u, v) = (_mm256_mul_ps(uu, inv), _mm256_mul_ps(vv, inv));
         // As the single-ray leaf loop: a hit replaces the closest when its t
         // is not beyond it.
-        let ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_LE_OQ>(t, r.tmax));
+        let mut ok = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_LE_OQ>(t, r.tmax));
+        let bits = _mm256_movemask_ps(ok) as u8;
+        if CUT && bits != 0 {
+            let (mut ua, mut va) = ([0.0f32; 8], [0.0f32; 8]);
+            _mm256_storeu_ps(ua.as_mut_ptr(), u);
+            _mm256_storeu_ps(va.as_mut_ptr(), v);
+            let mut kept = 0u8;
+            let mut rest = bits;
+            while rest != 0 {
+                let lane = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                if accept(b.id[k], ua[lane], va[lane]) {
+                    kept |= 1 << lane;
+                }
+            }
+            if kept != bits {
+                ok = _mm256_and_ps(ok, lanes_of(kept));
+            }
+        }
         let oki = _mm256_castps_si256(ok);
         r.tmax = _mm256_blendv_ps(r.tmax, t, ok);
-        best.u = _mm256_blendv_ps(best.u, _mm256_mul_ps(uu, inv), ok);
-        best.v = _mm256_blendv_ps(best.v, _mm256_mul_ps(vv, inv), ok);
+        best.u = _mm256_blendv_ps(best.u, u, ok);
+        best.v = _mm256_blendv_ps(best.v, v, ok);
         best.prim = _mm256_blendv_epi8(best.prim, _mm256_set1_epi32(b.id[k] as i32), oki);
         best.instance = _mm256_blendv_epi8(best.instance, _mm256_set1_epi32(inst as i32), oki);
     }
@@ -313,11 +347,42 @@ impl TwoLevelBvh {
             *h = self.intersect_analytic(r);
         }
         // SAFETY: AVX2 and FMA were detected at build.
-        unsafe { self.intersect_packet_avx2(rays, hits) }
+        unsafe { self.intersect_packet_avx2(rays, hits, &Opaque) }
+    }
+
+    /// [`TwoLevelBvh::intersect_packet`] where the hits of BLAS marked by
+    /// [`TwoLevelBvh::set_cutout`] count only when `filter` accepts them.
+    pub fn intersect_packet_filtered<F: HitFilter>(
+        &self,
+        rays: &[Ray],
+        hits: &mut [Hit],
+        filter: &F,
+    ) {
+        assert!(
+            rays.len() == hits.len() && rays.len() <= PACKET,
+            "a packet of {} rays",
+            rays.len()
+        );
+        if !self.avx2 || self.tlas.nodes.is_empty() {
+            for (r, h) in rays.iter().zip(hits.iter_mut()) {
+                *h = self.intersect_filtered(r, filter);
+            }
+            return;
+        }
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = self.intersect_analytic(r);
+        }
+        // SAFETY: AVX2 and FMA were detected at build.
+        unsafe { self.intersect_packet_avx2(rays, hits, filter) }
     }
 
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn intersect_packet_avx2(&self, rays: &[Ray], hits: &mut [Hit]) {
+    unsafe fn intersect_packet_avx2<F: HitFilter>(
+        &self,
+        rays: &[Ray],
+        hits: &mut [Hit],
+        filter: &F,
+    ) {
         let n = rays.len();
         let lane = |f: fn(&Ray) -> f32| {
             let mut a = [0.0f32; PACKET];
@@ -367,7 +432,11 @@ impl TwoLevelBvh {
                     let (first, count) = leaf_range(leaf);
                     for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
                         let m = &self.cols[id as usize];
-                        let blas = &self.blas[self.blas_ids[id as usize] as usize];
+                        let blas_id = self.blas_ids[id as usize] as usize;
+                        let blas = &self.blas[blas_id];
+                        let cut = F::ACTIVE && self.is_cutout(blas_id);
+                        let accept =
+                            |prim: u32, u: f32, v: f32| filter.accept(blas_id as u32, prim, u, v);
                         let (lo, ld) = m.rays(&r.o, &r.d);
                         let mut lr = Lanes::new(lo, ld, r.tmin, r.tmax);
                         walk(
@@ -379,7 +448,13 @@ impl TwoLevelBvh {
                                 for (pair, both) in blas.leaf_pairs(leaf) {
                                     for b in &pair[..1 + both as usize] {
                                         for k in 0..4 {
-                                            triangle(b, k, lr, lanes, &mut best, id);
+                                            if cut {
+                                                triangle_with::<true>(
+                                                    b, k, lr, lanes, &mut best, id, &accept,
+                                                );
+                                            } else {
+                                                triangle(b, k, lr, lanes, &mut best, id);
+                                            }
                                         }
                                     }
                                 }

@@ -38,15 +38,17 @@ mod diffuse;
 mod emissive;
 mod leaf;
 mod phong;
+mod textured;
 
 pub(crate) use common::luminance;
 pub use conductor::{Conductor, ConductorFresnel, METALS, MIRROR_ALPHA};
-pub use desc::{MaterialDesc, MaterialError};
+pub use desc::{MaterialDesc, MaterialError, Param, TextureParam, TextureRef};
 pub use dielectric::Dielectric;
 pub use diffuse::Diffuse;
 pub use emissive::Emissive;
 pub use leaf::Leaf;
 pub use phong::Phong;
+pub use textured::{Cutout, MaterialTextures, TexturedField};
 
 use glam::{Vec2, Vec3};
 
