@@ -42,7 +42,7 @@ fn desc(kind: &str, edit: impl FnOnce(&mut MaterialDesc)) -> Material {
 fn materials(c: &mut Criterion) {
     let cases = [
         ("diffuse", desc("diffuse", |_| {})),
-        ("phong", desc("phong", |d| d.ks = Some([0.3; 3]))),
+        ("phong", desc("phong", |d| d.ks = Some([0.3; 3].into()))),
         (
             "conductor gold a=0.2",
             desc("conductor", |d| {

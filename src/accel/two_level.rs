@@ -473,16 +473,7 @@ impl TwoLevelBvh {
     /// Closest hit in `[ray.tmin, ray.tmax]`; on a miss `!is_hit()` and
     /// `t == ray.tmax`. `t` is in units of `ray.direction` (not normalised).
     pub fn intersect(&self, ray: &Ray) -> Hit {
-        let hit = self.intersect_analytic(ray);
-        if self.tlas.nodes.is_empty() {
-            return hit;
-        }
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: AVX2 and FMA were detected at build.
-            return unsafe { self.intersect_avx2(ray, hit) };
-        }
-        self.intersect_with::<Scalar, Opaque>(ray, hit, &Opaque)
+        self.intersect_filtered(ray, &Opaque)
     }
 
     /// [`TwoLevelBvh::intersect`] (same instruction set) that also adds the work
@@ -511,18 +502,7 @@ impl TwoLevelBvh {
 
     /// Whether anything is hit in `[ray.tmin, ray.tmax]`; stops at the first hit.
     pub fn occluded(&self, ray: &Ray) -> bool {
-        if self.occluded_analytic(ray) {
-            return true;
-        }
-        if self.tlas.nodes.is_empty() {
-            return false;
-        }
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: AVX2 and FMA were detected at build.
-            return unsafe { self.occluded_avx2(ray) };
-        }
-        self.occluded_with::<Scalar, Opaque>(ray, &Opaque)
+        self.occluded_filtered(ray, &Opaque)
     }
 
     /// The portable path, whatever the CPU (tests compare it with the SIMD one).
@@ -580,20 +560,8 @@ impl TwoLevelBvh {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn intersect_avx2(&self, ray: &Ray, hit: Hit) -> Hit {
-        self.intersect_with::<super::traverse::Avx2, Opaque>(ray, hit, &Opaque)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
     unsafe fn intersect_counted_avx2(&self, ray: &Ray, hit: Hit) -> Hit {
         self.intersect_with::<Counting<super::traverse::Avx2>, Opaque>(ray, hit, &Opaque)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn occluded_avx2(&self, ray: &Ray) -> bool {
-        self.occluded_with::<super::traverse::Avx2, Opaque>(ray, &Opaque)
     }
 
     #[inline(always)]

@@ -332,22 +332,7 @@ impl TwoLevelBvh {
     /// # Panics
     /// When `rays` and `hits` differ in length or hold more than [`PACKET`].
     pub fn intersect_packet(&self, rays: &[Ray], hits: &mut [Hit]) {
-        assert!(
-            rays.len() == hits.len() && rays.len() <= PACKET,
-            "a packet of {} rays",
-            rays.len()
-        );
-        if !self.avx2 || self.tlas.nodes.is_empty() {
-            for (r, h) in rays.iter().zip(hits.iter_mut()) {
-                *h = self.intersect(r);
-            }
-            return;
-        }
-        for (r, h) in rays.iter().zip(hits.iter_mut()) {
-            *h = self.intersect_analytic(r);
-        }
-        // SAFETY: AVX2 and FMA were detected at build.
-        unsafe { self.intersect_packet_avx2(rays, hits, &Opaque) }
+        self.intersect_packet_filtered(rays, hits, &Opaque)
     }
 
     /// [`TwoLevelBvh::intersect_packet`] where the hits of BLAS marked by

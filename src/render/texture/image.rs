@@ -101,7 +101,7 @@ fn load_png(path: &Path, encoding: Encoding) -> Result<Texels, String> {
     let channels = channels.clamp(1, 4);
     if encoding == Encoding::Srgb {
         // Alpha (the second of grey + alpha, the fourth of RGBA) stays linear.
-        let colour = if channels % 2 == 0 {
+        let colour = if channels.is_multiple_of(2) {
             channels - 1
         } else {
             channels
