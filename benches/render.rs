@@ -143,6 +143,7 @@ fn forest_world(instances: usize, width: u32, height: u32) -> World {
         origin: glam::DVec3::ZERO,
         ray_offset_scale: 1.0,
         textures: Default::default(),
+        atmosphere: None,
     };
     w.finish_lights();
     w

@@ -234,6 +234,7 @@ fn world_of(mesh: Mesh, instances: Vec<accel::Instance>, ground: Analytic) -> Wo
         origin: DVec3::ZERO,
         ray_offset_scale: 1.0,
         textures: Default::default(),
+        atmosphere: None,
     };
     w.finish_lights();
     w

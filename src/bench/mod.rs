@@ -528,6 +528,7 @@ fn world(accel: TwoLevelBvh, shading: Vec<ShadingMesh>, side: f32) -> World {
         origin: glam::DVec3::ZERO,
         ray_offset_scale: 1.0,
         textures: Default::default(),
+        atmosphere: None,
     };
     w.finish_lights();
     w

@@ -3,6 +3,7 @@
 //! materials, the lights and the camera. Built by `scene::build` and
 //! read-only while rendering.
 
+use super::atmosphere::Atmosphere;
 use super::camera::Camera;
 use super::light::Light;
 use super::material::{Material, MaterialTextures};
@@ -88,6 +89,8 @@ pub struct World {
     /// raise it to show that images do not depend on the offsets).
     pub ray_offset_scale: f32,
     pub textures: SurfaceTextures,
+    /// The air between surfaces (`[atmosphere]`), if any.
+    pub atmosphere: Option<Atmosphere>,
 }
 
 impl World {
@@ -435,6 +438,7 @@ mod tests {
             origin: DVec3::ZERO,
             ray_offset_scale: 1.0,
             textures: SurfaceTextures::default(),
+            atmosphere: None,
         };
         let (b1, b2) = (0.25f32, 0.5f32);
         let target = world_from.transform_point3(Vec3::X * b1 + Vec3::Y * b2);
