@@ -426,7 +426,11 @@ pub fn build(
         clock = std::time::Instant::now();
     };
     let (width, height) = image_size(scene, overrides)?;
-    let (materials, by_name, mut textures) = build_materials(scene)?;
+    let SceneMaterials {
+        materials,
+        by_name,
+        mut textures,
+    } = build_materials(scene)?;
     let lookup = |name: &toml::Spanned<String>| lookup_material(scene, &by_name, name);
 
     // --- Prototypes and their placements ---
@@ -559,9 +563,13 @@ fn image_size(scene: &LoadedScene, overrides: &Overrides) -> Result<(u32, u32), 
 /// Every `[[material]]`, built, the index of each by name, and the
 /// textures they read (each file loaded once; no bindings when no
 /// material reads a texture).
-fn build_materials(
-    scene: &LoadedScene,
-) -> Result<(Vec<Material>, HashMap<String, u32>, SurfaceTextures), SceneError> {
+struct SceneMaterials {
+    materials: Vec<Material>,
+    by_name: HashMap<String, u32>,
+    textures: SurfaceTextures,
+}
+
+fn build_materials(scene: &LoadedScene) -> Result<SceneMaterials, SceneError> {
     let mut materials: Vec<Material> = Vec::new();
     let mut textures = SurfaceTextures::default();
     let mut by_name: HashMap<String, u32> = HashMap::new();
@@ -585,7 +593,11 @@ fn build_materials(
     if textures.materials.iter().all(|t| t.is_empty()) {
         textures.materials.clear();
     }
-    Ok((materials, by_name, textures))
+    Ok(SceneMaterials {
+        materials,
+        by_name,
+        textures,
+    })
 }
 
 /// The index of a named material, or an error listing the defined ones.
