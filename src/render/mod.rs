@@ -17,6 +17,7 @@ pub mod region;
 pub mod sampler;
 pub mod sky;
 pub mod spawn;
+pub mod texture;
 pub mod warp;
 pub mod whitted;
 pub mod world;

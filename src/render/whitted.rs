@@ -51,6 +51,7 @@ impl Whitted {
         first: Option<Hit>,
         depth: u32,
         weight: f32,
+        travelled: f32,
         sampler: &mut Sampler,
         out: &mut SampleResult,
     ) -> Vec3 {
@@ -59,7 +60,10 @@ impl Whitted {
         if !hit.is_hit() {
             return world.environment(Vec3::from(ray.direction), false);
         }
-        let color = self.shade(world, ray, &hit, depth, weight, sampler, out);
+        // The path's length to this hit: its ray cone's width is the
+        // camera's pixel footprint there (texture level of detail).
+        let travelled = travelled + hit.t;
+        let color = self.shade(world, ray, &hit, depth, weight, travelled, sampler, out);
         match world.atmosphere.as_ref() {
             Some(atmosphere) => through_air(world, atmosphere, ray, hit.t, color),
             None => color,
@@ -75,12 +79,17 @@ impl Whitted {
         hit: &Hit,
         depth: u32,
         weight: f32,
+        travelled: f32,
         sampler: &mut Sampler,
         out: &mut SampleResult,
     ) -> Vec3 {
         let dir = Vec3::from(ray.direction);
-        let s = world.surface(ray, hit);
-        let material = &world.materials[s.material as usize];
+        let mut s = world.surface(ray, hit);
+        let cone = world.camera.pixel_footprint(travelled);
+        let textured = world.textured_material(ray, hit, &mut s, cone);
+        let material = textured
+            .as_ref()
+            .unwrap_or(&world.materials[s.material as usize]);
         if depth == 0 {
             out.albedo = material.albedo();
             out.normal = s.ns;
@@ -144,7 +153,8 @@ impl Whitted {
                     let w = weight * c.kt.max_element();
                     if w >= self.threshold {
                         let tr = spawn_ray(&s, t, f32::INFINITY);
-                        color += c.kt * self.trace(world, &tr, None, depth + 1, w, sampler, out);
+                        color += c.kt
+                            * self.trace(world, &tr, None, depth + 1, w, travelled, sampler, out);
                     }
                 }
                 // Total internal reflection sends the transmitted part back.
@@ -155,7 +165,7 @@ impl Whitted {
             let w = weight * kr.max_element();
             if w >= self.threshold {
                 let rr = spawn_ray(&s, reflect(dir, n), f32::INFINITY);
-                color += kr * self.trace(world, &rr, None, depth + 1, w, sampler, out);
+                color += kr * self.trace(world, &rr, None, depth + 1, w, travelled, sampler, out);
             }
         }
         color
@@ -269,7 +279,7 @@ impl Whitted {
             depth: f32::INFINITY,
             ..Default::default()
         };
-        out.radiance = self.trace(world, &ray, first, 0, 1.0, sampler, &mut out);
+        out.radiance = self.trace(world, &ray, first, 0, 1.0, 0.0, sampler, &mut out);
         out
     }
 }

@@ -82,10 +82,10 @@ use crate::accel::{self, Instance};
 use crate::geometry::{self, Analytic, Mesh};
 use crate::render::camera::Camera;
 use crate::render::light::Light;
-use crate::render::material::Material;
+use crate::render::material::{Material, MaterialTextures};
 use crate::render::sky::Sky;
 use crate::render::warp::Distribution1D;
-use crate::render::world::{ShadingMesh, World};
+use crate::render::world::{ShadingMesh, SurfaceTextures, World};
 use glam::{Affine3A, Vec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -366,6 +366,10 @@ pub struct BuildReport {
     pub lod: plants::LodStats,
     /// Seconds spent in each phase of the build, in order.
     pub timings: Vec<(&'static str, f64)>,
+    /// Bytes of textures (mip levels included) and vertex tangents.
+    pub texture_bytes: usize,
+    /// Image files loaded as textures (each once).
+    pub texture_files: usize,
 }
 
 /// Options from the command line that override the file.
@@ -427,6 +431,7 @@ pub fn build(
 pub struct Prepared {
     materials: Vec<Material>,
     by_name: HashMap<String, u32>,
+    textures: SurfaceTextures,
     protos: Vec<Prototype>,
     /// World-space placements (each instance's BLAS field its prototype).
     pub instances: Vec<Instance>,
@@ -474,7 +479,11 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     let mut lap = lap_timer();
     let (width, height) = image_size(scene, overrides)?;
     camera_path::validate(scene)?;
-    let (materials, by_name) = build_materials(scene)?;
+    let SceneMaterials {
+        materials,
+        by_name,
+        textures,
+    } = build_materials(scene)?;
     let lookup = |name: &toml::Spanned<String>| lookup_material(scene, &by_name, name);
 
     // --- Prototypes and their placements ---
@@ -514,6 +523,7 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     Ok(Prepared {
         materials,
         by_name,
+        textures,
         protos,
         instances,
         policy,
@@ -538,6 +548,7 @@ pub fn assemble(
     let mut report = prepared.report.clone();
     let mut lap = lap_timer();
     let materials = prepared.materials.clone();
+    let mut textures = prepared.textures.clone();
     let by_name = &prepared.by_name;
     let lookup = |name: &toml::Spanned<String>| lookup_material(scene, by_name, name);
 
@@ -577,13 +588,21 @@ pub fn assemble(
     };
     lap(&mut report, "level of detail and BLAS");
     check_counts(&scene.path, blases.len(), instances.len())?;
-    let accel = accel::TwoLevelBvh::build_with(
+    let mut accel = accel::TwoLevelBvh::build_with(
         blases,
         instances,
         analytic,
         accel::TlasOptions::with_quality(prepared.tlas),
     );
     lap(&mut report, "TLAS");
+    bind_mesh_textures(&mut textures, &shading, &mut accel);
+    report.texture_bytes = textures.set.memory_bytes()
+        + textures
+            .tangents
+            .iter()
+            .map(|t| t.len() * 16)
+            .sum::<usize>();
+    report.texture_files = textures.set.file_count();
     let mut world = World {
         accel,
         shading,
@@ -598,6 +617,7 @@ pub fn assemble(
         camera,
         origin,
         ray_offset_scale: 1.0,
+        textures,
         atmosphere,
     };
     world.finish_lights();
@@ -624,17 +644,25 @@ fn image_size(scene: &LoadedScene, overrides: &Overrides) -> Result<(u32, u32), 
 
 // --- Materials ---
 
-/// Every `[[material]]`, built, and the index of each by name.
-fn build_materials(
-    scene: &LoadedScene,
-) -> Result<(Vec<Material>, HashMap<String, u32>), SceneError> {
+/// Every `[[material]]`, built, the index of each by name, and the
+/// textures they read (each file loaded once; no bindings when no
+/// material reads a texture).
+struct SceneMaterials {
+    materials: Vec<Material>,
+    by_name: HashMap<String, u32>,
+    textures: SurfaceTextures,
+}
+
+fn build_materials(scene: &LoadedScene) -> Result<SceneMaterials, SceneError> {
     let mut materials: Vec<Material> = Vec::new();
+    let mut textures = SurfaceTextures::default();
     let mut by_name: HashMap<String, u32> = HashMap::new();
     for m in &scene.file.materials {
-        let built = m
+        let (built, bound) = m
             .get_ref()
-            .build()
+            .build_textured(&mut textures.set, scene.base_dir())
             .map_err(|e| scene.error_at(m.span(), e.to_string()))?;
+        textures.materials.push(bound);
         if by_name
             .insert(m.get_ref().name.clone(), materials.len() as u32)
             .is_some()
@@ -646,7 +674,14 @@ fn build_materials(
         }
         materials.push(built);
     }
-    Ok((materials, by_name))
+    if textures.materials.iter().all(|t| t.is_empty()) {
+        textures.materials.clear();
+    }
+    Ok(SceneMaterials {
+        materials,
+        by_name,
+        textures,
+    })
 }
 
 /// The index of a named material, or an error listing the defined ones.
@@ -1107,6 +1142,37 @@ pub fn load_mesh(path: &Path) -> Result<(Mesh, Vec<String>, usize), SceneError> 
             path: path.to_path_buf(),
             message: "unknown mesh format (expected .ply or .obj)".into(),
         }),
+    }
+}
+
+/// Marks the BLAS whose materials cut out for the alpha test, and builds
+/// vertex tangents for the meshes a normal-mapped material covers.
+fn bind_mesh_textures(
+    textures: &mut SurfaceTextures,
+    shading: &[ShadingMesh],
+    accel: &mut accel::TwoLevelBvh,
+) {
+    if textures.materials.is_empty() {
+        return;
+    }
+    let uses = |sm: &ShadingMesh, pick: fn(&MaterialTextures) -> bool| {
+        sm.slot_materials
+            .iter()
+            .any(|&m| textures.materials.get(m as usize).is_some_and(pick))
+    };
+    let mut tangents = Vec::with_capacity(shading.len());
+    for (b, sm) in shading.iter().enumerate() {
+        if uses(sm, |t| t.alpha.is_some()) {
+            accel.set_cutout(b, true);
+        }
+        tangents.push(if uses(sm, |t| t.normal_map.is_some()) {
+            crate::geometry::tangent::vertex_tangents(&sm.mesh)
+        } else {
+            Vec::new()
+        });
+    }
+    if tangents.iter().any(|t| !t.is_empty()) {
+        textures.tangents = tangents;
     }
 }
 
