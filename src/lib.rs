@@ -7,6 +7,7 @@
 pub mod accel;
 pub mod bench;
 pub mod ecosystem;
+pub mod export;
 pub mod geometry;
 pub mod input;
 pub mod lod;

@@ -32,6 +32,8 @@ enum Command {
     Simulate(cli::simulate::SimulateArgs),
     /// Sweep the instance count and measure build, memory and ray throughput.
     Bench(cli::bench::BenchArgs),
+    /// Export a scene to Mitsuba 3, pbrt-v4, USD or glTF, instancing kept.
+    Export(cli::export::ExportArgs),
     /// Trace a file of rays against a scene and count hits; with --hits,
     /// write each ray's t.
     Trace(cli::trace::TraceArgs),
@@ -58,6 +60,7 @@ fn main() {
         Command::Simulate(a) => cli::simulate::run(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Trace(a) => cli::trace::run(a),
+        Command::Export(a) => cli::export::run(a),
     };
     if let Err(e) = result {
         if e.is::<cli::diff::AboveThreshold>() {

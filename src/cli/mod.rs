@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod diff;
+pub mod export;
 pub mod info;
 pub mod lsys;
 pub mod render;

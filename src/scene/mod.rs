@@ -82,7 +82,7 @@ use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::Material;
 use crate::render::sampling::Distribution1D;
-use crate::render::world::World;
+use crate::render::world::{ShadingMesh, World};
 use glam::{Affine3A, Vec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -396,11 +396,75 @@ impl Overrides {
     }
 }
 
+/// A scene built up to, not including, its acceleration structure: what
+/// [`build`] turns into a [`World`], and what an export writes out.
+/// Positions are relative to `origin` (the camera), as in the world.
+pub struct Assembled {
+    /// Shading data of each prototype level in use, in BLAS order.
+    pub shading: Vec<ShadingMesh>,
+    /// Which prototype and level each entry of `shading` is.
+    pub levels: plants::UsedLevels,
+    /// The prototypes' names (`[[mesh]]` names, `species:variant`,
+    /// `terrain`), by prototype index.
+    pub prototype_names: Vec<String>,
+    /// One BLAS per entry of `shading`; empty when not asked for.
+    pub blas: Vec<accel::Blas>,
+    /// Every instance (its `blas` indexes `shading`), in the order placed.
+    pub instances: Vec<Instance>,
+    pub analytic: Vec<Analytic>,
+    pub analytic_materials: Vec<u32>,
+    /// In the order of the file's `[[material]]` tables.
+    pub materials: Vec<Material>,
+    pub lights: Vec<Light>,
+    pub emitters: HashMap<(u32, u32), u32>,
+    pub sky: Option<crate::render::sky::Sky>,
+    pub camera: Camera,
+    /// Where the camera is in the file's coordinates (see [`World::origin`]).
+    pub origin: glam::DVec3,
+}
+
 /// Assembles the render world from a loaded scene.
 pub fn build(
     scene: &LoadedScene,
     overrides: &Overrides,
 ) -> Result<(World, BuildReport), SceneError> {
+    let (a, mut report) = assemble(scene, overrides, true)?;
+    let clock = std::time::Instant::now();
+    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
+    let accel = accel::Scene::build_with(
+        a.blas,
+        a.instances,
+        a.analytic,
+        accel::TlasOptions::with_quality(tlas),
+    );
+    report.timings.push(("TLAS", clock.elapsed().as_secs_f64()));
+    let mut world = World {
+        accel,
+        shading: a.shading,
+        analytic_materials: a.analytic_materials,
+        materials: a.materials,
+        lights: a.lights,
+        light_distribution: Distribution1D::new(&[]),
+        emitters: a.emitters,
+        sky: a.sky,
+        sun: None,
+        sky_light: None,
+        camera: a.camera,
+        origin: a.origin,
+        ray_offset_scale: 1.0,
+    };
+    world.finish_lights();
+    Ok((world, report))
+}
+
+/// Builds everything [`build`] does but the TLAS (and the BLAS unless
+/// `with_blas`): prototypes at their selected levels, instances, shapes,
+/// materials, lights, sky and camera, relative to the camera.
+pub fn assemble(
+    scene: &LoadedScene,
+    overrides: &Overrides,
+    with_blas: bool,
+) -> Result<(Assembled, BuildReport), SceneError> {
     let f = &scene.file;
     let mut report = BuildReport::default();
     let mut clock = std::time::Instant::now();
@@ -609,8 +673,8 @@ pub fn build(
         enabled: lod_enabled,
         pixel_error,
     };
-    let (shading, blases, stats) =
-        plants::select_and_build(&protos, &mut instances, &camera, &policy);
+    let (shading, blases, levels, stats) =
+        plants::select_and_build(&protos, &mut instances, &camera, &policy, with_blas);
     report.lod = stats;
 
     // --- Analytic shapes ---
@@ -800,32 +864,23 @@ pub fn build(
     }
 
     lap(&mut report, "level of detail and BLAS");
-    check_counts(&scene.path, blases.len(), instances.len())?;
-    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
-    let accel = accel::Scene::build_with(
-        blases,
+    check_counts(&scene.path, shading.len(), instances.len())?;
+    let assembled = Assembled {
+        shading,
+        levels,
+        prototype_names: protos.iter().map(|p| p.name.clone()).collect(),
+        blas: blases,
         instances,
         analytic,
-        accel::TlasOptions::with_quality(tlas),
-    );
-    lap(&mut report, "TLAS");
-    let mut world = World {
-        accel,
-        shading,
         analytic_materials,
         materials,
         lights,
-        light_distribution: Distribution1D::new(&[]),
         emitters,
         sky,
-        sun: None,
-        sky_light: None,
         camera,
         origin,
-        ray_offset_scale: 1.0,
     };
-    world.finish_lights();
-    Ok((world, report))
+    Ok((assembled, report))
 }
 
 fn validate_render(scene: &LoadedScene) -> Result<(), SceneError> {

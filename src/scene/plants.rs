@@ -436,15 +436,22 @@ pub fn add_instance_set(
     }
 }
 
+/// The prototype levels that instances use, in BLAS order: for each, the
+/// prototype's index and the level's.
+pub type UsedLevels = Vec<(usize, usize)>;
+
 /// Chooses every instance's level, builds one BLAS per (prototype, level)
-/// in use (in parallel), and points each instance at its BLAS. Returns the
-/// shading data and BLAS in the same order.
+/// in use (in parallel; none when `with_blas` is false, as for an export,
+/// which needs only the meshes), and points each instance at its BLAS.
+/// Returns the shading data and BLAS in the same order, and which level
+/// each is.
 pub fn select_and_build(
     protos: &[Prototype],
     instances: &mut [Instance],
     camera: &Camera,
     policy: &LodPolicy,
-) -> (Vec<ShadingMesh>, Vec<Blas>, LodStats) {
+    with_blas: bool,
+) -> (Vec<ShadingMesh>, Vec<Blas>, UsedLevels, LodStats) {
     // --- Levels per instance (the instance's blas field holds its prototype) ---
     let levels: Vec<u8> = instances
         .par_iter()
@@ -487,7 +494,7 @@ pub fn select_and_build(
         .map(|&(p, l)| protos[p].levels[l].mesh.triangles.len())
         .sum();
     let params = Blas::params_for(total);
-    let built: Vec<(ShadingMesh, Blas)> = used
+    let built: Vec<(ShadingMesh, Option<Blas>)> = used
         .par_iter()
         .map(|&(p, l)| {
             let proto = &protos[p];
@@ -497,7 +504,7 @@ pub fn select_and_build(
                     mesh: mesh.clone(),
                     slot_materials: proto.slot_materials.clone(),
                 },
-                Blas::build_with(&mesh.positions, &mesh.triangles, params),
+                with_blas.then(|| Blas::build_with(&mesh.positions, &mesh.triangles, params)),
             )
         })
         .collect();
@@ -508,6 +515,7 @@ pub fn select_and_build(
             let b = key_blas[offsets[inst.blas() as usize] + l as usize];
             *inst = inst.with_blas(b);
         });
-    let (shading, blas) = built.into_iter().unzip();
-    (shading, blas, stats)
+    let (shading, blas): (Vec<ShadingMesh>, Vec<Option<Blas>>) = built.into_iter().unzip();
+    let blas = blas.into_iter().flatten().collect();
+    (shading, blas, used, stats)
 }
