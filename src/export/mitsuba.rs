@@ -21,7 +21,6 @@
 //! vertices: Mitsuba's is one more.
 
 use super::{Export, ExportError, ExportReport, Format, Progress, Shape, num, num32};
-use crate::geometry::ply::write_ply_to;
 use crate::render::IntegratorKind;
 use crate::render::material::{ConductorFresnel, Material};
 use crate::render::sky::Sky;
@@ -33,22 +32,8 @@ const SKY_WIDTH: usize = 1024;
 
 pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportError> {
     let mut report = ExportReport::default();
-    let meshes = ex.subdir("meshes")?;
     let names = ex.prototype_names();
-    // --- Prototype meshes, one PLY per material ---
-    let mut groups: Vec<Vec<(u32, String)>> = Vec::new();
-    for (b, name) in names.iter().enumerate() {
-        let proto = ex.prototype(b, name);
-        let mut shapes = Vec::new();
-        for (m, mesh) in &proto.parts {
-            let file = format!("{name}_{}.ply", ex.material_names[*m as usize]);
-            report
-                .files
-                .push(ex.write_file(&meshes.join(&file), |w| write_ply_to(w, mesh))?);
-            shapes.push((*m, format!("meshes/{file}")));
-        }
-        groups.push(shapes);
-    }
+    let groups = ex.write_plys(&names, &mut report)?;
     // --- Sky ---
     let sky_file = match ex.sky() {
         Some(Sky::Constant(_)) | None => None,

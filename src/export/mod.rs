@@ -18,7 +18,9 @@
 //! sylva export forest.toml --to mitsuba -o out/   # out/forest.xml, out/meshes/*.ply, out/sky.exr
 //! ```
 
+pub mod gltf;
 pub mod mitsuba;
+pub mod pbrt;
 
 use crate::accel::Instance;
 use crate::geometry::{Analytic, Mesh};
@@ -172,6 +174,8 @@ pub fn export(
     };
     let mut report = output::write_together(|| match format {
         Format::Mitsuba => mitsuba::write(&ex, progress),
+        Format::Pbrt => pbrt::write(&ex, progress),
+        Format::Gltf => gltf::write(&ex, progress),
         _ => todo!(),
     })?;
     report.instances = built.instances.len() as u64;
@@ -211,6 +215,31 @@ impl Export<'_> {
             name: name.to_string(),
             parts: split_by_material(&sm.mesh, |t| sm.material_of(t)),
         }
+    }
+
+    /// Writes every prototype level as binary PLY files under `meshes/`,
+    /// one per material (`NAME_MATERIAL.ply`); returns for each level its
+    /// (material, path relative to the output folder) list.
+    pub fn write_plys(
+        &self,
+        names: &[String],
+        report: &mut ExportReport,
+    ) -> Result<Vec<Vec<(u32, String)>>, ExportError> {
+        let meshes = self.subdir("meshes")?;
+        let mut groups = Vec::new();
+        for (b, name) in names.iter().enumerate() {
+            let proto = self.prototype(b, name);
+            let mut shapes = Vec::new();
+            for (m, mesh) in &proto.parts {
+                let file = format!("{name}_{}.ply", self.material_names[*m as usize]);
+                report.files.push(self.write_file(&meshes.join(&file), |w| {
+                    crate::geometry::ply::write_ply_to(w, mesh)
+                })?);
+                shapes.push((*m, format!("meshes/{file}")));
+            }
+            groups.push(shapes);
+        }
+        Ok(groups)
     }
 
     /// Instance `i`'s object-to-world map in the file's coordinates (f64).

@@ -1,0 +1,340 @@
+//! pbrt-v4 scene text: each prototype level an `ObjectBegin` /
+//! `ObjectEnd` block of binary PLY shapes (one per material), each instance
+//! an `ObjectInstance` under its `Transform`; `LookAt` and a `perspective`
+//! camera (after `Scale -1 1 1`: pbrt's camera space is left-handed,
+//! Sylva's world right-handed), a `distant` sun, the sky as a constant
+//! `infinite` light or as one with an equal-area (octahedral) EXR that
+//! Sylva bakes from its own sky, the analytic shapes as triangle meshes.
+//!
+//! ```text
+//! sylva export forest.toml --to pbrt -o out/
+//! pbrt out/forest.pbrt        # writes forest.exr
+//! ```
+//!
+//! Mapping: diffuse -> `diffuse`; leaf -> `diffusetransmission` (front
+//! colours); conductor -> `conductor` with RGB `eta` and `k` (or
+//! `reflectance` for a Schlick colour), GGX alphas as given
+//! (`remaproughness false`); dielectric -> `dielectric`; phong ->
+//! `coateddiffuse`; emissive -> `diffuse` black with an `AreaLightSource`
+//! on analytic shapes. Both count `maxdepth` in bounces as Sylva does.
+
+use super::{Export, ExportError, ExportReport, Format, Progress, Shape, num, num32};
+use crate::render::IntegratorKind;
+use crate::render::material::{ConductorFresnel, Material};
+use crate::render::sky::Sky;
+use glam::{DVec3, Vec3};
+use std::io::Write;
+
+/// Side of the baked equal-area sky image.
+const SKY_SIDE: usize = 1024;
+
+pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportError> {
+    let mut report = ExportReport::default();
+    let names = ex.prototype_names();
+    let groups = ex.write_plys(&names, &mut report)?;
+    let sky_file = match ex.sky() {
+        Some(Sky::Constant(_)) | None => None,
+        Some(_) => {
+            let file = format!("{}_sky_equal_area.exr", ex.stem);
+            report.files.push(ex.bake_sky(
+                &ex.dir.join(&file),
+                SKY_SIDE,
+                SKY_SIDE,
+                equal_area_direction,
+            )?);
+            Some(file)
+        }
+    };
+    let mut header = Vec::new();
+    let main = ex.main_path(Format::Pbrt);
+    let io = |source| ExportError::Io {
+        path: main.clone(),
+        source,
+    };
+    write_header(ex, &mut header, sky_file.as_deref()).map_err(io)?;
+    for (b, shapes) in groups.iter().enumerate() {
+        writeln!(header, "ObjectBegin \"{}\"", names[b]).map_err(io)?;
+        for (m, file) in shapes {
+            if ex.material(*m).is_emissive() {
+                ex.unmapped_note(format!(
+                    "emissive material \"{}\" on instanced meshes: pbrt-v4 object instances do not emit; written black",
+                    ex.material_names[*m as usize]
+                ));
+            }
+            writeln!(
+                header,
+                "  NamedMaterial \"{}\"\n  Shape \"plymesh\" \"string filename\" \"{file}\"",
+                ex.material_names[*m as usize]
+            )
+            .map_err(io)?;
+        }
+        writeln!(header, "ObjectEnd").map_err(io)?;
+    }
+    let notes = ex.unmapped();
+    let main_file = ex.write_file(&main, |w| {
+        writeln!(w, "# Exported by sylva from {}", ex.scene.path.display())?;
+        for n in &notes {
+            writeln!(w, "# No pbrt-v4 equivalent: {n}")?;
+        }
+        w.write_all(&header)?;
+        ex.for_each_instance(progress, |_, inst| {
+            let r = ex.world_from_instance(inst).rows();
+            // Transform takes the matrix by columns.
+            writeln!(
+                w,
+                "AttributeBegin Transform [{} {} {} 0 {} {} {} 0 {} {} {} 0 {} {} {} 1] ObjectInstance \"{}\" AttributeEnd",
+                num32(r[0][0]),
+                num32(r[1][0]),
+                num32(r[2][0]),
+                num32(r[0][1]),
+                num32(r[1][1]),
+                num32(r[2][1]),
+                num32(r[0][2]),
+                num32(r[1][2]),
+                num32(r[2][2]),
+                num(r[0][3]),
+                num(r[1][3]),
+                num(r[2][3]),
+                names[inst.blas() as usize]
+            )
+        })
+    })?;
+    report.files.insert(0, main_file);
+    Ok(report)
+}
+
+/// pbrt-v4's `EqualAreaSquareToSphere` (Clarberg's octahedral equal-area
+/// map): the direction of a point of the unit square, z up in the light's
+/// space. The light is placed with the identity, so the image's z is the
+/// world's z and its poles lie on the z axis; only the mapping matters,
+/// since every pixel holds the sky's radiance in its world direction.
+pub fn equal_area_direction(px: f64, py: f64) -> DVec3 {
+    let (u, v) = (2.0 * px - 1.0, 2.0 * py - 1.0);
+    let (up, vp) = (u.abs(), v.abs());
+    let signed = 1.0 - (up + vp);
+    let d = signed.abs();
+    let r = 1.0 - d;
+    let phi = if r == 0.0 { 1.0 } else { (vp - up) / r + 1.0 } * std::f64::consts::FRAC_PI_4;
+    let z = (1.0 - r * r).copysign(signed);
+    let cos_phi = phi.cos().abs().copysign(u);
+    let sin_phi = phi.sin().abs().copysign(v);
+    let s = r * (2.0 - r * r).max(0.0).sqrt();
+    DVec3::new(cos_phi * s, sin_phi * s, z)
+}
+
+fn rgb(c: Vec3) -> String {
+    format!(
+        "[{} {} {}]",
+        num32(c.x as f64),
+        num32(c.y as f64),
+        num32(c.z as f64)
+    )
+}
+
+fn p3(p: DVec3) -> String {
+    format!("{} {} {}", num(p.x), num(p.y), num(p.z))
+}
+
+fn p3_32(p: DVec3) -> String {
+    format!("{} {} {}", num32(p.x), num32(p.y), num32(p.z))
+}
+
+/// Options, camera, lights, materials and shapes.
+fn write_header(ex: &Export, w: &mut Vec<u8>, sky_file: Option<&str>) -> std::io::Result<()> {
+    let r = ex.scene.file.render.get_ref();
+    writeln!(
+        w,
+        "Film \"rgb\" \"integer xresolution\" [{}] \"integer yresolution\" [{}] \"string filename\" \"{}.exr\"",
+        ex.width, ex.height, ex.stem
+    )?;
+    writeln!(
+        w,
+        "Sampler \"zsobol\" \"integer pixelsamples\" [{}]",
+        ex.spp
+    )?;
+    if r.integrator == IntegratorKind::Whitted {
+        ex.unmapped_note("Whitted integrator: pbrt-v4 has none; written as \"path\"".into());
+    }
+    writeln!(
+        w,
+        "Integrator \"path\" \"integer maxdepth\" [{}]",
+        r.max_depth
+    )?;
+    let filter = match r.filter.as_str() {
+        "gaussian" => {
+            "\"gaussian\" \"float sigma\" [0.5] \"float xradius\" [1.5] \"float yradius\" [1.5]"
+        }
+        "tent" => "\"triangle\" \"float xradius\" [1] \"float yradius\" [1]",
+        _ => "\"box\" \"float xradius\" [0.5] \"float yradius\" [0.5]",
+    };
+    writeln!(w, "PixelFilter {filter}")?;
+    let c = ex.camera();
+    writeln!(w, "Scale -1 1 1")?;
+    writeln!(
+        w,
+        "LookAt {}  {}  {}",
+        p3_32(c.position),
+        p3_32(c.look_at),
+        p3_32(c.up)
+    )?;
+    // pbrt's fov spans the shorter image axis.
+    let aspect = ex.width as f64 / ex.height as f64;
+    let fov = if aspect >= 1.0 {
+        c.fov_y
+    } else {
+        c.fov_x(aspect)
+    };
+    write!(w, "Camera \"perspective\" \"float fov\" [{}]", num32(fov))?;
+    if c.aperture > 0.0 {
+        write!(
+            w,
+            " \"float lensradius\" [{}] \"float focaldistance\" [{}]",
+            num32(c.aperture),
+            num32(c.focus_distance)
+        )?;
+    }
+    writeln!(w, "\nWorldBegin")?;
+    if let Some((dir, e, diameter)) = ex.sun() {
+        if diameter > 0.0 {
+            ex.unmapped_note(format!(
+                "sun angular diameter {diameter} degrees: pbrt's \"distant\" light is a point-like sun (hard shadows)"
+            ));
+        }
+        writeln!(
+            w,
+            "LightSource \"distant\" \"point3 from\" [{}] \"point3 to\" [0 0 0] \"rgb L\" {}",
+            p3_32(dir.as_dvec3()),
+            rgb(e)
+        )?;
+    }
+    match (ex.sky(), sky_file) {
+        (Some(Sky::Constant(c)), _) => {
+            writeln!(w, "LightSource \"infinite\" \"rgb L\" {}", rgb(c.radiance))?
+        }
+        (Some(_), Some(file)) => {
+            writeln!(w, "LightSource \"infinite\" \"string filename\" \"{file}\"")?
+        }
+        _ => {}
+    }
+    for (p, i) in ex.point_lights() {
+        writeln!(
+            w,
+            "LightSource \"point\" \"point3 from\" [{}] \"rgb I\" {}",
+            p3(p),
+            rgb(i)
+        )?;
+    }
+    for (m, mat) in ex.built.materials.iter().enumerate() {
+        let name = &ex.material_names[m];
+        writeln!(
+            w,
+            "MakeNamedMaterial \"{name}\" {}",
+            material(ex, name, mat)
+        )?;
+    }
+    for (shape, m) in ex.shapes() {
+        write_shape(ex, w, &shape, m)?;
+    }
+    Ok(())
+}
+
+/// One analytic shape (a sphere, or triangles), with an area light when
+/// its material emits.
+fn write_shape(ex: &Export, w: &mut Vec<u8>, shape: &Shape, m: u32) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "AttributeBegin\n  NamedMaterial \"{}\"",
+        ex.material_names[m as usize]
+    )?;
+    if let Material::Emissive(e) = ex.material(m) {
+        writeln!(
+            w,
+            "  AreaLightSource \"diffuse\" \"rgb L\" {} \"bool twosided\" {}",
+            rgb(e.radiance),
+            e.two_sided
+        )?;
+    }
+    match (*shape, shape.triangles()) {
+        (Shape::Sphere { center, radius }, _) => writeln!(
+            w,
+            "  Translate {}\n  Shape \"sphere\" \"float radius\" [{}]",
+            p3(center),
+            num(radius)
+        )?,
+        (_, Some((points, tris))) => {
+            let p: Vec<String> = points.iter().map(|&q| p3(q)).collect();
+            let i: Vec<String> = tris
+                .iter()
+                .map(|t| format!("{} {} {}", t[0], t[1], t[2]))
+                .collect();
+            writeln!(
+                w,
+                "  Shape \"trianglemesh\" \"point3 P\" [{}] \"integer indices\" [{}]",
+                p.join("  "),
+                i.join("  ")
+            )?
+        }
+        _ => {}
+    }
+    writeln!(w, "AttributeEnd")
+}
+
+/// A material's pbrt-v4 parameters after its name.
+fn material(ex: &Export, name: &str, m: &Material) -> String {
+    match m {
+        Material::Diffuse(d) => format!(
+            "\"string type\" \"diffuse\" \"rgb reflectance\" {}",
+            rgb(d.reflectance)
+        ),
+        Material::Leaf(l) => {
+            if l.reflectance[0] != l.reflectance[1] || l.transmittance[0] != l.transmittance[1] {
+                ex.unmapped_note(format!(
+                    "leaf \"{name}\": pbrt's diffusetransmission has one colour for both sides; the front's written"
+                ));
+            }
+            format!(
+                "\"string type\" \"diffusetransmission\" \"rgb reflectance\" {} \"rgb transmittance\" {}",
+                rgb(l.reflectance[0]),
+                rgb(l.transmittance[0])
+            )
+        }
+        Material::Phong(p) => {
+            let k = p.coeffs();
+            ex.unmapped_note(format!(
+                "phong \"{name}\": as coateddiffuse (kd, roughness from the exponent); ks, ka, kr, kt dropped"
+            ));
+            let alpha = (2.0 / (k.exponent + 2.0)).sqrt();
+            format!(
+                "\"string type\" \"coateddiffuse\" \"rgb reflectance\" {} \"float roughness\" [{}] \"bool remaproughness\" false",
+                rgb(k.kd * p.scale()),
+                num32(alpha as f64)
+            )
+        }
+        Material::Conductor(c) => {
+            let (ax, ay) = c.ggx.map_or((0.0, 0.0), |g| (g.alpha_x, g.alpha_y));
+            let fresnel = match c.fresnel {
+                ConductorFresnel::Complex { eta, k } => {
+                    format!("\"rgb eta\" {} \"rgb k\" {}", rgb(eta), rgb(k))
+                }
+                ConductorFresnel::Schlick { f0 } => format!("\"rgb reflectance\" {}", rgb(f0)),
+            };
+            format!(
+                "\"string type\" \"conductor\" {fresnel} \"float uroughness\" [{}] \"float vroughness\" [{}] \"bool remaproughness\" false",
+                num32(ax as f64),
+                num32(ay as f64)
+            )
+        }
+        Material::Dielectric(d) => {
+            if d.tint != Vec3::ONE {
+                ex.unmapped_note(format!(
+                    "dielectric \"{name}\": pbrt's dielectric has no transmission tint"
+                ));
+            }
+            format!(
+                "\"string type\" \"dielectric\" \"float eta\" [{}]",
+                num32(d.ior as f64)
+            )
+        }
+        Material::Emissive(_) => "\"string type\" \"diffuse\" \"rgb reflectance\" [0 0 0]".into(),
+    }
+}
