@@ -25,7 +25,8 @@ import re
 import sys
 
 # Top to bottom. The command sits on top; `bench` (the sweep and the ray
-# replay) is a tool built on the whole library; `scene` reads the file and
+# replay) is a tool built on the whole library, and `export` (the built
+# scene to other renderers' formats) beside it; `scene` reads the file and
 # drives every stage; then the stages, each above the ones it consumes:
 # the integrators use the acceleration structure, level-of-detail chains
 # re-tessellate L-system strings, and everything uses geometry. `output`
@@ -33,7 +34,7 @@ import sys
 # the base.
 LAYERS = [
     ["cli"],
-    ["bench"],
+    ["bench", "export"],
     ["scene"],
     ["ecosystem"],
     ["render"],

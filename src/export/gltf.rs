@@ -120,6 +120,8 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
         ));
     }
     let mut nodes: Vec<String> = Vec::new();
+    // Nodes that are another's child (the inner half of a sheared instance).
+    let mut inner: Vec<usize> = Vec::new();
     for (b, p) in protos.iter().enumerate() {
         let n = (counts[b + 1] - counts[b]) as u64;
         if n == 0 {
@@ -147,6 +149,7 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
         let a = relative(inst);
         let (u, sigma, v) = a.rotation_scale_rotation();
         let child = nodes.len() + 1;
+        inner.push(child);
         nodes.push(format!(
             "{{\"name\":\"instance_{i}\",\"translation\":[{}],\"rotation\":[{}],\"scale\":[{}],\"children\":[{child}]}}",
             vec3(a.translation),
@@ -166,7 +169,13 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
         ));
     }
     let (camera, lights) = camera_and_lights(ex, &mut nodes);
-    let root_children: Vec<String> = (0..nodes.len()).map(|k| k.to_string()).collect();
+    let mut root_children: Vec<String> = Vec::new();
+    let mut inner = inner.into_iter().peekable();
+    for k in 0..nodes.len() {
+        if inner.next_if_eq(&k).is_none() {
+            root_children.push(k.to_string());
+        }
+    }
     nodes.push(format!(
         "{{\"name\":\"sylva_scene\",\"translation\":[{}],\"children\":[{}]}}",
         vec3(ex.built.origin),

@@ -21,6 +21,7 @@
 pub mod gltf;
 pub mod mitsuba;
 pub mod pbrt;
+pub mod usd;
 
 use crate::accel::Instance;
 use crate::geometry::{Analytic, Mesh};
@@ -175,8 +176,8 @@ pub fn export(
     let mut report = output::write_together(|| match format {
         Format::Mitsuba => mitsuba::write(&ex, progress),
         Format::Pbrt => pbrt::write(&ex, progress),
+        Format::Usd => usd::write(&ex, progress),
         Format::Gltf => gltf::write(&ex, progress),
-        _ => todo!(),
     })?;
     report.instances = built.instances.len() as u64;
     report.prototypes = built.shading.len();

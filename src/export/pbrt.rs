@@ -338,3 +338,39 @@ fn material(ex: &Export, name: &str, m: &Material) -> String {
         Material::Emissive(_) => "\"string type\" \"diffuse\" \"rgb reflectance\" [0 0 0]".into(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// pbrt-v4's octahedral map: the square's centre is +z, its corners
+    /// -z, its edges' midpoints the equator; every point a unit vector,
+    /// and equal areas of the square cover equal solid angles (the mean
+    /// of z over a fine grid is that of a uniform sphere, 0, and so is the
+    /// mean of z^2 - 1/3).
+    #[test]
+    fn equal_area_map_matches_pbrt() {
+        let close = |a: DVec3, b: DVec3| (a - b).length() < 1e-12;
+        assert!(close(equal_area_direction(0.5, 0.5), DVec3::Z));
+        assert!(close(equal_area_direction(0.0, 0.0), -DVec3::Z));
+        assert!(close(equal_area_direction(1.0, 1.0), -DVec3::Z));
+        assert!(close(equal_area_direction(0.5, 0.0), -DVec3::Y));
+        assert!(close(equal_area_direction(1.0, 0.5), DVec3::X));
+        let n = 400;
+        let (mut z, mut z2) = (0.0, 0.0);
+        for j in 0..n {
+            for i in 0..n {
+                let d =
+                    equal_area_direction((i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64);
+                assert!((d.length() - 1.0).abs() < 1e-12);
+                z += d.z;
+                z2 += d.z * d.z - 1.0 / 3.0;
+            }
+        }
+        let cells = (n * n) as f64;
+        assert!(
+            (z / cells).abs() < 1e-4 && (z2 / cells).abs() < 1e-4,
+            "{z} {z2}"
+        );
+    }
+}
