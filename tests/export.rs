@@ -100,6 +100,18 @@ fn instance_file_transforms() -> Vec<(String, [f64; 12])> {
         .collect()
 }
 
+/// The exported prototypes' names and their meshes' triangle counts.
+fn prototype_triangles() -> Vec<(String, usize)> {
+    ["broadleaf", "conifer", "birch"]
+        .iter()
+        .map(|file| {
+            let path = data_dir().join(format!("protos/{file}.ply"));
+            let (mesh, _) = sylva::geometry::ply::read_ply(&path).unwrap();
+            (format!("{file}_lod0"), mesh.triangles.len())
+        })
+        .collect()
+}
+
 /// Asserts that row-major 3x4 maps agree to float precision (the file's
 /// values are rounded to 6 digits).
 fn assert_same_map(what: &str, got: &[f64], want: &[f64; 12]) {
@@ -263,15 +275,9 @@ fn usd_stage_is_valid_and_holds_the_instances() {
     let usda = export(&scene, Format::Usd, "usd");
     let out = run_python(&py, USD_READ, &[&usda]);
     assert!(out.contains("\"errors\": []"), "{out}");
-    for (name, file) in [
-        ("broadleaf_lod0", "broadleaf"),
-        ("conifer_lod0", "conifer"),
-        ("birch_lod0", "birch"),
-    ] {
-        let (mesh, _) =
-            sylva::geometry::ply::read_ply(&data_dir().join(format!("protos/{file}.ply"))).unwrap();
+    for (name, triangles) in prototype_triangles() {
         assert!(
-            out.contains(&format!("[\"{name}\", {}]", mesh.triangles.len())),
+            out.contains(&format!("[\"{name}\", {triangles}]")),
             "{name}: {out}"
         );
     }
@@ -520,17 +526,8 @@ fn pbrt_file_tokenizes_into_its_objects_and_instances() {
             _ => {}
         }
     }
-    for (name, file) in [
-        ("broadleaf_lod0", "broadleaf"),
-        ("conifer_lod0", "conifer"),
-        ("birch_lod0", "birch"),
-    ] {
-        let (mesh, _) =
-            sylva::geometry::ply::read_ply(&data_dir().join(format!("protos/{file}.ply"))).unwrap();
-        assert!(
-            objects.contains(&(name.to_string(), mesh.triangles.len())),
-            "{name}: {objects:?}"
-        );
+    for proto in prototype_triangles() {
+        assert!(objects.contains(&proto), "{proto:?}: {objects:?}");
     }
     let want = instance_file_transforms();
     assert_eq!(instances.len(), want.len());

@@ -17,9 +17,12 @@
 //! with `KHR_materials_transmission` and `KHR_materials_ior`, emissive with
 //! `KHR_materials_emissive_strength`.
 
-use super::{Affine, Export, ExportError, ExportReport, Format, Progress, Shape, num, num32};
+use super::{
+    Affine, Export, ExportError, ExportReport, Format, Progress, Shape, color, metallic_roughness,
+    num, num32, triple,
+};
 use crate::geometry::Mesh;
-use crate::render::material::{ConductorFresnel, Material};
+use crate::render::material::Material;
 use glam::{DVec3, Vec2, Vec3};
 use std::fmt::Write as _;
 use std::io::Write;
@@ -226,9 +229,13 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
         ",\"scene\":0,\"scenes\":[{{\"nodes\":[{}]}}]",
         nodes.len() - 1
     );
-    let _ = write!(json, ",\"nodes\":[{}]", nodes.join(",\n"));
-    let _ = write!(json, ",\"meshes\":[{}]", meshes.join(",\n"));
-    let _ = write!(json, ",\"materials\":[{}]", materials.join(",\n"));
+    for (key, items) in [
+        ("nodes", &nodes),
+        ("meshes", &meshes),
+        ("materials", &materials),
+    ] {
+        let _ = write!(json, ",\"{key}\":[{}]", items.join(",\n"));
+    }
     let _ = write!(json, ",\"cameras\":[{camera}]");
     if !lights.is_empty() {
         let _ = write!(
@@ -478,90 +485,42 @@ fn color_intensity(c: Vec3) -> (String, String) {
 }
 
 fn vec3(v: DVec3) -> String {
-    format!("{},{},{}", num(v.x), num(v.y), num(v.z))
+    triple(v, ",", false)
 }
 
 fn quat(q: glam::DQuat) -> String {
     format!("{},{},{},{}", num(q.x), num(q.y), num(q.z), num(q.w))
 }
 
-fn rgba(c: Vec3) -> String {
-    let c = c.clamp(Vec3::ZERO, Vec3::ONE);
-    format!(
-        "{},{},{},1",
-        num32(c.x as f64),
-        num32(c.y as f64),
-        num32(c.z as f64)
-    )
-}
-
-/// Reflectance at normal incidence of a conductor with index eta + i k.
-fn conductor_f0(eta: Vec3, k: Vec3) -> Vec3 {
-    let num = (eta - 1.0) * (eta - 1.0) + k * k;
-    let den = (eta + 1.0) * (eta + 1.0) + k * k;
-    num / den
-}
-
 /// A material as a glTF material object.
 fn material(ex: &Export, name: &str, m: &Material) -> String {
-    let pbr = |base: Vec3, metallic: f32, roughness: f32| {
-        format!(
-            "\"pbrMetallicRoughness\":{{\"baseColorFactor\":[{}],\"metallicFactor\":{},\"roughnessFactor\":{}}}",
-            rgba(base),
-            num32(metallic as f64),
-            num32(roughness.clamp(0.0, 1.0) as f64)
-        )
-    };
-    let body = match m {
-        Material::Diffuse(d) => pbr(d.reflectance, 0.0, 1.0),
-        Material::Leaf(l) => {
-            ex.unmapped_note(format!(
-                "leaf \"{name}\": no diffuse transmission in core glTF; the front colour as a rough base"
-            ));
-            pbr(l.reflectance[0], 0.0, 1.0)
+    let (base, metallic, roughness) = metallic_roughness(ex, name, m, "core glTF");
+    let mut body = format!(
+        "\"pbrMetallicRoughness\":{{\"baseColorFactor\":[{},1],\"metallicFactor\":{},\"roughnessFactor\":{}}}",
+        color(base.clamp(Vec3::ZERO, Vec3::ONE), ","),
+        num32(metallic as f64),
+        num32(roughness.clamp(0.0, 1.0) as f64)
+    );
+    match m {
+        Material::Dielectric(d) => {
+            let _ = write!(
+                body,
+                ",\"extensions\":{{\"KHR_materials_transmission\":{{\"transmissionFactor\":1}},\"KHR_materials_ior\":{{\"ior\":{}}}}}",
+                num32(d.ior as f64)
+            );
         }
-        Material::Phong(p) => {
-            let k = p.coeffs();
-            ex.unmapped_note(format!(
-                "phong \"{name}\": kd as the base colour, roughness from the exponent; ks, ka, kr, kt dropped"
-            ));
-            pbr(
-                k.kd * p.scale(),
-                0.0,
-                (2.0 / (k.exponent + 2.0)).sqrt().sqrt(),
-            )
-        }
-        Material::Conductor(c) => {
-            let f0 = match c.fresnel {
-                ConductorFresnel::Complex { eta, k } => conductor_f0(eta, k),
-                ConductorFresnel::Schlick { f0 } => f0,
-            };
-            let alpha = c.ggx.map_or(0.0, |g| (g.alpha_x * g.alpha_y).sqrt());
-            if c.ggx.is_some_and(|g| g.alpha_x != g.alpha_y) {
-                ex.unmapped_note(format!(
-                    "conductor \"{name}\": anisotropic roughness written as its geometric mean"
-                ));
-            }
-            pbr(f0, 1.0, alpha.sqrt())
-        }
-        Material::Dielectric(d) => format!(
-            "{},\"extensions\":{{\"KHR_materials_transmission\":{{\"transmissionFactor\":1}},\"KHR_materials_ior\":{{\"ior\":{}}}}}",
-            pbr(d.tint, 0.0, 0.0),
-            num32(d.ior as f64)
-        ),
         Material::Emissive(e) => {
             let s = e.radiance.max_element().max(0.0);
             let k = if s > 0.0 { e.radiance / s } else { Vec3::ZERO };
-            format!(
-                "{},\"emissiveFactor\":[{},{},{}],\"extensions\":{{\"KHR_materials_emissive_strength\":{{\"emissiveStrength\":{}}}}}",
-                pbr(Vec3::ZERO, 0.0, 1.0),
-                num32(k.x as f64),
-                num32(k.y as f64),
-                num32(k.z as f64),
+            let _ = write!(
+                body,
+                ",\"emissiveFactor\":[{}],\"extensions\":{{\"KHR_materials_emissive_strength\":{{\"emissiveStrength\":{}}}}}",
+                color(k, ","),
                 num32(s as f64)
-            )
+            );
         }
-    };
+        _ => {}
+    }
     format!("{{\"name\":\"{name}\",\"doubleSided\":true,{body}}}")
 }
 

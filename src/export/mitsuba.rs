@@ -20,35 +20,20 @@
 //! analytic shapes. Sylva's `max_depth` counts bounces, Mitsuba's path
 //! vertices: Mitsuba's is one more.
 
-use super::{Export, ExportError, ExportReport, Format, Progress, Shape, num, num32};
+use super::{
+    Export, ExportError, ExportReport, Format, Progress, Shape, color, num, num32, triple,
+};
 use crate::render::IntegratorKind;
 use crate::render::material::{ConductorFresnel, Material};
 use crate::render::sky::Sky;
 use glam::{DVec3, Vec3};
 use std::io::Write;
 
-/// Baked sky resolution (width; height is half) for an analytic sky.
-const SKY_WIDTH: usize = 1024;
-
 pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportError> {
     let mut report = ExportReport::default();
     let names = ex.prototype_names();
     let groups = ex.write_plys(&names, &mut report)?;
-    // --- Sky ---
-    let sky_file = match ex.sky() {
-        Some(Sky::Constant(_)) | None => None,
-        Some(sky) => {
-            let (w, h) = match sky {
-                Sky::Environment(e) => (e.width, e.height),
-                _ => (SKY_WIDTH, SKY_WIDTH / 2),
-            };
-            let file = format!("{}_sky.exr", ex.stem);
-            report
-                .files
-                .push(ex.bake_sky(&ex.dir.join(&file), w, h, envmap_direction)?);
-            Some(file)
-        }
-    };
+    let sky_file = ex.baked_sky(&mut report, "sky", false, envmap_direction)?;
     // --- The scene file, instances streamed ---
     let main = ex.main_path(Format::Mitsuba);
     let mut header = Vec::new();
@@ -128,21 +113,16 @@ pub fn envmap_direction(u: f64, v: f64) -> DVec3 {
 }
 
 fn rgb(c: Vec3) -> String {
-    format!(
-        "{}, {}, {}",
-        num32(c.x as f64),
-        num32(c.y as f64),
-        num32(c.z as f64)
-    )
+    color(c, ", ")
 }
 
 fn point(p: DVec3) -> String {
-    format!("{}, {}, {}", num(p.x), num(p.y), num(p.z))
+    triple(p, ", ", false)
 }
 
 /// A point or vector that the file gave in f32.
 fn point32(p: DVec3) -> String {
-    format!("{}, {}, {}", num32(p.x), num32(p.y), num32(p.z))
+    triple(p, ", ", true)
 }
 
 /// Integrator, sensor, materials, lights, sky and shapes.

@@ -406,6 +406,30 @@ impl Export<'_> {
         Ok((path.to_path_buf(), size))
     }
 
+    /// The sky, unless constant (or missing), baked to `STEM_SUFFIX.exr`:
+    /// a square of 1024 pixels a side when `square`, else lat-long at the
+    /// environment map's own resolution or 1024 x 512; `dir_of` as for
+    /// [`Export::bake_sky`]. Returns the file's name.
+    pub fn baked_sky(
+        &self,
+        report: &mut ExportReport,
+        suffix: &str,
+        square: bool,
+        dir_of: impl Fn(f64, f64) -> DVec3 + Sync,
+    ) -> Result<Option<String>, ExportError> {
+        let size = match self.sky() {
+            Some(Sky::Constant(_)) | None => return Ok(None),
+            _ if square => (1024, 1024),
+            Some(Sky::Environment(e)) => (e.width, e.height),
+            Some(_) => (1024, 512),
+        };
+        let file = format!("{}_{suffix}.exr", self.stem);
+        report
+            .files
+            .push(self.bake_sky(&self.dir.join(&file), size.0, size.1, dir_of)?);
+        Ok(Some(file))
+    }
+
     /// Calls `f` for every instance, in order, reporting progress.
     pub fn for_each_instance(
         &self,
@@ -724,6 +748,63 @@ pub fn num32(x: f64) -> String {
         return format!("{f:e}");
     }
     format!("{f}")
+}
+
+/// Three numbers joined by `sep`; `f32` prints each as the f32 it came
+/// from (colours, directions), else as an f64 (positions).
+pub fn triple(v: DVec3, sep: &str, f32: bool) -> String {
+    let f = if f32 { num32 } else { num };
+    format!("{}{sep}{}{sep}{}", f(v.x), f(v.y), f(v.z))
+}
+
+/// An RGB colour's three numbers joined by `sep`.
+pub fn color(c: Vec3, sep: &str) -> String {
+    triple(c.as_dvec3(), sep, true)
+}
+
+/// Reflectance at normal incidence of a conductor with index eta + i k.
+pub fn conductor_f0(eta: Vec3, k: Vec3) -> Vec3 {
+    ((eta - 1.0) * (eta - 1.0) + k * k) / ((eta + 1.0) * (eta + 1.0) + k * k)
+}
+
+/// A material as the metallic-roughness model of glTF and
+/// UsdPreviewSurface: (base colour, metallic, perceptual roughness), with
+/// what the model cannot hold noted.
+pub fn metallic_roughness(ex: &Export, name: &str, m: &Material, target: &str) -> (Vec3, f32, f32) {
+    let phong_roughness = |n: f32| (2.0 / (n + 2.0)).sqrt().sqrt();
+    match m {
+        Material::Diffuse(d) => (d.reflectance, 0.0, 1.0),
+        Material::Leaf(l) => {
+            ex.unmapped_note(format!(
+                "leaf \"{name}\": {target} has no diffuse transmission; the front colour"
+            ));
+            (l.reflectance[0], 0.0, 1.0)
+        }
+        Material::Phong(p) => {
+            let k = p.coeffs();
+            ex.unmapped_note(format!(
+                "phong \"{name}\": kd as the base colour, roughness from the exponent; ka, kr, kt dropped"
+            ));
+            (k.kd * p.scale(), 0.0, phong_roughness(k.exponent))
+        }
+        Material::Conductor(c) => {
+            let f0 = match c.fresnel {
+                crate::render::material::ConductorFresnel::Complex { eta, k } => {
+                    conductor_f0(eta, k)
+                }
+                crate::render::material::ConductorFresnel::Schlick { f0 } => f0,
+            };
+            if c.ggx.is_some_and(|g| g.alpha_x != g.alpha_y) {
+                ex.unmapped_note(format!(
+                    "conductor \"{name}\": anisotropic roughness written as its geometric mean"
+                ));
+            }
+            let alpha = c.ggx.map_or(0.0, |g| (g.alpha_x * g.alpha_y).sqrt());
+            (f0, 1.0, alpha.sqrt())
+        }
+        Material::Dielectric(d) => (d.tint, 0.0, 0.0),
+        Material::Emissive(_) => (Vec3::ZERO, 0.0, 1.0),
+    }
 }
 
 #[cfg(test)]

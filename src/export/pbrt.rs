@@ -18,33 +18,20 @@
 //! `coateddiffuse`; emissive -> `diffuse` black with an `AreaLightSource`
 //! on analytic shapes. Both count `maxdepth` in bounces as Sylva does.
 
-use super::{Export, ExportError, ExportReport, Format, Progress, Shape, num, num32};
+use super::{
+    Export, ExportError, ExportReport, Format, Progress, Shape, color, num, num32, triple,
+};
 use crate::render::IntegratorKind;
 use crate::render::material::{ConductorFresnel, Material};
 use crate::render::sky::Sky;
 use glam::{DVec3, Vec3};
 use std::io::Write;
 
-/// Side of the baked equal-area sky image.
-const SKY_SIDE: usize = 1024;
-
 pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportError> {
     let mut report = ExportReport::default();
     let names = ex.prototype_names();
     let groups = ex.write_plys(&names, &mut report)?;
-    let sky_file = match ex.sky() {
-        Some(Sky::Constant(_)) | None => None,
-        Some(_) => {
-            let file = format!("{}_sky_equal_area.exr", ex.stem);
-            report.files.push(ex.bake_sky(
-                &ex.dir.join(&file),
-                SKY_SIDE,
-                SKY_SIDE,
-                equal_area_direction,
-            )?);
-            Some(file)
-        }
-    };
+    let sky_file = ex.baked_sky(&mut report, "sky_equal_area", true, equal_area_direction)?;
     let mut header = Vec::new();
     let main = ex.main_path(Format::Pbrt);
     let io = |source| ExportError::Io {
@@ -123,20 +110,15 @@ pub fn equal_area_direction(px: f64, py: f64) -> DVec3 {
 }
 
 fn rgb(c: Vec3) -> String {
-    format!(
-        "[{} {} {}]",
-        num32(c.x as f64),
-        num32(c.y as f64),
-        num32(c.z as f64)
-    )
+    format!("[{}]", color(c, " "))
 }
 
 fn p3(p: DVec3) -> String {
-    format!("{} {} {}", num(p.x), num(p.y), num(p.z))
+    triple(p, " ", false)
 }
 
 fn p3_32(p: DVec3) -> String {
-    format!("{} {} {}", num32(p.x), num32(p.y), num32(p.z))
+    triple(p, " ", true)
 }
 
 /// Options, camera, lights, materials and shapes.

@@ -14,35 +14,22 @@
 //! quads and the ground as meshes. Stage metadata: `upAxis = "Y"`,
 //! `metersPerUnit = 1`.
 
-use super::{Affine, Export, ExportError, ExportReport, Format, Progress, Shape, num, num32};
+use super::{
+    Affine, Export, ExportError, ExportReport, Format, Progress, Shape, color, metallic_roughness,
+    num, num32, triple,
+};
 use crate::geometry::Mesh;
-use crate::render::material::{ConductorFresnel, Material};
+use crate::render::material::Material;
 use crate::render::sky::Sky;
 use glam::{DMat3, DVec3, Vec3};
 use std::io::Write;
 
-/// Baked sky resolution (width; height is half) for an analytic sky.
-const SKY_WIDTH: usize = 1024;
-
 pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportError> {
     let mut report = ExportReport::default();
     let names = ex.prototype_names();
-    let sky_file = match ex.sky() {
-        Some(Sky::Constant(_)) | None => None,
-        Some(sky) => {
-            let (w, h) = match sky {
-                Sky::Environment(e) => (e.width, e.height),
-                _ => (SKY_WIDTH, SKY_WIDTH / 2),
-            };
-            let file = format!("{}_sky_latlong.exr", ex.stem);
-            report
-                .files
-                .push(ex.bake_sky(&ex.dir.join(&file), w, h, |u, v| {
-                    crate::render::sky::dir_from_uv(glam::Vec2::new(u as f32, v as f32)).as_dvec3()
-                })?);
-            Some(file)
-        }
-    };
+    let sky_file = ex.baked_sky(&mut report, "sky_latlong", false, |u, v| {
+        crate::render::sky::dir_from_uv(glam::Vec2::new(u as f32, v as f32)).as_dvec3()
+    })?;
     let origin = ex.built.origin;
     let relative = |inst: &crate::accel::Instance| Affine::from_instance(inst, DVec3::ZERO);
     let main = ex.write_file(&ex.main_path(Format::Usd), |w| {
@@ -169,20 +156,15 @@ fn matrix(m: DMat3, t: DVec3) -> String {
 }
 
 fn tuple(v: DVec3) -> String {
-    format!("{}, {}, {}", num(v.x), num(v.y), num(v.z))
+    triple(v, ", ", false)
 }
 
 fn tuple32(v: DVec3) -> String {
-    format!("{}, {}, {}", num32(v.x), num32(v.y), num32(v.z))
+    triple(v, ", ", true)
 }
 
-fn color(c: Vec3) -> String {
-    format!(
-        "({}, {}, {})",
-        num32(c.x as f64),
-        num32(c.y as f64),
-        num32(c.z as f64)
-    )
+fn rgb(c: Vec3) -> String {
+    format!("({})", color(c, ", "))
 }
 
 /// A quaternion component rounded as USD's `half` holds it (11 bits of
@@ -299,57 +281,28 @@ fn write_looks(ex: &Export, w: &mut Vec<u8>) -> std::io::Result<()> {
 /// A material's UsdPreviewSurface inputs.
 fn inputs(ex: &Export, name: &str, m: &Material) -> Vec<(&'static str, String)> {
     let f = |x: f32| num32(x as f64);
-    let diffuse = |c: Vec3, roughness: f32, metallic: f32| {
-        vec![
-            ("color3f inputs:diffuseColor", color(c)),
-            ("float inputs:roughness", f(roughness.clamp(0.0, 1.0))),
-            ("float inputs:metallic", f(metallic)),
-        ]
-    };
+    let (base, metallic, roughness) = metallic_roughness(ex, name, m, "UsdPreviewSurface");
+    let mut v = vec![
+        ("color3f inputs:diffuseColor", rgb(base)),
+        ("float inputs:roughness", f(roughness.clamp(0.0, 1.0))),
+        ("float inputs:metallic", f(metallic)),
+    ];
     match m {
-        Material::Diffuse(d) => diffuse(d.reflectance, 1.0, 0.0),
-        Material::Leaf(l) => {
-            ex.unmapped_note(format!(
-                "leaf \"{name}\": UsdPreviewSurface has no diffuse transmission; the front colour"
-            ));
-            diffuse(l.reflectance[0], 1.0, 0.0)
-        }
         Material::Phong(p) => {
-            let k = p.coeffs();
-            ex.unmapped_note(format!(
-                "phong \"{name}\": kd and ks in the specular workflow, roughness from the exponent; ka, kr, kt dropped"
-            ));
-            let mut v = diffuse(
-                k.kd * p.scale(),
-                (2.0 / (k.exponent + 2.0)).sqrt().sqrt(),
-                0.0,
-            );
             v.push(("int inputs:useSpecularWorkflow", "1".into()));
-            v.push(("color3f inputs:specularColor", color(k.ks * p.scale())));
-            v
-        }
-        Material::Conductor(c) => {
-            let f0 = match c.fresnel {
-                ConductorFresnel::Complex { eta, k } => {
-                    ((eta - 1.0) * (eta - 1.0) + k * k) / ((eta + 1.0) * (eta + 1.0) + k * k)
-                }
-                ConductorFresnel::Schlick { f0 } => f0,
-            };
-            let alpha = c.ggx.map_or(0.0, |g| (g.alpha_x * g.alpha_y).sqrt());
-            diffuse(f0, alpha.sqrt(), 1.0)
+            v.push((
+                "color3f inputs:specularColor",
+                rgb(p.coeffs().ks * p.scale()),
+            ));
         }
         Material::Dielectric(d) => {
-            let mut v = diffuse(d.tint, 0.0, 0.0);
             v.push(("float inputs:opacity", "0".into()));
             v.push(("float inputs:ior", f(d.ior)));
-            v
         }
-        Material::Emissive(e) => {
-            let mut v = diffuse(Vec3::ZERO, 1.0, 0.0);
-            v.push(("color3f inputs:emissiveColor", color(e.radiance)));
-            v
-        }
+        Material::Emissive(e) => v.push(("color3f inputs:emissiveColor", rgb(e.radiance))),
+        _ => {}
     }
+    v
 }
 
 /// The camera, the sun, point lights and the sky.
@@ -402,7 +355,7 @@ fn write_camera_and_lights(
             "    def DistantLight \"Sun\"\n    {{\n        matrix4d xformOp:transform = {}\n        uniform token[] xformOpOrder = [\"xformOp:transform\"]\n        float inputs:angle = {}\n        color3f inputs:color = {}\n        float inputs:intensity = {}\n    }}\n",
             matrix(m, DVec3::ZERO),
             num32(diameter as f64),
-            color(e / k),
+            rgb(e / k),
             num32(k as f64)
         )?;
         ex.unmapped_note(
@@ -415,7 +368,7 @@ fn write_camera_and_lights(
             w,
             "    def SphereLight \"PointLight_{k}\"\n    {{\n        double3 xformOp:translate = ({})\n        uniform token[] xformOpOrder = [\"xformOp:translate\"]\n        float inputs:radius = 0\n        bool treatAsPoint = 1\n        color3f inputs:color = {}\n        float inputs:intensity = {}\n    }}\n",
             tuple(p - origin),
-            color(i / s),
+            rgb(i / s),
             num32(s as f64)
         )?;
     }
@@ -425,7 +378,7 @@ fn write_camera_and_lights(
             writeln!(
                 w,
                 "    def DomeLight \"Sky\"\n    {{\n        color3f inputs:color = {}\n        float inputs:intensity = {}\n    }}\n",
-                color(s.radiance / k),
+                rgb(s.radiance / k),
                 num32(k as f64)
             )?
         }
