@@ -397,8 +397,7 @@ fn write_shapes(ex: &Export, w: &mut Vec<u8>) -> std::io::Result<()> {
     writeln!(w, "    def Scope \"Shapes\"\n    {{")?;
     for (k, (shape, m)) in ex.shapes().enumerate() {
         let mat = &ex.material_names[m as usize];
-        let binding =
-            format!("(\n            prepend apiSchemas = [\"MaterialBindingAPI\"]\n        )");
+        let binding = "(\n            prepend apiSchemas = [\"MaterialBindingAPI\"]\n        )";
         match shape {
             Shape::Sphere { center, radius } => writeln!(
                 w,

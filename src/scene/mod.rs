@@ -81,7 +81,7 @@ use crate::geometry::{self, Analytic, Mesh};
 use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::Material;
-use crate::render::sampling::Distribution1D;
+use crate::render::warp::Distribution1D;
 use crate::render::world::{ShadingMesh, World};
 use glam::{Affine3A, Vec3};
 use std::collections::HashMap;
@@ -431,7 +431,7 @@ pub fn build(
     let (a, mut report) = assemble(scene, overrides, true)?;
     let clock = std::time::Instant::now();
     let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
-    let accel = accel::Scene::build_with(
+    let accel = accel::TwoLevelBvh::build_with(
         a.blas,
         a.instances,
         a.analytic,
