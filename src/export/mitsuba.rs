@@ -48,6 +48,13 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
             names[b]
         )
         .ok();
+        // Without vertex normals Sylva shades with the geometric normal;
+        // Mitsuba would interpolate normals it computes.
+        let flat = if ex.built.shading[b].mesh.has_normals() {
+            ""
+        } else {
+            "<boolean name=\"face_normals\" value=\"true\"/>"
+        };
         for (m, file) in shapes {
             let mat = ex.material(*m);
             if mat.is_emissive() {
@@ -58,7 +65,7 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
             }
             writeln!(
                 header,
-                "        <shape type=\"ply\"><string name=\"filename\" value=\"{file}\"/><ref id=\"mat_{}\"/></shape>",
+                "        <shape type=\"ply\"><string name=\"filename\" value=\"{file}\"/>{flat}<ref id=\"mat_{}\"/></shape>",
                 ex.material_names[*m as usize]
             )
             .ok();
