@@ -30,7 +30,7 @@ fn temp_dir(name: &str) -> PathBuf {
 /// world's offsets scaled by `offset_scale`.
 fn render(text: &str, dir: &Path, lod: bool, spp: u32, offset_scale: f32) -> Film {
     let scene = sylva::scene::parse(&dir.join("scene.toml"), text.to_string()).unwrap();
-    let r = scene.file.render.get_ref();
+    let r = scene.render().unwrap().get_ref();
     let settings = FilmSettings {
         width: r.width,
         height: r.height,
@@ -233,6 +233,7 @@ fn world_of(mesh: Mesh, instances: Vec<accel::Instance>, ground: Analytic) -> Wo
         camera: Camera::new(Vec3::ZERO, Vec3::Z, Vec3::Y, 45.0, 4, 4, 0.0, 1.0),
         origin: DVec3::ZERO,
         ray_offset_scale: 1.0,
+        atmosphere: None,
     };
     w.finish_lights();
     w
