@@ -161,7 +161,7 @@ fn mitsuba_against_sylva(py: &Path, scene: &sylva::scene::LoadedScene, name: &st
     run_python(py, MITSUBA_RENDER, &[&xml, &exr]);
     let (w, h, mitsuba) = sylva::output::exr::read_exr_rgb(&exr).unwrap();
     let world = sylva::scene::build(scene, &lod_off()).unwrap().0;
-    let r = scene.file.render.get_ref();
+    let r = scene.render().unwrap().get_ref();
     let settings = FilmSettings {
         width: r.width,
         height: r.height,

@@ -134,7 +134,7 @@ fn point32(p: DVec3) -> String {
 
 /// Integrator, sensor, materials, lights, sky and shapes.
 fn write_header(ex: &Export, w: &mut Vec<u8>, sky_file: Option<&str>) -> std::io::Result<()> {
-    let r = ex.scene.file.render.get_ref();
+    let r = ex.render;
     if r.integrator == IntegratorKind::Whitted {
         ex.unmapped_note("Whitted integrator: Mitsuba 3 has none; written as \"path\"".into());
     }

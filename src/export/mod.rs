@@ -123,6 +123,9 @@ impl Prototype {
 pub struct Export<'a> {
     pub scene: &'a LoadedScene,
     pub built: &'a Assembled,
+    /// The file's `[render]` and `[camera]` (a scene that was built has both).
+    pub render: &'a scene::RenderDesc,
+    pub camera_desc: &'a scene::CameraDesc,
     /// The output folder.
     pub dir: PathBuf,
     /// The file name stem of the main file (the scene file's stem).
@@ -150,7 +153,7 @@ pub fn export(
     dir: &Path,
     progress: Progress,
 ) -> Result<ExportReport, ExportError> {
-    let r = scene.file.render.get_ref();
+    let r = scene.render()?.get_ref();
     let stem = scene
         .path
         .file_stem()
@@ -159,6 +162,8 @@ pub fn export(
     let ex = Export {
         scene,
         built,
+        render: r,
+        camera_desc: scene.camera()?.get_ref(),
         dir: dir.to_path_buf(),
         stem,
         material_names: unique(
@@ -314,7 +319,7 @@ impl Export<'_> {
     /// The camera as the file gives it (position, look-at, up; vertical
     /// fov in degrees; lens radius and focus distance).
     pub fn camera(&self) -> CameraView {
-        let c = self.scene.file.camera.get_ref();
+        let c = self.camera_desc;
         let position = Vec3::from(c.position).as_dvec3();
         let look_at = Vec3::from(c.look_at).as_dvec3();
         CameraView {

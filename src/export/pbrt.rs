@@ -123,7 +123,7 @@ fn p3_32(p: DVec3) -> String {
 
 /// Options, camera, lights, materials and shapes.
 fn write_header(ex: &Export, w: &mut Vec<u8>, sky_file: Option<&str>) -> std::io::Result<()> {
-    let r = ex.scene.file.render.get_ref();
+    let r = ex.render;
     writeln!(
         w,
         "Film \"rgb\" \"integer xresolution\" [{}] \"integer yresolution\" [{}] \"string filename\" \"{}.exr\"",
