@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod diff;
+pub mod export;
 pub mod farm;
 pub mod info;
 pub mod lsys;

@@ -425,6 +425,19 @@ pub fn build(
     assemble(scene, &prepared, instances, &pose)
 }
 
+/// [`build`] without the acceleration structure (and without the BLAS
+/// unless `with_blas`), with the file's camera: what an export writes.
+pub fn build_parts(
+    scene: &LoadedScene,
+    overrides: &Overrides,
+    with_blas: bool,
+) -> Result<(Assembled, BuildReport), SceneError> {
+    let mut prepared = prepare(scene, overrides)?;
+    let instances = std::mem::take(&mut prepared.instances);
+    let pose = CameraPose::of_file(scene.camera()?.get_ref());
+    assemble_parts(scene, &prepared, instances, &pose, with_blas)
+}
+
 /// What a build does not redo when only the camera moves: materials,
 /// prototypes (grown plants, loaded meshes and their detail chains) and
 /// instances placed in world space.
@@ -534,21 +547,99 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     })
 }
 
-/// The camera-dependent second half of [`build`]: the camera at `pose`,
-/// everything moved to its frame, level of detail, BLAS of the levels in
-/// use, analytic shapes, lights and the TLAS over `instances` (those of
-/// `prepared`, moved or cloned).
+/// A scene built up to, not including, its acceleration structure: what
+/// [`assemble`] turns into a [`World`], and what an export writes out.
+/// Positions are relative to `origin` (the camera), as in the world.
+pub struct Assembled {
+    /// Shading data of each prototype level in use, in BLAS order.
+    pub shading: Vec<ShadingMesh>,
+    /// Which prototype and level each entry of `shading` is.
+    pub levels: plants::UsedLevels,
+    /// The prototypes' names (`[[mesh]]` names, `species:variant`,
+    /// `terrain`), by prototype index.
+    pub prototype_names: Vec<String>,
+    /// One BLAS per entry of `shading`; empty when not asked for.
+    pub blas: Vec<accel::Blas>,
+    /// Every instance (its `blas` indexes `shading`), in the order placed.
+    pub instances: Vec<Instance>,
+    pub analytic: Vec<Analytic>,
+    pub analytic_materials: Vec<u32>,
+    /// In the order of the file's `[[material]]` tables.
+    pub materials: Vec<Material>,
+    /// The textures the materials read (see [`SurfaceTextures`]).
+    pub textures: SurfaceTextures,
+    pub lights: Vec<Light>,
+    pub emitters: HashMap<(u32, u32), u32>,
+    pub sky: Option<crate::render::sky::Sky>,
+    pub camera: Camera,
+    /// Where the camera is in the file's coordinates (see [`World::origin`]).
+    pub origin: glam::DVec3,
+    pub atmosphere: Option<crate::render::atmosphere::Atmosphere>,
+}
+
+/// The camera-dependent second half of [`build`]: [`assemble_parts`] and
+/// the TLAS over its instances, bound into a [`World`].
 pub fn assemble(
+    scene: &LoadedScene,
+    prepared: &Prepared,
+    instances: Vec<Instance>,
+    pose: &CameraPose,
+) -> Result<(World, BuildReport), SceneError> {
+    let (a, mut report) = assemble_parts(scene, prepared, instances, pose, true)?;
+    let mut lap = lap_timer();
+    let mut accel = accel::TwoLevelBvh::build_with(
+        a.blas,
+        a.instances,
+        a.analytic,
+        accel::TlasOptions::with_quality(prepared.tlas),
+    );
+    lap(&mut report, "TLAS");
+    let mut textures = a.textures;
+    bind_mesh_textures(&mut textures, &a.shading, &mut accel);
+    report.texture_bytes = textures.set.memory_bytes()
+        + textures
+            .tangents
+            .iter()
+            .map(|t| t.len() * 16)
+            .sum::<usize>();
+    report.texture_files = textures.set.file_count();
+    let mut world = World {
+        accel,
+        shading: a.shading,
+        analytic_materials: a.analytic_materials,
+        materials: a.materials,
+        lights: a.lights,
+        light_distribution: Distribution1D::new(&[]),
+        emitters: a.emitters,
+        sky: a.sky,
+        sun: None,
+        sky_light: None,
+        camera: a.camera,
+        origin: a.origin,
+        ray_offset_scale: 1.0,
+        textures,
+        atmosphere: a.atmosphere,
+    };
+    world.finish_lights();
+    Ok((world, report))
+}
+
+/// Everything [`assemble`] builds but the TLAS (and the BLAS unless
+/// `with_blas`; an export needs only the meshes): the camera at `pose`,
+/// everything moved to its frame, level of detail, analytic shapes and
+/// lights over `instances` (those of `prepared`, moved or cloned).
+pub fn assemble_parts(
     scene: &LoadedScene,
     prepared: &Prepared,
     mut instances: Vec<Instance>,
     pose: &CameraPose,
-) -> Result<(World, BuildReport), SceneError> {
+    with_blas: bool,
+) -> Result<(Assembled, BuildReport), SceneError> {
     let f = &scene.file;
     let mut report = prepared.report.clone();
     let mut lap = lap_timer();
     let materials = prepared.materials.clone();
-    let mut textures = prepared.textures.clone();
+    let textures = prepared.textures.clone();
     let by_name = &prepared.by_name;
     let lookup = |name: &toml::Spanned<String>| lookup_material(scene, by_name, name);
 
@@ -561,8 +652,13 @@ pub fn assemble(
     }
 
     // --- Level of detail per instance; BLAS only for the levels in use ---
-    let (shading, blases, stats) =
-        plants::select_and_build(&prepared.protos, &mut instances, &camera, &prepared.policy);
+    let (shading, blas, levels, stats) = plants::select_and_build(
+        &prepared.protos,
+        &mut instances,
+        &camera,
+        &prepared.policy,
+        with_blas,
+    );
     report.lod = stats;
 
     let (analytic, analytic_materials) = analytic_shapes(scene, origin, &lookup)?;
@@ -587,41 +683,25 @@ pub fn assemble(
         None => None,
     };
     lap(&mut report, "level of detail and BLAS");
-    check_counts(&scene.path, blases.len(), instances.len())?;
-    let mut accel = accel::TwoLevelBvh::build_with(
-        blases,
+    check_counts(&scene.path, shading.len(), instances.len())?;
+    let assembled = Assembled {
+        shading,
+        levels,
+        prototype_names: prepared.protos.iter().map(|p| p.name.clone()).collect(),
+        blas,
         instances,
         analytic,
-        accel::TlasOptions::with_quality(prepared.tlas),
-    );
-    lap(&mut report, "TLAS");
-    bind_mesh_textures(&mut textures, &shading, &mut accel);
-    report.texture_bytes = textures.set.memory_bytes()
-        + textures
-            .tangents
-            .iter()
-            .map(|t| t.len() * 16)
-            .sum::<usize>();
-    report.texture_files = textures.set.file_count();
-    let mut world = World {
-        accel,
-        shading,
         analytic_materials,
         materials,
+        textures,
         lights,
-        light_distribution: Distribution1D::new(&[]),
         emitters,
         sky,
-        sun: None,
-        sky_light: None,
         camera,
         origin,
-        ray_offset_scale: 1.0,
-        textures,
         atmosphere,
     };
-    world.finish_lights();
-    Ok((world, report))
+    Ok((assembled, report))
 }
 
 /// The image size (the file's, or the command line's), checked with the

@@ -154,6 +154,15 @@ impl TextureSet {
         self.textures.is_empty()
     }
 
+    /// The file texture `id` was loaded from (canonical path), with its
+    /// encoding and wrap mode; `None` for a texture made in memory.
+    pub fn source(&self, id: TextureId) -> Option<(&Path, Encoding, Wrap)> {
+        self.files
+            .iter()
+            .find(|(_, v)| **v == id)
+            .map(|((p, e, w), _)| (p.as_path(), *e, *w))
+    }
+
     /// Image files loaded.
     pub fn file_count(&self) -> usize {
         self.files.len()
