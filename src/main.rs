@@ -35,6 +35,9 @@ enum Command {
     /// Trace a file of rays against a scene and count hits; with --hits,
     /// write each ray's t.
     Trace(cli::trace::TraceArgs),
+    /// Write the rays the renderer traces (camera, shadow, bounce) as a ray
+    /// file for another tracer, with Sylva's hits as the answer key.
+    Rays(cli::rays::RaysArgs),
 }
 
 fn main() {
@@ -42,12 +45,12 @@ fn main() {
     if let Err(e) = sylva::output::temp::remove_on_signals() {
         eprintln!("warning: temporary files will not be removed on Ctrl-C: {e}");
     }
-    // `diff` exits with 2 on errors, 1 only for a difference above its
-    // thresholds.
-    let error_status = if matches!(args.command, Command::Diff(_)) {
-        2
-    } else {
-        1
+    // `diff` and `trace --expect` exit with 2 on errors, 1 only for a
+    // difference above their thresholds.
+    let error_status = match &args.command {
+        Command::Diff(_) => 2,
+        Command::Trace(t) if t.expect.is_some() => 2,
+        _ => 1,
     };
     let result = match args.command {
         Command::Render(a) => cli::render::run(a),
@@ -58,6 +61,7 @@ fn main() {
         Command::Simulate(a) => cli::simulate::run(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Trace(a) => cli::trace::run(a),
+        Command::Rays(a) => cli::rays::run(a),
     };
     if let Err(e) = result {
         if e.is::<cli::diff::AboveThreshold>() {

@@ -503,3 +503,21 @@ fn fuzz_rays() {
         Ok::<_, sylva::bench::BenchError>(())
     });
 }
+
+#[test]
+fn fuzz_gltf() {
+    use sylva::geometry::gltf::GltfFile;
+    let seeds = shipped("tests/data/gltf", &["glb", "gltf"]);
+    assert_eq!(seeds.len(), 2, "small.glb and small.gltf");
+    let words: Vec<&str> = "glTF|\"count\":|\"byteOffset\":|\"byteLength\":|\"matrix\":|\
+        \"children\":[0]|\"componentType\":5121|\"EXT_mesh_gpu_instancing\"|\"uri\":\"x.bin\""
+        .split('|')
+        .collect();
+    fuzz("gltf", &seeds, &words, true, |_, path| {
+        let file = GltfFile::open(path)?;
+        for k in 0..file.mesh_count() {
+            file.mesh(k)?;
+        }
+        file.for_each_instance(|_, _| Ok(()))
+    });
+}

@@ -48,6 +48,7 @@
 //! ```
 
 pub mod plot;
+pub mod rays;
 pub mod trace;
 
 use std::path::{Path, PathBuf};

@@ -240,13 +240,21 @@ pub fn write_hits(path: &Path, t: &[f32]) -> Result<(), BenchError> {
     })
 }
 
-/// Writes rays as a ray file (for tests and generators), atomically.
+/// Writes rays as a ray file (`sylva rays`, tests), atomically, a chunk
+/// at a time.
 pub fn write_rays(path: &Path, rays: &[[f32; 6]]) -> Result<(), BenchError> {
-    let bytes: Vec<u8> = rays
-        .iter()
-        .flat_map(|r| r.iter().flat_map(|x| x.to_le_bytes()))
-        .collect();
-    crate::output::write_atomic(path, &bytes).map_err(|source| BenchError::Io {
+    crate::output::write_atomic_with(path, |w| {
+        use std::io::Write;
+        for chunk in rays.chunks(1 << 14) {
+            let bytes: Vec<u8> = chunk
+                .iter()
+                .flat_map(|r| r.iter().flat_map(|x| x.to_le_bytes()))
+                .collect();
+            w.write_all(&bytes)?;
+        }
+        Ok(())
+    })
+    .map_err(|source| BenchError::Io {
         path: PathBuf::from(path),
         source,
     })

@@ -4,6 +4,7 @@ pub mod bench;
 pub mod diff;
 pub mod info;
 pub mod lsys;
+pub mod rays;
 pub mod render;
 pub mod simulate;
 pub mod trace;

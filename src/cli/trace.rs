@@ -1,11 +1,14 @@
-//! `sylva trace FILE --rays rays.f32 [--any-hit] [--hits hits.f32]`: ray
-//! replay against a scene file (formats in `sylva::bench::trace`).
+//! `sylva trace FILE --rays rays.f32 [--any-hit] [--hits hits.f32]
+//! [--expect key.f32]`: ray replay against a scene file (formats in
+//! `sylva::bench::trace`), and agreement with an answer key
+//! (`sylva::bench::rays::compare`).
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
 use clap::Args;
+use sylva::bench::rays;
 use sylva::bench::trace::{self, Mode};
 
 use super::with_threads;
@@ -29,6 +32,19 @@ pub struct TraceArgs {
     /// (the geometry another tracer is given). Default: the file's `[lod]`.
     #[arg(long, value_parser = ["on", "off"])]
     pub lod: Option<String>,
+    /// An answer key (a hit file, e.g. from `sylva rays --hits` or another
+    /// tracer): prints the fraction of rays that agree on hit or miss and
+    /// on t; exit status 1 when either is below --min-agreement, 2 on an
+    /// error.
+    #[arg(long)]
+    pub expect: Option<PathBuf>,
+    /// Relative tolerance on t for --expect: |a - b| <= tol * max(|a|, |b|).
+    #[arg(long, default_value_t = 1e-4)]
+    pub tolerance: f32,
+    /// Smallest fraction of agreeing rays (hit or miss, and t) that passes
+    /// --expect.
+    #[arg(long, default_value_t = 0.999)]
+    pub min_agreement: f64,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -39,6 +55,20 @@ pub fn run(args: TraceArgs) -> Result<()> {
     trace::check_ray_file(&args.rays)?;
     if let Some(h) = &args.hits {
         super::check_outputs(&[h], &[&args.file, &args.rays])?;
+    }
+    anyhow::ensure!(
+        args.tolerance >= 0.0 && (0.0..=1.0).contains(&args.min_agreement),
+        "--tolerance must be >= 0 and --min-agreement within [0, 1]"
+    );
+    let key = args.expect.as_deref().map(rays::read_hits).transpose()?;
+    if let (Some(key), Some(n)) = (&key, trace::check_ray_file(&args.rays)?) {
+        anyhow::ensure!(
+            key.len() as u64 == n,
+            "{}: {} values, but {} holds {n} rays",
+            args.expect.as_ref().map_or(String::new(), |p| p.display().to_string()),
+            key.len(),
+            args.rays.display()
+        );
     }
     let scene = sylva::scene::load(&args.file)?;
     let mode = if args.any_hit {
@@ -83,6 +113,33 @@ pub fn run(args: TraceArgs) -> Result<()> {
     if let Some(h) = &args.hits {
         trace::write_hits(h, &out.t)?;
         println!("wrote {}", h.display());
+    }
+    if let (Some(key), Some(path)) = (&key, &args.expect) {
+        anyhow::ensure!(
+            key.len() == count,
+            "{}: {} values, but {count} rays were traced",
+            path.display(),
+            key.len()
+        );
+        let a = rays::compare(key, &out.t, args.tolerance, args.any_hit);
+        println!(
+            "agreement with {}: hit or miss {:.6} ({} of {count}), t within {} {:.6}{}",
+            path.display(),
+            a.hit_fraction(),
+            a.same_hit,
+            if args.any_hit { "(any-hit: not compared)".to_string() } else { format!("{:e}", args.tolerance) },
+            a.t_fraction(),
+            a.first_disagreement
+                .map_or(String::new(), |k| format!("; first ray that disagrees: {k}"))
+        );
+        let worst = a.hit_fraction().min(a.t_fraction());
+        if worst < args.min_agreement {
+            return Err(super::diff::AboveThreshold(format!(
+                "agreement {worst:.6} is below --min-agreement {}",
+                args.min_agreement
+            ))
+            .into());
+        }
     }
     Ok(())
 }

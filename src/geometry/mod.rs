@@ -1,5 +1,6 @@
-//! Geometry: indexed triangle meshes, PLY and OBJ files, analytic primitives.
+//! Geometry: indexed triangle meshes, PLY, OBJ and glTF files, analytic primitives.
 
+pub mod gltf;
 pub mod instance_file;
 pub mod mesh;
 pub mod obj;

@@ -98,6 +98,24 @@ pub fn render<I: Integrator>(
     film
 }
 
+/// The camera ray of sample `s` of pixel (`x`, `y`), from the first draws
+/// of the sample's own stream `sampler` (stratified over the pixel's
+/// `settings.spp` samples, through the filter).
+pub fn camera_ray(
+    world: &World,
+    settings: &FilmSettings,
+    x: u32,
+    y: u32,
+    s: u32,
+    sampler: &mut Sampler,
+) -> Ray {
+    let u_pixel = stratified(s, settings.spp.max(1), sampler.next_2d());
+    let u_lens = sampler.next_2d();
+    let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + settings.filter.sample(u_pixel);
+    let (o, d) = world.camera.generate_ray(film, u_lens);
+    Ray::new(Vec3A::from(o), Vec3A::from(d), 0.0, f32::INFINITY)
+}
+
 /// One finished pixel: radiance, albedo, normal, depth.
 type PixelValue = (Vec3, Vec3, Vec3, f32);
 
@@ -126,14 +144,7 @@ fn render_pixel<I: Integrator>(
         }
         rays += r.rays as u64;
     };
-    // Sample s's camera ray, from the first draws of its own stream.
-    let camera_ray = |s: u32, sampler: &mut Sampler| {
-        let u_pixel = stratified(s, spp, sampler.next_2d());
-        let u_lens = sampler.next_2d();
-        let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + settings.filter.sample(u_pixel);
-        let (o, d) = world.camera.generate_ray(film, u_lens);
-        Ray::new(Vec3A::from(o), Vec3A::from(d), 0.0, f32::INFINITY)
-    };
+    let camera_ray = |s: u32, sampler: &mut Sampler| camera_ray(world, settings, x, y, s, sampler);
     if I::TAKES_FIRST_HIT && world.accel.packets() && spp > 1 {
         // The pixel's camera rays in packets, then each path on its own:
         // every sample draws the same numbers from its stream either way.

@@ -11,6 +11,7 @@ pub mod light;
 pub mod material;
 pub mod microfacet;
 pub mod path;
+pub mod record;
 pub mod sampler;
 pub mod sampling;
 pub mod sky;

@@ -3,6 +3,7 @@
 //! area lights; Russian roulette after three bounces; any-hit shadow rays.
 
 use super::integrator::{Integrator, SampleResult};
+use super::record::{NoRecorder, RayRecorder};
 use super::light::Light;
 use super::material::Material;
 use super::sampler::Sampler;
@@ -36,9 +37,10 @@ impl PathTracer {
 
     /// Direct light at a surface from one light chosen by power.
     #[allow(clippy::too_many_arguments)]
-    fn next_event(
+    fn next_event<R: RayRecorder>(
         &self,
         world: &World,
+        rec: &mut R,
         s: &super::world::Surface,
         frame: &Frame,
         wo_local: Vec3,
@@ -101,7 +103,9 @@ impl PathTracer {
             }
         };
         *rays += 1;
-        if world.occluded(&shadow_ray(s, wi, distance)) {
+        let feeler = shadow_ray(s, wi, distance);
+        rec.shadow(&feeler);
+        if world.occluded(&feeler) {
             return Vec3::ZERO;
         }
         let light_pdf = pdf * p_choose;
@@ -132,22 +136,36 @@ impl Integrator for PathTracer {
     const TAKES_FIRST_HIT: bool = true;
 
     fn li(&self, world: &World, ray: Ray, sampler: &mut Sampler) -> SampleResult {
-        self.trace(world, ray, None, sampler)
+        self.trace(world, ray, None, sampler, &mut NoRecorder)
     }
 
     fn li_from(&self, world: &World, ray: Ray, hit: Hit, sampler: &mut Sampler) -> SampleResult {
-        self.trace(world, ray, Some(hit), sampler)
+        self.trace(world, ray, Some(hit), sampler, &mut NoRecorder)
     }
 }
 
 impl PathTracer {
+    /// [`Integrator::li`], telling `rec` every ray it traces, in order:
+    /// the camera ray, then each bounce and shadow ray.
+    pub fn li_recorded<R: RayRecorder>(
+        &self,
+        world: &World,
+        ray: Ray,
+        sampler: &mut Sampler,
+        rec: &mut R,
+    ) -> SampleResult {
+        self.trace(world, ray, None, sampler, rec)
+    }
+
     /// The path from a camera ray, whose closest hit may be known already.
-    fn trace(
+    /// `rec` is [`NoRecorder`] in renders: its calls compile to nothing.
+    fn trace<R: RayRecorder>(
         &self,
         world: &World,
         mut ray: Ray,
         mut first: Option<Hit>,
         sampler: &mut Sampler,
+        rec: &mut R,
     ) -> SampleResult {
         let mut out = SampleResult {
             depth: f32::INFINITY,
@@ -161,7 +179,10 @@ impl PathTracer {
         let mut depth = 0;
         loop {
             out.rays += 1;
-            let hit = first.take().unwrap_or_else(|| world.intersect(&ray));
+            let hit = first.take().unwrap_or_else(|| {
+                rec.closest(&ray, depth);
+                world.intersect(&ray)
+            });
             let dir = Vec3::from(ray.direction);
             // --- Escaped: sky and sun ---
             if !hit.is_hit() {
@@ -216,6 +237,7 @@ impl PathTracer {
                 radiance += beta
                     * self.next_event(
                         world,
+                        rec,
                         &s,
                         &frame,
                         wo_local,

@@ -37,7 +37,7 @@
 //! color = [0.8, 0.5, 0.3]
 //!
 //! [[mesh]]
-//! file = "meshes/teapot.obj"     # PLY (ascii or binary) or OBJ
+//! file = "meshes/teapot.obj"     # PLY (ascii or binary), OBJ, or glTF (see [`gltf`])
 //! material = "clay"              # or materials = ["a", "b"] by slot
 //! translate = [0.0, 0.0, 0.0]
 //! rotate = [0.0, 30.0, 0.0]      # degrees about x, then y, then z
@@ -70,6 +70,7 @@
 //! ```
 
 pub mod file;
+pub mod gltf;
 pub mod plants;
 pub mod prototypes;
 
@@ -108,6 +109,8 @@ pub enum SceneError {
     Invalid { path: PathBuf, message: String },
     #[error(transparent)]
     Mesh(#[from] geometry::ply::MeshError),
+    #[error(transparent)]
+    Gltf(#[from] geometry::gltf::GltfError),
 }
 
 /// A parsed scene file with its location, for messages and relative paths.
@@ -481,6 +484,11 @@ pub fn build(
     let mut protos: Vec<Prototype> = Vec::new();
     let mut instances: Vec<Instance> = Vec::new();
     for (mi, desc) in f.meshes.iter().enumerate() {
+        if gltf::is_gltf(desc.file.get_ref()) {
+            let (p, i, r) = (&mut protos, &mut instances, &mut report);
+            gltf::add_meshes(scene, desc, mi, &lookup, p, i, r, lod_enabled)?;
+            continue;
+        }
         let path = scene.resolve(desc.file.get_ref());
         let (mesh, slot_names, degenerate) =
             load_mesh(&path).map_err(|e| scene.error_at(desc.file_span(), format!("mesh: {e}")))?;
@@ -855,8 +863,10 @@ fn validate_render(scene: &LoadedScene) -> Result<(), SceneError> {
     Ok(())
 }
 
-/// Loads a PLY or OBJ mesh by extension; returns the mesh, OBJ's `usemtl`
-/// names by slot, and the count of dropped zero-area triangles.
+/// Loads a PLY, OBJ or glTF mesh by extension (a glTF file's meshes
+/// placed by its nodes, merged into one); returns the mesh, the slot names
+/// (OBJ's `usemtl`, glTF's materials), and the count of dropped zero-area
+/// triangles.
 pub fn load_mesh(path: &Path) -> Result<(Mesh, Vec<String>, usize), SceneError> {
     let ext = path
         .extension()
@@ -871,9 +881,10 @@ pub fn load_mesh(path: &Path) -> Result<(Mesh, Vec<String>, usize), SceneError> 
             let (m, r, names) = geometry::obj::read_obj(path)?;
             Ok((m, names, r.degenerate))
         }
+        Some("gltf" | "glb") => gltf::merged_mesh(path),
         _ => Err(SceneError::Invalid {
             path: path.to_path_buf(),
-            message: "unknown mesh format (expected .ply or .obj)".into(),
+            message: "unknown mesh format (expected .ply, .obj, .gltf or .glb)".into(),
         }),
     }
 }

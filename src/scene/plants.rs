@@ -367,6 +367,11 @@ pub fn add_instance_set(
             Vec3::new(m[3], m[7], m[11]),
         )
     };
+    if let (Some(file), None) = (&set.file, &set.transforms)
+        && super::gltf::is_gltf(file.get_ref())
+    {
+        return super::gltf::add_instances(scene, set, file, protos, instances);
+    }
     match (&set.file, &set.prototype, &set.transforms) {
         (Some(file), None, None) => {
             let path = scene.resolve(file.get_ref());
