@@ -206,7 +206,9 @@ fn bad_input_is_an_error_naming_the_file_and_the_field() {
     // The triangle's positions as scales: the first is (0, 0, 0).
     assert_error(
         "singular-gpu-instance",
-        |d| d["nodes"][2]["extensions"]["EXT_mesh_gpu_instancing"]["attributes"]["SCALE"] = json!(4),
+        |d| {
+            d["nodes"][2]["extensions"]["EXT_mesh_gpu_instancing"]["attributes"]["SCALE"] = json!(4)
+        },
         &[
             "nodes[2].extensions.EXT_mesh_gpu_instancing: instance 0",
             "singular",
@@ -215,12 +217,19 @@ fn bad_input_is_an_error_naming_the_file_and_the_field() {
     assert_error(
         "wrong-component",
         |d| d["accessors"][0]["componentType"] = json!(5123),
-        &["attributes.POSITION (accessors[0])", "component type U16", "expected FLOAT"],
+        &[
+            "attributes.POSITION (accessors[0])",
+            "component type U16",
+            "expected FLOAT",
+        ],
     );
     assert_error(
         "wrong-index-type",
         |d| d["accessors"][3]["componentType"] = json!(5126),
-        &["meshes[0].primitives[0].indices (accessors[3])", "component type F32"],
+        &[
+            "meshes[0].primitives[0].indices (accessors[3])",
+            "component type F32",
+        ],
     );
     assert_error(
         "wrong-shape",
@@ -256,7 +265,10 @@ fn a_cut_or_corrupt_glb_is_a_clean_error() {
     for (what, b) in cases {
         let path = dir.join("bad.glb");
         std::fs::write(&path, &b).unwrap();
-        let e = GltfFile::open(&path).err().unwrap_or_else(|| panic!("{what}")).to_string();
+        let e = GltfFile::open(&path)
+            .err()
+            .unwrap_or_else(|| panic!("{what}"))
+            .to_string();
         assert!(e.contains("bad.glb") && e.contains("GLB"), "{what}: {e}");
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -325,7 +337,10 @@ fn gltf_import_renders_as_the_same_scene_in_ply_and_inst() {
         sylva::geometry::ply::write_ply(&dir.join(format!("m{k}.ply")), &mesh).unwrap();
     }
     let scenes = [
-        ("placed.toml", "[[mesh]]\nfile = \"small.glb\"\nname = \"s\"\nmaterial = \"bark\"\n"),
+        (
+            "placed.toml",
+            "[[mesh]]\nfile = \"small.glb\"\nname = \"s\"\nmaterial = \"bark\"\n",
+        ),
         (
             "instances.toml",
             "[[mesh]]\nfile = \"small.glb\"\nname = \"s\"\nmaterial = \"bark\"\nplace = false\n\
@@ -347,14 +362,22 @@ fn gltf_import_renders_as_the_same_scene_in_ply_and_inst() {
         })
         .collect();
     let bits = |f: &Film| -> Vec<u32> {
-        f.color.iter().flat_map(|c| c.to_array()).map(f32::to_bits).collect()
+        f.color
+            .iter()
+            .flat_map(|c| c.to_array())
+            .map(f32::to_bits)
+            .collect()
     };
     assert_eq!(films[0].1, 5);
     let lit = films[0].0.color.iter().filter(|c| c.x > 0.0).count();
     assert!(lit > 100, "the fixture is in view: {lit} lit pixels");
     for (k, (f, n)) in films.iter().enumerate().skip(1) {
         assert_eq!(*n, 5, "{}", scenes[k].0);
-        assert!(bits(f) == bits(&films[0].0), "{} differs from placed.toml", scenes[k].0);
+        assert!(
+            bits(f) == bits(&films[0].0),
+            "{} differs from placed.toml",
+            scenes[k].0
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -366,12 +389,19 @@ fn gltf_instances_need_their_prototypes() {
     let dir = temp_dir("orphan");
     std::fs::copy(data("small.glb"), dir.join("small.glb")).unwrap();
     let path = dir.join("scene.toml");
-    std::fs::write(&path, format!("{HEADER}[[instances]]\nfile = \"small.glb\"\n")).unwrap();
+    std::fs::write(
+        &path,
+        format!("{HEADER}[[instances]]\nfile = \"small.glb\"\n"),
+    )
+    .unwrap();
     let scene = sylva::scene::load(&path).unwrap();
     let e = sylva::scene::build(&scene, &Default::default())
         .err()
         .unwrap()
         .to_string();
-    assert!(e.contains("scene.toml:") && e.contains("no [[mesh]] entry reads this glTF file"), "{e}");
+    assert!(
+        e.contains("scene.toml:") && e.contains("no [[mesh]] entry reads this glTF file"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

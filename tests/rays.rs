@@ -78,7 +78,13 @@ fn scene_file(dir: &Path) -> PathBuf {
     p
 }
 
-fn write_rays(dir: &Path, scene: &Path, kind: &str, count: &str, order: &str) -> (PathBuf, PathBuf) {
+fn write_rays(
+    dir: &Path,
+    scene: &Path,
+    kind: &str,
+    count: &str,
+    order: &str,
+) -> (PathBuf, PathBuf) {
     let rays = dir.join(format!("{kind}-{order}.f32"));
     let hits = dir.join(format!("{kind}-{order}-hits.f32"));
     let (code, out) = sylva(&[
@@ -129,11 +135,18 @@ fn camera_rays_are_the_films_camera_rays_in_file_coordinates() {
         let want = [o.x, o.y, o.z, r.direction.x, r.direction.y, r.direction.z];
         let g: [f32; 6] = got[k as usize * 6..k as usize * 6 + 6].try_into().unwrap();
         assert_eq!(g, want, "ray {k}");
-        assert_eq!(Vec3::new(g[0], g[1], g[2]), eye, "ray {k} starts at the camera");
+        assert_eq!(
+            Vec3::new(g[0], g[1], g[2]),
+            eye,
+            "ray {k} starts at the camera"
+        );
         let d = Vec3::new(g[3], g[4], g[5]);
         let f: Vec2 = world.camera.project(d * 10.0).unwrap();
         assert!(
-            f.x >= x as f32 - 1e-3 && f.x <= x as f32 + 1.001 && f.y >= y as f32 - 1e-3 && f.y <= y as f32 + 1.001,
+            f.x >= x as f32 - 1e-3
+                && f.x <= x as f32 + 1.001
+                && f.y >= y as f32 - 1e-3
+                && f.y <= y as f32 + 1.001,
             "ray {k} of pixel ({x}, {y}) lands at {f}"
         );
     }
@@ -154,10 +167,23 @@ fn answer_keys_agree_with_trace_and_wrong_keys_fail() {
         let t = f32s(&hits);
         assert_eq!(t.len(), 2000, "{kind}");
         let hit = t.iter().filter(|v| v.is_finite()).count();
-        assert!(hit > 0 && (kind == "shadow" || hit < 2000), "{kind}: {hit} hits of 2000");
-        let (code, out) = sylva(&["trace", s, "--rays", rays.to_str().unwrap(), "--expect", hits.to_str().unwrap()]);
+        assert!(
+            hit > 0 && (kind == "shadow" || hit < 2000),
+            "{kind}: {hit} hits of 2000"
+        );
+        let (code, out) = sylva(&[
+            "trace",
+            s,
+            "--rays",
+            rays.to_str().unwrap(),
+            "--expect",
+            hits.to_str().unwrap(),
+        ]);
         assert_eq!(code, 0, "{kind}: {out}");
-        assert!(out.contains("hit or miss 1.000000 (2000 of 2000)"), "{kind}: {out}");
+        assert!(
+            out.contains("hit or miss 1.000000 (2000 of 2000)"),
+            "{kind}: {out}"
+        );
         assert!(out.contains("t within 1e-4 1.000000"), "{kind}: {out}");
         if kind == "camera" {
             let mut wrong = t.clone();
@@ -166,14 +192,29 @@ fn answer_keys_agree_with_trace_and_wrong_keys_fail() {
             let bad = dir.join("wrong.f32");
             let bytes: Vec<u8> = wrong.iter().flat_map(|v| v.to_le_bytes()).collect();
             std::fs::write(&bad, bytes).unwrap();
-            let args = ["trace", s, "--rays", rays.to_str().unwrap(), "--expect", bad.to_str().unwrap(), "--min-agreement", "1"];
+            let args = [
+                "trace",
+                s,
+                "--rays",
+                rays.to_str().unwrap(),
+                "--expect",
+                bad.to_str().unwrap(),
+                "--min-agreement",
+                "1",
+            ];
             let (code, out) = sylva(&args);
             assert_eq!(code, 1, "{out}");
-            assert!(out.contains(&format!("first ray that disagrees: {k}")), "{out}");
+            assert!(
+                out.contains(&format!("first ray that disagrees: {k}")),
+                "{out}"
+            );
             std::fs::write(&bad, [0u8; 8]).unwrap();
             let (code, out) = sylva(&args);
             assert_eq!(code, 2, "{out}");
-            assert!(out.contains("2 values, but") && out.contains("2000 rays"), "{out}");
+            assert!(
+                out.contains("2 values, but") && out.contains("2000 rays"),
+                "{out}"
+            );
         }
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -161,6 +161,9 @@ pub enum BenchError {
     },
     #[error("{}: {message}", path.display())]
     Invalid { path: PathBuf, message: String },
+    /// A ray count out of range (`sylva rays --count`).
+    #[error("{0}")]
+    Count(String),
     #[error(transparent)]
     Grammar(#[from] crate::lsystem::Error),
     #[error(transparent)]

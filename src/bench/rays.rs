@@ -49,6 +49,31 @@ impl RayOrder {
     }
 }
 
+/// Most rays a set may hold (2^28: 6 GiB of rays).
+pub const MAX_RAYS: u64 = 1 << 28;
+/// Bytes held per ray while a set is made: the ray, its pixel, its place
+/// in the order, its hit, and the reordered copy.
+pub const BYTES_PER_RAY: u64 = 24 + 4 + 4 + 4 + 24;
+
+/// Fails unless `count` rays are in 1..=[`MAX_RAYS`] and fit in the
+/// memory this machine allows ([`crate::sys::default_memory_limit`]).
+pub fn check_count(count: u64) -> Result<(), BenchError> {
+    if !(1..=MAX_RAYS).contains(&count) {
+        return Err(BenchError::Count(format!(
+            "--count {count} must be in 1..={MAX_RAYS}"
+        )));
+    }
+    if let Some(limit) = crate::sys::default_memory_limit()
+        && count * BYTES_PER_RAY > limit
+    {
+        return Err(BenchError::Count(format!(
+            "--count {count}: about {} bytes for the rays, more than the {limit} this machine allows",
+            count * BYTES_PER_RAY
+        )));
+    }
+    Ok(())
+}
+
 /// Interleaves the low 16 bits of `x` and `y` (x in the even bits).
 fn morton(x: u32, y: u32) -> u32 {
     let spread = |v: u32| {
@@ -164,7 +189,10 @@ mod tests {
         // Pixel 0's two samples first, in pass order, then pixel 1's.
         assert_eq!(&m[..4], &[0, 15, 1, 16]);
         assert_eq!(morton(3, 5), 0b100111);
-        assert_ne!(order(&pixels, 5, RayOrder::Random, 7), order(&pixels, 5, RayOrder::Random, 8));
+        assert_ne!(
+            order(&pixels, 5, RayOrder::Random, 7),
+            order(&pixels, 5, RayOrder::Random, 8)
+        );
     }
 
     #[test]
@@ -176,6 +204,9 @@ mod tests {
         assert_eq!((a.rays, a.same_hit, a.same_t), (5, 3, 2));
         assert_eq!(a.first_disagreement, Some(3));
         assert_eq!(compare(&key, &got, 1e-3, false).same_t, 3);
-        assert_eq!(compare(&key, &[1.0, 1.0, inf, inf, 1.0], 0.0, true).same_t, 3);
+        assert_eq!(
+            compare(&key, &[1.0, 1.0, inf, inf, 1.0], 0.0, true).same_t,
+            3
+        );
     }
 }

@@ -15,12 +15,6 @@ use sylva::render::{FilmSettings, filter::Filter};
 
 use super::{bench::parse_count, human_bytes, peak_rss_bytes, progress_bar, with_threads};
 
-/// Most rays a set may hold (2^28: 6 GiB of rays).
-pub const MAX_RAYS: u64 = 1 << 28;
-/// Bytes held per ray while a set is made: the ray, its pixel, its place
-/// in the order, its hit, and the reordered copy.
-const BYTES_PER_RAY: u64 = 24 + 4 + 4 + 4 + 24;
-
 /// Arguments of `sylva rays`.
 #[derive(Args, Debug)]
 pub struct RaysArgs {
@@ -76,21 +70,7 @@ pub fn run(args: RaysArgs) -> Result<()> {
     let start = Instant::now();
     let kind = RayKind::by_name(&args.kind).expect("clap checks --kind");
     let order = RayOrder::by_name(&args.order).expect("clap checks --order");
-    anyhow::ensure!(
-        (1..=MAX_RAYS).contains(&args.count),
-        "--count {} must be in 1..={MAX_RAYS}",
-        args.count
-    );
-    if let Some(limit) = sylva::sys::default_memory_limit() {
-        let need = args.count * BYTES_PER_RAY;
-        anyhow::ensure!(
-            need <= limit,
-            "--count {}: about {} for the rays, more than the {} this machine allows",
-            args.count,
-            human_bytes(need),
-            human_bytes(limit)
-        );
-    }
+    rays::check_count(args.count)?;
     let overrides = sylva::scene::Overrides {
         spp: args.spp,
         seed: args.seed,
@@ -136,7 +116,8 @@ pub fn run(args: RaysArgs) -> Result<()> {
         let recorded = t1.elapsed();
         let perm = rays::order(&set.pixels, settings.width, order, settings.seed);
         let ordered: Vec<[f32; 6]> = perm.iter().map(|&i| set.rays[i as usize]).collect();
-        let hits = want_hits.then(|| trace::trace_rays(&world.accel, world.origin, &ordered, Mode::Closest));
+        let hits = want_hits
+            .then(|| trace::trace_rays(&world.accel, world.origin, &ordered, Mode::Closest));
         Ok((ordered, set.passes, hits, build, recorded))
     })??;
     let (ordered, passes, hits, build, recorded) = made;

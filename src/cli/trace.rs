@@ -65,7 +65,9 @@ pub fn run(args: TraceArgs) -> Result<()> {
         anyhow::ensure!(
             key.len() as u64 == n,
             "{}: {} values, but {} holds {n} rays",
-            args.expect.as_ref().map_or(String::new(), |p| p.display().to_string()),
+            args.expect
+                .as_ref()
+                .map_or(String::new(), |p| p.display().to_string()),
             key.len(),
             args.rays.display()
         );
@@ -127,10 +129,15 @@ pub fn run(args: TraceArgs) -> Result<()> {
             path.display(),
             a.hit_fraction(),
             a.same_hit,
-            if args.any_hit { "(any-hit: not compared)".to_string() } else { format!("{:e}", args.tolerance) },
+            if args.any_hit {
+                "(any-hit: not compared)".to_string()
+            } else {
+                format!("{:e}", args.tolerance)
+            },
             a.t_fraction(),
-            a.first_disagreement
-                .map_or(String::new(), |k| format!("; first ray that disagrees: {k}"))
+            a.first_disagreement.map_or(String::new(), |k| format!(
+                "; first ray that disagrees: {k}"
+            ))
         );
         let worst = a.hit_fraction().min(a.t_fraction());
         if worst < args.min_agreement {

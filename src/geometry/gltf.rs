@@ -315,7 +315,10 @@ impl GltfFile {
             ));
         }
         let (start, len) = (view.offset() as u64, view.length() as u64);
-        if start.checked_add(len).is_none_or(|end| end > buffer.len() as u64) {
+        if start
+            .checked_add(len)
+            .is_none_or(|end| end > buffer.len() as u64)
+        {
             return Err(self.field(
                 vfield,
                 format!(
@@ -389,7 +392,8 @@ impl GltfFile {
         }
         if e.component == DataType::F32 {
             let n = dims.multiplicity();
-            if let Some(i) = (0..e.count).find(|&i| (0..n).any(|k| !e.component(i, k).is_finite())) {
+            if let Some(i) = (0..e.count).find(|&i| (0..n).any(|k| !e.component(i, k).is_finite()))
+            {
                 return Err(self.field(
                     format!("{field} (accessors[{index}])"),
                     format!("element {i} is not finite"),
@@ -464,16 +468,29 @@ impl GltfFile {
             report.skipped += 1;
             return Ok(Mesh::default());
         }
-        let attr = |s: &Semantic, name: &str, dims, norm| -> Result<Option<Elements<'_>>, GltfError> {
-            p.get(s)
-                .map(|a| self.attribute(a.index(), &format!("{field}.attributes.{name}"), dims, norm))
-                .transpose()
-        };
-        let Some(pos) = attr(&Semantic::Positions, "POSITION", Dimensions::Vec3, Normalized::No)?
+        let attr =
+            |s: &Semantic, name: &str, dims, norm| -> Result<Option<Elements<'_>>, GltfError> {
+                p.get(s)
+                    .map(|a| {
+                        self.attribute(a.index(), &format!("{field}.attributes.{name}"), dims, norm)
+                    })
+                    .transpose()
+            };
+        let Some(pos) = attr(
+            &Semantic::Positions,
+            "POSITION",
+            Dimensions::Vec3,
+            Normalized::No,
+        )?
         else {
             return Err(self.field(field, "has no POSITION attribute"));
         };
-        let normals = attr(&Semantic::Normals, "NORMAL", Dimensions::Vec3, Normalized::No)?;
+        let normals = attr(
+            &Semantic::Normals,
+            "NORMAL",
+            Dimensions::Vec3,
+            Normalized::No,
+        )?;
         let uvs = attr(
             &Semantic::TexCoords(0),
             "TEXCOORD_0",
@@ -550,7 +567,10 @@ impl GltfFile {
             return Ok(None);
         };
         let field = format!("{field}.indices");
-        if !matches!(acc.data_type(), DataType::U8 | DataType::U16 | DataType::U32) {
+        if !matches!(
+            acc.data_type(),
+            DataType::U8 | DataType::U16 | DataType::U32
+        ) {
             return Err(self.field(
                 format!("{field} (accessors[{}])", acc.index()),
                 format!(
@@ -580,7 +600,11 @@ impl GltfFile {
         &self,
         mut visit: impl FnMut(u32, DAffine3) -> Result<(), String>,
     ) -> Result<u64, GltfError> {
-        let roots: Vec<usize> = match self.doc.default_scene().or_else(|| self.doc.scenes().next()) {
+        let roots: Vec<usize> = match self
+            .doc
+            .default_scene()
+            .or_else(|| self.doc.scenes().next())
+        {
             Some(s) => s.nodes().map(|n| n.index()).collect(),
             None => {
                 let mut child = vec![false; self.doc.nodes().len()];
@@ -594,8 +618,11 @@ impl GltfFile {
         };
         let nodes: Vec<gltf::Node<'_>> = self.doc.nodes().collect();
         let mut seen = vec![false; nodes.len()];
-        let mut stack: Vec<(usize, DAffine3)> =
-            roots.iter().rev().map(|&r| (r, DAffine3::IDENTITY)).collect();
+        let mut stack: Vec<(usize, DAffine3)> = roots
+            .iter()
+            .rev()
+            .map(|&r| (r, DAffine3::IDENTITY))
+            .collect();
         let mut placed = 0u64;
         while let Some((n, parent)) = stack.pop() {
             let field = format!("nodes[{n}]");
@@ -611,7 +638,8 @@ impl GltfFile {
                 let mesh = mesh.index() as u32;
                 match node.extension_value(GPU_INSTANCING) {
                     Some(ext) => {
-                        placed += self.gpu_instances(ext, &world, &field, &mut |m| visit(mesh, m))?;
+                        placed +=
+                            self.gpu_instances(ext, &world, &field, &mut |m| visit(mesh, m))?;
                     }
                     None => {
                         visit(mesh, world).map_err(|e| self.field(field.clone(), e))?;
@@ -634,14 +662,23 @@ impl GltfFile {
                 if matrix.iter().flatten().any(|v| !v.is_finite()) {
                     return Err(self.field(field, "has a value that is not finite"));
                 }
-                if [matrix[0][3], matrix[1][3], matrix[2][3], matrix[3][3]] != [0.0, 0.0, 0.0, 1.0] {
-                    return Err(self.field(
-                        field,
-                        "is not affine (its last row must be 0, 0, 0, 1)",
-                    ));
+                if [matrix[0][3], matrix[1][3], matrix[2][3], matrix[3][3]] != [0.0, 0.0, 0.0, 1.0]
+                {
+                    return Err(
+                        self.field(field, "is not affine (its last row must be 0, 0, 0, 1)")
+                    );
                 }
-                let col = |c: usize| DVec3::new(matrix[c][0] as f64, matrix[c][1] as f64, matrix[c][2] as f64);
-                let m = DAffine3::from_mat3_translation(DMat3::from_cols(col(0), col(1), col(2)), col(3));
+                let col = |c: usize| {
+                    DVec3::new(
+                        matrix[c][0] as f64,
+                        matrix[c][1] as f64,
+                        matrix[c][2] as f64,
+                    )
+                };
+                let m = DAffine3::from_mat3_translation(
+                    DMat3::from_cols(col(0), col(1), col(2)),
+                    col(3),
+                );
                 self.nonsingular(m, &field)
             }
             gltf::scene::Transform::Decomposed {
@@ -657,7 +694,13 @@ impl GltfFile {
 
     /// `T * R * S` from glTF's arrays (the rotation an `[x, y, z, w]`
     /// quaternion, normalised here).
-    fn trs(&self, t: [f32; 3], r: [f32; 4], s: [f32; 3], field: &str) -> Result<DAffine3, GltfError> {
+    fn trs(
+        &self,
+        t: [f32; 3],
+        r: [f32; 4],
+        s: [f32; 3],
+        field: &str,
+    ) -> Result<DAffine3, GltfError> {
         if t.iter().chain(&r).chain(&s).any(|v| !v.is_finite()) {
             return Err(self.field(field, "translation, rotation or scale is not finite"));
         }
@@ -707,17 +750,18 @@ impl GltfFile {
             let Some(index) = v.as_u64() else {
                 return Err(self.field(f, format!("{v} is not an accessor index")));
             };
-            self.attribute(index.min(usize::MAX as u64) as usize, &f, dims, norm).map(Some)
+            self.attribute(index.min(usize::MAX as u64) as usize, &f, dims, norm)
+                .map(Some)
         };
         let t = accessor("TRANSLATION", Dimensions::Vec3, Normalized::No)?;
         let r = accessor("ROTATION", Dimensions::Vec4, Normalized::Signed)?;
         let s = accessor("SCALE", Dimensions::Vec3, Normalized::No)?;
-        let counts: Vec<usize> = [&t, &r, &s].iter().filter_map(|e| e.as_ref().map(|e| e.count)).collect();
+        let counts: Vec<usize> = [&t, &r, &s]
+            .iter()
+            .filter_map(|e| e.as_ref().map(|e| e.count))
+            .collect();
         let Some(&count) = counts.first() else {
-            return Err(self.field(
-                field,
-                "has none of TRANSLATION, ROTATION and SCALE",
-            ));
+            return Err(self.field(field, "has none of TRANSLATION, ROTATION and SCALE"));
         };
         if counts.iter().any(|&c| c != count) {
             return Err(self.field(
@@ -730,7 +774,9 @@ impl GltfFile {
             let rr = r.as_ref().map_or([0.0, 0.0, 0.0, 1.0], |e| e.get::<4>(i));
             let ss = s.as_ref().map_or([1.0; 3], |e| e.get::<3>(i));
             let at = format!("{field}: instance {i}");
-            let local = self.trs(tt, rr, ss, &at).and_then(|m| self.nonsingular(m, &at))?;
+            let local = self
+                .trs(tt, rr, ss, &at)
+                .and_then(|m| self.nonsingular(m, &at))?;
             visit(*world * local).map_err(|e| self.field(at, e))?;
         }
         Ok(count as u64)
@@ -774,7 +820,10 @@ fn split_glb(path: &Path, b: &[u8]) -> Result<GlbChunks, GltfError> {
     };
     let u32_at = |at: usize| u32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]]) as usize;
     if b.len() < 12 {
-        return Err(err(format!("{} bytes, shorter than the 12-byte header", b.len())));
+        return Err(err(format!(
+            "{} bytes, shorter than the 12-byte header",
+            b.len()
+        )));
     }
     if u32_at(4) != 2 {
         return Err(err(format!("version {}, expected 2", u32_at(4))));
@@ -822,7 +871,10 @@ fn decode_base64(text: &[u8]) -> Option<Vec<u8>> {
             _ => return None,
         } as u32)
     };
-    let text = text.strip_suffix(b"==").or(text.strip_suffix(b"=")).unwrap_or(text);
+    let text = text
+        .strip_suffix(b"==")
+        .or(text.strip_suffix(b"="))
+        .unwrap_or(text);
     let mut out = Vec::with_capacity(text.len() / 4 * 3 + 3);
     for chunk in text.chunks(4) {
         let mut acc = 0u32;
@@ -846,7 +898,9 @@ fn percent_decode(uri: &str) -> String {
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;
     while i < b.len() {
-        let hex = b.get(i + 1..i + 3).and_then(|h| std::str::from_utf8(h).ok());
+        let hex = b
+            .get(i + 1..i + 3)
+            .and_then(|h| std::str::from_utf8(h).ok());
         match (b[i], hex.and_then(|h| u8::from_str_radix(h, 16).ok())) {
             (b'%', Some(v)) => {
                 out.push(v);

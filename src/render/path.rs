@@ -3,9 +3,9 @@
 //! area lights; Russian roulette after three bounces; any-hit shadow rays.
 
 use super::integrator::{Integrator, SampleResult};
-use super::record::{NoRecorder, RayRecorder};
 use super::light::Light;
 use super::material::Material;
+use super::record::{NoRecorder, RayRecorder};
 use super::sampler::Sampler;
 use super::sampling::{Frame, power_heuristic};
 use super::spawn::{shadow_ray, spawn_ray};

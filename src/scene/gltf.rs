@@ -194,9 +194,12 @@ pub fn add_instances(
     let entry = match &set.prototype {
         Some(p) => p.get_ref().clone(),
         None => {
-            let reading = scene.file.meshes.iter().enumerate().find(|(_, m)| {
-                scene.resolve(m.file.get_ref()) == path
-            });
+            let reading = scene
+                .file
+                .meshes
+                .iter()
+                .enumerate()
+                .find(|(_, m)| scene.resolve(m.file.get_ref()) == path);
             match reading {
                 Some((mi, m)) => m.name.clone().unwrap_or_else(|| format!("mesh#{mi}")),
                 None => {
