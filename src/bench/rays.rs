@@ -3,7 +3,7 @@
 //!
 //! `sylva rays` records the rays the renderer traces
 //! ([`crate::render::record`]), puts them in an order ([`RayOrder`]) and
-//! writes them as a ray file ([`super::trace`]: six little-endian f32 a
+//! writes them as a ray file ([`super::replay`]: six little-endian f32 a
 //! ray, origin then direction, in the scene file's coordinates); with
 //! `--hits`, the answer key: each ray's closest-hit `t` (+inf for a miss)
 //! as `sylva trace` computes it for that file, in the hit-file format.

@@ -1,6 +1,6 @@
 //! `sylva rays FILE --kind K --count N [--order O] -o rays.f32 [--hits
 //! hits.f32]`: the rays the renderer traces, as a ray file for another
-//! tracer, with Sylva's answer key (formats in `sylva::bench::trace`,
+//! tracer, with Sylva's answer key (formats in `sylva::bench::replay`,
 //! recording in `sylva::render::record`).
 
 use std::path::PathBuf;
@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 use sylva::bench::rays::{self, RayOrder};
-use sylva::bench::trace::{self, Mode};
+use sylva::bench::replay::{self, Mode};
 use sylva::render::record::{self, RayKind};
 use sylva::render::{FilmSettings, filter::Filter};
 
@@ -117,7 +117,7 @@ pub fn run(args: RaysArgs) -> Result<()> {
         let perm = rays::order(&set.pixels, settings.width, order, settings.seed);
         let ordered: Vec<[f32; 6]> = perm.iter().map(|&i| set.rays[i as usize]).collect();
         let hits = want_hits
-            .then(|| trace::trace_rays(&world.accel, world.origin, &ordered, Mode::Closest));
+            .then(|| replay::trace_rays(&world.accel, world.origin, &ordered, Mode::Closest));
         Ok((ordered, set.passes, hits, build, recorded))
     })??;
     let (ordered, passes, hits, build, recorded) = made;
@@ -135,9 +135,9 @@ pub fn run(args: RaysArgs) -> Result<()> {
         );
     }
     sylva::output::write_together(|| -> Result<()> {
-        trace::write_rays(&args.output, &ordered)?;
+        replay::write_rays(&args.output, &ordered)?;
         if let (Some(path), Some(h)) = (&args.hits, &hits) {
-            trace::write_hits(path, &h.t)?;
+            replay::write_hits(path, &h.t)?;
         }
         Ok(())
     })?;

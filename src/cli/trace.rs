@@ -1,6 +1,6 @@
 //! `sylva trace FILE --rays rays.f32 [--any-hit] [--hits hits.f32]
 //! [--expect key.f32]`: ray replay against a scene file (formats in
-//! `sylva::bench::trace`), and agreement with an answer key
+//! `sylva::bench::replay`), and agreement with an answer key
 //! (`sylva::bench::rays::compare`).
 
 use std::path::PathBuf;
@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 use sylva::bench::rays;
-use sylva::bench::trace::{self, Mode};
+use sylva::bench::replay::{self, Mode};
 
 use super::with_threads;
 
@@ -52,7 +52,7 @@ pub struct TraceArgs {
 
 pub fn run(args: TraceArgs) -> Result<()> {
     // Cheap checks first: the ray file's size and the output folder.
-    trace::check_ray_file(&args.rays)?;
+    replay::check_ray_file(&args.rays)?;
     if let Some(h) = &args.hits {
         super::check_outputs(&[h], &[&args.file, &args.rays])?;
     }
@@ -61,7 +61,7 @@ pub fn run(args: TraceArgs) -> Result<()> {
         "--tolerance must be >= 0 and --min-agreement within [0, 1]"
     );
     let key = args.expect.as_deref().map(rays::read_hits).transpose()?;
-    if let (Some(key), Some(n)) = (&key, trace::check_ray_file(&args.rays)?) {
+    if let (Some(key), Some(n)) = (&key, replay::check_ray_file(&args.rays)?) {
         anyhow::ensure!(
             key.len() as u64 == n,
             "{}: {} values, but {} holds {n} rays",
@@ -89,7 +89,7 @@ pub fn run(args: TraceArgs) -> Result<()> {
         for w in &report.warnings {
             eprintln!("warning: {w}");
         }
-        let out = trace::trace_file(&world.accel, world.origin, &args.rays, mode)?;
+        let out = replay::trace_file(&world.accel, world.origin, &args.rays, mode)?;
         Ok((out, build))
     })??;
     let count = out.t.len();
@@ -113,7 +113,7 @@ pub fn run(args: TraceArgs) -> Result<()> {
         }
     );
     if let Some(h) = &args.hits {
-        trace::write_hits(h, &out.t)?;
+        replay::write_hits(h, &out.t)?;
         println!("wrote {}", h.display());
     }
     if let (Some(key), Some(path)) = (&key, &args.expect) {
