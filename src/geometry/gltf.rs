@@ -720,7 +720,8 @@ impl GltfFile {
         let c = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis];
         let longest = c.iter().map(|v| v.length()).fold(0.0, f64::max);
         let det = m.matrix3.determinant();
-        if !(det.abs() > 1e-7 * longest.powi(3)) {
+        // NaN fails too.
+        if det.abs().partial_cmp(&(1e-7 * longest.powi(3))) != Some(std::cmp::Ordering::Greater) {
             return Err(self.field(
                 field,
                 format!("the transform is singular (determinant {det:e}), not invertible"),

@@ -62,6 +62,7 @@ impl PathTracer {
     }
 
     /// Direct light at a point of the medium, through its phase function.
+    #[allow(clippy::too_many_arguments)]
     fn next_event_in_medium<R: RayRecorder>(
         &self,
         world: &World,
