@@ -49,6 +49,7 @@
 
 pub mod forest;
 pub mod plot;
+pub mod rays;
 pub mod replay;
 
 use std::path::{Path, PathBuf};
@@ -161,6 +162,9 @@ pub enum BenchError {
     },
     #[error("{}: {message}", path.display())]
     Invalid { path: PathBuf, message: String },
+    /// A ray count out of range (`sylva rays --count`).
+    #[error("{0}")]
+    Count(String),
     #[error(transparent)]
     Grammar(#[from] crate::lsystem::Error),
     #[error(transparent)]

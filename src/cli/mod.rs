@@ -7,6 +7,7 @@ pub mod farm;
 pub mod info;
 pub mod lsys;
 pub mod merge;
+pub mod rays;
 pub mod render;
 pub mod simulate;
 pub mod trace;

@@ -13,6 +13,7 @@ pub mod material;
 pub mod merge;
 pub mod microfacet;
 pub mod path;
+pub mod record;
 pub mod region;
 pub mod sampler;
 pub mod sky;
