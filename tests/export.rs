@@ -864,8 +864,9 @@ fn textured_mitsuba_and_pbrt_exports_reference_their_textures() {
     ] {
         assert!(find(seq), "no {seq:?} in\n{text}");
     }
-    // Only the leaf shapes cut out.
-    assert_eq!(text.matches("\"texture alpha\"").count(), 1, "{text}");
+    // Only the leaf shapes (one per tree prototype) cut out.
+    assert_eq!(text.matches("\"texture alpha\"").count(), 3, "{text}");
+    assert_eq!(text.matches("_leaf.ply\"").count(), 3, "{text}");
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -944,8 +945,9 @@ out["uv"] = all('TEXCOORD_0' in p.attributes.to_json() for mesh in g.meshes if m
 print(json.dumps(out, sort_keys=True))
 "#;
 
-/// The textured glTF passes the Khronos validator (no error, no warning:
-/// the images exist and decode); the leaf material reads the atlas as its
+/// The textured glTF passes the Khronos validator (no error, the images
+/// exist and decode; the only warnings are for the normal-mapped trunk,
+/// which has no vertex normals for glTF tangents); the leaf material reads the atlas as its
 /// base colour with `alphaMode` `MASK` at 0.5, the bark its colour and
 /// `normalTexture`, and every card-tree primitive carries `TEXCOORD_0`.
 #[test]
@@ -967,10 +969,14 @@ fn gltf_textured_export_validates_and_binds_textures() {
                 "{}",
                 String::from_utf8_lossy(&out.stderr)
             );
-            assert!(
-                text.contains("\"numErrors\":0,\"numWarnings\":0"),
-                "validator: {text}"
-            );
+            // The card tree's trunk has no vertex normals, which glTF
+            // tangents need: the one warning is that its reader derives them.
+            assert!(text.contains("\"numErrors\":0"), "validator: {text}");
+            let warnings = text.matches("\"severity\":1").count();
+            let tangent = text
+                .matches("MESH_PRIMITIVE_GENERATED_TANGENT_SPACE")
+                .count();
+            assert_eq!(warnings, tangent, "validator: {text}");
         }
         _ => println!("skipped the validator: no SYLVA_NODE_MODULES with gltf-validator"),
     }
@@ -985,4 +991,155 @@ fn gltf_textured_export_validates_and_binds_textures() {
         }
     }
     std::fs::remove_dir_all(dir).unwrap();
+}
+
+// --- glTF round trip ---
+
+/// The peers' forest meshes (no vertex normals, so nothing is normalised
+/// on the way) on a ground quad, at instance transforms that glTF's
+/// translation, rotation and scale hold exactly (dyadic translations,
+/// power-of-two scales, half turns), seen from a dyadic camera position.
+fn round_trip_scene(dir: &Path) -> PathBuf {
+    let mut quad = sylva::geometry::Mesh::new();
+    quad.positions = vec![
+        Vec3::new(-64.0, 0.0, -64.0),
+        Vec3::new(64.0, 0.0, -64.0),
+        Vec3::new(64.0, 0.0, 64.0),
+        Vec3::new(-64.0, 0.0, 64.0),
+    ];
+    quad.triangles = vec![[0, 2, 1], [0, 3, 2]];
+    quad.material_slots = vec![0, 0];
+    sylva::geometry::ply::write_ply(&dir.join("quad.ply"), &quad).unwrap();
+    for f in ["broadleaf", "conifer", "birch"] {
+        let from = data_dir().join(format!("protos/{f}.ply"));
+        std::fs::copy(from, dir.join(format!("{f}.ply"))).unwrap();
+    }
+    let mut text = String::from(
+        r#"[render]
+width = 96
+height = 64
+spp = 4
+seed = 5
+integrator = "path"
+max_depth = 3
+filter = "box"
+
+[camera]
+position = [-24.5, 9.25, 30.75]
+look_at = [2.0, 2.0, 0.0]
+fov = 50.0
+
+[sun]
+direction = [-0.55, 0.77, 0.32]
+irradiance = 3.0
+
+[sky]
+type = "constant"
+color = [0.3, 0.38, 0.5]
+
+[[material]]
+name = "ground"
+type = "diffuse"
+color = [0.16, 0.13, 0.09]
+
+[[material]]
+name = "bark"
+type = "diffuse"
+color = [0.25, 0.18, 0.12]
+
+[[material]]
+name = "leaf"
+type = "diffuse"
+color = [0.08, 0.25, 0.05]
+
+[[mesh]]
+file = "quad.ply"
+name = "quad"
+material = "ground"
+"#,
+    );
+    let mut transforms = Vec::new();
+    for (k, f) in ["broadleaf", "conifer", "birch"].iter().enumerate() {
+        text += &format!(
+            "\n[[mesh]]\nfile = \"{f}.ply\"\nname = \"{f}\"\nmaterials = [\"bark\", \"leaf\"]\nplace = false\n"
+        );
+        transforms.clear();
+        for i in 0..5 {
+            let x = -12.0 + 6.0 * i as f64 + 0.25 * k as f64;
+            let z = -8.0 + 7.5 * k as f64 - 1.5 * i as f64;
+            let s = [0.5, 1.0, 2.0][(i + k) % 3];
+            // A half turn about y every other instance: (-s, s, -s) on the diagonal.
+            let h = if i % 2 == 0 { s } else { -s };
+            transforms.push(format!(
+                "[{h}, 0.0, 0.0, {x}, 0.0, {s}, 0.0, 0.0, 0.0, 0.0, {h}, {z}]"
+            ));
+        }
+        text += &format!(
+            "\n[[instances]]\nprototype = \"{f}\"\ntransforms = [{}]\n",
+            transforms.join(", ")
+        );
+    }
+    let path = dir.join("round_trip.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Renders a scene file's own view with Sylva; the colour bits and the
+/// instance count.
+fn render_bits(path: &Path) -> (Vec<u32>, usize) {
+    let scene = sylva::scene::load(path).unwrap();
+    let (world, _) = sylva::scene::build(&scene, &lod_off()).unwrap();
+    let r = scene.render().unwrap().get_ref();
+    let settings = FilmSettings {
+        width: r.width,
+        height: r.height,
+        spp: r.spp,
+        seed: r.seed,
+        filter: Filter::by_name(&r.filter).unwrap(),
+    };
+    let film = render_world(&world, r.integrator, r.max_depth, &settings, &|_, _| {});
+    let bits = film
+        .color
+        .iter()
+        .flat_map(|c| c.to_array())
+        .map(f32::to_bits)
+        .collect();
+    (bits, world.accel.instance_count())
+}
+
+/// A forest exported to glTF and imported back (its meshes as `[[mesh]]`
+/// prototypes, its nodes and GPU instances as `[[instances]]`, the same
+/// materials by name) renders the same image as the original, bit for
+/// bit.
+#[test]
+fn gltf_exported_then_imported_renders_the_same_image_bit_for_bit() {
+    let dir = temp_dir("round-trip");
+    let original = round_trip_scene(&dir);
+    let scene = sylva::scene::load(&original).unwrap();
+    let out = dir.join("gltf");
+    std::fs::create_dir_all(&out).unwrap();
+    let (built, _) = sylva::scene::build_parts(&scene, &lod_off(), false).unwrap();
+    sylva::export::export(&scene, &built, &lod_off(), Format::Gltf, &out, &|_, _| {}).unwrap();
+    let text = std::fs::read_to_string(&original).unwrap();
+    let header = &text[..text.find("[[mesh]]").unwrap()];
+    let imported = dir.join("imported.toml");
+    std::fs::write(
+        &imported,
+        format!(
+            "{header}[[mesh]]\nfile = \"gltf/round_trip.gltf\"\nname = \"forest\"\nplace = false\n\n[[instances]]\nfile = \"gltf/round_trip.gltf\"\n"
+        ),
+    )
+    .unwrap();
+    let (want, n) = render_bits(&original);
+    let (got, m) = render_bits(&imported);
+    assert_eq!(n, 16);
+    assert_eq!(m, n);
+    let lit = want
+        .chunks(3)
+        .filter(|c| f32::from_bits(c[1]) > 0.0)
+        .count();
+    assert!(lit > 1000, "{lit} lit pixels");
+    let differ = want.iter().zip(&got).filter(|(a, b)| a != b).count();
+    assert_eq!(differ, 0, "{differ} of {} channels differ", want.len());
+    std::fs::remove_dir_all(&dir).unwrap();
 }

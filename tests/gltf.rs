@@ -276,7 +276,7 @@ fn a_cut_or_corrupt_glb_is_a_clean_error() {
 
 fn render(path: &Path) -> (Film, usize) {
     let scene = sylva::scene::load(path).unwrap();
-    let r = scene.file.render.get_ref();
+    let r = scene.render().unwrap().get_ref();
     let settings = FilmSettings {
         width: r.width,
         height: r.height,

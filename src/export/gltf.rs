@@ -69,6 +69,10 @@ impl Doc {
 
 pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportError> {
     let mut report = ExportReport::default();
+    let maps = texture::write(ex, &mut report)?;
+    // Normal-mapped primitives carry MikkTSpace tangents, as Sylva
+    // shades them, rather than leave the tangent space to the reader.
+    let tangents = |m: u32| maps[m as usize].normal.is_some();
     let names = ex.prototype_names();
     let protos: Vec<super::Prototype> = names
         .iter()
@@ -106,14 +110,20 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
     let mut doc = Doc::default();
     let mut meshes = Vec::new();
     // Every primitive's mesh, in the order its bytes go to the buffer.
-    let mut parts: Vec<&Mesh> = Vec::new();
+    let mut parts: Vec<(&Mesh, bool)> = Vec::new();
     for p in &protos {
         let prims: Vec<String> = p
             .parts
             .iter()
             .map(|(m, mesh)| {
-                parts.push(mesh);
-                primitive(&mut doc, mesh, *m)
+                if tangents(*m) && !has_tangents(mesh, true) {
+                    ex.unmapped_note(format!(
+                        "normal map of \"{}\" on a mesh without vertex normals: glTF tangents need them; the reader derives the tangent space",
+                        ex.material_names[*m as usize]
+                    ));
+                }
+                parts.push((mesh, tangents(*m)));
+                primitive(&mut doc, mesh, *m, tangents(*m))
             })
             .collect();
         meshes.push(format!(
@@ -123,8 +133,8 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
         ));
     }
     for (k, (mesh, m)) in shapes.iter().enumerate() {
-        parts.push(mesh);
-        let prim = primitive(&mut doc, mesh, *m);
+        parts.push((mesh, tangents(*m)));
+        let prim = primitive(&mut doc, mesh, *m, tangents(*m));
         meshes.push(format!(
             "{{\"name\":\"shape_{k}\",\"primitives\":[{prim}]}}"
         ));
@@ -191,7 +201,6 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
         vec3(ex.built.origin),
         root_children.join(",")
     ));
-    let maps = texture::write(ex, &mut report)?;
     let mut images = Images::default();
     let materials: Vec<String> = ex
         .built
@@ -271,8 +280,8 @@ pub fn write(ex: &Export, progress: Progress) -> Result<ExportReport, ExportErro
     })?;
     // --- The buffer, in layout order ---
     let bin = ex.write_file(&ex.dir.join(&bin_name), |w| {
-        for mesh in &parts {
-            write_part(w, mesh)?;
+        for &(mesh, tangents) in &parts {
+            write_part(w, mesh, tangents)?;
         }
         let total = order.len() as u64;
         let mut done = 0u64;
@@ -314,7 +323,7 @@ fn put(w: &mut impl Write, v: &[f32]) -> std::io::Result<()> {
 
 /// A primitive's accessors (positions with their bounds, normals, UVs,
 /// indices), in the order [`write_part`] writes them.
-fn primitive(doc: &mut Doc, mesh: &Mesh, material: u32) -> String {
+fn primitive(doc: &mut Doc, mesh: &Mesh, material: u32, tangents: bool) -> String {
     let nv = mesh.positions.len() as u64;
     let (lo, hi) = mesh.bounds().unwrap_or((Vec3::ZERO, Vec3::ZERO));
     let pos = doc.accessor(
@@ -343,6 +352,14 @@ fn primitive(doc: &mut Doc, mesh: &Mesh, material: u32) -> String {
         );
         let _ = write!(attrs, ",\"TEXCOORD_0\":{t}");
     }
+    if has_tangents(mesh, tangents) {
+        let t = doc.accessor(
+            nv * 16,
+            Some(ARRAY_BUFFER),
+            format!("\"componentType\":{FLOAT},\"count\":{nv},\"type\":\"VEC4\""),
+        );
+        let _ = write!(attrs, ",\"TANGENT\":{t}");
+    }
     let ni = mesh.triangles.len() as u64 * 3;
     let idx = doc.accessor(
         ni * 4,
@@ -352,9 +369,16 @@ fn primitive(doc: &mut Doc, mesh: &Mesh, material: u32) -> String {
     format!("{{\"attributes\":{{{attrs}}},\"indices\":{idx},\"material\":{material}}}")
 }
 
+/// Whether a primitive of `mesh` carries tangents (glTF's need normals
+/// and texture coordinates).
+fn has_tangents(mesh: &Mesh, wanted: bool) -> bool {
+    wanted && mesh.has_normals() && mesh.has_uvs()
+}
+
 /// A mesh's bytes: positions, normals (unit length, as glTF requires),
-/// UVs (v flipped: glTF's origin is the image's top left), indices.
-fn write_part(w: &mut impl Write, mesh: &Mesh) -> std::io::Result<()> {
+/// UVs (v flipped: glTF's origin is the image's top left), tangents
+/// (MikkTSpace over the flipped UVs) when asked, indices.
+fn write_part(w: &mut impl Write, mesh: &Mesh, tangents: bool) -> std::io::Result<()> {
     for p in &mesh.positions {
         put(w, &p.to_array())?;
     }
@@ -366,6 +390,15 @@ fn write_part(w: &mut impl Write, mesh: &Mesh) -> std::io::Result<()> {
     if mesh.has_uvs() {
         for t in &mesh.uvs {
             put(w, &Vec2::new(t.x, 1.0 - t.y).to_array())?;
+        }
+    }
+    if has_tangents(mesh, tangents) {
+        let mut flipped = mesh.clone();
+        for t in &mut flipped.uvs {
+            t.y = 1.0 - t.y;
+        }
+        for t in crate::geometry::tangent::vertex_tangents(&flipped) {
+            put(w, &t.to_array())?;
         }
     }
     for t in &mesh.triangles {

@@ -21,7 +21,8 @@
 //! to `textures/`; Mitsuba flips PLY texture coordinates on load, to its
 //! top-left image origin), a normal map a `normalmap` BSDF, an alpha
 //! cut-out a `mask` whose opacity is the cut-out thresholded
-//! (`NAME_mask.png`, 0 or 1). Sylva's `max_depth` counts bounces, Mitsuba's path
+//! (`NAME_mask.png`, 0 or 1), traced by `volpath` (whose shadow rays pass
+//! a mask; `path`'s do not). Sylva's `max_depth` counts bounces, Mitsuba's path
 //! vertices: Mitsuba's is one more.
 
 use super::texture::{self, MaterialMaps, TextureFile};
@@ -152,9 +153,17 @@ fn write_header(
     if r.integrator == IntegratorKind::Whitted {
         ex.unmapped_note("Whitted integrator: Mitsuba 3 has none; written as \"path\"".into());
     }
+    // Mitsuba's `path` tests shadow rays without the BSDFs, so a `mask`
+    // would cast a full shadow; `volpath` follows them through its null
+    // component.
+    let integrator = if maps.iter().any(|m| m.alpha.is_some()) {
+        "volpath"
+    } else {
+        "path"
+    };
     writeln!(
         w,
-        "    <integrator type=\"path\"><integer name=\"max_depth\" value=\"{}\"/></integrator>",
+        "    <integrator type=\"{integrator}\"><integer name=\"max_depth\" value=\"{}\"/></integrator>",
         r.max_depth + 1
     )?;
     let c = ex.camera();

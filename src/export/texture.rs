@@ -74,6 +74,7 @@ pub fn write(ex: &Export, report: &mut ExportReport) -> Result<Vec<MaterialMaps>
     let mut files = Files {
         ex,
         copied: HashMap::new(),
+        by_source: HashMap::new(),
         masks: HashMap::new(),
         names: Vec::new(),
     };
@@ -91,6 +92,8 @@ pub fn write(ex: &Export, report: &mut ExportReport) -> Result<Vec<MaterialMaps>
 struct Files<'a, 'b> {
     ex: &'a Export<'b>,
     copied: HashMap<TextureId, TextureFile>,
+    /// The name each source file was copied to.
+    by_source: HashMap<std::path::PathBuf, String>,
     masks: HashMap<(TextureId, u32), TextureFile>,
     /// Names taken under `textures/`.
     names: Vec<String>,
@@ -147,15 +150,23 @@ impl Files<'_, '_> {
         let (src, encoding, wrap) = set
             .source(id)
             .ok_or_else(|| ExportError::Invalid("a texture made in memory has no file".into()))?;
-        let name = self.unique_name(src);
-        let dir = self.ex.subdir("textures")?;
-        let mut input = std::fs::File::open(src).map_err(|source| ExportError::Io {
-            path: src.to_path_buf(),
-            source,
-        })?;
-        report.files.push(self.ex.write_file(&dir.join(&name), |w| {
-            std::io::copy(&mut input, w).map(|_| ())
-        })?);
+        // A file read twice (as colour and as data) is copied once.
+        let name = match self.by_source.get(src) {
+            Some(n) => n.clone(),
+            None => {
+                let name = self.unique_name(src);
+                let dir = self.ex.subdir("textures")?;
+                let mut input = std::fs::File::open(src).map_err(|source| ExportError::Io {
+                    path: src.to_path_buf(),
+                    source,
+                })?;
+                report.files.push(self.ex.write_file(&dir.join(&name), |w| {
+                    std::io::copy(&mut input, w).map(|_| ())
+                })?);
+                self.by_source.insert(src.to_path_buf(), name.clone());
+                name
+            }
+        };
         let file = TextureFile {
             path: format!("textures/{name}"),
             encoding,

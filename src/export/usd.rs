@@ -350,7 +350,12 @@ fn uv_texture(
         Wrap::Repeat => "repeat",
         Wrap::Clamp => "clamp",
     };
-    let space = if t.linear() { "raw" } else { "sRGB" };
+    // A cut-out reads data (its alpha, or its first channel as stored).
+    let space = if t.linear() || name == "Alpha" {
+        "raw"
+    } else {
+        "sRGB"
+    };
     writeln!(
         w,
         "            def Shader \"{name}\"\n            {{\n                uniform token info:id = \"UsdUVTexture\"\n                asset inputs:file = @./{}@\n                float2 inputs:st.connect = <{st}>\n                token inputs:wrapS = \"{wrap}\"\n                token inputs:wrapT = \"{wrap}\"\n                token inputs:sourceColorSpace = \"{space}\"\n{extra}                {output}\n            }}",
