@@ -171,7 +171,7 @@ impl Files<'_, '_> {
             path: format!("textures/{name}"),
             encoding,
             wrap,
-            has_alpha: channels(self.ex, id) % 2 == 0,
+            has_alpha: channels(self.ex, id).is_multiple_of(2),
         };
         self.copied.insert(id, file.clone());
         Ok(file)
