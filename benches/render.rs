@@ -144,6 +144,7 @@ fn forest_world(instances: usize, width: u32, height: u32) -> World {
         ray_offset_scale: 1.0,
         textures: Default::default(),
         atmosphere: None,
+        terrain_rules: None,
     };
     w.finish_lights();
     w

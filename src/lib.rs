@@ -16,3 +16,4 @@ pub mod output;
 pub mod render;
 pub mod scene;
 pub mod sys;
+pub mod texgen;

@@ -39,6 +39,8 @@ enum Command {
     /// Trace a file of rays against a scene and count hits; with --hits,
     /// write each ray's t.
     Trace(cli::trace::TraceArgs),
+    /// Draw a texture (leaf atlases, bark and its normal map, ground) to a PNG.
+    Texture(cli::texture::TextureArgs),
 }
 
 fn main() {
@@ -64,6 +66,7 @@ fn main() {
         Command::Simulate(a) => cli::simulate::run(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Trace(a) => cli::trace::run(a),
+        Command::Texture(a) => cli::texture::run(a),
     };
     if let Err(e) = result {
         if e.is::<cli::diff::AboveThreshold>() {

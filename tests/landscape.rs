@@ -235,6 +235,7 @@ fn world_of(mesh: Mesh, instances: Vec<accel::Instance>, ground: Analytic) -> Wo
         ray_offset_scale: 1.0,
         textures: Default::default(),
         atmosphere: None,
+        terrain_rules: None,
     };
     w.finish_lights();
     w

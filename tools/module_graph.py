@@ -41,6 +41,7 @@ LAYERS = [
     ["lsystem"],
     ["accel"],
     ["geometry"],
+    ["texgen"],
     ["output"],
     ["sys", "input"],
 ]

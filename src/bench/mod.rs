@@ -529,6 +529,7 @@ fn world(accel: TwoLevelBvh, shading: Vec<ShadingMesh>, side: f32) -> World {
         ray_offset_scale: 1.0,
         textures: Default::default(),
         atmosphere: None,
+        terrain_rules: None,
     };
     w.finish_lights();
     w

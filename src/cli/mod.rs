@@ -8,6 +8,7 @@ pub mod lsys;
 pub mod merge;
 pub mod render;
 pub mod simulate;
+pub mod texture;
 pub mod trace;
 
 use indicatif::{ProgressBar, ProgressStyle};

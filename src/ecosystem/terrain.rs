@@ -117,6 +117,54 @@ pub struct TerrainDesc {
     /// Painted moisture (greyscale, white wet) replacing flow accumulation.
     #[serde(default)]
     pub moisture_map: Option<PathBuf>,
+    /// Metres one repeat of a texture spans on the terrain (default: the
+    /// whole extent, UVs over [0, 1]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub texture_tile: Option<f32>,
+    /// Material rules over altitude, slope, moisture and plant density
+    /// (`[[terrain.rule]]`, see `render::terrain_rules`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rule: Vec<TerrainRuleDesc>,
+    /// The rules' transition bands (`[terrain.blend]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blend: Option<TerrainBlendDesc>,
+}
+
+/// One `[[terrain.rule]]`: a material where every bound it sets holds.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainRuleDesc {
+    pub material: String,
+    /// Metres (the terrain's y).
+    pub min_altitude: Option<f32>,
+    pub max_altitude: Option<f32>,
+    /// Degrees from horizontal, in [0, 90].
+    pub min_slope: Option<f32>,
+    pub max_slope: Option<f32>,
+    /// In [0, 1].
+    pub min_moisture: Option<f32>,
+    pub max_moisture: Option<f32>,
+    /// The fraction of the ground under plant crowns, in [0, 1].
+    pub min_density: Option<f32>,
+    pub max_density: Option<f32>,
+}
+
+/// `[terrain.blend]`: how wide the rules' transitions are and how the
+/// noise breaks them.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainBlendDesc {
+    /// Metres of altitude (default 40).
+    pub altitude: Option<f32>,
+    /// Degrees of slope (default 6).
+    pub slope: Option<f32>,
+    /// Moisture and density units (default 0.1).
+    pub fraction: Option<f32>,
+    /// Metres across the noise's largest features (default 20).
+    pub noise_scale: Option<f32>,
+    /// How far the noise moves a boundary, in band widths (default 1.5).
+    pub noise: Option<f32>,
+    pub seed: Option<u64>,
 }
 
 impl TerrainDesc {
@@ -129,6 +177,9 @@ impl TerrainDesc {
             noise: None,
             heightmap: None,
             moisture_map: None,
+            texture_tile: None,
+            rule: Vec::new(),
+            blend: None,
         }
     }
 
@@ -173,6 +224,87 @@ impl TerrainDesc {
         }
         if let Some(h) = &self.heightmap {
             non_negative("terrain.heightmap.height", h.height)?;
+        }
+        if let Some(t) = self.texture_tile {
+            positive("terrain.texture_tile", t)?;
+        }
+        self.validate_rules()
+    }
+
+    /// `[[terrain.rule]]` and `[terrain.blend]`: bounds in their domains,
+    /// no empty range, at most 16 rules, no rule after one that covers
+    /// everything (it could never apply).
+    fn validate_rules(&self) -> Result<(), ValidationError> {
+        const MAX_RULES: usize = 16;
+        if self.rule.len() > MAX_RULES {
+            return Err(ValidationError::new(
+                format!("terrain.rule[{MAX_RULES}]"),
+                format!("at most {MAX_RULES} rules, got {}", self.rule.len()),
+            ));
+        }
+        for (i, r) in self.rule.iter().enumerate() {
+            let pairs = [
+                (
+                    "altitude",
+                    r.min_altitude,
+                    r.max_altitude,
+                    f32::MIN,
+                    f32::MAX,
+                ),
+                ("slope", r.min_slope, r.max_slope, 0.0, 90.0),
+                ("moisture", r.min_moisture, r.max_moisture, 0.0, 1.0),
+                ("density", r.min_density, r.max_density, 0.0, 1.0),
+            ];
+            for (name, lo, hi, min, max) in pairs {
+                for (end, v) in [("min", lo), ("max", hi)] {
+                    let Some(v) = v else { continue };
+                    if !v.is_finite() || v < min || v > max {
+                        let domain = if name == "altitude" {
+                            "a finite number of metres".to_string()
+                        } else {
+                            format!("in [{min}, {max}]")
+                        };
+                        return Err(ValidationError::new(
+                            format!("terrain.rule[{i}].{end}_{name}"),
+                            format!("must be {domain}, got {v}"),
+                        ));
+                    }
+                }
+                if let (Some(lo), Some(hi)) = (lo, hi)
+                    && lo >= hi
+                {
+                    return Err(ValidationError::new(
+                        format!("terrain.rule[{i}].max_{name}"),
+                        format!("the range is empty: min_{name} {lo} is not below max_{name} {hi}"),
+                    ));
+                }
+            }
+            let unbounded = pairs
+                .iter()
+                .all(|(_, lo, hi, ..)| lo.is_none() && hi.is_none());
+            if unbounded && i + 1 < self.rule.len() {
+                return Err(ValidationError::new(
+                    format!("terrain.rule[{}].material", i + 1),
+                    format!(
+                        "rule {i} sets no bound and covers the whole terrain: the rules after it would never apply"
+                    ),
+                ));
+            }
+        }
+        if let Some(b) = &self.blend {
+            for (name, v) in [
+                ("altitude", b.altitude),
+                ("slope", b.slope),
+                ("fraction", b.fraction),
+                ("noise", b.noise),
+            ] {
+                if let Some(v) = v {
+                    non_negative(&format!("terrain.blend.{name}"), v)?;
+                }
+            }
+            if let Some(v) = b.noise_scale {
+                positive("terrain.blend.noise_scale", v)?;
+            }
         }
         Ok(())
     }
@@ -487,6 +619,12 @@ impl Terrain {
     /// A triangle mesh of `resolution x resolution` vertices with normals,
     /// UVs over [0, 1]^2 and counter-clockwise triangles seen from above.
     pub fn mesh(&self, resolution: usize) -> Mesh {
+        self.mesh_tiled(resolution, None)
+    }
+
+    /// [`Terrain::mesh`] with UVs of one unit per `tile` metres (from the
+    /// extent's minimum corner) when `tile` is given.
+    pub fn mesh_tiled(&self, resolution: usize, tile: Option<f32>) -> Mesh {
         let r = resolution.max(2);
         let mut m = Mesh::new();
         m.positions.reserve(r * r);
@@ -495,10 +633,11 @@ impl Terrain {
                 let p = sample_pos(self.size, r, i, j);
                 m.positions.push(Vec3::new(p.x, self.height(p.x, p.y), p.y));
                 m.normals.push(self.normal(p.x, p.y));
-                m.uvs.push(Vec2::new(
-                    i as f32 / (r - 1) as f32,
-                    j as f32 / (r - 1) as f32,
-                ));
+                let unit = Vec2::new(i as f32 / (r - 1) as f32, j as f32 / (r - 1) as f32);
+                m.uvs.push(match tile {
+                    Some(t) => unit * self.size / t,
+                    None => unit,
+                });
             }
         }
         for j in 0..r - 1 {
@@ -511,6 +650,52 @@ impl Terrain {
             }
         }
         m
+    }
+}
+
+impl Terrain {
+    /// The fraction of the ground under plant crowns at each vertex of
+    /// the `resolution x resolution` mesh: 1 at a vertex inside a crown
+    /// (a disc of `radius(plant)` about its position), 0 outside,
+    /// averaged over each vertex's 3 x 3 neighbourhood.
+    pub fn crown_cover(
+        &self,
+        resolution: usize,
+        crowns: impl Iterator<Item = (Vec2, f32)>,
+    ) -> Vec<f32> {
+        let r = resolution.max(2);
+        let mut covered = vec![0u8; r * r];
+        let step = self.size / (r - 1) as f32;
+        let corner = -0.5 * self.size;
+        for (c, radius) in crowns {
+            let lo = ((c - corner - Vec2::splat(radius)) / step)
+                .ceil()
+                .max(Vec2::ZERO);
+            let hi = ((c - corner + Vec2::splat(radius)) / step)
+                .floor()
+                .min(Vec2::splat((r - 1) as f32));
+            for j in lo.y as usize..=hi.y.max(-1.0) as usize {
+                for i in lo.x as usize..=hi.x.max(-1.0) as usize {
+                    if i < r && j < r && sample_pos(self.size, r, i, j).distance(c) <= radius {
+                        covered[j * r + i] = 1;
+                    }
+                }
+            }
+        }
+        let mut cover = vec![0.0; r * r];
+        for j in 0..r {
+            for i in 0..r {
+                let (mut sum, mut n) = (0u32, 0u32);
+                for jj in j.saturating_sub(1)..(j + 2).min(r) {
+                    for ii in i.saturating_sub(1)..(i + 2).min(r) {
+                        sum += covered[jj * r + ii] as u32;
+                        n += 1;
+                    }
+                }
+                cover[j * r + i] = sum as f32 / n as f32;
+            }
+        }
+        cover
     }
 }
 

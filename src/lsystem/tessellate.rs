@@ -434,6 +434,35 @@ impl Builder {
         self.count_leaf(slot);
     }
 
+    /// A leaf card: a quad `size` long along `h` (from `pos`) and `size`
+    /// wide along `right`, facing `u`, its UVs one cell of a `cells x
+    /// cells` atlas (cell chosen by a hash of the leaf's index; `v` from
+    /// the base to the tip, as the atlas draws its leaves).
+    pub fn card(&mut self, pos: Vec3, [right, h, u]: [Vec3; 3], size: f32, cells: u32, slot: u16) {
+        let n = cells.max(1);
+        let k = (mix64(self.leaf_index ^ 0x6361_7264) % (n as u64 * n as u64)) as u32;
+        let (cx, row) = ((k % n) as f32, (k / n) as f32);
+        let (u0, u1) = (cx / n as f32, (cx + 1.0) / n as f32);
+        let (v0, v1) = (1.0 - (row + 1.0) / n as f32, 1.0 - row / n as f32);
+        let base = self.mesh.positions.len() as u32;
+        let half = right * (0.5 * size);
+        let tip = h * size;
+        let m = &mut self.mesh;
+        m.positions
+            .extend([pos - half, pos + half, pos + half + tip, pos - half + tip]);
+        m.normals.extend([u.normalize_or_zero(); 4]);
+        m.uvs.extend([
+            Vec2::new(u0, v0),
+            Vec2::new(u1, v0),
+            Vec2::new(u1, v1),
+            Vec2::new(u0, v1),
+        ]);
+        m.triangles
+            .extend([[base, base + 1, base + 2], [base, base + 2, base + 3]]);
+        m.material_slots.extend([slot; 2]);
+        self.count_leaf(slot);
+    }
+
     /// Triangulates a polygon (ear clipping in its best-fit plane), scaled
     /// by `scale` about its first vertex.
     pub fn polygon(&mut self, verts: &[Vec3], scale: f32, slot: u16) {

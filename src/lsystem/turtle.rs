@@ -19,7 +19,7 @@
 //! | `!(w)` | set the width (times `#define width_scale`, default 1); `!` alone multiplies it by `width_decrement` (0.7) |
 //! | `'(i)` | set the material slot; `'` alone increments it |
 //! | `{` `.` `}` | start a polygon, record a vertex, close it (a leaf) |
-//! | `~(name, s)` | a predefined surface (`leaf`, `petal`) of size `s` |
+//! | `~(name, s)` | a predefined surface (`leaf`, `petal`) of size `s`; with `#define leaf_cards N` a leaf is a card into an N x N atlas |
 //! | `%` | cut (see derivation) |
 //!
 //! Tropism (ABOP section 2.2): after each drawn segment the frame turns by
@@ -47,6 +47,11 @@ pub struct TurtleParams {
     pub width_decrement: f32,
     pub tropism: Vec3,
     pub elasticity: f32,
+    /// Leaves as cards: `~(leaf, s)` becomes one quad `s` long and wide
+    /// whose UVs span one cell of a `leaf_cards x leaf_cards` atlas (a
+    /// hash of the leaf's index picks the cell); 0 keeps the polygon
+    /// leaf. `#define leaf_cards N`, or the species' `leaf_cards`.
+    pub leaf_cards: u32,
 }
 
 impl Default for TurtleParams {
@@ -59,6 +64,7 @@ impl Default for TurtleParams {
             width_decrement: 0.7,
             tropism: Vec3::new(0.0, -1.0, 0.0),
             elasticity: 0.0,
+            leaf_cards: 0,
         }
     }
 }
@@ -75,6 +81,7 @@ impl TurtleParams {
                 "width_scale" => t.width_scale = v,
                 "width_decrement" => t.width_decrement = v,
                 "elasticity" => t.elasticity = v,
+                "leaf_cards" => t.leaf_cards = v.clamp(0.0, 16.0) as u32,
                 "tropism_x" => t.tropism.x = v,
                 "tropism_y" => t.tropism.y = v,
                 "tropism_z" => t.tropism.z = v,
@@ -315,6 +322,13 @@ impl Turtle {
                 let size = p.get(1).copied().unwrap_or(1.0);
                 if let Some(scale) = self.b.next_leaf() {
                     let right = st.h.cross(st.u);
+                    if surface == 0 && self.tp.leaf_cards > 0 {
+                        let frame = [right, st.h, st.u];
+                        let slot = st.material.unwrap_or(SLOT_LEAF);
+                        self.b
+                            .card(st.pos, frame, size * scale, self.tp.leaf_cards, slot);
+                        return Ok(());
+                    }
                     self.b.surface(
                         surface,
                         st.pos,

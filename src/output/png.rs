@@ -50,9 +50,27 @@ pub fn write_png(
 
 /// Writes 8-bit RGB bytes as a PNG, atomically.
 pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), OutputError> {
+    write_png8(path, width, height, 3, rgb)
+}
+
+/// Writes 8-bit bytes of `channels` (1 grey, 2 grey + alpha, 3 RGB, 4
+/// RGBA) a pixel as a PNG, atomically.
+pub fn write_png8(
+    path: &Path,
+    width: u32,
+    height: u32,
+    channels: u8,
+    bytes: &[u8],
+) -> Result<(), OutputError> {
+    let colour = match channels {
+        1 => image::ExtendedColorType::L8,
+        2 => image::ExtendedColorType::La8,
+        3 => image::ExtendedColorType::Rgb8,
+        _ => image::ExtendedColorType::Rgba8,
+    };
     let mut encoded = Vec::new();
     image::codecs::png::PngEncoder::new(&mut encoded)
-        .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
+        .write_image(bytes, width, height, colour)
         .map_err(|e| OutputError::Encode {
             path: path.to_path_buf(),
             message: e.to_string(),

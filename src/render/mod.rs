@@ -17,6 +17,7 @@ pub mod region;
 pub mod sampler;
 pub mod sky;
 pub mod spawn;
+pub mod terrain_rules;
 pub mod texture;
 pub mod warp;
 pub mod whitted;

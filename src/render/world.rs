@@ -9,6 +9,7 @@ use super::light::Light;
 use super::material::{Material, MaterialTextures};
 use super::sky::Sky;
 use super::spawn::{gamma, instanced_point};
+use super::terrain_rules::{GroundPoint, TerrainRules, hit_random};
 use super::texture::{Footprint, TextureSet};
 use super::warp::Distribution1D;
 use crate::accel::{self, Hit, Ray};
@@ -91,6 +92,8 @@ pub struct World {
     pub textures: SurfaceTextures,
     /// The air between surfaces (`[atmosphere]`), if any.
     pub atmosphere: Option<Atmosphere>,
+    /// The terrain's material rules (`[[terrain.rule]]`), if any.
+    pub terrain_rules: Option<TerrainRules>,
 }
 
 impl World {
@@ -262,12 +265,18 @@ impl World {
                 }
             }
         }
+        let mut material = sm.material_of(prim);
+        if let Some(rules) = &self.terrain_rules
+            && material == rules.marker
+        {
+            material = terrain_material(rules, m, prim, [b0, b1, b2], ray);
+        }
         Surface {
             p,
             ng,
             ns,
             err: err * self.ray_offset_scale,
-            material: sm.material_of(prim),
+            material,
         }
     }
 
@@ -333,6 +342,38 @@ impl World {
         }
         l
     }
+}
+
+/// The material the terrain's rules draw at a hit on the terrain mesh
+/// `m` (triangle `prim`, barycentrics `b`), from its fields in the file's
+/// coordinates.
+fn terrain_material(rules: &TerrainRules, m: &Mesh, prim: usize, b: [f32; 3], ray: &Ray) -> u32 {
+    let tri = m.triangles[prim].map(|i| i as usize);
+    let lerp3 = |v: [Vec3; 3]| v[0] * b[0] + v[1] * b[1] + v[2] * b[2];
+    let p = lerp3(tri.map(|i| m.positions[i]));
+    let n = if m.has_normals() {
+        lerp3(tri.map(|i| m.normals[i]))
+    } else {
+        let [a, b2, c] = tri.map(|i| m.positions[i]);
+        (b2 - a).cross(c - a)
+    };
+    let cos = (n.y.abs() / n.length().max(1e-20)).min(1.0);
+    let field = |k: usize| {
+        tri.iter()
+            .zip(b)
+            .map(|(&i, w)| rules.fields.get(i).map_or(0.0, |f| f[k]) * w)
+            .sum::<f32>()
+    };
+    let pt = GroundPoint {
+        x: p.x,
+        z: p.z,
+        altitude: p.y,
+        slope: cos.acos().to_degrees(),
+        moisture: field(0),
+        density: field(1),
+    };
+    let d = ray.direction;
+    rules.select(&pt, hit_random(prim as u32, b[1], b[2], [d.x, d.y, d.z]))
 }
 
 /// A triangle's interpolated UVs at barycentrics `(b1, b2)`; the
@@ -439,6 +480,7 @@ mod tests {
             ray_offset_scale: 1.0,
             textures: SurfaceTextures::default(),
             atmosphere: None,
+            terrain_rules: None,
         };
         let (b1, b2) = (0.25f32, 0.5f32);
         let target = world_from.transform_point3(Vec3::X * b1 + Vec3::Y * b2);

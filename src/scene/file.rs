@@ -31,6 +31,9 @@ pub struct SceneFile {
     /// The air: aerial perspective and fog.
     #[serde(default)]
     pub atmosphere: Option<Spanned<AtmosphereDesc>>,
+    /// Textures drawn at load, named for material fields.
+    #[serde(default, rename = "texture")]
+    pub textures: Vec<Spanned<super::textures::TextureDesc>>,
     #[serde(default, rename = "material")]
     pub materials: Vec<Spanned<MaterialDesc>>,
     #[serde(default, rename = "mesh")]
@@ -76,6 +79,10 @@ pub struct SpeciesDesc {
     pub mesh: Option<std::path::PathBuf>,
     #[serde(default)]
     pub materials: Option<toml::Table>,
+    /// Grammar leaves (`~(leaf, s)`) as cards into an atlas of this many
+    /// cells per side, 1..=16 (overrides the grammar's `#define leaf_cards`).
+    #[serde(default)]
+    pub leaf_cards: Option<u32>,
 }
 
 fn pixel_error() -> f32 {

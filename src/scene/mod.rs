@@ -74,6 +74,8 @@ pub mod file;
 pub mod params;
 pub mod plants;
 pub mod prototypes;
+pub mod terrain_rules;
+pub mod textures;
 
 pub use file::*;
 pub use prototypes::{Level, LodPolicy, Prototype};
@@ -84,6 +86,7 @@ use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::{Material, MaterialTextures};
 use crate::render::sky::Sky;
+use crate::render::terrain_rules::TerrainRules;
 use crate::render::warp::Distribution1D;
 use crate::render::world::{ShadingMesh, SurfaceTextures, World};
 use glam::{Affine3A, Vec3};
@@ -256,7 +259,12 @@ fn key_offset(text: &str, span: std::ops::Range<usize>, key: &str) -> Option<usi
 /// max_plants`, `species[2].ecology.min_distance`, `terrain.resolution`)
 /// in a TOML file's text, when the file sets it on a line of its own.
 pub fn field_line(text: &str, field: &str) -> Option<(usize, usize)> {
-    let head = field.split('.').next()?;
+    // The table (with its index): `terrain.rule[1]` of
+    // `terrain.rule[1].max_slope`, `species[2]`, else the first part.
+    let head = match field.find(']') {
+        Some(i) => &field[..=i],
+        None => field.split('.').next()?,
+    };
     let (table, index) = match head.split_once('[') {
         Some((t, i)) => (t, Some(i.trim_end_matches(']').parse::<usize>().ok()?)),
         None => (head, None),
@@ -440,6 +448,7 @@ pub struct Prepared {
     height: u32,
     tlas: accel::TlasQuality,
     report: BuildReport,
+    terrain_rules: Option<TerrainRules>,
 }
 
 /// Where the camera is and what it sees: the part of `[camera]` an
@@ -480,10 +489,11 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     let (width, height) = image_size(scene, overrides)?;
     camera_path::validate(scene)?;
     let SceneMaterials {
-        materials,
+        mut materials,
         by_name,
-        textures,
+        mut textures,
     } = build_materials(scene)?;
+    let rule_binding = terrain_rules::bind(scene, &mut materials, &mut textures, &by_name)?;
     let lookup = |name: &toml::Spanned<String>| lookup_material(scene, &by_name, name);
 
     // --- Prototypes and their placements ---
@@ -507,13 +517,14 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
         &mut report,
     )?;
     lap(&mut report, "meshes");
-    plants::add_ecosystem(
+    let terrain_rules = plants::add_ecosystem(
         scene,
         &lookup,
         &mut protos,
         &mut instances,
         &mut report,
         policy.enabled,
+        rule_binding,
     )?;
     lap(&mut report, "plants (grow, simulate or place)");
     for set in &f.instance_sets {
@@ -531,6 +542,7 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
         height,
         tlas,
         report,
+        terrain_rules,
     })
 }
 
@@ -619,6 +631,7 @@ pub fn assemble(
         ray_offset_scale: 1.0,
         textures,
         atmosphere,
+        terrain_rules: prepared.terrain_rules.clone(),
     };
     world.finish_lights();
     Ok((world, report))
@@ -657,6 +670,7 @@ fn build_materials(scene: &LoadedScene) -> Result<SceneMaterials, SceneError> {
     let mut materials: Vec<Material> = Vec::new();
     let mut textures = SurfaceTextures::default();
     let mut by_name: HashMap<String, u32> = HashMap::new();
+    textures::draw_textures(scene, &mut textures.set)?;
     for m in &scene.file.materials {
         let (built, bound) = m
             .get_ref()

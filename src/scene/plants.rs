@@ -32,6 +32,7 @@
 
 use super::params::PLANT_SLOTS;
 use super::prototypes::{Level, LodPolicy, Prototype, choose_level};
+use super::terrain_rules::RuleBinding;
 use super::{BuildReport, InstancesDesc, LoadedScene, SceneError, SpeciesDesc};
 use crate::accel::{Blas, Instance};
 use crate::geometry::Mesh;
@@ -39,6 +40,7 @@ use crate::lod::LodChain;
 use crate::lsystem::LSystem;
 use crate::render::camera::Camera;
 use crate::render::sampler::mix64;
+use crate::render::terrain_rules::TerrainRules;
 use crate::render::world::ShadingMesh;
 use glam::{Affine3A, Mat3, Vec3};
 use rayon::prelude::*;
@@ -114,22 +116,32 @@ pub fn add_ecosystem(
     instances: &mut Vec<Instance>,
     report: &mut BuildReport,
     lod: bool,
-) -> Result<(), SceneError> {
+    rules: Option<RuleBinding>,
+) -> Result<Option<TerrainRules>, SceneError> {
     let f = &scene.file;
     // Parameters come only with a terrain.
     let (Some(params), Some(terrain)) = (scene.ecosystem_params()?, &f.terrain) else {
-        return Ok(());
+        return Ok(None);
     };
     let eco = params
         .build()
         .map_err(|e| scene.error_at(terrain.span(), e.to_string()))?;
 
     // --- The terrain: one prototype, placed once ---
-    let tmat = lookup(&toml::Spanned::new(
-        terrain.span(),
-        terrain.get_ref().material.clone(),
-    ))?;
-    let tmesh = eco.terrain.mesh(terrain.get_ref().resolution);
+    let tdesc = terrain.get_ref();
+    let tmat = match &rules {
+        Some(b) => b.rules.marker,
+        None => lookup(&toml::Spanned::new(terrain.span(), tdesc.material.clone()))?,
+    };
+    let tmesh = eco.terrain.mesh_tiled(tdesc.resolution, tdesc.texture_tile);
+    let moisture: Vec<f32> = match &rules {
+        Some(_) => tmesh
+            .positions
+            .iter()
+            .map(|p| eco.terrain.moisture_at(p.x, p.z))
+            .collect(),
+        None => Vec::new(),
+    };
     let terrain_proto = protos.len() as u32;
     protos.push(Prototype::new(
         "terrain".into(),
@@ -176,10 +188,21 @@ pub fn add_ecosystem(
     }
 
     // --- Plants ---
+    let mut crowns = Vec::new();
+    let want_crowns = rules.as_ref().is_some_and(RuleBinding::reads_density);
     if f.simulation.is_some() {
-        place_plants(scene, &eco, &first_proto, instances, report)?;
+        let keep = want_crowns.then_some(&mut crowns);
+        place_plants(scene, &eco, &first_proto, instances, report, keep)?;
     }
-    Ok(())
+    Ok(rules.map(|b| {
+        let density = match want_crowns {
+            true => eco
+                .terrain
+                .crown_cover(tdesc.resolution, crowns.into_iter()),
+            false => Vec::new(),
+        };
+        b.with_fields(moisture, density)
+    }))
 }
 
 /// One variant of a species to grow.
@@ -207,13 +230,22 @@ impl Variant<'_> {
         let mut levels = match (&sp.grammar, &sp.mesh) {
             (Some(g), None) => {
                 let path = scene.resolve(g);
-                let lsys = LSystem::parse_file(&path)
+                let mut lsys = LSystem::parse_file(&path)
                     .map_err(|e| scene.error_at(desc.span(), e.to_string()))?;
+                if let Some(cells) = sp.leaf_cards {
+                    if !(1..=16).contains(&cells) {
+                        return Err(at(format!("\"leaf_cards\" must be in 1..=16, got {cells}")));
+                    }
+                    lsys.turtle.leaf_cards = cells;
+                }
                 let s = mix64(self.seed ^ mix64(((self.species as u64) << 16) | v as u64));
                 let string = lsys.derive(None, s).map_err(|e| at(e.to_string()))?;
                 lod_levels_for_plant(&lsys, &string, lod).map_err(at)?
             }
             (None, Some(m)) => {
+                if sp.leaf_cards.is_some() {
+                    return Err(at("\"leaf_cards\" applies to a grammar, not a mesh".into()));
+                }
                 let (mesh, _, _) =
                     super::load_mesh(&scene.resolve(m)).map_err(|e| at(e.to_string()))?;
                 lod_levels_for_mesh(mesh, lod)
@@ -239,6 +271,7 @@ fn place_plants(
     first_proto: &[u32],
     instances: &mut Vec<Instance>,
     report: &mut BuildReport,
+    crowns: Option<&mut Vec<(glam::Vec2, f32)>>,
 ) -> Result<(), SceneError> {
     let result = eco.run(|_| {}).map_err(|e| {
         let field = match &e {
@@ -258,6 +291,12 @@ fn place_plants(
             Ok(i) => instances.push(i),
             Err(_) => skipped += 1,
         }
+    }
+    if let Some(crowns) = crowns {
+        crowns.extend(result.plants.iter().map(|p| {
+            let max = eco.species[p.species as usize].ecology.max_radius;
+            (glam::Vec2::new(p.position.x, p.position.z), p.scale * max)
+        }));
     }
     if skipped > 0 {
         report.warnings.push(format!(

@@ -126,7 +126,8 @@ pub enum TextureParam {
     Texture(TextureRef),
 }
 
-/// `{ file = "bark.png", wrap = "repeat" | "clamp", encoding = "srgb" | "linear" }`.
+/// `{ file = "bark.png", wrap = "repeat" | "clamp", encoding = "srgb" | "linear" }`;
+/// `file` may name a `[[texture]]` table instead of a file.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TextureRef {
@@ -663,8 +664,11 @@ impl MaterialDesc {
         // file share one texture; a grey or RGB mask is data.
         let (file, _, _) = t.parts();
         let path = base_dir.join(file);
-        let has_alpha = crate::render::texture::image::png_header(&path)
-            .is_ok_and(|(_, _, colour_type)| colour_type == 4 || colour_type == 6);
+        let has_alpha = match set.drawn(file) {
+            Some(img) => img.channels % 2 == 0,
+            None => crate::render::texture::image::png_header(&path)
+                .is_ok_and(|(_, _, colour_type)| colour_type == 4 || colour_type == 6),
+        };
         let encoding = if has_alpha {
             Encoding::Srgb
         } else {
@@ -683,15 +687,19 @@ impl MaterialDesc {
         default_encoding: Encoding,
     ) -> Result<TextureId, MaterialError> {
         let (file, wrap, encoding) = t.parts();
-        set.load(
-            &base_dir.join(file),
+        let (encoding, wrap) = (
             encoding.unwrap_or(default_encoding),
             wrap.unwrap_or_default(),
-        )
-        .map_err(|source| MaterialError::Texture {
-            material: self.name.clone(),
-            field,
-            source,
-        })
+        );
+        // A `[[texture]]` name takes the place of a file.
+        if let Some(id) = set.load_drawn(file, encoding, wrap) {
+            return Ok(id);
+        }
+        set.load(&base_dir.join(file), encoding, wrap)
+            .map_err(|source| MaterialError::Texture {
+                material: self.name.clone(),
+                field,
+                source,
+            })
     }
 }

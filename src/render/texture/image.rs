@@ -85,6 +85,33 @@ fn check_size(w: u32, h: u32) -> Result<(), String> {
 
 type Texels = (u32, u32, usize, Vec<f32>);
 
+/// 8-bit texels (`channels` a texel) as floats in [0, 1], decoded as
+/// [`load`] decodes a PNG of them: `v / 255`, colour channels then from
+/// sRGB when `encoding` says so (alpha stays linear).
+pub fn texels_from_u8(bytes: &[u8], channels: usize, encoding: Encoding) -> Vec<f32> {
+    let mut texels: Vec<f32> = bytes.iter().map(|&b| b as f32 / u8::MAX as f32).collect();
+    decode_srgb(&mut texels, channels, encoding);
+    texels
+}
+
+/// sRGB-decodes the colour channels of `texels` in place (not alpha, the
+/// second of grey + alpha and the fourth of RGBA).
+fn decode_srgb(texels: &mut [f32], channels: usize, encoding: Encoding) {
+    if encoding != Encoding::Srgb {
+        return;
+    }
+    let colour = if channels.is_multiple_of(2) {
+        channels - 1
+    } else {
+        channels
+    };
+    for px in texels.chunks_exact_mut(channels) {
+        for c in &mut px[..colour] {
+            *c = srgb_to_linear(*c);
+        }
+    }
+}
+
 fn load_png(path: &Path, encoding: Encoding) -> Result<Texels, String> {
     let (w, h, _) = png_header(path)?;
     check_size(w, h)?;
@@ -99,19 +126,7 @@ fn load_png(path: &Path, encoding: Encoding) -> Result<Texels, String> {
         _ => img.to_rgba32f().into_raw(),
     };
     let channels = channels.clamp(1, 4);
-    if encoding == Encoding::Srgb {
-        // Alpha (the second of grey + alpha, the fourth of RGBA) stays linear.
-        let colour = if channels.is_multiple_of(2) {
-            channels - 1
-        } else {
-            channels
-        };
-        for px in texels.chunks_exact_mut(channels) {
-            for c in &mut px[..colour] {
-                *c = srgb_to_linear(*c);
-            }
-        }
-    }
+    decode_srgb(&mut texels, channels, encoding);
     Ok((w, h, channels, texels))
 }
 

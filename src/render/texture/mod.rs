@@ -110,6 +110,9 @@ impl Texture {
 pub struct TextureSet {
     textures: Vec<Texture>,
     files: HashMap<(PathBuf, Encoding, Wrap), TextureId>,
+    /// Textures drawn at load (`[[texture]]`), by name: their 8-bit
+    /// texels, turned into a mip chain per encoding and wrap on first use.
+    drawn: HashMap<String, crate::texgen::Image>,
 }
 
 impl TextureSet {
@@ -133,6 +136,33 @@ impl TextureSet {
         let id = self.add(Texture::Image(map));
         self.files.insert(key, id);
         Ok(id)
+    }
+
+    /// Registers a drawn texture under `name` (a `[[texture]]` table).
+    pub fn add_drawn(&mut self, name: &str, image: crate::texgen::Image) {
+        self.drawn.insert(name.to_string(), image);
+    }
+
+    /// The drawn texture named `name`, if there is one.
+    pub fn drawn(&self, name: &str) -> Option<&crate::texgen::Image> {
+        self.drawn.get(name)
+    }
+
+    /// The texture of the drawn texture `name`, read with `encoding` and
+    /// `wrap`: the same texels as its PNG loaded with [`TextureSet::load`].
+    /// `None` when no texture is drawn under that name.
+    pub fn load_drawn(&mut self, name: &str, encoding: Encoding, wrap: Wrap) -> Option<TextureId> {
+        let key = (PathBuf::from(format!("[[texture]] {name}")), encoding, wrap);
+        if let Some(&id) = self.files.get(&key) {
+            return Some(id);
+        }
+        let img = self.drawn.get(name)?;
+        let channels = img.channels as usize;
+        let texels = image::texels_from_u8(&img.data, channels, encoding);
+        let map = MipMap::new(img.width, img.height, channels, texels, wrap);
+        let id = self.add(Texture::Image(map));
+        self.files.insert(key, id);
+        Some(id)
     }
 
     /// Adds a texture made in memory (a constant, a procedural one).
