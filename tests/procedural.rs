@@ -275,6 +275,24 @@ fn terrain_scene(rules: &str) -> String {
     )
 }
 
+/// The path-traced 32 x 32 film of `world` (depth 2).
+fn render_32(world: &sylva::render::World, spp: u32, seed: u64) -> sylva::render::Film {
+    let settings = sylva::render::FilmSettings {
+        width: 32,
+        height: 32,
+        spp,
+        seed,
+        filter: Default::default(),
+    };
+    sylva::render::render_world(
+        world,
+        sylva::render::IntegratorKind::Path,
+        2,
+        &settings,
+        &|_, _| {},
+    )
+}
+
 const SNOW_ABOVE_5M: &str = "[terrain.blend]\naltitude = 0.5\nnoise = 0.0\n\
     [[terrain.rule]]\nmaterial = \"snow\"\nmin_altitude = 5.0\n";
 
@@ -284,20 +302,7 @@ fn a_terrain_whose_upper_half_is_snow_has_the_snow_albedo_there() {
     ramp_heightmap(&dir.join("ramp.png"));
     let world = build(&dir, &terrain_scene(SNOW_ABOVE_5M)).unwrap();
     assert!(world.terrain_rules.is_some());
-    let settings = sylva::render::FilmSettings {
-        width: 32,
-        height: 32,
-        spp: 16,
-        seed: 1,
-        filter: Default::default(),
-    };
-    let film = sylva::render::render_world(
-        &world,
-        sylva::render::IntegratorKind::Path,
-        2,
-        &settings,
-        &|_, _| {},
-    );
+    let film = render_32(&world, 16, 1);
     // Rows 0..12 see z > 0 (snow), rows 20..32 z < 0 (soil); the middle
     // rows hold the 0.5 m band at z = 0.
     let mean = |rows: std::ops::Range<usize>| {
@@ -387,21 +392,7 @@ fn terrain_rules_draw_the_same_image_on_one_and_two_threads() {
             .build()
             .unwrap()
             .install(|| {
-                let world = build(&dir, &text).unwrap();
-                let settings = sylva::render::FilmSettings {
-                    width: 32,
-                    height: 32,
-                    spp: 2,
-                    seed: 3,
-                    filter: Default::default(),
-                };
-                let film = sylva::render::render_world(
-                    &world,
-                    sylva::render::IntegratorKind::Path,
-                    2,
-                    &settings,
-                    &|_, _| {},
-                );
+                let film = render_32(&build(&dir, &text).unwrap(), 2, 3);
                 film.color
                     .iter()
                     .flat_map(|c| c.to_array())

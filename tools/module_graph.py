@@ -31,6 +31,8 @@ import sys
 # re-tessellate L-system strings, and everything uses geometry. `output`
 # (files and images) and `sys` (process facts: memory, RSS, CPU time) are
 # the base.
+# `texgen` (textures Sylva draws) needs only output's sRGB curve, so the
+# scene, the renderer (terrain rules' noise) and the command use it.
 LAYERS = [
     ["cli"],
     ["bench", "farm"],

@@ -494,6 +494,7 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
         mut textures,
     } = build_materials(scene)?;
     let rule_binding = terrain_rules::bind(scene, &mut materials, &mut textures, &by_name)?;
+    lap(&mut report, "materials and drawn textures");
     let lookup = |name: &toml::Spanned<String>| lookup_material(scene, &by_name, name);
 
     // --- Prototypes and their placements ---

@@ -14,14 +14,10 @@ const ALL: [Kind; 11] = [
     Kind::Snow,
 ];
 
-const TILEABLE: [Kind; 6] = [
-    Kind::Bark,
-    Kind::BarkNormal,
-    Kind::Soil,
-    Kind::Grass,
-    Kind::Rock,
-    Kind::Snow,
-];
+/// Ground and bark: everything but the atlases.
+fn tileable() -> impl Iterator<Item = Kind> {
+    ALL.into_iter().filter(|k| !k.is_atlas())
+}
 
 fn draw(kind: Kind, size: u32, seed: u64, threads: usize) -> Image {
     let pool = rayon::ThreadPoolBuilder::new()
@@ -96,7 +92,7 @@ fn line_difference(img: &Image, a: u32, b: u32, columns: bool) -> f64 {
 
 #[test]
 fn ground_and_bark_textures_wrap_seamlessly() {
-    for kind in TILEABLE {
+    for kind in tileable() {
         let p = Params::new(kind, 128, 3);
         // The function repeats with period 1 in u and v.
         for k in 0..50 {
