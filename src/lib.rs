@@ -17,3 +17,4 @@ pub mod output;
 pub mod render;
 pub mod scene;
 pub mod sys;
+pub mod texgen;

@@ -44,6 +44,8 @@ enum Command {
     /// Write the rays the renderer traces (camera, shadow, bounce) as a ray
     /// file for another tracer, with Sylva's hits as the answer key.
     Rays(cli::rays::RaysArgs),
+    /// Draw a texture (leaf atlases, bark and its normal map, ground) to a PNG.
+    Texture(cli::texture::TextureArgs),
 }
 
 fn main() {
@@ -71,6 +73,7 @@ fn main() {
         Command::Trace(a) => cli::trace::run(a),
         Command::Export(a) => cli::export::run(a),
         Command::Rays(a) => cli::rays::run(a),
+        Command::Texture(a) => cli::texture::run(a),
     };
     if let Err(e) = result {
         if e.is::<cli::diff::AboveThreshold>() {

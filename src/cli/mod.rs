@@ -10,6 +10,7 @@ pub mod merge;
 pub mod rays;
 pub mod render;
 pub mod simulate;
+pub mod texture;
 pub mod trace;
 
 use indicatif::{ProgressBar, ProgressStyle};

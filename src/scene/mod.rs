@@ -75,6 +75,8 @@ pub mod gltf;
 pub mod params;
 pub mod plants;
 pub mod prototypes;
+pub mod terrain_rules;
+pub mod textures;
 
 pub use file::*;
 pub use prototypes::{Level, LodPolicy, Prototype};
@@ -85,6 +87,7 @@ use crate::render::camera::Camera;
 use crate::render::light::Light;
 use crate::render::material::{Material, MaterialTextures};
 use crate::render::sky::Sky;
+use crate::render::terrain_rules::TerrainRules;
 use crate::render::warp::Distribution1D;
 use crate::render::world::{ShadingMesh, SurfaceTextures, World};
 use glam::{Affine3A, Vec3};
@@ -259,7 +262,12 @@ fn key_offset(text: &str, span: std::ops::Range<usize>, key: &str) -> Option<usi
 /// max_plants`, `species[2].ecology.min_distance`, `terrain.resolution`)
 /// in a TOML file's text, when the file sets it on a line of its own.
 pub fn field_line(text: &str, field: &str) -> Option<(usize, usize)> {
-    let head = field.split('.').next()?;
+    // The table (with its index): `terrain.rule[1]` of
+    // `terrain.rule[1].max_slope`, `species[2]`, else the first part.
+    let head = match field.find(']') {
+        Some(i) => &field[..=i],
+        None => field.split('.').next()?,
+    };
     let (table, index) = match head.split_once('[') {
         Some((t, i)) => (t, Some(i.trim_end_matches(']').parse::<usize>().ok()?)),
         None => (head, None),
@@ -456,6 +464,7 @@ pub struct Prepared {
     height: u32,
     tlas: accel::TlasQuality,
     report: BuildReport,
+    terrain_rules: Option<TerrainRules>,
 }
 
 /// Where the camera is and what it sees: the part of `[camera]` an
@@ -496,10 +505,12 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     let (width, height) = image_size(scene, overrides)?;
     camera_path::validate(scene)?;
     let SceneMaterials {
-        materials,
+        mut materials,
         by_name,
-        textures,
+        mut textures,
     } = build_materials(scene)?;
+    let rule_binding = terrain_rules::bind(scene, &mut materials, &mut textures, &by_name)?;
+    lap(&mut report, "materials and drawn textures");
     let lookup = |name: &toml::Spanned<String>| lookup_material(scene, &by_name, name);
 
     // --- Prototypes and their placements ---
@@ -523,13 +534,14 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
         &mut report,
     )?;
     lap(&mut report, "meshes");
-    plants::add_ecosystem(
+    let terrain_rules = plants::add_ecosystem(
         scene,
         &lookup,
         &mut protos,
         &mut instances,
         &mut report,
         policy.enabled,
+        rule_binding,
     )?;
     lap(&mut report, "plants (grow, simulate or place)");
     for set in &f.instance_sets {
@@ -547,6 +559,7 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
         height,
         tlas,
         report,
+        terrain_rules,
     })
 }
 
@@ -571,6 +584,8 @@ pub struct Assembled {
     pub materials: Vec<Material>,
     /// The textures the materials read (see [`SurfaceTextures`]).
     pub textures: SurfaceTextures,
+    /// Terrain material rules (`[[terrain.rule]]`), if any.
+    pub terrain_rules: Option<TerrainRules>,
     pub lights: Vec<Light>,
     pub emitters: HashMap<(u32, u32), u32>,
     pub sky: Option<crate::render::sky::Sky>,
@@ -621,6 +636,7 @@ pub fn assemble(
         origin: a.origin,
         ray_offset_scale: 1.0,
         textures,
+        terrain_rules: a.terrain_rules,
         atmosphere: a.atmosphere,
     };
     world.finish_lights();
@@ -703,6 +719,7 @@ pub fn assemble_parts(
         camera,
         origin,
         atmosphere,
+        terrain_rules: prepared.terrain_rules.clone(),
     };
     Ok((assembled, report))
 }
@@ -740,6 +757,7 @@ fn build_materials(scene: &LoadedScene) -> Result<SceneMaterials, SceneError> {
     let mut materials: Vec<Material> = Vec::new();
     let mut textures = SurfaceTextures::default();
     let mut by_name: HashMap<String, u32> = HashMap::new();
+    textures::draw_textures(scene, &mut textures.set)?;
     for m in &scene.file.materials {
         let (built, bound) = m
             .get_ref()
