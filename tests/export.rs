@@ -668,8 +668,9 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
 /// the materials): bark reading a colour texture (and, with `normal_map`,
 /// a tangent-space normal map), twig cards reading the atlas's colour and
 /// cut out by its alpha at 0.5; a ground, a sun and a constant sky.
-fn textured_scene(normal_map: bool) -> sylva::scene::LoadedScene {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("ecosystems/export_textured.toml");
+fn textured_scene(normal_map: bool, name: &str) -> sylva::scene::LoadedScene {
+    let dir = textured_sources(name);
+    let path = dir.join("export_textured.toml");
     let normal = if normal_map {
         "normal_map = \"textures/bark_normal.png\"\n"
     } else {
@@ -740,6 +741,45 @@ scale = 1.2
     sylva::scene::parse(&path, text).unwrap()
 }
 
+/// A folder with the card tree mesh and its textures as PNG files, drawn
+/// by `sylva texture` (bark with its normal map, the twig atlas).
+fn textured_sources(name: &str) -> PathBuf {
+    let dir = temp_dir(&format!("{name}-src"));
+    std::fs::create_dir_all(dir.join("meshes")).unwrap();
+    std::fs::create_dir_all(dir.join("textures")).unwrap();
+    let eco = Path::new(env!("CARGO_MANIFEST_DIR")).join("ecosystems");
+    std::fs::copy(
+        eco.join("meshes/card_tree.obj"),
+        dir.join("meshes/card_tree.obj"),
+    )
+    .unwrap();
+    let t = |f: &str| dir.join("textures").join(f).to_str().unwrap().to_string();
+    for args in [
+        vec![
+            "bark",
+            "-o",
+            &t("bark.png"),
+            "--size",
+            "256",
+            "--seed",
+            "2",
+            "--normal",
+            &t("bark_normal.png"),
+        ],
+        vec!["twig", "-o", &t("twig.png"), "--size", "256", "--seed", "3"],
+    ] {
+        let mut a = vec!["texture"];
+        a.extend(args.iter().copied());
+        let out = sylva(&a);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    dir
+}
+
 /// The textured card trees, exported and rendered by Mitsuba 3 (`bitmap`
 /// colours, the cut-out as a `mask`, with and without the bark's
 /// `normalmap`) at 64 spp, against Sylva's render: mean within 1%, every
@@ -751,8 +791,8 @@ fn mitsuba_renders_the_textured_export_as_sylva_does() {
         return;
     };
     for normal_map in [false, true] {
-        let scene = textured_scene(normal_map);
         let name = format!("textured-{normal_map}");
+        let scene = textured_scene(normal_map, &name);
         let (mean, worst) = mitsuba_against_sylva(&py, &scene, &name, 3);
         println!(
             "normal map {normal_map}: Mitsuba / Sylva mean x{mean:.4}, worst band x{worst:.4}"
@@ -771,8 +811,8 @@ fn mitsuba_renders_the_textured_export_as_sylva_does() {
 /// The copied texture files equal their sources byte for byte, and the
 /// cut-out's mask is 0 or 1 and is 1 exactly where the atlas's alpha is
 /// at least the threshold.
-fn assert_textures_copied(dir: &Path) {
-    let eco = Path::new(env!("CARGO_MANIFEST_DIR")).join("ecosystems/textures");
+fn assert_textures_copied(dir: &Path, scene: &sylva::scene::LoadedScene) {
+    let eco = scene.path.parent().unwrap().join("textures");
     for f in ["bark.png", "bark_normal.png", "twig.png"] {
         assert_eq!(
             std::fs::read(dir.join("textures").join(f)).unwrap(),
@@ -804,10 +844,10 @@ fn assert_textures_copied(dir: &Path) {
 /// meshes (PLY `u`, `v`).
 #[test]
 fn textured_mitsuba_and_pbrt_exports_reference_their_textures() {
-    let scene = textured_scene(true);
+    let scene = textured_scene(true, "tex-mp");
     let xml = export_n(&scene, Format::Mitsuba, "tex-mitsuba", 3);
     let dir = xml.parent().unwrap();
-    assert_textures_copied(dir);
+    assert_textures_copied(dir, &scene);
     let text = std::fs::read_to_string(&xml).unwrap();
     for want in [
         "<bsdf id=\"mat_leaf\" type=\"mask\"><texture type=\"bitmap\" name=\"opacity\"><string name=\"filename\" value=\"textures/twig_mask.png\"/>",
@@ -826,7 +866,7 @@ fn textured_mitsuba_and_pbrt_exports_reference_their_textures() {
 
     let file = export_n(&scene, Format::Pbrt, "tex-pbrt", 3);
     let dir = file.parent().unwrap();
-    assert_textures_copied(dir);
+    assert_textures_copied(dir, &scene);
     let text = std::fs::read_to_string(&file).unwrap();
     let tokens = tokenize(&text);
     let strings: Vec<&str> = tokens
@@ -909,10 +949,10 @@ fn usd_textured_stage_binds_uv_textures() {
     let Some(py) = python_with("pxr.UsdValidation") else {
         return;
     };
-    let scene = textured_scene(true);
+    let scene = textured_scene(true, "tex-usd");
     let usda = export_n(&scene, Format::Usd, "tex-usd", 3);
     let dir = usda.parent().unwrap();
-    assert_textures_copied(dir);
+    assert_textures_copied(dir, &scene);
     let out = run_python(&py, USD_TEXTURES, &[&usda]);
     for want in [
         "\"errors\": []",
@@ -952,10 +992,10 @@ print(json.dumps(out, sort_keys=True))
 /// `normalTexture`, and every card-tree primitive carries `TEXCOORD_0`.
 #[test]
 fn gltf_textured_export_validates_and_binds_textures() {
-    let scene = textured_scene(true);
+    let scene = textured_scene(true, "tex-gltf");
     let gltf = export_n(&scene, Format::Gltf, "tex-gltf", 3);
     let dir = gltf.parent().unwrap();
-    assert_textures_copied(dir);
+    assert_textures_copied(dir, &scene);
     match std::env::var_os("SYLVA_NODE_MODULES") {
         Some(m) if Path::new(&m).join("gltf-validator").is_dir() => {
             let out = Command::new("node")

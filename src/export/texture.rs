@@ -1,6 +1,7 @@
 //! The texture files of an export: every image a material reads for its
 //! colour, its alpha cut-out or its normal map, copied once into
-//! `textures/` (the bytes as they are), and each cut-out as a grey PNG
+//! `textures/` (the bytes as they are; a texture Sylva draws, `[[texture]]`,
+//! as the PNG `sylva texture` would write), and each cut-out as a grey PNG
 //! mask (`NAME_mask.png`): 1 where the coverage Sylva's alpha test reads
 //! (the texel's alpha, or its first channel when the image has no alpha)
 //! is at least the threshold, else 0. Mitsuba's `mask` and pbrt-v4's
@@ -154,15 +155,38 @@ impl Files<'_, '_> {
         let name = match self.by_source.get(src) {
             Some(n) => n.clone(),
             None => {
-                let name = self.unique_name(src);
                 let dir = self.ex.subdir("textures")?;
-                let mut input = std::fs::File::open(src).map_err(|source| ExportError::Io {
-                    path: src.to_path_buf(),
-                    source,
-                })?;
-                report.files.push(self.ex.write_file(&dir.join(&name), |w| {
-                    std::io::copy(&mut input, w).map(|_| ())
-                })?);
+                let drawn = src
+                    .to_str()
+                    .and_then(|p| p.strip_prefix("[[texture]] "))
+                    .and_then(|n| set.drawn(n).map(|img| (n, img)));
+                let name;
+                if let Some((n, img)) = drawn {
+                    // A texture Sylva draws: its 8-bit texels as the PNG
+                    // `sylva texture` writes.
+                    name = self.unique_name(std::path::Path::new(&format!("{n}.png")));
+                    report.files.push(self.ex.write_file(&dir.join(&name), |w| {
+                        use image::ImageEncoder;
+                        let kind = match img.channels {
+                            1 => image::ExtendedColorType::L8,
+                            2 => image::ExtendedColorType::La8,
+                            3 => image::ExtendedColorType::Rgb8,
+                            _ => image::ExtendedColorType::Rgba8,
+                        };
+                        image::codecs::png::PngEncoder::new(w)
+                            .write_image(&img.data, img.width, img.height, kind)
+                            .map_err(std::io::Error::other)
+                    })?);
+                } else {
+                    name = self.unique_name(src);
+                    let mut input = std::fs::File::open(src).map_err(|source| ExportError::Io {
+                        path: src.to_path_buf(),
+                        source,
+                    })?;
+                    report.files.push(self.ex.write_file(&dir.join(&name), |w| {
+                        std::io::copy(&mut input, w).map(|_| ())
+                    })?);
+                }
                 self.by_source.insert(src.to_path_buf(), name.clone());
                 name
             }
