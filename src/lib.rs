@@ -13,6 +13,7 @@ pub mod input;
 pub mod lod;
 pub mod lsystem;
 pub mod output;
+pub mod plants;
 pub mod render;
 pub mod scene;
 pub mod sys;

@@ -28,7 +28,8 @@ import sys
 # replay) is a tool built on the whole library; `scene` reads the file and
 # drives every stage; then the stages, each above the ones it consumes:
 # the integrators use the acceleration structure, level-of-detail chains
-# re-tessellate L-system strings, and everything uses geometry. `output`
+# re-tessellate L-system strings, the plant generators mesh at the
+# tessellator's detail, and everything uses geometry. `output`
 # (files and images) and `sys` (process facts: memory, RSS, CPU time) are
 # the base.
 LAYERS = [
@@ -38,6 +39,7 @@ LAYERS = [
     ["ecosystem"],
     ["render"],
     ["lod"],
+    ["plants"],
     ["lsystem"],
     ["accel"],
     ["geometry"],

@@ -257,3 +257,62 @@ mod tests {
         assert!(e.contains("t.obj:1"), "{e}");
     }
 }
+
+/// Writes `mesh` as OBJ, atomically: `v`, `vt`, `vn` per vertex and
+/// `f v/vt/vn` per triangle, a `usemtl` line wherever the material slot
+/// changes, named `slot_names[slot]` (or `slotN`).
+pub fn write_obj(path: &Path, mesh: &Mesh, slot_names: &[&str]) -> Result<(), MeshError> {
+    let mut out = Vec::with_capacity(mesh.positions.len() * 96 + mesh.triangles.len() * 40);
+    let _ = write_obj_to(&mut out, mesh, slot_names);
+    crate::output::write_atomic(path, &out).map_err(|source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes OBJ text to `w` (see [`write_obj`]).
+pub fn write_obj_to<W: std::io::Write>(
+    w: &mut W,
+    mesh: &Mesh,
+    slot_names: &[&str],
+) -> std::io::Result<()> {
+    let (has_uv, has_n) = (mesh.has_uvs(), mesh.has_normals());
+    writeln!(
+        w,
+        "# {} vertices, {} triangles",
+        mesh.positions.len(),
+        mesh.triangles.len()
+    )?;
+    for p in &mesh.positions {
+        writeln!(w, "v {} {} {}", p.x, p.y, p.z)?;
+    }
+    for t in mesh.uvs.iter().filter(|_| has_uv) {
+        writeln!(w, "vt {} {}", t.x, t.y)?;
+    }
+    for n in mesh.normals.iter().filter(|_| has_n) {
+        writeln!(w, "vn {} {} {}", n.x, n.y, n.z)?;
+    }
+    let mut slot = None;
+    for (i, tri) in mesh.triangles.iter().enumerate() {
+        let s = mesh.slot(i);
+        if slot != Some(s) {
+            match slot_names.get(s as usize) {
+                Some(name) => writeln!(w, "usemtl {name}")?,
+                None => writeln!(w, "usemtl slot{s}")?,
+            }
+            slot = Some(s);
+        }
+        write!(w, "f")?;
+        for &v in tri {
+            let v = v + 1;
+            match (has_uv, has_n) {
+                (true, true) => write!(w, " {v}/{v}/{v}")?,
+                (true, false) => write!(w, " {v}/{v}")?,
+                (false, true) => write!(w, " {v}//{v}")?,
+                (false, false) => write!(w, " {v}")?,
+            }
+        }
+        writeln!(w)?;
+    }
+    Ok(())
+}

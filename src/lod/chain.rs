@@ -140,13 +140,25 @@ impl LodChain {
         string: &ModuleString,
         max_levels: usize,
     ) -> Result<LodChain, LodError> {
-        let (m0, _) = lsys.mesh(string, &Detail::full())?;
+        let remesh = |d: &Detail| -> Result<Mesh, LodError> { Ok(lsys.mesh(string, d)?.0) };
+        Self::from_remesher(&remesh, max_segment_width(lsys, string), max_levels)
+    }
+
+    /// The chain of any plant that can be meshed at a [`Detail`] (an
+    /// L-system string, a generator's skeleton): `remesh` meshes it,
+    /// `w_max` is the width of its thickest stem (the scale of the stem
+    /// pruning). Levels are searched as for an L-system string.
+    pub fn from_remesher(
+        remesh: &dyn Fn(&Detail) -> Result<Mesh, LodError>,
+        w_max: f32,
+        max_levels: usize,
+    ) -> Result<LodChain, LodError> {
+        let m0 = remesh(&Detail::full())?;
         let n0 = m0.triangles.len();
         let leaf_area0 = leaf_areas(&m0);
         let leaf_size0 = leaf_components(&m0).max_size;
         let bark_samples = sample_points(&m0, |s| s == SLOT_BARK);
         let diag = m0.bounds().map_or(0.0, |(lo, hi)| (hi - lo).length());
-        let w_max = max_segment_width(lsys, string);
         let bounds0 = m0.bounds().unwrap_or_default();
         let full = coverage(&m0, bounds0);
         let mut levels = vec![LodLevel {
@@ -160,8 +172,7 @@ impl LodChain {
         while levels.len() < max_levels.max(1) && prev / 2 >= MIN_TRIANGLES {
             let target = prev as f64 * 0.5;
             let search = LevelSearch {
-                lsys,
-                string,
+                remesh,
                 w_max,
                 prev: prev as f64,
                 target,
@@ -246,8 +257,7 @@ struct Candidate {
 /// triangle count of the bark jumps (a whole generation of equally thin
 /// twigs or petioles pruned at once).
 struct LevelSearch<'a> {
-    lsys: &'a LSystem,
-    string: &'a ModuleString,
+    remesh: &'a dyn Fn(&Detail) -> Result<Mesh, LodError>,
     w_max: f32,
     prev: f64,
     target: f64,
@@ -267,7 +277,7 @@ impl LevelSearch<'_> {
         best: &mut Option<Candidate>,
     ) -> Result<(f64, f64), LodError> {
         let d = family(t, keep, self.w_max);
-        let (m, _) = self.lsys.mesh(self.string, &d)?;
+        let m = (self.remesh)(&d)?;
         let n = m.triangles.len() as f64;
         let leaf = (0..m.triangles.len())
             .filter(|&i| m.slot(i) != SLOT_BARK)

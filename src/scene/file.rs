@@ -61,8 +61,8 @@ pub struct SceneFile {
     pub lod: Option<Spanned<LodDesc>>,
 }
 
-/// One `[[species]]` entry: what the plant looks like (a grammar or a
-/// mesh, its material slots) and its ecology.
+/// One `[[species]]` entry: what the plant looks like (a grammar, a mesh
+/// or a generator's preset, its material slots) and its ecology.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SpeciesDesc {
@@ -74,6 +74,16 @@ pub struct SpeciesDesc {
     pub variants: Option<u32>,
     #[serde(default)]
     pub mesh: Option<std::path::PathBuf>,
+    /// A plant generator instead of a grammar or mesh: `"weber-penn"` or
+    /// `"phyllotaxis"` (see [`crate::plants`]).
+    #[serde(default)]
+    pub generator: Option<String>,
+    /// The generator's preset, e.g. `"quaking_aspen"`.
+    #[serde(default)]
+    pub preset: Option<String>,
+    /// `[species.overrides]`: the preset's parameters changed by name.
+    #[serde(default)]
+    pub overrides: Option<toml::Table>,
     #[serde(default)]
     pub materials: Option<toml::Table>,
 }

@@ -23,6 +23,7 @@ impl SpeciesDesc {
                 "give a grammar or a mesh, not both",
             ));
         }
+        self.validate_generator(field)?;
         if let Some(k) = self
             .materials
             .as_ref()
@@ -48,6 +49,72 @@ impl SpeciesDesc {
             )),
             _ => Ok(()),
         }
+    }
+
+    /// `generator`, `preset` and `overrides`: a known generator and
+    /// preset, every override named and in range.
+    fn validate_generator(&self, field: &str) -> Result<(), ValidationError> {
+        let Some(g) = &self.generator else {
+            if self.preset.is_some() || self.overrides.is_some() {
+                return Err(ValidationError::new(
+                    format!("{field}.generator"),
+                    "preset and overrides need generator = \"weber-penn\" or \"phyllotaxis\"",
+                ));
+            }
+            return Ok(());
+        };
+        if !crate::plants::GENERATORS.contains(&g.as_str()) {
+            return Err(ValidationError::new(
+                format!("{field}.generator"),
+                format!(
+                    "unknown generator \"{g}\" (one of: {})",
+                    crate::plants::GENERATORS.join(", ")
+                ),
+            ));
+        }
+        if g == "lsystem" {
+            return match (&self.grammar, &self.preset, &self.overrides) {
+                (None, _, _) => Err(ValidationError::new(
+                    format!("{field}.grammar"),
+                    "generator = \"lsystem\" needs a grammar",
+                )),
+                (_, Some(_), _) | (_, _, Some(_)) => Err(ValidationError::new(
+                    format!("{field}.preset"),
+                    "an L-system takes no preset or overrides: write them in the grammar",
+                )),
+                _ => Ok(()),
+            };
+        }
+        if self.grammar.is_some() || self.mesh.is_some() {
+            return Err(ValidationError::new(
+                format!("{field}.generator"),
+                format!("generator = \"{g}\" grows the plant: give no grammar or mesh"),
+            ));
+        }
+        let Some(preset) = &self.preset else {
+            return Err(ValidationError::new(
+                format!("{field}.preset"),
+                format!("generator = \"{g}\" needs a preset"),
+            ));
+        };
+        use crate::plants::GrowError;
+        let checked = match g.as_str() {
+            "weber-penn" => {
+                crate::plants::weber_penn::Params::preset_with(preset, self.overrides.as_ref())
+                    .map(drop)
+            }
+            _ => crate::plants::phyllotaxis::Params::preset_with(preset, self.overrides.as_ref())
+                .map(drop),
+        };
+        checked.map_err(|e| match e {
+            GrowError::UnknownPreset { .. } => {
+                ValidationError::new(format!("{field}.preset"), e.to_string())
+            }
+            GrowError::Param(p) => {
+                ValidationError::new(format!("{field}.overrides.{}", p.field), p.message)
+            }
+            other => ValidationError::new(format!("{field}.overrides"), other.to_string()),
+        })
     }
 
     /// What the simulator takes of the entry.

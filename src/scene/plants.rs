@@ -14,7 +14,7 @@
 //!
 //! [[species]]
 //! name = "spruce"
-//! grammar = "plants/conifer.lsys"
+//! grammar = "plants/conifer.lsys"   # or generator = "weber-penn", preset = ".."
 //! variants = 3
 //! materials = { bark = "bark", leaf = "needles" }   # slot -> material
 //! [species.ecology]
@@ -85,6 +85,31 @@ fn lod_levels_for_plant(
     LodChain::from_lsystem(lsys, string, MAX_LEVELS)
         .map(|c| c.levels)
         .map_err(|e| e.to_string())
+}
+
+/// Levels of a generated skeleton: the same chain as an L-system plant's,
+/// the skeleton re-meshed at each level's detail.
+pub fn lod_levels_for_skeleton(skeleton: &crate::plants::Skeleton, lod: bool) -> Vec<Level> {
+    let full = crate::lsystem::tessellate::Detail::full();
+    if !lod {
+        return vec![Level {
+            mesh: skeleton.mesh(&full),
+            error: 0.0,
+        }];
+    }
+    let remesh = |d: &crate::lsystem::tessellate::Detail| -> Result<Mesh, crate::lod::LodError> {
+        Ok(skeleton.mesh(d))
+    };
+    // Meshing a skeleton cannot fail: the chain's only error is an
+    // L-system's.
+    LodChain::from_remesher(&remesh, skeleton.max_width(), MAX_LEVELS)
+        .map(|c| c.levels)
+        .unwrap_or_else(|_| {
+            vec![Level {
+                mesh: skeleton.mesh(&full),
+                error: 0.0,
+            }]
+        })
 }
 
 /// Scales every level so the finest is `height` tall (its base stays put).
@@ -218,7 +243,19 @@ impl Variant<'_> {
                     super::load_mesh(&scene.resolve(m)).map_err(|e| at(e.to_string()))?;
                 lod_levels_for_mesh(mesh, lod)
             }
-            _ => return Err(at("give exactly one of \"grammar\" or \"mesh\"".into())),
+            (None, None) if sp.generator.is_some() => {
+                let s = mix64(self.seed ^ mix64(((self.species as u64) << 16) | v as u64));
+                let generator = sp.generator.as_deref().unwrap_or_default();
+                let preset = sp.preset.as_deref().unwrap_or_default();
+                let skeleton = crate::plants::grow(generator, preset, sp.overrides.as_ref(), s)
+                    .map_err(|e| at(e.to_string()))?;
+                lod_levels_for_skeleton(&skeleton, lod)
+            }
+            _ => {
+                return Err(at(
+                    "give exactly one of \"grammar\", \"mesh\" or \"generator\"".into(),
+                ));
+            }
         };
         if levels.first().is_none_or(|l| l.mesh.triangles.is_empty()) {
             return Err(scene.error_at(
