@@ -113,6 +113,7 @@ impl SpeciesDesc {
             GrowError::Param(p) => {
                 ValidationError::new(format!("{field}.overrides.{}", p.field), p.message)
             }
+            GrowError::Overrides(m) => ValidationError::new(format!("{field}.overrides"), m),
             other => ValidationError::new(format!("{field}.overrides"), other.to_string()),
         })
     }
