@@ -221,43 +221,6 @@ fn corner_index(s: Option<&str>, len: usize, what: &str) -> Result<u32, String> 
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn parse(s: &str) -> Result<(Mesh, LoadReport, Vec<String>), MeshError> {
-        read_obj_from(
-            std::io::Cursor::new(s.as_bytes().to_vec()),
-            Path::new("t.obj"),
-        )
-    }
-
-    #[test]
-    fn quad_with_normals_and_materials() {
-        let (m, r, slots) = parse(
-            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nusemtl red\nf 1//1 2//1 3//1\nusemtl blue\nf -4//1 -2//1 -1//1\n",
-        )
-        .unwrap();
-        assert_eq!(m.triangles.len(), 2);
-        assert_eq!(m.positions.len(), 4);
-        assert_eq!(m.normals, vec![Vec3::Z; 4]);
-        assert!(m.uvs.is_empty());
-        assert_eq!(m.material_slots, vec![0, 1]);
-        assert_eq!(slots, vec!["red", "blue"]);
-        assert_eq!(r.degenerate, 0);
-    }
-
-    #[test]
-    fn bad_index_names_the_line() {
-        let e = parse("v 0 0 0\nv 1 0 0\nf 1 2 3\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("t.obj:3") && e.contains("out of range"), "{e}");
-        let e = parse("v 0 nan 0\n").unwrap_err().to_string();
-        assert!(e.contains("t.obj:1"), "{e}");
-    }
-}
-
 /// Writes `mesh` as OBJ, atomically: `v`, `vt`, `vn` per vertex and
 /// `f v/vt/vn` per triangle, a `usemtl` line wherever the material slot
 /// changes, named `slot_names[slot]` (or `slotN`).
@@ -315,4 +278,41 @@ pub fn write_obj_to<W: std::io::Write>(
         writeln!(w)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(s: &str) -> Result<(Mesh, LoadReport, Vec<String>), MeshError> {
+        read_obj_from(
+            std::io::Cursor::new(s.as_bytes().to_vec()),
+            Path::new("t.obj"),
+        )
+    }
+
+    #[test]
+    fn quad_with_normals_and_materials() {
+        let (m, r, slots) = parse(
+            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nusemtl red\nf 1//1 2//1 3//1\nusemtl blue\nf -4//1 -2//1 -1//1\n",
+        )
+        .unwrap();
+        assert_eq!(m.triangles.len(), 2);
+        assert_eq!(m.positions.len(), 4);
+        assert_eq!(m.normals, vec![Vec3::Z; 4]);
+        assert!(m.uvs.is_empty());
+        assert_eq!(m.material_slots, vec![0, 1]);
+        assert_eq!(slots, vec!["red", "blue"]);
+        assert_eq!(r.degenerate, 0);
+    }
+
+    #[test]
+    fn bad_index_names_the_line() {
+        let e = parse("v 0 0 0\nv 1 0 0\nf 1 2 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("t.obj:3") && e.contains("out of range"), "{e}");
+        let e = parse("v 0 nan 0\n").unwrap_err().to_string();
+        assert!(e.contains("t.obj:1"), "{e}");
+    }
 }

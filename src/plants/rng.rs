@@ -10,7 +10,7 @@ pub struct Rng {
 impl Rng {
     pub fn new(seed: u64) -> Self {
         Rng {
-            state: seed ^ 0x5EED_0F_7BEE_5u64,
+            state: seed ^ 0x05EE_D0F7_BEE5_u64,
         }
     }
 

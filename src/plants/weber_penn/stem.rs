@@ -160,7 +160,7 @@ impl<'a> Grower<'a> {
         let density = self.child_density(&s);
         for seg in w.seg..res {
             // -- Bend, then the tendency toward the light ---------------
-            w.orientation = w.orientation * Quat::from_rotation_x(bend(p, level, seg, &mut rng));
+            w.orientation *= Quat::from_rotation_x(bend(p, level, seg, &mut rng));
             if level >= 2 && p.attraction_up != 0.0 {
                 w.orientation = attract(w.orientation, p.attraction_up / res as f32);
             }
