@@ -50,8 +50,9 @@ pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
 pub use traverse::TraversalCounts;
 pub use two_level::{
-    FilterFn, HitFilter, MAX_BLAS, MAX_INSTANCES, MemoryReport, Opaque, PACKET, SAH_MIN_INSTANCES,
-    TLAS_LEAF_INSTANCES, TlasOptions, TlasQuality, TwoLevelBvh, local_ray, world_box,
+    DEFAULT_REBRAID, FilterFn, HitFilter, MAX_BLAS, MAX_INSTANCES, MemoryReport, Opaque, PACKET,
+    REBRAID_GAIN, SAH_MIN_INSTANCES, TLAS_LEAF_INSTANCES, TlasOptions, TlasQuality, TwoLevelBvh,
+    local_ray, world_box,
 };
 
 /// A closest-hit record, lean: shading is computed once, after traversal.

@@ -761,7 +761,27 @@ impl TestNode for FloatNode {
     }
 }
 
-/// Ordered depth-first traversal from the root (node 0, which must exist).
+/// Where a walk begins: a node (or a leaf reference) and the children of
+/// that first node it may enter. A re-braided TLAS leaf enters an
+/// instance's BLAS at a group of its root's children
+/// ([`crate::accel::TlasOptions::rebraid`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Start {
+    pub node: u32,
+    pub mask: u32,
+}
+
+impl Start {
+    /// The whole tree.
+    pub const ROOT: Start = Start {
+        node: 0,
+        mask: 0xff,
+    };
+}
+
+/// Ordered depth-first traversal from `start` (node 0, which must exist,
+/// for [`Start::ROOT`]); the first node's child mask is cut to
+/// `start.mask`.
 /// `leaf(child_ref, ray)` handles a leaf and may shorten `ray.tmax`; it
 /// returns true to stop. With `ANY`, popped entries are never culled by
 /// distance (tmax does not change in any-hit traversal) and the children a
@@ -776,14 +796,18 @@ pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
     nodes: &[N],
     ray: &mut RayK,
     stack: &mut [MaybeUninit<Entry>],
+    start: Start,
     mut leaf: impl FnMut(u32, &mut RayK) -> bool,
 ) {
     let mut sp = 0usize;
-    let mut cur = 0u32;
+    let mut cur = start.node;
+    let mut gate = start.mask;
     loop {
         if !is_leaf(cur) {
             let node = &nodes[cur as usize];
             let (mask, keys) = unsafe { node.test::<I>(ray) };
+            let mask = mask & gate;
+            gate = 0xff;
             if mask != 0 {
                 let first = mask.trailing_zeros() as usize;
                 let mut rest = mask & (mask - 1);

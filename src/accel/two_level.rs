@@ -25,13 +25,16 @@ use obvhs::ploc::PlocBuilder;
 use obvhs::{BvhBuildParams, aabb::Aabb, ray::Ray};
 use rayon::prelude::*;
 
-use super::traverse::{Counting, Entry, Isa, PUSH_SLACK, RayK, Scalar, TraversalCounts, walk};
+use super::traverse::{
+    Counting, Entry, Isa, PUSH_SLACK, RayK, Scalar, Start, TraversalCounts, walk,
+};
 use super::wide::{self, INLINE_STACK, Wide, leaf_range};
 use super::{Blas, Hit, Instance};
 use crate::geometry::primitives::Analytic;
 
 #[cfg(target_arch = "x86_64")]
 mod packet;
+mod rebraid;
 #[cfg(target_arch = "x86_64")]
 pub use packet::PACKET;
 /// Rays per [`TwoLevelBvh::intersect_packet`] call.
@@ -160,7 +163,22 @@ pub struct TlasOptions {
     /// an evenly strided sample of this many to twice as many
     /// (`usize::MAX`: every instance, at every split).
     pub sah_sample: usize,
+    /// Partial re-braiding: the most references (TLAS leaf entries) an
+    /// instance may be opened into, each a group of its BLAS root's
+    /// children (1: every instance is one reference; at most 8). The
+    /// references in all are at most this many times the instances.
+    pub rebraid: usize,
+    /// An instance is opened only when its groups' summed half areas are
+    /// below this fraction of its whole box's.
+    pub rebraid_gain: f32,
 }
+
+/// The scenes' default [`TlasOptions::rebraid`] (the library's own
+/// default, [`TlasOptions::default`], is 1: whole instances).
+pub const DEFAULT_REBRAID: usize = 1;
+
+/// The default [`TlasOptions::rebraid_gain`].
+pub const REBRAID_GAIN: f32 = 0.9;
 
 impl Default for TlasOptions {
     /// [`TlasQuality::Balanced`].
@@ -193,6 +211,8 @@ impl TlasOptions {
             build,
             sah_above,
             sah_sample,
+            rebraid: 1,
+            rebraid_gain: REBRAID_GAIN,
         }
     }
 }
@@ -248,6 +268,9 @@ pub struct TwoLevelBvh {
     tlas: Wide,
     /// Instance index per TLAS leaf slot.
     tlas_ids: Vec<u32>,
+    /// Per TLAS leaf slot, where the instance's BLAS walk begins (a
+    /// re-braided reference); empty when every slot is a whole instance.
+    tlas_starts: Vec<Start>,
     /// Largest stack any BLAS needs.
     blas_stack: usize,
     bounds: Aabb,
@@ -325,23 +348,11 @@ impl TwoLevelBvh {
         // boxes from the BLAS root's child boxes (tight under rotation), the
         // instance id as the node's index. No separate box array: at 10^6
         // instances that copy was 31 MiB of the peak.
-        let hulls: Vec<Vec<Aabb>> = blas.iter().map(|b| b.root_child_boxes()).collect();
-        let mut leaves: Vec<Bvh2Node> = instances
-            .par_iter()
-            .enumerate()
-            .map(|(i, inst)| {
-                let aabb = match hulls.get(inst.blas() as usize) {
-                    Some(h) if !h.is_empty() => {
-                        let (m, pad) = fast_world_from_instance(inst);
-                        h.iter().fold(Aabb::INVALID, |acc, b| {
-                            acc.union(&transform_box(&m, b, pad))
-                        })
-                    }
-                    _ => Aabb::INVALID,
-                };
-                Bvh2Node::new(aabb, 1, i as u32)
-            })
-            .collect();
+        let (mut leaves, refs) = if options.rebraid > 1 {
+            rebraided_leaves(&blas, &instances, options.rebraid, options.rebraid_gain)
+        } else {
+            (instance_leaves(&blas, &instances), Vec::new())
+        };
         // The stored form, before the build's temporaries (lower peak memory).
         let cols: Vec<Cols> = instances
             .par_iter()
@@ -358,13 +369,21 @@ impl TwoLevelBvh {
         if !leaves.par_iter().all(hittable) {
             leaves.retain(hittable);
         }
-        let skipped = count - leaves.len();
+        let skipped = if refs.is_empty() {
+            count - leaves.len()
+        } else {
+            // References come in instance order, an instance's together.
+            let entered = (0..refs.len())
+                .filter(|&k| k == 0 || refs[k - 1].0 != refs[k].0)
+                .count();
+            cols.len() - entered
+        };
         // Min and max only: the same box for any split of the work.
         let bounds = leaves
             .par_iter()
             .map(|n| n.aabb)
             .reduce(|| Aabb::INVALID, |a, b| a.union(&b));
-        let (tlas, tlas_ids) = if leaves.is_empty() {
+        let (tlas, mut tlas_ids) = if leaves.is_empty() {
             (Wide::default(), Vec::new())
         } else {
             let group = params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS);
@@ -382,6 +401,24 @@ impl TwoLevelBvh {
                 wide::leaf_ref(first, prims.len() as u32)
             })
         };
+        // Re-braided: the leaves index `refs`; slots get the instance and
+        // where its walk begins.
+        let tlas_starts: Vec<Start> = tlas_ids
+            .par_iter_mut()
+            .map(|slot| match refs.get(*slot as usize) {
+                Some(&(inst, start)) => {
+                    *slot = inst;
+                    start
+                }
+                None => Start::ROOT,
+            })
+            .collect();
+        let tlas_starts = if refs.is_empty() {
+            Vec::new()
+        } else {
+            tlas_starts
+        };
+        drop(refs);
         let analytic_boxes: Vec<Aabb> = analytic.iter().map(|a| a.aabb()).collect();
         let bounds = analytic_boxes.iter().fold(bounds, |a, b| a.union(b));
         let blas_stack = blas.iter().map(|b| b.wide.stack_needed).max().unwrap_or(0);
@@ -393,6 +430,7 @@ impl TwoLevelBvh {
             analytic_boxes,
             tlas,
             tlas_ids,
+            tlas_starts,
             blas_stack,
             bounds,
             skipped,
@@ -413,6 +451,22 @@ impl TwoLevelBvh {
         if !self.cutout.iter().any(|&c| c) {
             self.cutout.clear();
         }
+    }
+
+    /// TLAS leaf slot `slot`'s instance and where its BLAS walk begins.
+    #[inline(always)]
+    fn slot(&self, slot: usize) -> (u32, Start) {
+        let id = self.tlas_ids[slot];
+        match self.tlas_starts.get(slot) {
+            Some(&s) => (id, s),
+            None => (id, Start::ROOT),
+        }
+    }
+
+    /// TLAS leaf references: instances, or parts of instances where the
+    /// TLAS is re-braided ([`TlasOptions::rebraid`]).
+    pub fn reference_count(&self) -> usize {
+        self.tlas_ids.len()
     }
 
     /// Whether any BLAS is marked by [`TwoLevelBvh::set_cutout`].
@@ -574,9 +628,10 @@ impl TwoLevelBvh {
         let mut r = RayK::new(ray.origin, ray.direction, ray.tmin, hit.t);
         // SAFETY: I is available (caller), stacks hold stack_needed entries.
         unsafe {
-            walk::<I, _, false>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
+            walk::<I, _, false>(&self.tlas.nodes, &mut r, tstack, Start::ROOT, |leaf, r| {
                 let (first, count) = leaf_range(leaf);
-                for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
+                for slot in first as usize..(first + count) as usize {
+                    let (id, start) = self.slot(slot);
                     let m = &self.cols[id as usize];
                     let blas_id = self.blas_ids[id as usize] as usize;
                     let blas = &self.blas[blas_id];
@@ -585,7 +640,7 @@ impl TwoLevelBvh {
                     let (lo, ld) = m.ray(r.o, r.d);
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
                     let mut best = None;
-                    walk::<I, _, false>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
+                    walk::<I, _, false>(&blas.wide.nodes, &mut lr, bstack, start, |leaf, lr| {
                         for (pair, both) in blas.leaf_pairs(leaf) {
                             let (mut mask, t, u, v) = I::tri8(pair, both, lr);
                             while mask != 0 {
@@ -631,16 +686,17 @@ impl TwoLevelBvh {
         let mut found = false;
         // SAFETY: as in intersect_with.
         unsafe {
-            walk::<I, _, true>(&self.tlas.nodes, &mut r, tstack, |leaf, r| {
+            walk::<I, _, true>(&self.tlas.nodes, &mut r, tstack, Start::ROOT, |leaf, r| {
                 let (first, count) = leaf_range(leaf);
-                for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
+                for slot in first as usize..(first + count) as usize {
+                    let (id, start) = self.slot(slot);
                     let m = &self.cols[id as usize];
                     let blas_id = self.blas_ids[id as usize] as usize;
                     let blas = &self.blas[blas_id];
                     let cut = F::ACTIVE && self.is_cutout(blas_id);
                     let (lo, ld) = m.ray(r.o, r.d);
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
-                    walk::<I, _, true>(&blas.wide.nodes, &mut lr, bstack, |leaf, lr| {
+                    walk::<I, _, true>(&blas.wide.nodes, &mut lr, bstack, start, |leaf, lr| {
                         for (pair, both) in blas.leaf_pairs(leaf) {
                             if !cut {
                                 if I::tri8(pair, both, lr).0 != 0 {
@@ -735,7 +791,8 @@ impl TwoLevelBvh {
         MemoryReport {
             instance_bytes: self.cols.len() * (std::mem::size_of::<Cols>() + 2),
             tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<wide::QuantizedNode>()
-                + self.tlas_ids.len() * 4,
+                + self.tlas_ids.len() * 4
+                + self.tlas_starts.len() * std::mem::size_of::<Start>(),
             blas_node_bytes: self.blas.iter().map(|b| b.node_bytes()).sum(),
             blas_triangle_bytes: self.blas.iter().map(|b| b.triangle_bytes()).sum(),
             analytic_bytes: self.analytic.len()
@@ -750,6 +807,59 @@ impl TwoLevelBvh {
 /// obvhs's PLOC over prepared leaf nodes (one instance each, `first_index`
 /// the instance id): the builder's own entry point would copy a box array
 /// into the same nodes. `primitive_indices` ends up holding instance ids.
+/// PLOC's leaf nodes straight from the instances, in parallel: world
+/// boxes from the BLAS root's child boxes (tight under rotation), the
+/// instance id as the node's index (an invalid box for an instance that can
+/// never be hit). No separate box array: at 10^6 instances that copy was
+/// 31 MiB of the peak.
+fn instance_leaves(blas: &[Blas], instances: &[Instance]) -> Vec<Bvh2Node> {
+    let hulls: Vec<Vec<Aabb>> = blas.iter().map(|b| b.root_child_boxes()).collect();
+    instances
+        .par_iter()
+        .enumerate()
+        .map(|(i, inst)| {
+            let aabb = match hulls.get(inst.blas() as usize) {
+                Some(h) if !h.is_empty() => {
+                    let (m, pad) = fast_world_from_instance(inst);
+                    h.iter().fold(Aabb::INVALID, |acc, b| {
+                        acc.union(&transform_box(&m, b, pad))
+                    })
+                }
+                _ => Aabb::INVALID,
+            };
+            Bvh2Node::new(aabb, 1, i as u32)
+        })
+        .collect()
+}
+
+/// The re-braided leaves: each instance's references ([`rebraid::open`]),
+/// the node's index pointing into the returned (instance, start) list, in
+/// instance order.
+fn rebraided_leaves(
+    blas: &[Blas],
+    instances: &[Instance],
+    budget: usize,
+    gain: f32,
+) -> (Vec<Bvh2Node>, Vec<(u32, Start)>) {
+    let refs: Vec<(Aabb, u32, Start)> = instances
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(i, inst)| {
+            let groups = rebraid::open(inst, blas.get(inst.blas() as usize), budget, gain);
+            groups
+                .into_iter()
+                .flat_map(move |g| g.into_items().map(move |(b, s)| (b, i as u32, s)))
+        })
+        .collect();
+    let leaves = refs
+        .par_iter()
+        .enumerate()
+        .map(|(k, r)| Bvh2Node::new(r.0, 1, k as u32))
+        .collect();
+    let refs = refs.into_par_iter().map(|(_, i, s)| (i, s)).collect();
+    (leaves, refs)
+}
+
 fn ploc_from_leaves(leaves: Vec<Bvh2Node>, params: &BvhBuildParams) -> Bvh2 {
     let n = leaves.len();
     let mut bvh = Bvh2::zeroed(n);

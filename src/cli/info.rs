@@ -22,6 +22,13 @@ pub struct InfoArgs {
     /// with reinsertion; see docs/DESIGN.md.)
     #[arg(long, value_parser = ["fast", "balanced", "high"])]
     pub tlas: Option<String>,
+    /// Partial re-braiding: the most TLAS references an instance may be
+    /// split into, each a group of its BLAS root's children (1..=8; 1:
+    /// whole instances). Separates overlapping instances (dense crowns) in
+    /// the top level; memory grows by about 16 bytes per extra reference.
+    /// Default: 1.
+    #[arg(long, value_name = "N")]
+    pub rebraid: Option<usize>,
     /// Worker threads, 1..=1024 (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -36,6 +43,7 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
             .tlas
             .as_deref()
             .and_then(sylva::accel::TlasQuality::from_name),
+        rebraid: args.rebraid,
         ..Default::default()
     };
     let (world, report) = with_threads(args.threads, || sylva::scene::build(&scene, &overrides))??;

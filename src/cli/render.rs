@@ -53,6 +53,13 @@ pub struct RenderArgs {
     /// with reinsertion; see docs/DESIGN.md.)
     #[arg(long, value_parser = ["fast", "balanced", "high"])]
     pub tlas: Option<String>,
+    /// Partial re-braiding: the most TLAS references an instance may be
+    /// split into, each a group of its BLAS root's children (1..=8; 1:
+    /// whole instances). Separates overlapping instances (dense crowns) in
+    /// the top level; memory grows by about 16 bytes per extra reference.
+    /// Default: 1.
+    #[arg(long, value_name = "N")]
+    pub rebraid: Option<usize>,
     /// Render only this rectangle of the image, `x0,y0,x1,y1` (pixels,
     /// half-open, origin top-left), to a partial EXR for `sylva merge`.
     #[arg(long, value_name = "X0,Y0,X1,Y1", conflicts_with = "tile")]
@@ -107,6 +114,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             .tlas
             .as_deref()
             .and_then(sylva::accel::TlasQuality::from_name),
+        rebraid: args.rebraid,
     };
     overrides.validate().map_err(anyhow::Error::msg)?;
     super::check_threads(args.threads)?;

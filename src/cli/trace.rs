@@ -29,6 +29,13 @@ pub struct TraceArgs {
     /// (the geometry another tracer is given). Default: the file's `[lod]`.
     #[arg(long, value_parser = ["on", "off"])]
     pub lod: Option<String>,
+    /// Partial re-braiding: the most TLAS references an instance may be
+    /// split into, each a group of its BLAS root's children (1..=8; 1:
+    /// whole instances). Separates overlapping instances (dense crowns) in
+    /// the top level; memory grows by about 16 bytes per extra reference.
+    /// Default: 1.
+    #[arg(long, value_name = "N")]
+    pub rebraid: Option<usize>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -50,8 +57,10 @@ pub fn run(args: TraceArgs) -> Result<()> {
         let t0 = Instant::now();
         let overrides = sylva::scene::Overrides {
             lod: args.lod.as_deref().map(|v| v == "on"),
+            rebraid: args.rebraid,
             ..Default::default()
         };
+        overrides.validate().map_err(anyhow::Error::msg)?;
         let (world, report) = sylva::scene::build(&scene, &overrides)?;
         let build = t0.elapsed();
         for w in &report.warnings {

@@ -383,6 +383,9 @@ pub struct Overrides {
     pub lod: Option<bool>,
     /// TLAS build quality (`--tlas`); `None`: balanced.
     pub tlas: Option<accel::TlasQuality>,
+    /// Most TLAS references per instance (`--rebraid`, 1..=8; 1: whole
+    /// instances only); `None`: [`accel::DEFAULT_REBRAID`].
+    pub rebraid: Option<usize>,
 }
 
 /// Most pixels an image may have (8192 x 8192): the film keeps 40 bytes a
@@ -409,6 +412,11 @@ impl Overrides {
         }
         if self.spp == Some(0) {
             return Err("--spp must be at least 1".into());
+        }
+        if let Some(r) = self.rebraid
+            && !(1..=8).contains(&r)
+        {
+            return Err(format!("--rebraid {r}: must be in 1..=8"));
         }
         Ok(())
     }
@@ -438,7 +446,7 @@ pub struct Prepared {
     policy: LodPolicy,
     width: u32,
     height: u32,
-    tlas: accel::TlasQuality,
+    tlas: accel::TlasOptions,
     report: BuildReport,
 }
 
@@ -519,7 +527,10 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     for set in &f.instance_sets {
         plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
     }
-    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
+    let tlas = accel::TlasOptions {
+        rebraid: overrides.rebraid.unwrap_or(accel::DEFAULT_REBRAID),
+        ..accel::TlasOptions::with_quality(overrides.tlas.unwrap_or(accel::TlasQuality::Balanced))
+    };
     Ok(Prepared {
         materials,
         by_name,
@@ -588,12 +599,7 @@ pub fn assemble(
     };
     lap(&mut report, "level of detail and BLAS");
     check_counts(&scene.path, blases.len(), instances.len())?;
-    let mut accel = accel::TwoLevelBvh::build_with(
-        blases,
-        instances,
-        analytic,
-        accel::TlasOptions::with_quality(prepared.tlas),
-    );
+    let mut accel = accel::TwoLevelBvh::build_with(blases, instances, analytic, prepared.tlas);
     lap(&mut report, "TLAS");
     bind_mesh_textures(&mut textures, &shading, &mut accel);
     report.texture_bytes = textures.set.memory_bytes()

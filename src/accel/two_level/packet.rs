@@ -21,7 +21,7 @@ use std::arch::x86_64::*;
 use std::mem::MaybeUninit;
 
 use super::{Cols, HitFilter, Opaque, TwoLevelBvh, stack};
-use crate::accel::traverse::{TestNode, Tri4, moller_trumbore, slabs};
+use crate::accel::traverse::{Start, TestNode, Tri4, moller_trumbore, slabs};
 use crate::accel::wide::{FloatNode, QuantizedNode, is_leaf, leaf_range};
 use crate::accel::{Hit, Ray};
 
@@ -176,7 +176,7 @@ impl PacketNode for FloatNode {
     }
 }
 
-/// Walks `nodes` from the root with the `active` lanes of `r`, calling
+/// Walks `nodes` from `start` (see the single-ray walk) with the `active` lanes of `r`, calling
 /// `leaf(reference, r, lanes)` for every leaf some lane reaches.
 #[inline(always)]
 unsafe fn walk<N: PacketNode>(
@@ -184,12 +184,14 @@ unsafe fn walk<N: PacketNode>(
     r: &mut Lanes,
     active: u8,
     stack: &mut [MaybeUninit<PEntry>],
+    start: Start,
     mut leaf: impl FnMut(u32, &mut Lanes, u8),
 ) {
     unsafe {
         let nan = _mm256_set1_ps(f32::NAN);
         let mut sp = 0usize;
-        let (mut cur, mut lanes) = (0u32, active);
+        let (mut cur, mut lanes) = (start.node, active);
+        let mut gate = start.mask;
         loop {
             if is_leaf(cur) {
                 leaf(cur, r, lanes);
@@ -208,12 +210,13 @@ unsafe fn walk<N: PacketNode>(
                 let mut keys = [0u32; 8];
                 let mut n = 0;
                 for c in 0..8 {
-                    if masks[c] != 0 {
+                    if masks[c] != 0 && gate & (1 << c) != 0 {
                         let t = min_of(masks[c], tn[c]).max(0.0);
                         keys[n] = (t.to_bits() & !7) | c as u32;
                         n += 1;
                     }
                 }
+                gate = 0xff;
                 if n > 0 {
                     let keys = &mut keys[..n];
                     keys.sort_unstable_by(|a, b| b.cmp(a));
@@ -413,9 +416,11 @@ impl TwoLevelBvh {
                 &mut r,
                 active,
                 tstack,
+                Start::ROOT,
                 |leaf, r, lanes| {
                     let (first, count) = leaf_range(leaf);
-                    for &id in &self.tlas_ids[first as usize..(first + count) as usize] {
+                    for slot in first as usize..(first + count) as usize {
+                        let (id, start) = self.slot(slot);
                         let m = &self.cols[id as usize];
                         let blas_id = self.blas_ids[id as usize] as usize;
                         let blas = &self.blas[blas_id];
@@ -429,6 +434,7 @@ impl TwoLevelBvh {
                             &mut lr,
                             lanes,
                             bstack,
+                            start,
                             |leaf, lr, lanes| {
                                 for (pair, both) in blas.leaf_pairs(leaf) {
                                     for b in &pair[..1 + both as usize] {

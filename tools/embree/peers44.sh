@@ -1,0 +1,49 @@
+#!/bin/sh
+# Embree 4.4 (instance API, the library inside the embreex wheel) and Sylva
+# on the same rays of ../shared/peers/, in one run, alternating, 2 threads.
+#
+#   VENV=/path/to/venv PEERS_OUT=/path tools/embree/peers44.sh SYLVA_BINARY [N...]
+#
+# Needs, in $PEERS_OUT (see ../shared/peers/README.md): scene/ from
+# scene_gen.py, rays/ from dump_rays.py, sylva/forest_N_b.toml from
+# to_sylva.py --binary, bin/embree_inst_bench from build_embree_bench.sh.
+# Writes the rays rotated to Sylva's +Y up beside them (*_yup.f32). Prints
+# one line per instance count, ray order and tracer: Mrays/s, median of 3
+# (Embree: its own median of 3 repetitions in one process; Sylva: three
+# `sylva trace --lod off` runs, each with and without re-braiding).
+set -e
+SYLVA=${1:?usage: peers44.sh SYLVA_BINARY [N...]}
+shift
+OUT=${PEERS_OUT:?set PEERS_OUT}
+PY=${VENV:?set VENV}/bin/python
+REBRAID=${REBRAID:-4}
+NS=${*:-1000 10000 100000 1000000}
+for f in "$OUT"/rays/rays_*_random.f32 "$OUT"/rays/rays_*_coherent.f32; do
+    y="${f%.f32}_yup.f32"
+    [ -f "$y" ] || "$PY" -c "
+import numpy as np, sys
+a = np.fromfile(sys.argv[1], dtype='<f4').reshape(-1, 6)
+b = a.copy()
+for o in (0, 3):
+    b[:, o + 1], b[:, o + 2] = a[:, o + 2], -a[:, o + 1]
+b.tofile(sys.argv[2])" "$f" "$y"
+done
+median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
+sylva() { # N ORDER REBRAID
+    for r in 1 2 3; do
+        "$SYLVA" trace "$OUT/sylva/forest_$1_b.toml" --lod off --threads 2 \
+            --rays "$OUT/rays/rays_$1_$2_yup.f32" --rebraid "$3" |
+            sed -n 's/.* \([0-9.]*\) Mrays\/s.*/\1/p'
+    done | median
+}
+for n in $NS; do
+    for order in random coherent; do
+        e=$("$OUT/bin/embree_inst_bench" "$OUT/scene" "$n" "$OUT/rays/rays_${n}_$order.f32" 2 3 inst |
+            sed -n 's/.*"Mrays_s": *\([0-9.]*\).*/\1/p')
+        s1=$(sylva "$n" "$order" 1)
+        sr=$(sylva "$n" "$order" "$REBRAID")
+        awk -v n="$n" -v o="$order" -v e="$e" -v a="$s1" -v b="$sr" -v k="$REBRAID" 'BEGIN {
+            printf "%8d %-9s embree4.4 %6.3f  sylva %6.3f (%.2fx)  sylva --rebraid %d %6.3f (%.2fx)\n",
+                n, o, e, a, a / e, k, b, b / e }'
+    done
+done
