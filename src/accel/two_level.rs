@@ -413,7 +413,7 @@ impl TwoLevelBvh {
                 None => Start::ROOT,
             })
             .collect();
-        let tlas_starts = if refs.is_empty() {
+        let tlas_starts = if refs.is_empty() || tlas_starts.iter().all(|&s| s == Start::ROOT) {
             Vec::new()
         } else {
             tlas_starts

@@ -54,6 +54,9 @@ pub const CHUNK_RAYS: usize = 1 << 20;
 pub enum Mode {
     Closest,
     Any,
+    /// Closest hit, counting the work done ([`TraceOutput::counts`]):
+    /// slower, for analysis.
+    Counted,
 }
 
 /// Results of one batch.
@@ -65,6 +68,8 @@ pub struct TraceOutput {
     pub invalid: u64,
     /// Time spent tracing (not reading).
     pub trace_time: Duration,
+    /// Nodes, triangles and instances visited, with [`Mode::Counted`].
+    pub counts: crate::accel::TraversalCounts,
 }
 
 /// The rays of raw little-endian bytes (a multiple of 24 bytes; a
@@ -128,11 +133,12 @@ pub fn trace_rays(
 ) -> TraceOutput {
     let start = Instant::now();
     let mut t = vec![f32::INFINITY; rays.len()];
-    let (hits, invalid) = t
+    let (hits, invalid, counts) = t
         .par_chunks_mut(4096)
         .zip(rays.par_chunks(4096))
         .map(|(out, rays)| {
             let (mut hits, mut invalid) = (0u64, 0u64);
+            let mut counts = crate::accel::TraversalCounts::default();
             for (o, r) in out.iter_mut().zip(rays) {
                 let Some(ray) = to_ray(r, origin) else {
                     invalid += 1;
@@ -152,15 +158,29 @@ pub fn trace_rays(
                             hits += 1;
                         }
                     }
+                    Mode::Counted => {
+                        let h = scene.intersect_counted(&ray, &mut counts);
+                        if h.is_hit() {
+                            *o = h.t;
+                            hits += 1;
+                        }
+                    }
                 }
             }
-            (hits, invalid)
+            (hits, invalid, counts)
         })
-        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        .reduce(
+            || (0, 0, Default::default()),
+            |mut a, b| {
+                a.2.add(&b.2);
+                (a.0 + b.0, a.1 + b.1, a.2)
+            },
+        );
     TraceOutput {
         t,
         hits,
         invalid,
+        counts,
         trace_time: start.elapsed(),
     }
 }
@@ -205,6 +225,7 @@ pub fn trace_file(
         out.hits += part.hits;
         out.invalid += part.invalid;
         out.trace_time += part.trace_time;
+        out.counts.add(&part.counts);
         if n < buf.len() {
             break;
         }

@@ -29,6 +29,11 @@ pub struct InfoArgs {
     /// Default: 1.
     #[arg(long, value_name = "N")]
     pub rebraid: Option<usize>,
+    /// With --rebraid: open an instance only where its groups' boxes have
+    /// less than this times the surface area of its whole box (default 0.9;
+    /// larger opens more instances).
+    #[arg(long, value_name = "G")]
+    pub rebraid_gain: Option<f32>,
     /// Worker threads, 1..=1024 (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -44,6 +49,7 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
             .as_deref()
             .and_then(sylva::accel::TlasQuality::from_name),
         rebraid: args.rebraid,
+        rebraid_gain: args.rebraid_gain,
         ..Default::default()
     };
     let (world, report) = with_threads(args.threads, || sylva::scene::build(&scene, &overrides))??;

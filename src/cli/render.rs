@@ -60,6 +60,11 @@ pub struct RenderArgs {
     /// Default: 1.
     #[arg(long, value_name = "N")]
     pub rebraid: Option<usize>,
+    /// With --rebraid: open an instance only where its groups' boxes have
+    /// less than this times the surface area of its whole box (default 0.9;
+    /// larger opens more instances).
+    #[arg(long, value_name = "G")]
+    pub rebraid_gain: Option<f32>,
     /// Render only this rectangle of the image, `x0,y0,x1,y1` (pixels,
     /// half-open, origin top-left), to a partial EXR for `sylva merge`.
     #[arg(long, value_name = "X0,Y0,X1,Y1", conflicts_with = "tile")]
@@ -115,6 +120,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             .as_deref()
             .and_then(sylva::accel::TlasQuality::from_name),
         rebraid: args.rebraid,
+        rebraid_gain: args.rebraid_gain,
     };
     overrides.validate().map_err(anyhow::Error::msg)?;
     super::check_threads(args.threads)?;

@@ -36,6 +36,16 @@ pub struct TraceArgs {
     /// Default: 1.
     #[arg(long, value_name = "N")]
     pub rebraid: Option<usize>,
+    /// With --rebraid: open an instance only where its groups' boxes have
+    /// less than this times the surface area of its whole box (default 0.9;
+    /// larger opens more instances).
+    #[arg(long, value_name = "G")]
+    pub rebraid_gain: Option<f32>,
+    /// Count the work per ray (TLAS and BLAS nodes tested, instances
+    /// entered, 4-triangle blocks tested) and print it: closest hits only,
+    /// slower; the counts do not depend on the machine's load.
+    #[arg(long, conflicts_with = "any_hit")]
+    pub counts: bool,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -50,14 +60,17 @@ pub fn run(args: TraceArgs) -> Result<()> {
     let scene = sylva::scene::load(&args.file)?;
     let mode = if args.any_hit {
         Mode::Any
+    } else if args.counts {
+        Mode::Counted
     } else {
         Mode::Closest
     };
-    let (out, build) = with_threads(args.threads, || -> Result<_> {
+    let out = with_threads(args.threads, || -> Result<_> {
         let t0 = Instant::now();
         let overrides = sylva::scene::Overrides {
             lod: args.lod.as_deref().map(|v| v == "on"),
             rebraid: args.rebraid,
+            rebraid_gain: args.rebraid_gain,
             ..Default::default()
         };
         overrides.validate().map_err(anyhow::Error::msg)?;
@@ -67,8 +80,11 @@ pub fn run(args: TraceArgs) -> Result<()> {
             eprintln!("warning: {w}");
         }
         let out = replay::trace_file(&world.accel, world.origin, &args.rays, mode)?;
-        Ok((out, build))
+        let refs =
+            world.accel.reference_count() as f64 / world.accel.instance_count().max(1) as f64;
+        Ok((out, build, refs, world.accel.memory().bytes_per_instance()))
     })??;
+    let (out, build, refs, bytes) = (out.0, out.1, out.2, out.3);
     let count = out.t.len();
     let secs = out.trace_time.as_secs_f64();
     println!(
@@ -89,6 +105,20 @@ pub fn run(args: TraceArgs) -> Result<()> {
             "closest-hit"
         }
     );
+    println!(
+        "TLAS references {refs:.3} per instance, {bytes:.1} bytes per instance (records and TLAS)"
+    );
+    if args.counts {
+        let c = &out.counts;
+        let per = |v: u64| v as f64 / c.rays.max(1) as f64;
+        println!(
+            "per ray: TLAS nodes {:.2}, instances entered {:.2}, BLAS nodes {:.2}, 4-triangle blocks {:.2}",
+            per(c.tlas_nodes),
+            per(c.instances),
+            per(c.blas_nodes),
+            per(c.tri4)
+        );
+    }
     if let Some(h) = &args.hits {
         replay::write_hits(h, &out.t)?;
         println!("wrote {}", h.display());

@@ -386,6 +386,10 @@ pub struct Overrides {
     /// Most TLAS references per instance (`--rebraid`, 1..=8; 1: whole
     /// instances only); `None`: [`accel::DEFAULT_REBRAID`].
     pub rebraid: Option<usize>,
+    /// Open an instance only where its groups' summed half areas are below
+    /// this times its whole box's (`--rebraid-gain`); `None`:
+    /// [`accel::REBRAID_GAIN`].
+    pub rebraid_gain: Option<f32>,
 }
 
 /// Most pixels an image may have (8192 x 8192): the film keeps 40 bytes a
@@ -417,6 +421,11 @@ impl Overrides {
             && !(1..=8).contains(&r)
         {
             return Err(format!("--rebraid {r}: must be in 1..=8"));
+        }
+        if let Some(g) = self.rebraid_gain
+            && !(g.is_finite() && g >= 0.0)
+        {
+            return Err(format!("--rebraid-gain {g}: must be finite and >= 0"));
         }
         Ok(())
     }
@@ -529,6 +538,7 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     }
     let tlas = accel::TlasOptions {
         rebraid: overrides.rebraid.unwrap_or(accel::DEFAULT_REBRAID),
+        rebraid_gain: overrides.rebraid_gain.unwrap_or(accel::REBRAID_GAIN),
         ..accel::TlasOptions::with_quality(overrides.tlas.unwrap_or(accel::TlasQuality::Balanced))
     };
     Ok(Prepared {

@@ -16,7 +16,8 @@ SYLVA=${1:?usage: peers44.sh SYLVA_BINARY [N...]}
 shift
 OUT=${PEERS_OUT:?set PEERS_OUT}
 PY=${VENV:?set VENV}/bin/python
-REBRAID=${REBRAID:-4}
+REBRAID=${REBRAID:-2}
+GAIN=${GAIN:-100}
 NS=${*:-1000 10000 100000 1000000}
 for f in "$OUT"/rays/rays_*_random.f32 "$OUT"/rays/rays_*_coherent.f32; do
     y="${f%.f32}_yup.f32"
@@ -32,7 +33,7 @@ median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
 sylva() { # N ORDER REBRAID
     for r in 1 2 3; do
         "$SYLVA" trace "$OUT/sylva/forest_$1_b.toml" --lod off --threads 2 \
-            --rays "$OUT/rays/rays_$1_$2_yup.f32" --rebraid "$3" |
+            --rays "$OUT/rays/rays_$1_$2_yup.f32" --rebraid "$3" --rebraid-gain "$GAIN" |
             sed -n 's/.* \([0-9.]*\) Mrays\/s.*/\1/p'
     done | median
 }
