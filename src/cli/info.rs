@@ -22,6 +22,18 @@ pub struct InfoArgs {
     /// with reinsertion; see docs/DESIGN.md.)
     #[arg(long, value_parser = ["fast", "balanced", "high"])]
     pub tlas: Option<String>,
+    /// Partial re-braiding: the most TLAS references an instance may be
+    /// split into, each a group of its BLAS root's children (1..=8; 1:
+    /// whole instances). Separates overlapping instances (dense crowns) in
+    /// the top level; memory grows by about 16 bytes per extra reference.
+    /// Default: 1.
+    #[arg(long, value_name = "N")]
+    pub rebraid: Option<usize>,
+    /// With --rebraid: open an instance only where its groups' boxes have
+    /// less than this times the surface area of its whole box (default 0.9;
+    /// larger opens more instances).
+    #[arg(long, value_name = "G")]
+    pub rebraid_gain: Option<f32>,
     /// Worker threads, 1..=1024 (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -36,6 +48,8 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
             .tlas
             .as_deref()
             .and_then(sylva::accel::TlasQuality::from_name),
+        rebraid: args.rebraid,
+        rebraid_gain: args.rebraid_gain,
         ..Default::default()
     };
     let (world, report) = with_threads(args.threads, || sylva::scene::build(&scene, &overrides))??;
