@@ -77,7 +77,7 @@ pub fn run(args: RaysArgs) -> Result<()> {
         width: args.width,
         height: args.height,
         lod: args.lod.as_deref().map(|v| v == "on"),
-        tlas: None,
+        ..Default::default()
     };
     overrides.validate().map_err(anyhow::Error::msg)?;
     super::check_threads(args.threads)?;

@@ -394,6 +394,13 @@ pub struct Overrides {
     pub lod: Option<bool>,
     /// TLAS build quality (`--tlas`); `None`: balanced.
     pub tlas: Option<accel::TlasQuality>,
+    /// Most TLAS references per instance (`--rebraid`, 1..=8; 1: whole
+    /// instances only); `None`: [`accel::DEFAULT_REBRAID`].
+    pub rebraid: Option<usize>,
+    /// Open an instance only where its groups' summed half areas are below
+    /// this times its whole box's (`--rebraid-gain`); `None`:
+    /// [`accel::REBRAID_GAIN`].
+    pub rebraid_gain: Option<f32>,
 }
 
 /// Most pixels an image may have (8192 x 8192): the film keeps 40 bytes a
@@ -420,6 +427,16 @@ impl Overrides {
         }
         if self.spp == Some(0) {
             return Err("--spp must be at least 1".into());
+        }
+        if let Some(r) = self.rebraid
+            && !(1..=8).contains(&r)
+        {
+            return Err(format!("--rebraid {r}: must be in 1..=8"));
+        }
+        if let Some(g) = self.rebraid_gain
+            && !(g.is_finite() && g >= 0.0)
+        {
+            return Err(format!("--rebraid-gain {g}: must be finite and >= 0"));
         }
         Ok(())
     }
@@ -462,7 +479,7 @@ pub struct Prepared {
     policy: LodPolicy,
     width: u32,
     height: u32,
-    tlas: accel::TlasQuality,
+    tlas: accel::TlasOptions,
     report: BuildReport,
     terrain_rules: Option<TerrainRules>,
 }
@@ -547,7 +564,11 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     for set in &f.instance_sets {
         plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
     }
-    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
+    let tlas = accel::TlasOptions {
+        rebraid: overrides.rebraid.unwrap_or(accel::DEFAULT_REBRAID),
+        rebraid_gain: overrides.rebraid_gain.unwrap_or(accel::REBRAID_GAIN),
+        ..accel::TlasOptions::with_quality(overrides.tlas.unwrap_or(accel::TlasQuality::Balanced))
+    };
     Ok(Prepared {
         materials,
         by_name,
@@ -605,12 +626,7 @@ pub fn assemble(
 ) -> Result<(World, BuildReport), SceneError> {
     let (a, mut report) = assemble_parts(scene, prepared, instances, pose, true)?;
     let mut lap = lap_timer();
-    let mut accel = accel::TwoLevelBvh::build_with(
-        a.blas,
-        a.instances,
-        a.analytic,
-        accel::TlasOptions::with_quality(prepared.tlas),
-    );
+    let mut accel = accel::TwoLevelBvh::build_with(a.blas, a.instances, a.analytic, prepared.tlas);
     lap(&mut report, "TLAS");
     let mut textures = a.textures;
     bind_mesh_textures(&mut textures, &a.shading, &mut accel);
