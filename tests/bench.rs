@@ -703,7 +703,7 @@ fn render_refuses_bad_outputs_and_values_up_front() {
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
 }
 
-/// `grow` writes PLY only and takes detail levels 0..4; `simulate` checks
+/// `grow` writes PLY or OBJ only and takes detail levels 0..4; `simulate` checks
 /// all its outputs before simulating, so a bad `--stats` path leaves no
 /// instance file behind.
 #[test]
@@ -712,8 +712,8 @@ fn grow_and_simulate_check_their_outputs_first() {
     let grammar = dir.join("a.lsys");
     std::fs::write(&grammar, TINY_GRAMMAR).unwrap();
     fails(
-        &["grow", s(&grammar), "-o", s(&dir.join("a.obj"))],
-        "must end in .ply",
+        &["grow", s(&grammar), "-o", s(&dir.join("a.stl"))],
+        "must end in .ply or .obj",
     );
     fails(
         &[
