@@ -363,7 +363,8 @@ fn range_errors_point_at_the_field_line() {
 
 /// Every file under `ecosystems/` is a scene the README's render command
 /// takes: it loads, validates (a `[render]` and a `[camera]` among the
-/// rest) and, but for the 10^7-instance stress scene, builds at 8x8 with
+/// rest) and, but for the 10^7-instance stress scene and the default
+/// landscape (built by tests/zoning.rs), builds at 8x8 with
 /// every input it names present. Benchmark inputs that are not scenes
 /// live in `benches/inputs/`.
 #[test]
@@ -377,7 +378,12 @@ fn every_ecosystem_file_is_a_complete_scene() {
         }
         seen += 1;
         let scene = sylva::scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
-        if path.file_name().and_then(|n| n.to_str()) == Some("stress.toml") {
+        // The stress scene's 10^7 instances are too many here; the default
+        // landscape is built once, by tests/zoning.rs, which counts it.
+        if matches!(
+            path.file_name().and_then(|n| n.to_str()),
+            Some("stress.toml" | "default.toml")
+        ) {
             continue;
         }
         let overrides = sylva::scene::Overrides {

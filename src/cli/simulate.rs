@@ -120,14 +120,20 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         written.elapsed().as_secs_f64(),
         args.output.display()
     );
-    if let Some(row) = result.stats.len().checked_sub(1) {
-        for (s, name) in result.stats.species.iter().enumerate() {
-            eprintln!(
-                "  {name}: {} plants, mean radius {:.3} m",
-                result.stats.count(row, s),
-                result.stats.radius(row, s)
-            );
-        }
+    // Every species, the ground cover included (the statistics hold
+    // only the simulated ones).
+    let mut per_species = vec![(0u64, 0.0f64); eco.species.len()];
+    for p in &result.plants {
+        let e = &mut per_species[p.species as usize];
+        e.0 += 1;
+        e.1 += (p.scale * eco.species[p.species as usize].ecology.max_radius) as f64;
+    }
+    for (sp, (n, r)) in eco.species.iter().zip(per_species) {
+        eprintln!(
+            "  {}: {n} plants, mean radius {:.3} m",
+            sp.name,
+            if n > 0 { r / n as f64 } else { 0.0 }
+        );
     }
     Ok(())
 }

@@ -51,6 +51,7 @@
 //! turns plants into an instance file with prototypes named `species:variant`.
 
 pub mod grid;
+pub mod horizon;
 pub mod noise;
 pub mod placement;
 pub mod simulate;
@@ -451,24 +452,42 @@ pub struct SimResult {
 }
 
 impl Ecosystem {
-    /// Populates the terrain as `[simulation] mode` asks.
+    /// Populates the terrain as `[simulation] mode` asks, then places the
+    /// ground-cover species in the gaps the others leave
+    /// ([`placement::ground_cover`]). The per-step statistics cover the
+    /// species the mode placed.
     pub fn run(&self, progress: impl FnMut(Progress)) -> Result<SimResult, EcosystemError> {
+        let (cover, placed): (Vec<usize>, Vec<usize>) =
+            (0..self.species.len()).partition(|&s| self.species[s].ecology.ground_cover);
+        if cover.is_empty() {
+            return self.run_mode(&self.species, progress);
+        }
+        let subset: Vec<Species> = placed.iter().map(|&s| self.species[s].clone()).collect();
+        let mut result = self.run_mode(&subset, progress)?;
+        for p in &mut result.plants {
+            p.species = placed[p.species as usize] as u16;
+        }
+        placement::ground_cover(
+            &self.terrain,
+            &self.species,
+            &cover,
+            &self.simulation,
+            self.density.as_ref(),
+            &mut result,
+        )?;
+        Ok(result)
+    }
+
+    fn run_mode(
+        &self,
+        species: &[Species],
+        progress: impl FnMut(Progress),
+    ) -> Result<SimResult, EcosystemError> {
+        let (terrain, sim, density) = (&self.terrain, &self.simulation, self.density.as_ref());
         match self.simulation.mode {
-            Mode::Simulate => simulate(&self.terrain, &self.species, &self.simulation, progress),
-            Mode::Poisson => placement::poisson(
-                &self.terrain,
-                &self.species,
-                &self.simulation,
-                self.density.as_ref(),
-                progress,
-            ),
-            Mode::Clustered => placement::clustered(
-                &self.terrain,
-                &self.species,
-                &self.simulation,
-                self.density.as_ref(),
-                progress,
-            ),
+            Mode::Simulate => simulate(terrain, species, sim, progress),
+            Mode::Poisson => placement::poisson(terrain, species, sim, density, progress),
+            Mode::Clustered => placement::clustered(terrain, species, sim, density, progress),
         }
     }
 

@@ -53,6 +53,7 @@ const MAX_CANDIDATES: f64 = 2.0e9;
 const STREAM_DART: u64 = 11;
 const STREAM_THIN: u64 = 12;
 const STREAM_CLUSTER: u64 = 13;
+const STREAM_CANOPY: u64 = 14;
 
 #[inline]
 fn pack(p: Vec2) -> u64 {
@@ -226,14 +227,103 @@ pub fn poisson(
     mut progress: impl FnMut(Progress),
 ) -> Result<SimResult, EcosystemError> {
     let warnings = check_inputs(terrain, species, sim)?;
-    let lo = terrain.min_corner();
-    let hi = lo + terrain.size;
-    let area = (terrain.size.x * terrain.size.y) as f64;
     let mut plants = Vec::new();
     for (s, sp) in species.iter().enumerate() {
+        if !warnings.contains(&Warning::NoHabitat {
+            species: sp.name.clone(),
+        }) {
+            let sampler = DiskSampler {
+                terrain,
+                species,
+                sim,
+                global,
+            };
+            let placed = sampler.place(s, plants.len(), 1.0, |_, _| true)?;
+            plants.extend_from_slice(&placed);
+        }
+        progress(Progress {
+            done: s as u64 + 1,
+            total: species.len() as u64,
+            plants: plants.len() as u64,
+        });
+    }
+    Ok(placed_result(plants, sim, species, warnings))
+}
+
+/// Places the ground-cover species `cover` (indices into `species`) by
+/// Poisson-disk sampling in the gaps of the plants already in `result`:
+/// a point under one of their crowns survives with probability
+/// `shade_tolerance` (a [`Canopy`] raster holds the crowns). Meadows thus
+/// fill the clearings the simulation leaves, the ground above the tree
+/// line and along the forest's edges, and thin out beneath it.
+pub fn ground_cover(
+    terrain: &Terrain,
+    species: &[Species],
+    cover: &[usize],
+    sim: &SimulationDesc,
+    global: Option<&GreyMap>,
+    result: &mut SimResult,
+) -> Result<(), EcosystemError> {
+    let canopy = Canopy::of(terrain, species, &result.plants);
+    let sampler = DiskSampler {
+        terrain,
+        species,
+        sim,
+        global,
+    };
+    for &s in cover {
+        let sp = &species[s];
+        if !super::simulate::has_habitat(terrain, sp) {
+            result.warnings.push(Warning::NoHabitat {
+                species: sp.name.clone(),
+            });
+            continue;
+        }
+        let tolerance = sp.ecology.shade_tolerance;
+        let open = 1.0 - canopy.fraction() * (1.0 - tolerance as f64);
+        let placed = sampler.place(s, result.plants.len(), open, |p, h| {
+            !canopy.covered(p) || unit(h) < tolerance
+        })?;
+        result.plants.extend_from_slice(&placed);
+    }
+    if result.plants.len() as u64 > sim.max_plants {
+        result.plants.truncate(sim.max_plants as usize);
+        result.warnings.push(Warning::CapReached {
+            step: 0,
+            max_plants: sim.max_plants,
+        });
+    }
+    Ok(())
+}
+
+/// One species' Poisson-disk set over the terrain, thinned.
+struct DiskSampler<'a> {
+    terrain: &'a Terrain,
+    species: &'a [Species],
+    sim: &'a SimulationDesc,
+    global: Option<&'a GreyMap>,
+}
+
+impl DiskSampler<'_> {
+    /// The plants of species `s` (`already` placed before them count
+    /// against `max_plants`): points of its Poisson-disk set that `keep`
+    /// (given the point and a hash; it keeps about `kept` of them) and the
+    /// maps and suitability accept.
+    fn place(
+        &self,
+        s: usize,
+        already: usize,
+        kept: f64,
+        keep: impl Fn(Vec2, u64) -> bool + Sync,
+    ) -> Result<Vec<Plant>, EcosystemError> {
+        let (terrain, sim, sp) = (self.terrain, self.sim, &self.species[s]);
+        let lo = terrain.min_corner();
+        let hi = lo + terrain.size;
+        let area = (terrain.size.x * terrain.size.y) as f64;
         let d = sp.ecology.min_distance();
         let cells = area / (d as f64 * d as f64 / 2.0);
-        let estimate = SATURATION * area / (d as f64 * d as f64) * mean_keep(terrain, sp, global);
+        let estimate =
+            SATURATION * area / (d as f64 * d as f64) * mean_keep(terrain, sp, self.global) * kept;
         if cells > MAX_CELLS as f64 {
             return Err(ValidationError::new(
                 format!("species[{s}].ecology.min_distance"),
@@ -246,39 +336,89 @@ pub fn poisson(
             )
             .into());
         }
-        if plants.len() as f64 + estimate > sim.max_plants as f64 * 1.05 {
+        if already as f64 + estimate > sim.max_plants as f64 * 1.05 {
             return Err(too_many(&sp.name, estimate, sim.max_plants));
         }
-        if !warnings.contains(&Warning::NoHabitat {
-            species: sp.name.clone(),
-        }) {
-            let seed = mix64(sim.seed ^ ((s as u64) << 48));
-            let points = poisson_disk(lo, hi, d, seed, sim.poisson_passes);
-            let placed: Vec<Plant> = points
-                .par_iter()
-                .enumerate()
-                .with_min_len(4096)
-                .filter_map(|(k, &p)| {
-                    place(
-                        terrain,
-                        species,
-                        s,
-                        global,
-                        p,
-                        key(sim.seed, STREAM_THIN, s as u64, k as u64),
-                    )
-                })
-                .collect();
-            drop(points);
-            plants.extend_from_slice(&placed);
-        }
-        progress(Progress {
-            done: s as u64 + 1,
-            total: species.len() as u64,
-            plants: plants.len() as u64,
-        });
+        let seed = mix64(sim.seed ^ ((s as u64) << 48));
+        let points = poisson_disk(lo, hi, d, seed, sim.poisson_passes);
+        Ok(points
+            .par_iter()
+            .enumerate()
+            .with_min_len(4096)
+            .filter_map(|(k, &p)| {
+                let h = key(sim.seed, STREAM_THIN, s as u64, k as u64);
+                if !keep(p, mix64(h ^ STREAM_CANOPY)) {
+                    return None;
+                }
+                place(terrain, self.species, s, self.global, p, h)
+            })
+            .collect())
     }
-    Ok(placed_result(plants, sim, species, warnings))
+}
+
+/// The ground under the crowns of a set of plants, rasterised: a bit per
+/// cell of at least 0.25 m (at most 4096 cells a side).
+pub struct Canopy {
+    lo: Vec2,
+    cell: Vec2,
+    nx: usize,
+    nz: usize,
+    covered: Vec<bool>,
+}
+
+impl Canopy {
+    /// Largest raster side, in cells.
+    const MAX_SIDE: usize = 4096;
+
+    /// The crowns of `plants` (discs of `scale * max_radius` about their
+    /// positions) over `terrain`.
+    pub fn of(terrain: &Terrain, species: &[Species], plants: &[Plant]) -> Self {
+        let lo = terrain.min_corner();
+        let side = |e: f32| ((e / 0.25).ceil() as usize).clamp(1, Self::MAX_SIDE);
+        let (nx, nz) = (side(terrain.size.x), side(terrain.size.y));
+        let cell = terrain.size / Vec2::new(nx as f32, nz as f32);
+        let mut covered = vec![false; nx * nz];
+        for p in plants {
+            let r = p.scale * species[p.species as usize].ecology.max_radius;
+            let c = Vec2::new(p.position.x, p.position.z);
+            let a = ((c - Vec2::splat(r) - lo) / cell).floor().max(Vec2::ZERO);
+            let b = ((c + Vec2::splat(r) - lo) / cell)
+                .ceil()
+                .min(Vec2::new(nx as f32, nz as f32));
+            for j in a.y as usize..b.y as usize {
+                for i in a.x as usize..b.x as usize {
+                    let centre = lo + cell * Vec2::new(i as f32 + 0.5, j as f32 + 0.5);
+                    if centre.distance_squared(c) <= r * r {
+                        covered[j * nx + i] = true;
+                    }
+                }
+            }
+        }
+        Self {
+            lo,
+            cell,
+            nx,
+            nz,
+            covered,
+        }
+    }
+
+    /// The fraction of the terrain under crowns.
+    pub fn fraction(&self) -> f64 {
+        let n = self.covered.par_iter().filter(|&&c| c).count();
+        n as f64 / self.covered.len() as f64
+    }
+
+    /// Whether `p` lies under a crown (the cell holding it).
+    #[inline]
+    pub fn covered(&self, p: Vec2) -> bool {
+        let q = ((p - self.lo) / self.cell).floor();
+        if q.x < 0.0 || q.y < 0.0 {
+            return false;
+        }
+        let (i, j) = (q.x as usize, q.y as usize);
+        i < self.nx && j < self.nz && self.covered[j * self.nx + i]
+    }
 }
 
 /// The result of a direct placement: plants capped at `max_plants` (with a

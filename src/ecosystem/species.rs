@@ -28,6 +28,7 @@
 //! min_distance = 8.0        # m, Poisson-disk spacing in direct placement (default 1.5 x max_radius)
 //! density_map = "oak_density.png"  # greyscale image over the terrain, scales direct placement
 //! max_tilt = 4.0            # degrees, largest random lean of an instance
+//! ground_cover = false      # true: not simulated; Poisson-disk placed in the other species' gaps
 //! ```
 //!
 //! The suitability of a site is the product of the three response curves
@@ -167,6 +168,12 @@ pub struct SpeciesEcology {
     /// Largest random lean (degrees) of an instance.
     #[serde(default = "default_tilt")]
     pub max_tilt: f32,
+    /// Ground cover (herbs, grasses): placed after the other species by
+    /// Poisson-disk sampling with `min_distance`, in their gaps (under a
+    /// crown a point is kept with probability `shade_tolerance`), instead
+    /// of being simulated or placed with them (`placement::ground_cover`).
+    #[serde(default)]
+    pub ground_cover: bool,
 }
 
 impl SpeciesEcology {
@@ -193,6 +200,7 @@ impl SpeciesEcology {
             min_distance: None,
             density_map: None,
             max_tilt: default_tilt(),
+            ground_cover: false,
         }
     }
 

@@ -41,6 +41,7 @@ use std::path::{Path, PathBuf};
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::horizon::HorizonDesc;
 use super::noise::{Fractal, NoiseKind};
 use super::species::{non_negative, positive};
 use super::{EcosystemError, ValidationError};
@@ -51,6 +52,9 @@ use crate::geometry::Mesh;
 /// on a flat terrain of this resolution peaked at 13.6 GiB (the BLAS
 /// build); 2049 takes a quarter of that.
 pub const MAX_RESOLUTION: usize = 4097;
+
+/// Largest `moisture_spread`, in samples of the height grid.
+pub const MAX_SPREAD_CELLS: usize = 64;
 
 fn default_resolution() -> usize {
     257
@@ -88,6 +92,34 @@ pub struct NoiseDesc {
     pub height: f32,
 }
 
+impl NoiseDesc {
+    /// Checks the fields; `table` names the table in errors (`terrain.noise`).
+    pub fn validate(&self, table: &str) -> Result<(), ValidationError> {
+        if self.octaves == 0 || self.octaves > 16 {
+            return Err(ValidationError::new(
+                format!("{table}.octaves"),
+                format!("must be in [1, 16], got {}", self.octaves),
+            ));
+        }
+        positive(&format!("{table}.lacunarity"), self.lacunarity)?;
+        non_negative(&format!("{table}.gain"), self.gain)?;
+        positive(&format!("{table}.frequency"), self.frequency)?;
+        non_negative(&format!("{table}.height"), self.height)
+    }
+}
+
+/// The fractal sum a `[terrain.noise]` table describes (in [0, 1]).
+pub(crate) fn fractal(n: &NoiseDesc) -> Fractal {
+    Fractal {
+        kind: n.kind,
+        seed: n.seed,
+        octaves: n.octaves,
+        lacunarity: n.lacunarity,
+        gain: n.gain,
+        frequency: n.frequency,
+    }
+}
+
 /// A heightmap image: `[terrain.heightmap]`.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -117,6 +149,14 @@ pub struct TerrainDesc {
     /// Painted moisture (greyscale, white wet) replacing flow accumulation.
     #[serde(default)]
     pub moisture_map: Option<PathBuf>,
+    /// Metres the flow lines' wetness spreads to their banks (see
+    /// [`Terrain::spread_moisture`]); default 0, the D8 map as it is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub moisture_spread: Option<f32>,
+    /// The coarse terrain around this one, out to the horizon
+    /// (`[terrain.horizon]`, see [`super::horizon`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<HorizonDesc>,
     /// Metres one repeat of a texture spans on the terrain (default: the
     /// whole extent, UVs over [0, 1]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -177,6 +217,8 @@ impl TerrainDesc {
             noise: None,
             heightmap: None,
             moisture_map: None,
+            moisture_spread: None,
+            horizon: None,
             texture_tile: None,
             rule: Vec::new(),
             blend: None,
@@ -211,16 +253,23 @@ impl TerrainDesc {
             ));
         }
         if let Some(n) = &self.noise {
-            if n.octaves == 0 || n.octaves > 16 {
+            n.validate("terrain.noise")?;
+        }
+        if let Some(s) = self.moisture_spread {
+            non_negative("terrain.moisture_spread", s)?;
+            let cell = self.size[0].min(self.size[1]) / (self.resolution - 1) as f32;
+            if s / cell > MAX_SPREAD_CELLS as f32 {
                 return Err(ValidationError::new(
-                    "terrain.noise.octaves",
-                    format!("must be in [1, 16], got {}", n.octaves),
+                    "terrain.moisture_spread",
+                    format!(
+                        "{s} m is {:.0} samples of {cell:.2} m; at most {MAX_SPREAD_CELLS} samples",
+                        s / cell
+                    ),
                 ));
             }
-            positive("terrain.noise.lacunarity", n.lacunarity)?;
-            non_negative("terrain.noise.gain", n.gain)?;
-            positive("terrain.noise.frequency", n.frequency)?;
-            non_negative("terrain.noise.height", n.height)?;
+        }
+        if let Some(h) = &self.horizon {
+            h.validate(self.size)?;
         }
         if let Some(h) = &self.heightmap {
             non_negative("terrain.heightmap.height", h.height)?;
@@ -385,14 +434,7 @@ impl Terrain {
         let n = desc.resolution;
         let size = Vec2::from(desc.size);
         let heights = if let Some(noise) = &desc.noise {
-            let f = Fractal {
-                kind: noise.kind,
-                seed: noise.seed,
-                octaves: noise.octaves,
-                lacunarity: noise.lacunarity,
-                gain: noise.gain,
-                frequency: noise.frequency,
-            };
+            let f = fractal(noise);
             let mut h = vec![0.0; n * n];
             use rayon::prelude::*;
             h.par_chunks_mut(n).enumerate().for_each(|(j, row)| {
@@ -426,6 +468,9 @@ impl Terrain {
                     t.moisture[j * n + i] = map.sample(u, v);
                 }
             }
+        }
+        if let Some(spread) = desc.moisture_spread {
+            t.spread_moisture(spread);
         }
         Ok(t)
     }
@@ -614,6 +659,47 @@ impl Terrain {
         }
         let l = max.ln();
         acc.iter().map(|a| a.ln() / l).collect()
+    }
+
+    /// Spreads the flow lines' wetness to their banks: each sample takes
+    /// the largest `m * (1 - 0.5 * distance / spread)` over the samples `m`
+    /// within `spread` metres (itself included), so a stream of moisture
+    /// `m` wets a strip `2 * spread` wide, falling to `m / 2` at its edges,
+    /// where the one-sample-wide D8 line would host no riparian plant.
+    pub fn spread_moisture(&mut self, spread: f32) {
+        let (n, d) = (self.n, self.spacing());
+        if spread <= 0.0 {
+            return;
+        }
+        let kx = ((spread / d.x) as usize).min(MAX_SPREAD_CELLS) as isize;
+        let kz = ((spread / d.y) as usize).min(MAX_SPREAD_CELLS) as isize;
+        let src = &self.moisture;
+        let mut out = vec![0.0; n * n];
+        use rayon::prelude::*;
+        out.par_chunks_mut(n).enumerate().for_each(|(j, row)| {
+            for (i, v) in row.iter_mut().enumerate() {
+                let mut best = 0.0f32;
+                for dj in -kz..=kz {
+                    let jj = j as isize + dj;
+                    if jj < 0 || jj >= n as isize {
+                        continue;
+                    }
+                    for di in -kx..=kx {
+                        let ii = i as isize + di;
+                        if ii < 0 || ii >= n as isize {
+                            continue;
+                        }
+                        let dist = Vec2::new(di as f32 * d.x, dj as f32 * d.y).length();
+                        if dist <= spread {
+                            let m = src[jj as usize * n + ii as usize];
+                            best = best.max(m * (1.0 - 0.5 * dist / spread));
+                        }
+                    }
+                }
+                *v = best;
+            }
+        });
+        self.moisture = out;
     }
 
     /// A triangle mesh of `resolution x resolution` vertices with normals,

@@ -35,6 +35,7 @@ use super::prototypes::{Level, LodPolicy, Prototype, choose_level};
 use super::terrain_rules::RuleBinding;
 use super::{BuildReport, InstancesDesc, LoadedScene, SceneError, SpeciesDesc};
 use crate::accel::{Blas, Instance};
+use crate::ecosystem::horizon::Horizon;
 use crate::geometry::Mesh;
 use crate::lod::LodChain;
 use crate::lsystem::LSystem;
@@ -158,8 +159,8 @@ pub fn add_ecosystem(
         Some(b) => b.rules.marker,
         None => lookup(&toml::Spanned::new(terrain.span(), tdesc.material.clone()))?,
     };
-    let tmesh = eco.terrain.mesh_tiled(tdesc.resolution, tdesc.texture_tile);
-    let moisture: Vec<f32> = match &rules {
+    let mut tmesh = eco.terrain.mesh_tiled(tdesc.resolution, tdesc.texture_tile);
+    let mut moisture: Vec<f32> = match &rules {
         Some(_) => tmesh
             .positions
             .iter()
@@ -167,6 +168,18 @@ pub fn add_ecosystem(
             .collect(),
         None => Vec::new(),
     };
+    let horizon = Horizon::build(tdesc, &eco.terrain)
+        .map_err(|e| scene.error_at_field("terrain.horizon", terrain.span(), e.to_string()))?;
+    if let Some(h) = horizon {
+        let (corner, extent) = (eco.terrain.min_corner(), eco.terrain.size);
+        let tile = tdesc.texture_tile;
+        let wet = h.append_to(&mut tmesh, tdesc.resolution, |p| {
+            tile.map_or((p - corner) / extent, |t| (p - corner) / t)
+        });
+        if rules.is_some() {
+            moisture.extend(wet);
+        }
+    }
     let terrain_proto = protos.len() as u32;
     protos.push(Prototype::new(
         "terrain".into(),

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # A real Slurm run: starts munged, slurmctld and slurmd for one node on this
 # machine (tools/slurm/slurm.conf), submits `sylva farm slurm
-# ecosystems/default.toml --tiles 4` at a small size, waits for the array
+# ecosystems/conifer_forest.toml --tiles 4` at a small size, waits for the array
 # and the merge, checks the merged EXR byte for byte against a single
 # render, and stops the daemons. Run as root (CI is); installs slurm-wlm and
 # munge with apt when they are missing. Usage: tools/slurm/ci.sh [SYLVA]
@@ -65,8 +65,8 @@ sinfo
 
 # --- the farm render against a single one ---
 out="$state/farm"
-"$sylva" farm slurm "$repo/ecosystems/default.toml" --tiles 4 "${size[@]}" -o "$out" --wait
-"$sylva" render "$repo/ecosystems/default.toml" "${size[@]}" -q -o "$state/single.exr"
+"$sylva" farm slurm "$repo/ecosystems/conifer_forest.toml" --tiles 4 "${size[@]}" -o "$out" --wait
+"$sylva" render "$repo/ecosystems/conifer_forest.toml" "${size[@]}" -q -o "$state/single.exr"
 for log in "$out"/logs/*; do
     echo "-- $log"; cat "$log"
 done
