@@ -366,7 +366,7 @@ fn rays_down_the_seam_all_hit_the_ground() {
         };
         let ray = world.scene_ray(DVec3::new(x, 2000.0, z), Vec3::NEG_Y, 0.0, f32::INFINITY);
         let hit = world.intersect(&ray);
-        if !hit.t.is_finite() {
+        if !hit.is_hit() {
             misses += 1;
             continue;
         }
@@ -420,5 +420,41 @@ fn default_landscape_has_a_million_plants_and_ten_billion_triangles() {
     for (s, n) in eco.species.iter().zip(&count) {
         println!("  {}: {n}", s.name);
         assert!(*n > 100, "{}: {n} plants", s.name);
+    }
+}
+
+/// A horizon that leaves no ring of its cells around the terrain, and a
+/// spread beyond its limit, are errors naming the field and its line.
+#[test]
+fn bad_horizons_and_spreads_are_errors_naming_the_field() {
+    let cases = [
+        (
+            HORIZON.replace("size = [3000.0, 2600.0]", "size = [220.0, 2600.0]"),
+            "terrain.horizon.size",
+        ),
+        (
+            HORIZON.replace("resolution = 49", "resolution = 2"),
+            "terrain.horizon.resolution",
+        ),
+        (
+            HORIZON.replace("rise = 600.0", "rise = -1.0"),
+            "terrain.horizon.rise",
+        ),
+        (
+            HORIZON.replace("resolution = 41", "resolution = 41\nmoisture_spread = 1000.0"),
+            "terrain.moisture_spread",
+        ),
+    ];
+    for (text, field) in cases {
+        let message = match sylva::scene::parse(Path::new("zoning.toml"), text.clone())
+            .and_then(|s| s.ecosystem_params())
+        {
+            Ok(_) => panic!("{field}: accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(
+            message.starts_with("zoning.toml:") && message.contains(field),
+            "{field}: {message}"
+        );
     }
 }

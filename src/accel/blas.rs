@@ -64,7 +64,7 @@ impl Blas {
     /// The preset for a scene whose BLAS hold `total_triangles` in all:
     /// [`Blas::default_params`] up to [`HIGH_QUALITY_TRIANGLES`], then
     /// obvhs's slow preset. The very slow preset costs about 1.1 µs more
-    /// per triangle: 2 s more build for the default forest's 1.7 M unique
+    /// per triangle: 2 s more build for the conifer forest's 1.7 M unique
     /// triangles, which its 9 s render did not win back (13.3 s in all
     /// against 11.5 s).
     pub fn params_for(total_triangles: usize) -> BvhBuildParams {

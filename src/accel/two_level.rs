@@ -75,7 +75,7 @@ impl TwoLevelBvh {
 /// instance, as fast as one instance per leaf); where sizes mix (grass
 /// tufts beside trees) it also takes the subtrees of three that two would
 /// split into a pair and a single leaf: the stress ecosystem went from
-/// 65.1 to 61.8 bytes per instance, the default forest from 65.6 to 62.5
+/// 65.1 to 61.8 bytes per instance, the conifer forest from 65.6 to 62.5
 /// (with 96-byte nodes; the 104-byte ones add about 0.8).
 /// Four (pairs of pairs) traced 1.8x slower on the bench sweep at 10^6;
 /// obvhs's SAH collapse to six (the first layout) entered twice as many

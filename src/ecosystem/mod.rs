@@ -46,6 +46,10 @@
 //! radius = 6.0              # m: sigma (thomas) or disk radius (matern); default the species' dispersal
 //! ```
 //!
+//! Species with `ground_cover = true` are not simulated: they are placed
+//! after the others, in their gaps ([`placement::ground_cover`]). The
+//! terrain may be ringed by a coarse horizon terrain ([`horizon`]).
+//!
 //! The result is a list of [`Plant`]s (position on the terrain surface, yaw,
 //! tilt, scale from age) and per-step [`stats::Stats`]; [`to_instances`]
 //! turns plants into an instance file with prototypes named `species:variant`.

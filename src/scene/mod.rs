@@ -827,7 +827,7 @@ fn lookup_material(
 fn lod_policy(scene: &LoadedScene, overrides: &Overrides) -> Result<LodPolicy, SceneError> {
     let f = &scene.file;
     let lod_desc = f.lod.as_ref().map(|l| l.get_ref());
-    // Off unless the file has a [lod] table: on the default forest, the
+    // Off unless the file has a [lod] table: on the conifer forest, the
     // peers' 10^5 forest and the 10^7 stress ecosystem, LOD (now keeping
     // coverage) saved no time once its build is counted and took more
     // memory (docs/PERFORMANCE.md, "Level of detail").
