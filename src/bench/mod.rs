@@ -48,6 +48,7 @@
 //! ```
 
 pub mod forest;
+pub mod lod_maps;
 pub mod plot;
 pub mod replay;
 

@@ -531,6 +531,16 @@ pub fn print_world_summary(
         human_bytes(m.total_bytes() as u64),
         (m.instance_bytes + m.tlas_bytes) as f64 / m.instances.max(1) as f64
     ));
+    let maps = &report.normal_maps;
+    if maps.baked > 0 {
+        say(format!(
+            "baked normal maps: {} coarse levels, {} ({} in use, {})",
+            maps.baked,
+            human_bytes(maps.baked_bytes as u64),
+            maps.in_use,
+            human_bytes(maps.in_use_bytes as u64)
+        ));
+    }
     if report.texture_files > 0 || report.texture_bytes > 0 {
         say(format!(
             "textures: {} files, {} with mip levels and tangents; {} BLAS alpha-tested",

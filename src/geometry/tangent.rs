@@ -81,3 +81,36 @@ fn frame(n: Vec3, t: Vec3, b: Vec3) -> Vec4 {
     let sign = if n.cross(t).dot(b) < 0.0 { -1.0 } else { 1.0 };
     t.extend(sign)
 }
+
+/// The shading normal `n` (unit) bent by normal-map texel `texel`, whose
+/// RGB holds `(x, y, z) / 2 + 1/2` in the frame `(T, B, N)`: `T` the
+/// tangent orthogonalised against `n`, `B = sign * cross(n, T)`, `N = n`.
+/// Returns `n` unchanged when the frame or the mapped normal is degenerate.
+pub fn bend(n: Vec3, tangent: Vec3, sign: f32, texel: Vec4) -> Vec3 {
+    let Some((t, b)) = tangent_frame(n, tangent, sign) else {
+        return n;
+    };
+    let c = texel.truncate() * 2.0 - Vec3::ONE;
+    let bent = (t * c.x + b * c.y + n * c.z).normalize_or_zero();
+    if bent == Vec3::ZERO { n } else { bent }
+}
+
+/// The texel RGB that [`bend`] turns into `normal` (unit) in the frame of
+/// `n`, `tangent` and `sign`: the inverse of the decoding, before any
+/// quantisation. `None` when the frame is degenerate.
+pub fn encode(n: Vec3, tangent: Vec3, sign: f32, normal: Vec3) -> Option<Vec3> {
+    let (t, b) = tangent_frame(n, tangent, sign)?;
+    let c = Vec3::new(normal.dot(t), normal.dot(b), normal.dot(n));
+    Some(c * 0.5 + Vec3::splat(0.5))
+}
+
+/// The tangent `T` (unit, orthogonal to the unit normal `n`) and bitangent
+/// `B = sign * cross(n, T)` of the MikkTSpace frame at a point.
+pub fn tangent_frame(n: Vec3, tangent: Vec3, sign: f32) -> Option<(Vec3, Vec3)> {
+    let t = (tangent - n * n.dot(tangent)).normalize_or_zero();
+    if t == Vec3::ZERO {
+        return None;
+    }
+    let b = n.cross(t) * if sign < 0.0 { -1.0 } else { 1.0 };
+    Some((t, b))
+}

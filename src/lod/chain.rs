@@ -5,7 +5,7 @@ use super::aggregate::{Aggregate, COVERAGE_TOLERANCE, calibrate, find};
 use super::coverage::coverage;
 use super::measure::{ClosestPoint, max_distance, sample_points};
 use super::simplify::{Simplifier, finite_error};
-use super::{LodChain, LodError, LodLevel, MAX_COVERAGE_ERROR, MIN_TRIANGLES};
+use super::{BakePart, LodChain, LodError, LodLevel, MAX_COVERAGE_ERROR, MIN_TRIANGLES};
 use crate::geometry::Mesh;
 use crate::lsystem::tessellate::SLOT_BARK;
 use crate::lsystem::{Detail, LSystem, ModuleString};
@@ -64,6 +64,7 @@ impl LodChain {
         LodChain {
             levels,
             coverage_errors,
+            bake_part: BakePart::Whole,
         }
     }
 
@@ -80,6 +81,7 @@ impl LodChain {
             error: 0.0,
         }];
         let mut coverage_errors = vec![0.0];
+        let mut surface_counts = vec![0];
         let mut simplifier = Simplifier::new(&agg.surface);
         let samples = sample_points(&agg.surface, |_| true);
         let mut surface = agg.surface.clone();
@@ -123,11 +125,16 @@ impl LodChain {
                 error: err,
             });
             coverage_errors.push(cov_err);
+            surface_counts.push(surface.triangles.len());
             prev = n;
         }
         LodChain {
             levels,
             coverage_errors,
+            bake_part: BakePart::Surfaces {
+                full: agg.surface.clone(),
+                counts: surface_counts,
+            },
         }
     }
 
@@ -229,6 +236,7 @@ impl LodChain {
         Ok(LodChain {
             levels,
             coverage_errors,
+            bake_part: BakePart::Slot(SLOT_BARK),
         })
     }
 }

@@ -53,12 +53,14 @@
 //! [`select_level`] can take the last level within its budget.
 
 pub mod aggregate;
+pub mod bake;
 mod chain;
 pub mod coverage;
 pub mod measure;
 mod select;
 pub mod simplify;
 
+pub use bake::NormalAtlas;
 pub use select::select_level;
 pub use simplify::simplify;
 
@@ -95,6 +97,23 @@ pub struct LodChain {
     /// finest level's over the elevations (0 where nothing was pruned: connected meshes, grammar
     /// levels that keep every leaf).
     pub coverage_errors: Vec<f32>,
+    /// The triangles of each level a normal map is baked for.
+    pub bake_part: BakePart,
+}
+
+/// Which triangles of a chain's levels get a baked normal map
+/// ([`LodChain::bake_normal_maps`]), and what they are baked from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BakePart {
+    /// Every triangle, from the full mesh (a mesh simplified whole).
+    Whole,
+    /// The triangles of one material slot, from the full level's (the
+    /// turtle's bark: leaves are thinned, not simplified).
+    Slot(u16),
+    /// The connected surfaces of an aggregate mesh, from `full` (its
+    /// surfaces at full detail): each level's first `counts[level]`
+    /// triangles (its elements follow them).
+    Surfaces { full: Mesh, counts: Vec<usize> },
 }
 
 impl LodChain {

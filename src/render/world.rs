@@ -13,8 +13,10 @@ use super::texture::{Footprint, TextureSet};
 use super::warp::Distribution1D;
 use crate::accel::{self, Hit, Ray};
 use crate::geometry::{Analytic, Mesh};
+use crate::lod::NormalAtlas;
 use glam::{DVec3, Vec2, Vec3, Vec4};
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// Shading data for one BLAS: the mesh it was built from (normals, UVs,
 /// material slots) and the material index of each slot.
@@ -43,6 +45,10 @@ pub struct SurfaceTextures {
     /// Per BLAS: per-vertex tangents (`xyz`, handedness sign in `w`) when
     /// one of its materials has a normal map; empty otherwise.
     pub tangents: Vec<Vec<Vec4>>,
+    /// Per BLAS: the normal map baked for its level of detail
+    /// (`lod::bake`), shared by every instance of the level; empty when
+    /// no level has one.
+    pub baked_normals: Vec<Option<Arc<NormalAtlas>>>,
 }
 
 /// The integrator's view of a surface point, built once per hit. Texture
@@ -231,7 +237,8 @@ impl World {
             return self.analytic_surface(ray, hit);
         }
         let inst = &self.accel.instance(hit.instance);
-        let sm = &self.shading[inst.blas() as usize];
+        let blas = inst.blas() as usize;
+        let sm = &self.shading[blas];
         let m = &sm.mesh;
         let prim = hit.prim as usize;
         let [i0, i1, i2] = m.triangles[prim].map(|i| i as usize);
@@ -261,6 +268,13 @@ impl World {
                     ng = -ng;
                 }
             }
+        }
+        // The full level's normals, baked for this coarse one.
+        if let Some(Some(map)) = self.textures.baked_normals.get(blas)
+            && let Some(texel) = map.texel(prim, b1, b2)
+        {
+            let tangent = world_from_instance.transform_vector3(p1 - p0);
+            ns = super::texture::normal_map::bend(ns, tangent, 1.0, texel);
         }
         Surface {
             p,

@@ -95,6 +95,10 @@ pub struct LodDesc {
     /// Largest projected geometric error, in pixels.
     #[serde(default = "pixel_error")]
     pub pixel_error: f32,
+    /// Bake each coarse level's normal map from the full level (where it
+    /// lowers the shading error).
+    #[serde(default = "yes")]
+    pub bake_normals: bool,
 }
 
 impl Default for LodDesc {
@@ -102,6 +106,7 @@ impl Default for LodDesc {
         LodDesc {
             enabled: true,
             pixel_error: 1.0,
+            bake_normals: true,
         }
     }
 }

@@ -370,6 +370,31 @@ pub struct BuildReport {
     pub texture_bytes: usize,
     /// Image files loaded as textures (each once).
     pub texture_files: usize,
+    /// The normal maps baked for coarse levels of detail.
+    pub normal_maps: NormalMapReport,
+}
+
+/// Normal maps baked for coarse levels (`[lod] bake_normals`): how many
+/// and their bytes, over every prototype level and over the levels in use.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NormalMapReport {
+    pub baked: usize,
+    pub baked_bytes: usize,
+    pub in_use: usize,
+    pub in_use_bytes: usize,
+}
+
+impl NormalMapReport {
+    fn of(protos: &[Prototype], in_use: &prototypes::NormalMaps) -> NormalMapReport {
+        let all = protos.iter().flat_map(|p| p.normal_maps.iter().flatten());
+        let used = in_use.iter().flatten();
+        NormalMapReport {
+            baked: all.clone().count(),
+            baked_bytes: all.map(|m| m.memory_bytes()).sum(),
+            in_use: used.clone().count(),
+            in_use_bytes: used.map(|m| m.memory_bytes()).sum(),
+        }
+    }
 }
 
 /// Options from the command line that override the file.
@@ -501,7 +526,7 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     add_meshes(
         scene,
         &lookup,
-        policy.enabled,
+        &policy,
         &mut protos,
         &mut instances,
         &mut report,
@@ -513,7 +538,7 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
         &mut protos,
         &mut instances,
         &mut report,
-        policy.enabled,
+        &policy,
     )?;
     lap(&mut report, "plants (grow, simulate or place)");
     for set in &f.instance_sets {
@@ -561,9 +586,11 @@ pub fn assemble(
     }
 
     // --- Level of detail per instance; BLAS only for the levels in use ---
-    let (shading, blases, stats) =
+    let (shading, blases, baked_normals, stats) =
         plants::select_and_build(&prepared.protos, &mut instances, &camera, &prepared.policy);
     report.lod = stats;
+    report.normal_maps = NormalMapReport::of(&prepared.protos, &baked_normals);
+    textures.baked_normals = baked_normals;
 
     let (analytic, analytic_materials) = analytic_shapes(scene, origin, &lookup)?;
 
@@ -727,6 +754,7 @@ fn lod_policy(scene: &LoadedScene, overrides: &Overrides) -> Result<LodPolicy, S
     Ok(LodPolicy {
         enabled,
         pixel_error,
+        bake_normals: lod_desc.is_none_or(|l| l.bake_normals),
     })
 }
 
@@ -734,7 +762,7 @@ fn lod_policy(scene: &LoadedScene, overrides: &Overrides) -> Result<LodPolicy, S
 fn add_meshes(
     scene: &LoadedScene,
     lookup: &dyn Fn(&toml::Spanned<String>) -> Result<u32, SceneError>,
-    lod_enabled: bool,
+    policy: &LodPolicy,
     protos: &mut Vec<Prototype>,
     instances: &mut Vec<Instance>,
     report: &mut BuildReport,
@@ -765,11 +793,8 @@ fn add_meshes(
             ));
         }
         let proto = protos.len() as u32;
-        protos.push(Prototype::new(
-            name,
-            plants::lod_levels_for_mesh(mesh, lod_enabled),
-            slot_materials,
-        ));
+        let (levels, maps) = plants::lod_levels_for_mesh(mesh, policy);
+        protos.push(Prototype::new(name, levels, slot_materials).with_normal_maps(maps));
         if desc.place.unwrap_or(true) {
             let transform = desc
                 .transform()

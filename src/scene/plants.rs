@@ -31,7 +31,7 @@
 //! ```
 
 use super::params::PLANT_SLOTS;
-use super::prototypes::{Level, LodPolicy, Prototype, choose_level};
+use super::prototypes::{Level, LodPolicy, NormalMaps, Prototype, chain_levels, choose_level};
 use super::{BuildReport, InstancesDesc, LoadedScene, SceneError, SpeciesDesc};
 use crate::accel::{Blas, Instance};
 use crate::geometry::Mesh;
@@ -60,12 +60,12 @@ pub struct LodStats {
 pub const MAX_LEVELS: usize = 6;
 
 /// Levels of an imported mesh: quadric simplification (only the mesh
-/// itself when level of detail is off).
-pub fn lod_levels_for_mesh(mesh: Mesh, lod: bool) -> Vec<Level> {
-    if lod {
-        LodChain::from_mesh(&mesh, MAX_LEVELS).levels
+/// itself when level of detail is off), with their baked normal maps.
+pub fn lod_levels_for_mesh(mesh: Mesh, policy: &LodPolicy) -> (Vec<Level>, NormalMaps) {
+    if policy.enabled {
+        chain_levels(LodChain::from_mesh(&mesh, MAX_LEVELS), policy.bake_normals)
     } else {
-        vec![Level { mesh, error: 0.0 }]
+        (vec![Level { mesh, error: 0.0 }], Vec::new())
     }
 }
 
@@ -74,16 +74,16 @@ pub fn lod_levels_for_mesh(mesh: Mesh, lod: bool) -> Vec<Level> {
 fn lod_levels_for_plant(
     lsys: &LSystem,
     string: &crate::lsystem::ModuleString,
-    lod: bool,
-) -> Result<Vec<Level>, String> {
-    if !lod {
+    policy: &LodPolicy,
+) -> Result<(Vec<Level>, NormalMaps), String> {
+    if !policy.enabled {
         let (mesh, _) = lsys
             .mesh(string, &crate::lsystem::tessellate::Detail::full())
             .map_err(|e| e.to_string())?;
-        return Ok(vec![Level { mesh, error: 0.0 }]);
+        return Ok((vec![Level { mesh, error: 0.0 }], Vec::new()));
     }
     LodChain::from_lsystem(lsys, string, MAX_LEVELS)
-        .map(|c| c.levels)
+        .map(|c| chain_levels(c, policy.bake_normals))
         .map_err(|e| e.to_string())
 }
 
@@ -113,7 +113,7 @@ pub fn add_ecosystem(
     protos: &mut Vec<Prototype>,
     instances: &mut Vec<Instance>,
     report: &mut BuildReport,
-    lod: bool,
+    policy: &LodPolicy,
 ) -> Result<(), SceneError> {
     let f = &scene.file;
     // Parameters come only with a terrain.
@@ -168,7 +168,7 @@ pub fn add_ecosystem(
                 variant: v,
                 seed,
             };
-            variant.grow(scene, species_slots[si].clone(), lod)
+            variant.grow(scene, species_slots[si].clone(), policy)
         })
         .collect();
     for g in grown {
@@ -199,24 +199,24 @@ impl Variant<'_> {
         &self,
         scene: &LoadedScene,
         slots: Vec<u32>,
-        lod: bool,
+        policy: &LodPolicy,
     ) -> Result<Prototype, SceneError> {
         let (desc, v) = (self.desc, self.variant);
         let sp = desc.get_ref();
         let at = |e: String| scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name));
-        let mut levels = match (&sp.grammar, &sp.mesh) {
+        let (mut levels, maps) = match (&sp.grammar, &sp.mesh) {
             (Some(g), None) => {
                 let path = scene.resolve(g);
                 let lsys = LSystem::parse_file(&path)
                     .map_err(|e| scene.error_at(desc.span(), e.to_string()))?;
                 let s = mix64(self.seed ^ mix64(((self.species as u64) << 16) | v as u64));
                 let string = lsys.derive(None, s).map_err(|e| at(e.to_string()))?;
-                lod_levels_for_plant(&lsys, &string, lod).map_err(at)?
+                lod_levels_for_plant(&lsys, &string, policy).map_err(at)?
             }
             (None, Some(m)) => {
                 let (mesh, _, _) =
                     super::load_mesh(&scene.resolve(m)).map_err(|e| at(e.to_string()))?;
-                lod_levels_for_mesh(mesh, lod)
+                lod_levels_for_mesh(mesh, policy)
             }
             _ => return Err(at("give exactly one of \"grammar\" or \"mesh\"".into())),
         };
@@ -227,7 +227,7 @@ impl Variant<'_> {
             ));
         }
         normalise_height(&mut levels, sp.ecology.max_height);
-        Ok(Prototype::new(format!("{}:{v}", sp.name), levels, slots))
+        Ok(Prototype::new(format!("{}:{v}", sp.name), levels, slots).with_normal_maps(maps))
     }
 }
 
@@ -420,13 +420,14 @@ pub fn add_instance_set(
 
 /// Chooses every instance's level, builds one BLAS per (prototype, level)
 /// in use (in parallel), and points each instance at its BLAS. Returns the
-/// shading data and BLAS in the same order.
+/// shading data, BLAS and baked normal maps in the same order (the maps
+/// empty when no level in use has one).
 pub fn select_and_build(
     protos: &[Prototype],
     instances: &mut [Instance],
     camera: &Camera,
     policy: &LodPolicy,
-) -> (Vec<ShadingMesh>, Vec<Blas>, LodStats) {
+) -> (Vec<ShadingMesh>, Vec<Blas>, NormalMaps, LodStats) {
     // --- Levels per instance (the instance's blas field holds its prototype) ---
     let levels: Vec<u8> = instances
         .par_iter()
@@ -491,5 +492,12 @@ pub fn select_and_build(
             *inst = inst.with_blas(b);
         });
     let (shading, blas) = built.into_iter().unzip();
-    (shading, blas, stats)
+    let mut maps: NormalMaps = used
+        .iter()
+        .map(|&(p, l)| protos[p].normal_map(l).cloned())
+        .collect();
+    if maps.iter().all(Option::is_none) {
+        maps.clear();
+    }
+    (shading, blas, maps, stats)
 }

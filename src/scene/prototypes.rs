@@ -8,8 +8,14 @@
 //! from the terrain (`terrain`).
 
 pub use crate::lod::LodLevel as Level;
+use crate::lod::{LodChain, NormalAtlas};
 use crate::render::camera::Camera;
 use glam::{Affine3A, Vec3};
+use std::sync::Arc;
+
+/// Per level, its baked normal map (`lod::bake`), shared by the level's
+/// BLAS and every instance of it; empty when no level has one.
+pub type NormalMaps = Vec<Option<Arc<NormalAtlas>>>;
 
 /// Unique geometry, shared by every instance of it.
 #[derive(Clone, Debug)]
@@ -24,6 +30,7 @@ pub struct Prototype {
     /// Object-space bounding sphere of the finest level.
     pub center: Vec3,
     pub radius: f32,
+    pub normal_maps: NormalMaps,
 }
 
 impl Prototype {
@@ -40,8 +47,38 @@ impl Prototype {
             slot_materials,
             center,
             radius: 0.5 * (hi - lo).length(),
+            normal_maps: Vec::new(),
         }
     }
+
+    /// The prototype with its levels' baked normal maps.
+    pub fn with_normal_maps(mut self, maps: NormalMaps) -> Prototype {
+        self.normal_maps = if maps.iter().any(Option::is_some) {
+            maps
+        } else {
+            Vec::new()
+        };
+        self
+    }
+
+    /// The normal map baked for level `level`, if any.
+    pub fn normal_map(&self, level: usize) -> Option<&Arc<NormalAtlas>> {
+        self.normal_maps.get(level).and_then(Option::as_ref)
+    }
+}
+
+/// A chain's levels and, when `bake`, their baked normal maps.
+pub fn chain_levels(chain: LodChain, bake: bool) -> (Vec<Level>, NormalMaps) {
+    let maps = if bake {
+        chain
+            .bake_normal_maps()
+            .into_iter()
+            .map(|m| m.map(Arc::new))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    (chain.levels, maps)
 }
 
 /// How levels are chosen.
@@ -51,6 +88,9 @@ pub struct LodPolicy {
     pub enabled: bool,
     /// Largest projected geometric error allowed, in pixels.
     pub pixel_error: f32,
+    /// Bake the full level's normals into a map for each coarse level
+    /// (`[lod] bake_normals`).
+    pub bake_normals: bool,
 }
 
 impl Default for LodPolicy {
@@ -58,6 +98,7 @@ impl Default for LodPolicy {
         LodPolicy {
             enabled: true,
             pixel_error: 1.0,
+            bake_normals: true,
         }
     }
 }
@@ -116,6 +157,7 @@ mod tests {
             slot_materials: vec![0],
             center: Vec3::ZERO,
             radius: 1.0,
+            normal_maps: Vec::new(),
         };
         let cam = Camera::new(Vec3::ZERO, Vec3::Z, Vec3::Y, 60.0, 1500, 1000, 0.0, 1.0);
         let on = LodPolicy::default();
