@@ -94,8 +94,9 @@ fn direct(text: &str) -> String {
 
 /// 10^3 trees, 160x90: Sylva at 64 spp against Mitsuba 3's 1024-spp render
 /// (tests/data/peers_forest_1e3/README.md has its command), with level of
-/// detail off and on: mean within 1%, every 8-row band within 3%. And LOD
-/// against `--lod off` (same seed): every band within 2%.
+/// detail off and on (the coarse levels with their baked normal maps):
+/// mean within 1%, every 8-row band within 3%. And LOD against `--lod off`
+/// (same seed): mean within 1%, every band within 2%.
 #[test]
 fn peers_forest_agrees_with_mitsuba_with_and_without_lod() {
     let (w, h, mitsuba) =
@@ -111,6 +112,7 @@ fn peers_forest_agrees_with_mitsuba_with_and_without_lod() {
     }
     let (mean, worst) = compare(&on, (&off.color, w, h));
     println!("--lod on against --lod off: mean x{mean:.4}, worst band x{worst:.4}");
+    assert!((mean - 1.0).abs() < 0.01, "LOD: mean x{mean}");
     assert!((worst - 1.0).abs() < 0.02, "LOD: worst band x{worst}");
 }
 

@@ -51,6 +51,12 @@
 //!
 //! Errors are made non-decreasing along the chain (a running maximum), so
 //! [`select_level`] can take the last level within its budget.
+//!
+//! # Baked normal maps
+//! [`LodChain::bake_normal_maps`] gives each coarse level a tangent-space
+//! map of the full level's normals over its simplified part
+//! ([`BakePart`]: the bark, the connected surfaces, or the whole mesh),
+//! where it lowers the shading error: see [`bake`](mod@bake).
 
 pub mod aggregate;
 pub mod bake;

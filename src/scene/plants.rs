@@ -28,6 +28,7 @@
 //!
 //! [lod]
 //! pixel_error = 1.0
+//! bake_normals = true      # coarse levels shade with the full level's normals
 //! ```
 
 use super::params::PLANT_SLOTS;
