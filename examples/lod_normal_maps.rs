@@ -3,12 +3,14 @@
 //! baked maps, against the full level at the same view.
 //!
 //! ```sh
-//! cargo run --release --example lod_normal_maps -- ecosystems/plants/conifer.lsys 1
+//! cargo run --release --example lod_normal_maps -- ecosystems/plants/shrub.lsys 7
+//! cargo run --release --example lod_normal_maps -- ecosystems/plants/shrub.lsys 7 whitted 0.12 0.2
 //! ```
 //!
 //! Arguments: the grammar (default the conifer), the derivation seed
-//! (default 1), and optionally `path` to measure with the path tracer
-//! (64 spp) instead of the Whitted tracer (16 spp, nearly noise-free).
+//! (default 1), `whitted` (16 spp, nearly noise-free) or `path` (64 spp),
+//! and the view's aim (height up the plant's bounds, 0.5) and zoom (1: the
+//! whole plant fills the frame; 0.25 a quarter of that distance).
 
 use std::time::Instant;
 use sylva::bench::lod_maps::{CloseUp, compare_levels};
@@ -27,6 +29,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         view.integrator = IntegratorKind::Path;
         view.spp = 64;
         view.max_depth = 4;
+    }
+    if let (Some(aim), Some(zoom)) = (args.get(3), args.get(4)) {
+        (view.aim, view.zoom) = (aim.parse()?, zoom.parse()?);
     }
     let lsys = LSystem::parse_file(grammar)?;
     let string = lsys.derive(None, seed)?;
