@@ -225,6 +225,7 @@ pub fn close_up_world(mesh: &Mesh, map: Option<Arc<NormalAtlas>>, camera: Camera
         ray_offset_scale: 1.0,
         textures,
         atmosphere: None,
+        terrain_rules: None,
     };
     w.finish_lights();
     w
