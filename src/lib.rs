@@ -7,12 +7,14 @@
 pub mod accel;
 pub mod bench;
 pub mod ecosystem;
+pub mod export;
 pub mod farm;
 pub mod geometry;
 pub mod input;
 pub mod lod;
 pub mod lsystem;
 pub mod output;
+pub mod plants;
 pub mod render;
 pub mod scene;
 pub mod sys;

@@ -25,21 +25,24 @@ import re
 import sys
 
 # Top to bottom. The command sits on top; `bench` (the sweep and the ray
-# replay) is a tool built on the whole library; `scene` reads the file and
+# replay) is a tool built on the whole library, and `export` (the built
+# scene to other renderers' formats) beside it; `scene` reads the file and
 # drives every stage; then the stages, each above the ones it consumes:
 # the integrators use the acceleration structure, level-of-detail chains
-# re-tessellate L-system strings, and everything uses geometry. `output`
+# re-tessellate L-system strings, the plant generators mesh at the
+# tessellator's detail, and everything uses geometry. `output`
 # (files and images) and `sys` (process facts: memory, RSS, CPU time) are
 # the base.
 # `texgen` (textures Sylva draws) needs only output's sRGB curve, so the
 # scene, the renderer (terrain rules' noise) and the command use it.
 LAYERS = [
     ["cli"],
-    ["bench", "farm"],
+    ["bench", "export", "farm"],
     ["scene"],
     ["ecosystem"],
     ["render"],
     ["lod"],
+    ["plants"],
     ["lsystem"],
     ["accel"],
     ["geometry"],

@@ -50,6 +50,7 @@
 pub mod forest;
 pub mod lod_maps;
 pub mod plot;
+pub mod rays;
 pub mod replay;
 
 use std::path::{Path, PathBuf};
@@ -162,6 +163,9 @@ pub enum BenchError {
     },
     #[error("{}: {message}", path.display())]
     Invalid { path: PathBuf, message: String },
+    /// A ray count out of range (`sylva rays --count`).
+    #[error("{0}")]
+    Count(String),
     #[error(transparent)]
     Grammar(#[from] crate::lsystem::Error),
     #[error(transparent)]

@@ -2,10 +2,12 @@
 
 pub mod bench;
 pub mod diff;
+pub mod export;
 pub mod farm;
 pub mod info;
 pub mod lsys;
 pub mod merge;
+pub mod rays;
 pub mod render;
 pub mod simulate;
 pub mod texture;

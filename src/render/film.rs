@@ -159,6 +159,24 @@ pub fn render_part<I: Integrator>(
     assemble(spec, settings.spp, kept.into_iter().chain(rendered))
 }
 
+/// The camera ray of sample `s` of pixel (`x`, `y`), from the first draws
+/// of the sample's own stream `sampler` (stratified over the pixel's
+/// `settings.spp` samples, through the filter).
+pub fn camera_ray(
+    world: &World,
+    settings: &FilmSettings,
+    x: u32,
+    y: u32,
+    s: u32,
+    sampler: &mut Sampler,
+) -> Ray {
+    let u_pixel = stratified(s, settings.spp.max(1), sampler.next_2d());
+    let u_lens = sampler.next_2d();
+    let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + settings.filter.sample(u_pixel);
+    let (o, d) = world.camera.generate_ray(film, u_lens);
+    Ray::new(Vec3A::from(o), Vec3A::from(d), 0.0, f32::INFINITY)
+}
+
 /// Copies blocks into one part's row-major pixels.
 fn assemble(spec: &PartSpec, spp: u32, blocks: impl Iterator<Item = Block>) -> PartFilm {
     let region = spec.region;
@@ -336,7 +354,6 @@ fn render_pixel<I: Integrator>(
     y: u32,
 ) -> (PixelSum, f32, u64) {
     let pixel = y as u64 * settings.width as u64 + x as u64;
-    let spp = settings.spp.max(1);
     let mut sum = PixelSum::default();
     let mut depth = f32::INFINITY;
     let mut rays = 0u64;
@@ -352,14 +369,7 @@ fn render_pixel<I: Integrator>(
         }
         rays += r.rays as u64;
     };
-    // Sample s's camera ray, from the first draws of its own stream.
-    let camera_ray = |s: u32, sampler: &mut Sampler| {
-        let u_pixel = stratified(s, spp, sampler.next_2d());
-        let u_lens = sampler.next_2d();
-        let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + settings.filter.sample(u_pixel);
-        let (o, d) = world.camera.generate_ray(film, u_lens);
-        Ray::new(Vec3A::from(o), Vec3A::from(d), 0.0, f32::INFINITY)
-    };
+    let camera_ray = |s: u32, sampler: &mut Sampler| camera_ray(world, settings, x, y, s, sampler);
     if I::TAKES_FIRST_HIT && world.accel.packets() && range.len() > 1 {
         // The pixel's camera rays in packets, then each path on its own:
         // every sample draws the same numbers from its stream either way.

@@ -6,6 +6,7 @@ use super::atmosphere::{Atmosphere, Flight, MAX_COMPONENTS, MediumPoint};
 use super::integrator::{Integrator, SampleResult};
 use super::light::Light;
 use super::material::Material;
+use super::record::{NoRecorder, RayRecorder};
 use super::sampler::Sampler;
 use super::spawn::{shadow_ray, spawn_ray};
 use super::warp::{Frame, power_heuristic};
@@ -37,9 +38,10 @@ impl PathTracer {
 
     /// Direct light at a surface from one light chosen by power.
     #[allow(clippy::too_many_arguments)]
-    fn next_event(
+    fn next_event<R: RayRecorder>(
         &self,
         world: &World,
+        rec: &mut R,
         s: &super::world::Surface,
         frame: &Frame,
         wo_local: Vec3,
@@ -49,6 +51,7 @@ impl PathTracer {
     ) -> Vec3 {
         self.direct_light(
             world,
+            rec,
             s.p,
             |wi| material.eval(wo_local, frame.to_local(wi)),
             |wi| material.pdf(wo_local, frame.to_local(wi)),
@@ -60,9 +63,10 @@ impl PathTracer {
 
     /// Direct light at a point of the medium, through its phase function.
     #[allow(clippy::too_many_arguments)]
-    fn next_event_in_medium(
+    fn next_event_in_medium<R: RayRecorder>(
         &self,
         world: &World,
+        rec: &mut R,
         atmosphere: &Atmosphere,
         m: &MediumPoint,
         p: Vec3,
@@ -72,6 +76,7 @@ impl PathTracer {
     ) -> Vec3 {
         self.direct_light(
             world,
+            rec,
             p,
             |wi| atmosphere.phase(m, dir, wi).0,
             |wi| atmosphere.phase(m, dir, wi).1,
@@ -86,9 +91,10 @@ impl PathTracer {
     /// a world direction toward the light, `shadow` the ray that must be
     /// unoccluded. Light from a finite distance crosses the medium.
     #[allow(clippy::too_many_arguments)]
-    fn direct_light(
+    fn direct_light<R: RayRecorder>(
         &self,
         world: &World,
+        rec: &mut R,
         p: Vec3,
         eval: impl Fn(Vec3) -> Vec3,
         pdf: impl Fn(Vec3) -> f32,
@@ -142,7 +148,9 @@ impl PathTracer {
             }
         };
         *rays += 1;
-        if world.occluded(&shadow(wi, distance)) {
+        let feeler = shadow(wi, distance);
+        rec.shadow(&feeler);
+        if world.occluded(&feeler) {
             return Vec3::ZERO;
         }
         if let Some(atmosphere) = world.atmosphere.as_ref()
@@ -178,22 +186,36 @@ impl Integrator for PathTracer {
     const TAKES_FIRST_HIT: bool = true;
 
     fn li(&self, world: &World, ray: Ray, sampler: &mut Sampler) -> SampleResult {
-        self.trace(world, ray, None, sampler)
+        self.trace(world, ray, None, sampler, &mut NoRecorder)
     }
 
     fn li_from(&self, world: &World, ray: Ray, hit: Hit, sampler: &mut Sampler) -> SampleResult {
-        self.trace(world, ray, Some(hit), sampler)
+        self.trace(world, ray, Some(hit), sampler, &mut NoRecorder)
     }
 }
 
 impl PathTracer {
+    /// [`Integrator::li`], telling `rec` every ray it traces, in order:
+    /// the camera ray, then each bounce and shadow ray.
+    pub fn li_recorded<R: RayRecorder>(
+        &self,
+        world: &World,
+        ray: Ray,
+        sampler: &mut Sampler,
+        rec: &mut R,
+    ) -> SampleResult {
+        self.trace(world, ray, None, sampler, rec)
+    }
+
     /// The path from a camera ray, whose closest hit may be known already.
-    fn trace(
+    /// `rec` is [`NoRecorder`] in renders: its calls compile to nothing.
+    fn trace<R: RayRecorder>(
         &self,
         world: &World,
         mut ray: Ray,
         mut first: Option<Hit>,
         sampler: &mut Sampler,
+        rec: &mut R,
     ) -> SampleResult {
         let mut out = SampleResult {
             depth: f32::INFINITY,
@@ -210,7 +232,10 @@ impl PathTracer {
         let mut travelled = 0.0f32;
         loop {
             out.rays += 1;
-            let hit = first.take().unwrap_or_else(|| world.intersect(&ray));
+            let hit = first.take().unwrap_or_else(|| {
+                rec.closest(&ray, depth);
+                world.intersect(&ray)
+            });
             let dir = Vec3::from(ray.direction);
             // --- The medium up to the hit: pass, or scatter in the air ---
             if hit.is_hit()
@@ -229,6 +254,7 @@ impl PathTracer {
                         radiance += beta
                             * self.next_event_in_medium(
                                 world,
+                                rec,
                                 atmosphere,
                                 &m,
                                 p,
@@ -313,6 +339,7 @@ impl PathTracer {
                 radiance += beta
                     * self.next_event(
                         world,
+                        rec,
                         &s,
                         &frame,
                         wo_local,

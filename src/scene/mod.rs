@@ -37,7 +37,7 @@
 //! color = [0.8, 0.5, 0.3]
 //!
 //! [[mesh]]
-//! file = "meshes/teapot.obj"     # PLY (ascii or binary) or OBJ
+//! file = "meshes/teapot.obj"     # PLY (ascii or binary), OBJ, or glTF (see [`gltf`])
 //! material = "clay"              # or materials = ["a", "b"] by slot
 //! translate = [0.0, 0.0, 0.0]
 //! rotate = [0.0, 30.0, 0.0]      # degrees about x, then y, then z
@@ -71,6 +71,7 @@
 
 pub mod camera_path;
 pub mod file;
+pub mod gltf;
 pub mod params;
 pub mod plants;
 pub mod prototypes;
@@ -114,6 +115,8 @@ pub enum SceneError {
     Invalid { path: PathBuf, message: String },
     #[error(transparent)]
     Mesh(#[from] geometry::ply::MeshError),
+    #[error(transparent)]
+    Gltf(#[from] geometry::gltf::GltfError),
 }
 
 /// A parsed scene file with its location, for messages and relative paths.
@@ -416,6 +419,13 @@ pub struct Overrides {
     pub lod: Option<bool>,
     /// TLAS build quality (`--tlas`); `None`: balanced.
     pub tlas: Option<accel::TlasQuality>,
+    /// Most TLAS references per instance (`--rebraid`, 1..=8; 1: whole
+    /// instances only); `None`: [`accel::DEFAULT_REBRAID`].
+    pub rebraid: Option<usize>,
+    /// Open an instance only where its groups' summed half areas are below
+    /// this times its whole box's (`--rebraid-gain`); `None`:
+    /// [`accel::REBRAID_GAIN`].
+    pub rebraid_gain: Option<f32>,
 }
 
 /// Most pixels an image may have (8192 x 8192): the film keeps 40 bytes a
@@ -443,6 +453,16 @@ impl Overrides {
         if self.spp == Some(0) {
             return Err("--spp must be at least 1".into());
         }
+        if let Some(r) = self.rebraid
+            && !(1..=8).contains(&r)
+        {
+            return Err(format!("--rebraid {r}: must be in 1..=8"));
+        }
+        if let Some(g) = self.rebraid_gain
+            && !(g.is_finite() && g >= 0.0)
+        {
+            return Err(format!("--rebraid-gain {g}: must be finite and >= 0"));
+        }
         Ok(())
     }
 }
@@ -458,6 +478,19 @@ pub fn build(
     assemble(scene, &prepared, instances, &pose)
 }
 
+/// [`build`] without the acceleration structure (and without the BLAS
+/// unless `with_blas`), with the file's camera: what an export writes.
+pub fn build_parts(
+    scene: &LoadedScene,
+    overrides: &Overrides,
+    with_blas: bool,
+) -> Result<(Assembled, BuildReport), SceneError> {
+    let mut prepared = prepare(scene, overrides)?;
+    let instances = std::mem::take(&mut prepared.instances);
+    let pose = CameraPose::of_file(scene.camera()?.get_ref());
+    assemble_parts(scene, &prepared, instances, &pose, with_blas)
+}
+
 /// What a build does not redo when only the camera moves: materials,
 /// prototypes (grown plants, loaded meshes and their detail chains) and
 /// instances placed in world space.
@@ -471,7 +504,7 @@ pub struct Prepared {
     policy: LodPolicy,
     width: u32,
     height: u32,
-    tlas: accel::TlasQuality,
+    tlas: accel::TlasOptions,
     report: BuildReport,
     terrain_rules: Option<TerrainRules>,
 }
@@ -556,7 +589,11 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     for set in &f.instance_sets {
         plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
     }
-    let tlas = overrides.tlas.unwrap_or(accel::TlasQuality::Balanced);
+    let tlas = accel::TlasOptions {
+        rebraid: overrides.rebraid.unwrap_or(accel::DEFAULT_REBRAID),
+        rebraid_gain: overrides.rebraid_gain.unwrap_or(accel::REBRAID_GAIN),
+        ..accel::TlasOptions::with_quality(overrides.tlas.unwrap_or(accel::TlasQuality::Balanced))
+    };
     Ok(Prepared {
         materials,
         by_name,
@@ -572,16 +609,92 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
     })
 }
 
-/// The camera-dependent second half of [`build`]: the camera at `pose`,
-/// everything moved to its frame, level of detail, BLAS of the levels in
-/// use, analytic shapes, lights and the TLAS over `instances` (those of
-/// `prepared`, moved or cloned).
+/// A scene built up to, not including, its acceleration structure: what
+/// [`assemble`] turns into a [`World`], and what an export writes out.
+/// Positions are relative to `origin` (the camera), as in the world.
+pub struct Assembled {
+    /// Shading data of each prototype level in use, in BLAS order.
+    pub shading: Vec<ShadingMesh>,
+    /// Which prototype and level each entry of `shading` is.
+    pub levels: plants::UsedLevels,
+    /// The prototypes' names (`[[mesh]]` names, `species:variant`,
+    /// `terrain`), by prototype index.
+    pub prototype_names: Vec<String>,
+    /// One BLAS per entry of `shading`; empty when not asked for.
+    pub blas: Vec<accel::Blas>,
+    /// Every instance (its `blas` indexes `shading`), in the order placed.
+    pub instances: Vec<Instance>,
+    pub analytic: Vec<Analytic>,
+    pub analytic_materials: Vec<u32>,
+    /// In the order of the file's `[[material]]` tables.
+    pub materials: Vec<Material>,
+    /// The textures the materials read (see [`SurfaceTextures`]).
+    pub textures: SurfaceTextures,
+    /// Terrain material rules (`[[terrain.rule]]`), if any.
+    pub terrain_rules: Option<TerrainRules>,
+    pub lights: Vec<Light>,
+    pub emitters: HashMap<(u32, u32), u32>,
+    pub sky: Option<crate::render::sky::Sky>,
+    pub camera: Camera,
+    /// Where the camera is in the file's coordinates (see [`World::origin`]).
+    pub origin: glam::DVec3,
+    pub atmosphere: Option<crate::render::atmosphere::Atmosphere>,
+}
+
+/// The camera-dependent second half of [`build`]: [`assemble_parts`] and
+/// the TLAS over its instances, bound into a [`World`].
 pub fn assemble(
+    scene: &LoadedScene,
+    prepared: &Prepared,
+    instances: Vec<Instance>,
+    pose: &CameraPose,
+) -> Result<(World, BuildReport), SceneError> {
+    let (a, mut report) = assemble_parts(scene, prepared, instances, pose, true)?;
+    let mut lap = lap_timer();
+    let mut accel = accel::TwoLevelBvh::build_with(a.blas, a.instances, a.analytic, prepared.tlas);
+    lap(&mut report, "TLAS");
+    let mut textures = a.textures;
+    bind_mesh_textures(&mut textures, &a.shading, &mut accel);
+    report.texture_bytes = textures.set.memory_bytes()
+        + textures
+            .tangents
+            .iter()
+            .map(|t| t.len() * 16)
+            .sum::<usize>();
+    report.texture_files = textures.set.file_count();
+    let mut world = World {
+        accel,
+        shading: a.shading,
+        analytic_materials: a.analytic_materials,
+        materials: a.materials,
+        lights: a.lights,
+        light_distribution: Distribution1D::new(&[]),
+        emitters: a.emitters,
+        sky: a.sky,
+        sun: None,
+        sky_light: None,
+        camera: a.camera,
+        origin: a.origin,
+        ray_offset_scale: 1.0,
+        textures,
+        terrain_rules: a.terrain_rules,
+        atmosphere: a.atmosphere,
+    };
+    world.finish_lights();
+    Ok((world, report))
+}
+
+/// Everything [`assemble`] builds but the TLAS (and the BLAS unless
+/// `with_blas`; an export needs only the meshes): the camera at `pose`,
+/// everything moved to its frame, level of detail, analytic shapes and
+/// lights over `instances` (those of `prepared`, moved or cloned).
+pub fn assemble_parts(
     scene: &LoadedScene,
     prepared: &Prepared,
     mut instances: Vec<Instance>,
     pose: &CameraPose,
-) -> Result<(World, BuildReport), SceneError> {
+    with_blas: bool,
+) -> Result<(Assembled, BuildReport), SceneError> {
     let f = &scene.file;
     let mut report = prepared.report.clone();
     let mut lap = lap_timer();
@@ -599,9 +712,15 @@ pub fn assemble(
     }
 
     // --- Level of detail per instance; BLAS only for the levels in use ---
-    let (shading, blases, baked_normals, stats) =
-        plants::select_and_build(&prepared.protos, &mut instances, &camera, &prepared.policy);
+    let (shading, blas, levels, stats) = plants::select_and_build(
+        &prepared.protos,
+        &mut instances,
+        &camera,
+        &prepared.policy,
+        with_blas,
+    );
     report.lod = stats;
+    let baked_normals = plants::normal_maps_in_use(&prepared.protos, &levels);
     report.normal_maps = NormalMapReport::of(&prepared.protos, &baked_normals);
     textures.baked_normals = baked_normals;
 
@@ -627,42 +746,26 @@ pub fn assemble(
         None => None,
     };
     lap(&mut report, "level of detail and BLAS");
-    check_counts(&scene.path, blases.len(), instances.len())?;
-    let mut accel = accel::TwoLevelBvh::build_with(
-        blases,
+    check_counts(&scene.path, shading.len(), instances.len())?;
+    let assembled = Assembled {
+        shading,
+        levels,
+        prototype_names: prepared.protos.iter().map(|p| p.name.clone()).collect(),
+        blas,
         instances,
         analytic,
-        accel::TlasOptions::with_quality(prepared.tlas),
-    );
-    lap(&mut report, "TLAS");
-    bind_mesh_textures(&mut textures, &shading, &mut accel);
-    report.texture_bytes = textures.set.memory_bytes()
-        + textures
-            .tangents
-            .iter()
-            .map(|t| t.len() * 16)
-            .sum::<usize>();
-    report.texture_files = textures.set.file_count();
-    let mut world = World {
-        accel,
-        shading,
         analytic_materials,
         materials,
+        textures,
         lights,
-        light_distribution: Distribution1D::new(&[]),
         emitters,
         sky,
-        sun: None,
-        sky_light: None,
         camera,
         origin,
-        ray_offset_scale: 1.0,
-        textures,
         atmosphere,
         terrain_rules: prepared.terrain_rules.clone(),
     };
-    world.finish_lights();
-    Ok((world, report))
+    Ok((assembled, report))
 }
 
 /// The image size (the file's, or the command line's), checked with the
@@ -783,6 +886,10 @@ fn add_meshes(
     report: &mut BuildReport,
 ) -> Result<(), SceneError> {
     for (mi, desc) in scene.file.meshes.iter().enumerate() {
+        if gltf::is_gltf(desc.file.get_ref()) {
+            gltf::add_meshes(scene, desc, mi, lookup, protos, instances, report, policy)?;
+            continue;
+        }
         let path = scene.resolve(desc.file.get_ref());
         let (mesh, slot_names, degenerate) =
             load_mesh(&path).map_err(|e| scene.error_at(desc.file_span(), format!("mesh: {e}")))?;
@@ -1162,8 +1269,10 @@ fn validate_render(scene: &LoadedScene) -> Result<(), SceneError> {
     Ok(())
 }
 
-/// Loads a PLY or OBJ mesh by extension; returns the mesh, OBJ's `usemtl`
-/// names by slot, and the count of dropped zero-area triangles.
+/// Loads a PLY, OBJ or glTF mesh by extension (a glTF file's meshes
+/// placed by its nodes, merged into one); returns the mesh, the slot names
+/// (OBJ's `usemtl`, glTF's materials), and the count of dropped zero-area
+/// triangles.
 pub fn load_mesh(path: &Path) -> Result<(Mesh, Vec<String>, usize), SceneError> {
     let ext = path
         .extension()
@@ -1178,9 +1287,10 @@ pub fn load_mesh(path: &Path) -> Result<(Mesh, Vec<String>, usize), SceneError> 
             let (m, r, names) = geometry::obj::read_obj(path)?;
             Ok((m, names, r.degenerate))
         }
+        Some("gltf" | "glb") => gltf::merged_mesh(path),
         _ => Err(SceneError::Invalid {
             path: path.to_path_buf(),
-            message: "unknown mesh format (expected .ply or .obj)".into(),
+            message: "unknown mesh format (expected .ply, .obj, .gltf or .glb)".into(),
         }),
     }
 }

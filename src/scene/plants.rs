@@ -14,7 +14,7 @@
 //!
 //! [[species]]
 //! name = "spruce"
-//! grammar = "plants/conifer.lsys"
+//! grammar = "plants/conifer.lsys"   # or generator = "weber-penn", preset = ".."
 //! variants = 3
 //! materials = { bark = "bark", leaf = "needles" }   # slot -> material
 //! [species.ecology]
@@ -88,6 +88,32 @@ fn lod_levels_for_plant(
     LodChain::from_lsystem(lsys, string, MAX_LEVELS)
         .map(|c| chain_levels(c, policy.bake_normals))
         .map_err(|e| e.to_string())
+}
+
+/// Levels of a generated skeleton: the same chain as an L-system plant's,
+/// the skeleton re-meshed at each level's detail.
+pub fn lod_levels_for_skeleton(
+    skeleton: &crate::plants::Skeleton,
+    policy: &LodPolicy,
+) -> (Vec<Level>, NormalMaps) {
+    let full = crate::lsystem::tessellate::Detail::full();
+    let only_full = || {
+        vec![Level {
+            mesh: skeleton.mesh(&full),
+            error: 0.0,
+        }]
+    };
+    if !policy.enabled {
+        return (only_full(), Vec::new());
+    }
+    let remesh = |d: &crate::lsystem::tessellate::Detail| -> Result<Mesh, crate::lod::LodError> {
+        Ok(skeleton.mesh(d))
+    };
+    // Meshing a skeleton cannot fail: the chain's only error is an
+    // L-system's.
+    LodChain::from_remesher(&remesh, skeleton.max_width(), MAX_LEVELS)
+        .map(|c| chain_levels(c, policy.bake_normals))
+        .unwrap_or_else(|_| (only_full(), Vec::new()))
 }
 
 /// Scales every level so the finest is `height` tall (its base stays put).
@@ -251,7 +277,19 @@ impl Variant<'_> {
                     super::load_mesh(&scene.resolve(m)).map_err(|e| at(e.to_string()))?;
                 lod_levels_for_mesh(mesh, policy)
             }
-            _ => return Err(at("give exactly one of \"grammar\" or \"mesh\"".into())),
+            (None, None) if sp.generator.is_some() => {
+                let s = mix64(self.seed ^ mix64(((self.species as u64) << 16) | v as u64));
+                let generator = sp.generator.as_deref().unwrap_or_default();
+                let preset = sp.preset.as_deref().unwrap_or_default();
+                let skeleton = crate::plants::grow(generator, preset, sp.overrides.as_ref(), s)
+                    .map_err(|e| at(e.to_string()))?;
+                lod_levels_for_skeleton(&skeleton, policy)
+            }
+            _ => {
+                return Err(at(
+                    "give exactly one of \"grammar\", \"mesh\" or \"generator\"".into(),
+                ));
+            }
         };
         if levels.first().is_none_or(|l| l.mesh.triangles.is_empty()) {
             return Err(scene.error_at(
@@ -389,6 +427,11 @@ pub fn add_instance_set(
             Vec3::new(m[3], m[7], m[11]),
         )
     };
+    if let (Some(file), None) = (&set.file, &set.transforms)
+        && super::gltf::is_gltf(file.get_ref())
+    {
+        return super::gltf::add_instances(scene, set, file, protos, instances);
+    }
     match (&set.file, &set.prototype, &set.transforms) {
         (Some(file), None, None) => {
             let path = scene.resolve(file.get_ref());
@@ -458,16 +501,36 @@ pub fn add_instance_set(
     }
 }
 
+/// The prototype levels that instances use, in BLAS order: for each, the
+/// prototype's index and the level's.
+pub type UsedLevels = Vec<(usize, usize)>;
+
+/// The baked normal map of each (prototype, level) in `used`, in its
+/// order; empty when none of them has one.
+pub fn normal_maps_in_use(protos: &[Prototype], used: &UsedLevels) -> NormalMaps {
+    let maps: NormalMaps = used
+        .iter()
+        .map(|&(p, l)| protos[p].normal_map(l).cloned())
+        .collect();
+    if maps.iter().all(Option::is_none) {
+        Vec::new()
+    } else {
+        maps
+    }
+}
+
 /// Chooses every instance's level, builds one BLAS per (prototype, level)
-/// in use (in parallel), and points each instance at its BLAS. Returns the
-/// shading data, BLAS and baked normal maps in the same order (the maps
-/// empty when no level in use has one).
+/// in use (in parallel; none when `with_blas` is false, as for an export,
+/// which needs only the meshes), and points each instance at its BLAS.
+/// Returns the shading data and BLAS in the same order, and which level
+/// each is.
 pub fn select_and_build(
     protos: &[Prototype],
     instances: &mut [Instance],
     camera: &Camera,
     policy: &LodPolicy,
-) -> (Vec<ShadingMesh>, Vec<Blas>, NormalMaps, LodStats) {
+    with_blas: bool,
+) -> (Vec<ShadingMesh>, Vec<Blas>, UsedLevels, LodStats) {
     // --- Levels per instance (the instance's blas field holds its prototype) ---
     let levels: Vec<u8> = instances
         .par_iter()
@@ -510,7 +573,7 @@ pub fn select_and_build(
         .map(|&(p, l)| protos[p].levels[l].mesh.triangles.len())
         .sum();
     let params = Blas::params_for(total);
-    let built: Vec<(ShadingMesh, Blas)> = used
+    let built: Vec<(ShadingMesh, Option<Blas>)> = used
         .par_iter()
         .map(|&(p, l)| {
             let proto = &protos[p];
@@ -520,7 +583,7 @@ pub fn select_and_build(
                     mesh: mesh.clone(),
                     slot_materials: proto.slot_materials.clone(),
                 },
-                Blas::build_with(&mesh.positions, &mesh.triangles, params),
+                with_blas.then(|| Blas::build_with(&mesh.positions, &mesh.triangles, params)),
             )
         })
         .collect();
@@ -531,13 +594,7 @@ pub fn select_and_build(
             let b = key_blas[offsets[inst.blas() as usize] + l as usize];
             *inst = inst.with_blas(b);
         });
-    let (shading, blas) = built.into_iter().unzip();
-    let mut maps: NormalMaps = used
-        .iter()
-        .map(|&(p, l)| protos[p].normal_map(l).cloned())
-        .collect();
-    if maps.iter().all(Option::is_none) {
-        maps.clear();
-    }
-    (shading, blas, maps, stats)
+    let (shading, blas): (Vec<ShadingMesh>, Vec<Option<Blas>>) = built.into_iter().unzip();
+    let blas = blas.into_iter().flatten().collect();
+    (shading, blas, used, stats)
 }
