@@ -260,7 +260,8 @@ fn phyllotaxis_angles_and_radii() {
 fn skeleton_lod_chain_halves() {
     let p = Params::quaking_aspen();
     let sk = weber_penn::grow(&p, 0).unwrap();
-    let levels = sylva::scene::plants::lod_levels_for_skeleton(&sk, true);
+    let (levels, _) =
+        sylva::scene::plants::lod_levels_for_skeleton(&sk, &sylva::scene::LodPolicy::default());
     assert!(levels.len() >= 3, "{} levels", levels.len());
     assert_eq!(levels[0].mesh, sk.mesh(&Detail::full()));
     for w in levels.windows(2) {
