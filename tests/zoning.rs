@@ -163,8 +163,8 @@ fn riparian_species_follows_the_flow_lines() {
 fn ground_cover_fills_the_gaps_the_simulation_leaves() {
     let (eco, plants) = run_valley();
     let grass = species_index(&eco, "grass");
-    let trees: Vec<_> = plants.iter().filter(|p| p.species != grass).collect();
-    let canopy = sylva::ecosystem::placement::Canopy::of(&eco.terrain, &eco.species, &plants);
+    let trees: Vec<_> = plants.iter().filter(|p| p.species != grass).copied().collect();
+    let canopy = sylva::ecosystem::placement::Canopy::of(&eco.terrain, &eco.species, &trees);
     let (mut under, mut open) = (0usize, 0usize);
     for p in plants.iter().filter(|p| p.species == grass) {
         match canopy.covered(Vec2::new(p.position.x, p.position.z)) {
@@ -341,16 +341,21 @@ fn horizon_joins_the_terrain_along_its_border() {
     assert!(far > top + 150.0, "far {far}, terrain top {top}");
 }
 
+/// A scene file around the ecosystem tables `eco`: a camera, a size and
+/// the terrain's material.
+fn scene_text(eco: &str) -> String {
+    format!(
+        "[render]\nwidth = 8\nheight = 8\n[camera]\nposition = [0.0, 500.0, -900.0]\n\
+         look_at = [0.0, 0.0, 0.0]\nfov = 40.0\n[[material]]\nname = \"terrain\"\n\
+         type = \"diffuse\"\ncolor = [0.5, 0.5, 0.5]\n{eco}"
+    )
+}
+
 /// The same seam as the renderer sees it: rays straight down across the
 /// border of a built scene all hit the ground, at the terrain's height.
 #[test]
 fn rays_down_the_seam_all_hit_the_ground() {
-    let text = format!(
-        "[render]\nwidth = 8\nheight = 8\n[camera]\nposition = [0.0, 500.0, -900.0]\n\
-         look_at = [0.0, 0.0, 0.0]\nfov = 40.0\n[[material]]\nname = \"terrain\"\n\
-         type = \"diffuse\"\ncolor = [0.5, 0.5, 0.5]\n{HORIZON}"
-    );
-    let scene = sylva::scene::parse(Path::new("seam.toml"), text).unwrap();
+    let scene = sylva::scene::parse(Path::new("seam.toml"), scene_text(HORIZON)).unwrap();
     let (world, _) = sylva::scene::build(&scene, &Default::default()).unwrap();
     let t = Terrain::from_desc(&params(HORIZON).terrain, Path::new(".")).unwrap();
     let half = 0.5 * t.size;
@@ -429,7 +434,7 @@ fn default_landscape_has_a_million_plants_and_ten_billion_triangles() {
 fn bad_horizons_and_spreads_are_errors_naming_the_field() {
     let cases = [
         (
-            HORIZON.replace("size = [3000.0, 2600.0]", "size = [220.0, 2600.0]"),
+            HORIZON.replace("size = [3000.0, 2600.0]", "size = [205.0, 2600.0]"),
             "terrain.horizon.size",
         ),
         (
@@ -446,9 +451,8 @@ fn bad_horizons_and_spreads_are_errors_naming_the_field() {
         ),
     ];
     for (text, field) in cases {
-        let message = match sylva::scene::parse(Path::new("zoning.toml"), text.clone())
-            .and_then(|s| s.ecosystem_params())
-        {
+        let scene = sylva::scene::parse(Path::new("zoning.toml"), scene_text(&text)).unwrap();
+        let message = match sylva::scene::build(&scene, &Default::default()) {
             Ok(_) => panic!("{field}: accepted"),
             Err(e) => e.to_string(),
         };
