@@ -163,7 +163,11 @@ fn riparian_species_follows_the_flow_lines() {
 fn ground_cover_fills_the_gaps_the_simulation_leaves() {
     let (eco, plants) = run_valley();
     let grass = species_index(&eco, "grass");
-    let trees: Vec<_> = plants.iter().filter(|p| p.species != grass).copied().collect();
+    let trees: Vec<_> = plants
+        .iter()
+        .filter(|p| p.species != grass)
+        .copied()
+        .collect();
     let canopy = sylva::ecosystem::placement::Canopy::of(&eco.terrain, &eco.species, &trees);
     let (mut under, mut open) = (0usize, 0usize);
     for p in plants.iter().filter(|p| p.species == grass) {
@@ -446,7 +450,10 @@ fn bad_horizons_and_spreads_are_errors_naming_the_field() {
             "terrain.horizon.rise",
         ),
         (
-            HORIZON.replace("resolution = 41", "resolution = 41\nmoisture_spread = 1000.0"),
+            HORIZON.replace(
+                "resolution = 41",
+                "resolution = 41\nmoisture_spread = 1000.0",
+            ),
             "terrain.moisture_spread",
         ),
     ];
