@@ -228,19 +228,16 @@ pub fn poisson(
 ) -> Result<SimResult, EcosystemError> {
     let warnings = check_inputs(terrain, species, sim)?;
     let mut plants = Vec::new();
-    for (s, sp) in species.iter().enumerate() {
-        if !warnings.contains(&Warning::NoHabitat {
-            species: sp.name.clone(),
-        }) {
-            let sampler = DiskSampler {
-                terrain,
-                species,
-                sim,
-                global,
-            };
-            let placed = sampler.place(s, plants.len(), 1.0, |_, _| true)?;
-            plants.extend_from_slice(&placed);
-        }
+    let sampler = DiskSampler {
+        terrain,
+        species,
+        sim,
+        global,
+    };
+    for s in 0..species.len() {
+        // The limits are checked even for a species without habitat.
+        let placed = sampler.place(s, plants.len(), 1.0, |_, _| true)?;
+        plants.extend_from_slice(&placed);
         progress(Progress {
             done: s as u64 + 1,
             total: species.len() as u64,
@@ -338,6 +335,9 @@ impl DiskSampler<'_> {
         }
         if already as f64 + estimate > sim.max_plants as f64 * 1.05 {
             return Err(too_many(&sp.name, estimate, sim.max_plants));
+        }
+        if !super::simulate::has_habitat(terrain, sp) {
+            return Ok(Vec::new());
         }
         let seed = mix64(sim.seed ^ ((s as u64) << 48));
         let points = poisson_disk(lo, hi, d, seed, sim.poisson_passes);
