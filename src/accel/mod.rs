@@ -50,9 +50,9 @@ pub use instance::Instance;
 pub use obvhs::{aabb::Aabb, ray::Ray};
 pub use traverse::TraversalCounts;
 pub use two_level::{
-    DEFAULT_REBRAID, FilterFn, HitFilter, MAX_BLAS, MAX_INSTANCES, MemoryReport, Opaque, PACKET,
-    REBRAID_GAIN, SAH_MIN_INSTANCES, TLAS_LEAF_INSTANCES, TlasOptions, TlasQuality, TwoLevelBvh,
-    local_ray, world_box,
+    DEFAULT_REBRAID, FilterFn, GroupMemory, HitFilter, MAX_BLAS, MAX_GROUP_DEPTH, MAX_INSTANCES,
+    MemoryReport, Opaque, PACKET, REBRAID_GAIN, SAH_MIN_INSTANCES, TLAS_LEAF_INSTANCES,
+    TlasOptions, TlasQuality, TwoLevelBvh, local_ray, world_box,
 };
 
 /// A closest-hit record, lean: shading is computed once, after traversal.
@@ -71,11 +71,27 @@ pub struct Hit {
     /// Original triangle index in the mesh given to [`Blas::build`], or the
     /// analytic primitive's index; `u32::MAX` on a miss.
     pub prim: u32,
+    /// Where `instance` places a group ([`TwoLevelBvh::build_grouped`]): the
+    /// member index at each group level, top first, [`Hit::NO_MEMBER`] after
+    /// the last (all of them for an instance of a BLAS).
+    pub path: [u32; MAX_GROUP_DEPTH],
 }
 
 impl Hit {
     /// `instance` of a hit on an analytic primitive.
     pub const ANALYTIC: u32 = u32::MAX;
+
+    /// A `path` entry below the hit's last group level.
+    pub const NO_MEMBER: u32 = u32::MAX;
+
+    /// The path of a hit on an instance of a BLAS.
+    pub const NO_PATH: [u32; MAX_GROUP_DEPTH] = [Hit::NO_MEMBER; MAX_GROUP_DEPTH];
+
+    /// Whether the hit lies inside a group instance.
+    #[inline]
+    pub fn in_group(&self) -> bool {
+        self.path[0] != Hit::NO_MEMBER
+    }
 
     /// No hit yet; `t` is the ray's `tmax`.
     #[inline]
@@ -86,6 +102,7 @@ impl Hit {
             v: 0.0,
             instance: u32::MAX,
             prim: u32::MAX,
+            path: Hit::NO_PATH,
         }
     }
 
@@ -102,4 +119,14 @@ pub enum AccelError {
     NonFinite,
     #[error("instance transform is singular (determinant {det:e})")]
     Singular { det: f64 },
+    #[error(
+        "group {group}: member {member} refers to {child}, which is not a BLAS or an earlier group"
+    )]
+    GroupOrder {
+        group: usize,
+        member: usize,
+        child: u32,
+    },
+    #[error("group {group} nests {depth} levels deep; at most {MAX_GROUP_DEPTH}")]
+    GroupDepth { group: usize, depth: usize },
 }

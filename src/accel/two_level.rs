@@ -32,9 +32,11 @@ use super::wide::{self, INLINE_STACK, Wide, leaf_range};
 use super::{Blas, Hit, Instance};
 use crate::geometry::primitives::Analytic;
 
+mod group;
 #[cfg(target_arch = "x86_64")]
 mod packet;
 mod rebraid;
+pub use group::{GroupMemory, MAX_GROUP_DEPTH};
 #[cfg(target_arch = "x86_64")]
 pub use packet::PACKET;
 /// Rays per [`TwoLevelBvh::intersect_packet`] call.
@@ -233,8 +235,11 @@ pub struct MemoryReport {
     pub instances: usize,
     /// Triangles over all BLAS, each counted once.
     pub unique_triangles: u64,
-    /// Triangles summed over instances.
+    /// Triangles summed over instances (group instances count every
+    /// triangle they expand to).
     pub effective_triangles: u64,
+    /// Groups (multi-level instancing): their member records and TLAS.
+    pub groups: GroupMemory,
 }
 
 impl MemoryReport {
@@ -244,6 +249,7 @@ impl MemoryReport {
             + self.blas_node_bytes
             + self.blas_triangle_bytes
             + self.analytic_bytes
+            + self.groups.bytes
     }
 
     /// Instance record plus TLAS share, per instance.
@@ -279,6 +285,10 @@ pub struct TwoLevelBvh {
     /// Per BLAS: whether its triangles' hits go through a [`HitFilter`]
     /// (alpha cut-outs); empty when none does.
     cutout: Vec<bool>,
+    /// Groups: instance entries whose BLAS index is `blas.len() + g` place
+    /// group `g`; empty in a two-level scene, which then never takes the
+    /// grouped walk.
+    groups: Vec<group::Group>,
 }
 
 /// Decides whether a triangle hit counts: the alpha cut-out test, called
@@ -338,12 +348,50 @@ impl TwoLevelBvh {
         analytic: Vec<Analytic>,
         options: TlasOptions,
     ) -> TwoLevelBvh {
-        assert!(blas.len() <= MAX_BLAS, "more than {MAX_BLAS} BLAS");
+        Self::build_grouped(blas, Vec::new(), instances, analytic, options)
+            .expect("no groups, nothing to misorder")
+    }
+
+    /// Builds with groups (multi-level instancing): `groups[g]` is a list of
+    /// member placements (group space from the parent's space), each
+    /// member's BLAS index either a BLAS (`< blas.len()`) or an earlier
+    /// group (`blas.len() + h`, `h < g`); an instance (or member) whose
+    /// index is `blas.len() + g` places group `g`. Each group's TLAS is
+    /// built once and shared by all its instances. Re-braiding is not
+    /// applied to a scene with groups.
+    ///
+    /// # Errors
+    /// A member referring to a later group or out of range, or groups
+    /// nested deeper than [`MAX_GROUP_DEPTH`].
+    ///
+    /// # Panics
+    /// With more than [`MAX_BLAS`] BLAS and groups or [`MAX_INSTANCES`]
+    /// instances (the scene builder reports both as errors first).
+    pub fn build_grouped(
+        blas: Vec<Blas>,
+        groups: Vec<Vec<Instance>>,
+        instances: Vec<Instance>,
+        analytic: Vec<Analytic>,
+        mut options: TlasOptions,
+    ) -> Result<TwoLevelBvh, super::AccelError> {
+        assert!(
+            blas.len() + groups.len() <= MAX_BLAS,
+            "more than {MAX_BLAS} BLAS"
+        );
+        if !groups.is_empty() {
+            options.rebraid = 1;
+        }
+        let mut hulls: Vec<Vec<Aabb>> = blas.iter().map(|b| b.root_child_boxes()).collect();
+        let mut built = Vec::with_capacity(groups.len());
+        for (g, members) in groups.into_iter().enumerate() {
+            let grp = group::Group::build(g, members, &blas, &hulls, &built, &options)?;
+            hulls.push(grp.hull.clone());
+            built.push(grp);
+        }
         assert!(
             instances.len() <= MAX_INSTANCES,
             "more than {MAX_INSTANCES} instances"
         );
-        let params = options.build;
         // PLOC's leaf nodes straight from the instances, in parallel: world
         // boxes from the BLAS root's child boxes (tight under rotation), the
         // instance id as the node's index. No separate box array: at 10^6
@@ -351,8 +399,9 @@ impl TwoLevelBvh {
         let (mut leaves, refs) = if options.rebraid > 1 {
             rebraided_leaves(&blas, &instances, options.rebraid, options.rebraid_gain)
         } else {
-            (instance_leaves(&blas, &instances), Vec::new())
+            (instance_leaves(&hulls, &instances), Vec::new())
         };
+        drop(hulls);
         // The stored form, before the build's temporaries (lower peak memory).
         let cols: Vec<Cols> = instances
             .par_iter()
@@ -383,24 +432,7 @@ impl TwoLevelBvh {
             .par_iter()
             .map(|n| n.aabb)
             .reduce(|| Aabb::INVALID, |a, b| a.union(&b));
-        let (tlas, mut tlas_ids) = if leaves.is_empty() {
-            (Wide::default(), Vec::new())
-        } else {
-            let group = params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS);
-            let bvh = if leaves.len() > options.sah_above {
-                super::sah::build(leaves, options.sah_sample)
-            } else {
-                let mut bvh = ploc_from_leaves(leaves, &params);
-                ReinsertionOptimizer::default().run(&mut bvh, params.reinsertion_batch_ratio, None);
-                bvh
-            };
-            // Leaves hold instance ids already (primitive_indices).
-            wide::widen(&bvh, group, |prims, out: &mut Vec<u32>| {
-                let first = out.len() as u32;
-                out.extend_from_slice(prims);
-                wide::leaf_ref(first, prims.len() as u32)
-            })
-        };
+        let (tlas, mut tlas_ids) = tlas_from_leaves(leaves, &options);
         // Re-braided: the leaves index `refs`; slots get the instance and
         // where its walk begins.
         let tlas_starts: Vec<Start> = tlas_ids
@@ -422,7 +454,7 @@ impl TwoLevelBvh {
         let analytic_boxes: Vec<Aabb> = analytic.iter().map(|a| a.aabb()).collect();
         let bounds = analytic_boxes.iter().fold(bounds, |a, b| a.union(b));
         let blas_stack = blas.iter().map(|b| b.wide.stack_needed).max().unwrap_or(0);
-        TwoLevelBvh {
+        Ok(TwoLevelBvh {
             blas,
             cols,
             blas_ids,
@@ -436,7 +468,8 @@ impl TwoLevelBvh {
             skipped,
             avx2: detect_avx2(),
             cutout: Vec::new(),
-        }
+            groups: built,
+        })
     }
 
     /// Marks BLAS `blas` as holding alpha-tested triangles: the
@@ -595,6 +628,7 @@ impl TwoLevelBvh {
                     v: uv.y,
                     instance: Hit::ANALYTIC,
                     prim: i as u32,
+                    path: Hit::NO_PATH,
                 };
             }
         }
@@ -620,6 +654,9 @@ impl TwoLevelBvh {
 
     #[inline(always)]
     fn intersect_with<I: Isa, F: HitFilter>(&self, ray: &Ray, mut hit: Hit, filter: &F) -> Hit {
+        if !self.groups.is_empty() {
+            return self.intersect_grouped::<I, F>(ray, hit, filter);
+        }
         let mut tbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
         let mut bbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
         let (mut theap, mut bheap) = (Vec::new(), Vec::new());
@@ -634,31 +671,12 @@ impl TwoLevelBvh {
                     let (id, start) = self.slot(slot);
                     let m = &self.cols[id as usize];
                     let blas_id = self.blas_ids[id as usize] as usize;
-                    let blas = &self.blas[blas_id];
-                    let cut = F::ACTIVE && self.is_cutout(blas_id);
                     I::entered();
                     let (lo, ld) = m.ray(r.o, r.d);
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
-                    let mut best = None;
-                    walk::<I, _, false>(&blas.wide.nodes, &mut lr, bstack, start, |leaf, lr| {
-                        for (pair, both) in blas.leaf_pairs(leaf) {
-                            let (mut mask, t, u, v) = I::tri8(pair, both, lr);
-                            while mask != 0 {
-                                let k = mask.trailing_zeros() as usize;
-                                mask &= mask - 1;
-                                if t[k] <= lr.tmax {
-                                    let prim = pair[k >> 2].id[k & 3];
-                                    if cut && !filter.accept(blas_id as u32, prim, u[k], v[k]) {
-                                        continue;
-                                    }
-                                    lr.tmax = t[k];
-                                    best = Some((t[k], u[k], v[k], prim));
-                                }
-                            }
-                        }
-                        false
-                    });
-                    if let Some((t, u, v, prim)) = best {
+                    if let Some((t, u, v, prim)) =
+                        self.blas_closest::<I, F>(blas_id, &mut lr, bstack, start, filter)
+                    {
                         r.tmax = t;
                         hit = Hit {
                             t,
@@ -666,6 +684,7 @@ impl TwoLevelBvh {
                             v,
                             instance: id,
                             prim,
+                            path: Hit::NO_PATH,
                         };
                     }
                 }
@@ -675,8 +694,97 @@ impl TwoLevelBvh {
         hit
     }
 
+    /// The closest hit `(t, u, v, triangle)` of a ray (in the BLAS's
+    /// space) in BLAS `blas_id`, walked from `start`.
+    ///
+    /// # Safety
+    /// `I` must be available; `bstack` must hold [`TwoLevelBvh::blas_stack`]
+    /// entries plus the slack.
+    #[inline(always)]
+    unsafe fn blas_closest<I: Isa, F: HitFilter>(
+        &self,
+        blas_id: usize,
+        lr: &mut RayK,
+        bstack: &mut [MaybeUninit<Entry>],
+        start: Start,
+        filter: &F,
+    ) -> Option<(f32, f32, f32, u32)> {
+        let blas = &self.blas[blas_id];
+        let cut = F::ACTIVE && self.is_cutout(blas_id);
+        let mut best = None;
+        // SAFETY: as the caller's.
+        unsafe {
+            walk::<I, _, false>(&blas.wide.nodes, lr, bstack, start, |leaf, lr| {
+                for (pair, both) in blas.leaf_pairs(leaf) {
+                    let (mut mask, t, u, v) = I::tri8(pair, both, lr);
+                    while mask != 0 {
+                        let k = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        if t[k] <= lr.tmax {
+                            let prim = pair[k >> 2].id[k & 3];
+                            if cut && !filter.accept(blas_id as u32, prim, u[k], v[k]) {
+                                continue;
+                            }
+                            lr.tmax = t[k];
+                            best = Some((t[k], u[k], v[k], prim));
+                        }
+                    }
+                }
+                false
+            });
+        }
+        best
+    }
+
+    /// Whether a ray (in the BLAS's space) hits BLAS `blas_id`, walked
+    /// from `start`.
+    ///
+    /// # Safety
+    /// As [`TwoLevelBvh::blas_closest`].
+    #[inline(always)]
+    unsafe fn blas_occluded<I: Isa, F: HitFilter>(
+        &self,
+        blas_id: usize,
+        lr: &mut RayK,
+        bstack: &mut [MaybeUninit<Entry>],
+        start: Start,
+        filter: &F,
+    ) -> bool {
+        let blas = &self.blas[blas_id];
+        let cut = F::ACTIVE && self.is_cutout(blas_id);
+        let mut found = false;
+        // SAFETY: as the caller's.
+        unsafe {
+            walk::<I, _, true>(&blas.wide.nodes, lr, bstack, start, |leaf, lr| {
+                for (pair, both) in blas.leaf_pairs(leaf) {
+                    if !cut {
+                        if I::tri8(pair, both, lr).0 != 0 {
+                            found = true;
+                            return true;
+                        }
+                        continue;
+                    }
+                    let (mut mask, _, u, v) = I::tri8(pair, both, lr);
+                    while mask != 0 {
+                        let k = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        if filter.accept(blas_id as u32, pair[k >> 2].id[k & 3], u[k], v[k]) {
+                            found = true;
+                            return true;
+                        }
+                    }
+                }
+                false
+            });
+        }
+        found
+    }
+
     #[inline(always)]
     fn occluded_with<I: Isa, F: HitFilter>(&self, ray: &Ray, filter: &F) -> bool {
+        if !self.groups.is_empty() {
+            return self.occluded_grouped::<I, F>(ray, filter);
+        }
         let mut tbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
         let mut bbuf = [MaybeUninit::<Entry>::uninit(); INLINE_STACK];
         let (mut theap, mut bheap) = (Vec::new(), Vec::new());
@@ -692,33 +800,10 @@ impl TwoLevelBvh {
                     let (id, start) = self.slot(slot);
                     let m = &self.cols[id as usize];
                     let blas_id = self.blas_ids[id as usize] as usize;
-                    let blas = &self.blas[blas_id];
-                    let cut = F::ACTIVE && self.is_cutout(blas_id);
                     let (lo, ld) = m.ray(r.o, r.d);
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
-                    walk::<I, _, true>(&blas.wide.nodes, &mut lr, bstack, start, |leaf, lr| {
-                        for (pair, both) in blas.leaf_pairs(leaf) {
-                            if !cut {
-                                if I::tri8(pair, both, lr).0 != 0 {
-                                    found = true;
-                                    return true;
-                                }
-                                continue;
-                            }
-                            let (mut mask, _, u, v) = I::tri8(pair, both, lr);
-                            while mask != 0 {
-                                let k = mask.trailing_zeros() as usize;
-                                mask &= mask - 1;
-                                if filter.accept(blas_id as u32, pair[k >> 2].id[k & 3], u[k], v[k])
-                                {
-                                    found = true;
-                                    return true;
-                                }
-                            }
-                        }
-                        false
-                    });
-                    if found {
+                    if self.blas_occluded::<I, F>(blas_id, &mut lr, bstack, start, filter) {
+                        found = true;
                         return true;
                     }
                 }
@@ -787,7 +872,8 @@ impl TwoLevelBvh {
             .iter()
             .zip(&self.blas)
             .map(|(&n, b)| n * b.triangle_count() as u64)
-            .sum();
+            .sum::<u64>()
+            + self.group_instance_triangles();
         MemoryReport {
             instance_bytes: self.cols.len() * (std::mem::size_of::<Cols>() + 2),
             tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<wide::QuantizedNode>()
@@ -800,6 +886,7 @@ impl TwoLevelBvh {
             instances: self.cols.len(),
             unique_triangles: self.blas.iter().map(|b| b.triangle_count() as u64).sum(),
             effective_triangles: effective,
+            groups: self.group_memory(),
         }
     }
 }
@@ -812,8 +899,7 @@ impl TwoLevelBvh {
 /// instance id as the node's index (an invalid box for an instance that can
 /// never be hit). No separate box array: at 10^6 instances that copy was
 /// 31 MiB of the peak.
-fn instance_leaves(blas: &[Blas], instances: &[Instance]) -> Vec<Bvh2Node> {
-    let hulls: Vec<Vec<Aabb>> = blas.iter().map(|b| b.root_child_boxes()).collect();
+fn instance_leaves(hulls: &[Vec<Aabb>], instances: &[Instance]) -> Vec<Bvh2Node> {
     instances
         .par_iter()
         .enumerate()
@@ -858,6 +944,29 @@ fn rebraided_leaves(
         .collect();
     let refs = refs.into_par_iter().map(|(_, i, s)| (i, s)).collect();
     (leaves, refs)
+}
+
+/// The 8-wide TLAS over prepared leaves (one instance each, the node's
+/// index the instance id) and its leaf slots' instance ids.
+fn tlas_from_leaves(leaves: Vec<Bvh2Node>, options: &TlasOptions) -> (Wide, Vec<u32>) {
+    if leaves.is_empty() {
+        return (Wide::default(), Vec::new());
+    }
+    let params = options.build;
+    let group = params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS);
+    let bvh = if leaves.len() > options.sah_above {
+        super::sah::build(leaves, options.sah_sample)
+    } else {
+        let mut bvh = ploc_from_leaves(leaves, &params);
+        ReinsertionOptimizer::default().run(&mut bvh, params.reinsertion_batch_ratio, None);
+        bvh
+    };
+    // Leaves hold instance ids already (primitive_indices).
+    wide::widen(&bvh, group, |prims, out: &mut Vec<u32>| {
+        let first = out.len() as u32;
+        out.extend_from_slice(prims);
+        wide::leaf_ref(first, prims.len() as u32)
+    })
 }
 
 fn ploc_from_leaves(leaves: Vec<Bvh2Node>, params: &BvhBuildParams) -> Bvh2 {

@@ -530,6 +530,30 @@ pub fn print_world_summary(
         "instances per LOD level: {:?}",
         lod.instances_per_level
     ));
+    if m.groups.groups > 0 {
+        let g = &m.groups;
+        let levels: Vec<String> = g
+            .per_level
+            .iter()
+            .enumerate()
+            .filter(|&(k, &n)| k == 0 || n > 0)
+            .map(|(k, n)| format!("level {k}: {n}"))
+            .collect();
+        say(format!(
+            "groups {} (per level of detail in use): instances per level {}; leaf placements {}, effective triangles {} at the chosen levels",
+            g.groups,
+            levels.join(", "),
+            g.leaf_instances,
+            m.effective_triangles
+        ));
+        say(format!(
+            "group members: {} stored ({} at the leaf level), {} with their TLAS; {:.1} B per leaf-level member (record + TLAS share)",
+            g.members,
+            g.leaf_members,
+            human_bytes(g.bytes as u64),
+            g.bytes_per_leaf_member()
+        ));
+    }
     let phases: Vec<String> = report
         .timings
         .iter()

@@ -155,6 +155,12 @@ pub fn export(
     progress: Progress,
 ) -> Result<ExportReport, ExportError> {
     let r = scene.render()?.get_ref();
+    if !built.groups.is_empty() {
+        return Err(ExportError::Invalid(format!(
+            "{}: [[group]] (multi-level instancing) is not exported yet; render it with sylva",
+            scene.path.display()
+        )));
+    }
     let stem = scene
         .path
         .file_stem()

@@ -64,6 +64,23 @@ pub fn instanced_point(
     (Vec3::from(p), Vec3::from(err))
 }
 
+/// The error that a traversal's maps, applied one level after another
+/// (`levels`: the instance's instance-from-world, then each group member's
+/// member-from-group), add to world point `p` on the way into the leaf's
+/// space, mapped back by `world_from_leaf`: each level rounds its product
+/// (`gamma(3)` of `|A| |q| + |t|`) and carries the error before it through
+/// `|A|`. [`instanced_point`] bounds one composed map; this adds the rest.
+pub fn levels_error(levels: &[Affine3A], world_from_leaf: &Affine3A, p: Vec3) -> Vec3 {
+    let mut q = Vec3A::from(p);
+    let mut e = Vec3A::ZERO;
+    for a in levels {
+        let a_abs = abs_matrix(&a.matrix3);
+        e = a_abs * e + (a_abs * q.abs() + a.translation.abs()) * gamma(3);
+        q = a.transform_point3a(q);
+    }
+    Vec3::from(abs_matrix(&world_from_leaf.matrix3) * e)
+}
+
 /// Moves `p` along `n` (unit, pointing where the new ray goes) just past
 /// its error box `err`: by `err . |n|`, then each coordinate one float
 /// further away (the add itself rounds; PBR's `OffsetRayOrigin`).

@@ -176,7 +176,7 @@ impl World {
             let uv = Vec2::new(hit.u, hit.v);
             return Some(tex.resolve(base, &self.textures.set, uv, Footprint::SHARP));
         }
-        let inst = self.accel.instance(hit.instance);
+        let inst = self.accel.hit_instance(hit);
         let blas = inst.blas() as usize;
         let m = &self.shading[blas].mesh;
         let tri = m.triangles[hit.prim as usize].map(|i| i as usize);
@@ -233,7 +233,7 @@ impl World {
         if hit.instance == Hit::ANALYTIC {
             return self.analytic_surface(ray, hit);
         }
-        let inst = &self.accel.instance(hit.instance);
+        let inst = &self.accel.hit_instance(hit);
         let sm = &self.shading[inst.blas() as usize];
         let m = &sm.mesh;
         let prim = hit.prim as usize;
@@ -252,6 +252,11 @@ impl World {
             &instance_from_world,
             &world_from_instance,
         );
+        let err = if hit.in_group() {
+            err + self.group_levels_error(hit, &world_from_instance, p)
+        } else {
+            err
+        };
         let mut ng = inst.normal_to_world((p1 - p0).cross(p2 - p0));
         let mut ns = ng;
         if m.has_normals() {
@@ -278,6 +283,15 @@ impl World {
             err: err * self.ray_offset_scale,
             material,
         }
+    }
+
+    /// What traversal's level-by-level maps into a group member add to the
+    /// error of a point `p` on it ([`super::spawn::levels_error`]).
+    fn group_levels_error(&self, hit: &Hit, world_from_leaf: &glam::Affine3A, p: Vec3) -> Vec3 {
+        let (levels, n) = self.accel.hit_levels(hit);
+        let maps: [glam::Affine3A; accel::MAX_GROUP_DEPTH + 1] =
+            levels.map(|l| l.instance_from_world());
+        super::spawn::levels_error(&maps[..n], world_from_leaf, p)
     }
 
     /// Shading geometry of a hit on an analytic shape: the point projected
@@ -324,7 +338,7 @@ impl World {
         if hit.instance == Hit::ANALYTIC {
             return Vec2::new(hit.u, hit.v);
         }
-        let inst = self.accel.instance(hit.instance);
+        let inst = self.accel.hit_instance(hit);
         let m = &self.shading[inst.blas() as usize].mesh;
         mesh_uv(m, hit.prim as usize, hit.u, hit.v)
     }

@@ -57,6 +57,10 @@ pub struct SceneFile {
     /// How plants are placed (simulation or direct placement).
     #[serde(default)]
     pub simulation: Option<Spanned<SimulationDesc>>,
+    /// Groups: prototypes that are sets of instances (multi-level
+    /// instancing, see [`super::groups`]).
+    #[serde(default, rename = "group")]
+    pub groups: Vec<Spanned<super::groups::GroupDesc>>,
     /// Instance files or inline transforms placing prototypes.
     #[serde(default, rename = "instances")]
     pub instance_sets: Vec<InstancesDesc>,
@@ -81,6 +85,11 @@ pub struct SpeciesDesc {
     /// `"phyllotaxis"` (see [`crate::plants`]).
     #[serde(default)]
     pub generator: Option<String>,
+    /// A `[[group]]` that draws the species (a patch of grass clumps): the
+    /// simulation places the group where it places a plant; no grammar,
+    /// mesh or generator, one variant.
+    #[serde(default)]
+    pub group: Option<String>,
     /// The generator's preset, e.g. `"quaking_aspen"`.
     #[serde(default)]
     pub preset: Option<String>,

@@ -72,6 +72,7 @@
 pub mod camera_path;
 pub mod file;
 pub mod gltf;
+pub mod groups;
 pub mod params;
 pub mod plants;
 pub mod prototypes;
@@ -170,6 +171,13 @@ impl LoadedScene {
             f.instance_sets
                 .iter()
                 .filter_map(|i| i.file.as_ref())
+                .map(|p| self.resolve(p.get_ref())),
+        );
+        out.extend(
+            f.groups
+                .iter()
+                .flat_map(|g| &g.get_ref().members)
+                .filter_map(|m| m.get_ref().file.as_ref())
                 .map(|p| self.resolve(p.get_ref())),
         );
         if let Some(file) = f.sky.as_ref().and_then(|s| s.get_ref().file.as_ref()) {
@@ -474,7 +482,10 @@ pub struct Prepared {
     by_name: HashMap<String, u32>,
     textures: SurfaceTextures,
     protos: Vec<Prototype>,
-    /// World-space placements (each instance's BLAS field its prototype).
+    /// `[[group]]`s resolved against `protos`.
+    groups: groups::Groups,
+    /// World-space placements (each instance's BLAS field its prototype,
+    /// or [`groups::GROUP_BIT`] | a group).
     pub instances: Vec<Instance>,
     policy: LodPolicy,
     width: u32,
@@ -561,6 +572,10 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
         rule_binding,
     )?;
     lap(&mut report, "plants (grow, simulate or place)");
+    let groups = groups::resolve(scene, &protos)?;
+    if !groups.groups.is_empty() {
+        lap(&mut report, "groups");
+    }
     for set in &f.instance_sets {
         plants::add_instance_set(scene, set, &protos, &mut instances, &mut report)?;
     }
@@ -574,6 +589,7 @@ pub fn prepare(scene: &LoadedScene, overrides: &Overrides) -> Result<Prepared, S
         by_name,
         textures,
         protos,
+        groups,
         instances,
         policy,
         width,
@@ -597,8 +613,13 @@ pub struct Assembled {
     pub prototype_names: Vec<String>,
     /// One BLAS per entry of `shading`; empty when not asked for.
     pub blas: Vec<accel::Blas>,
-    /// Every instance (its `blas` indexes `shading`), in the order placed.
+    /// Every instance (its `blas` indexes `shading`, or `shading.len() + g`
+    /// for group `g` of `groups`), in the order placed.
     pub instances: Vec<Instance>,
+    /// Groups in use, per (group, level), children first: their members
+    /// (as [`accel::TwoLevelBvh::build_grouped`] takes them); empty without
+    /// `[[group]]`.
+    pub groups: Vec<Vec<Instance>>,
     pub analytic: Vec<Analytic>,
     pub analytic_materials: Vec<u32>,
     /// In the order of the file's `[[material]]` tables.
@@ -626,7 +647,9 @@ pub fn assemble(
 ) -> Result<(World, BuildReport), SceneError> {
     let (a, mut report) = assemble_parts(scene, prepared, instances, pose, true)?;
     let mut lap = lap_timer();
-    let mut accel = accel::TwoLevelBvh::build_with(a.blas, a.instances, a.analytic, prepared.tlas);
+    let mut accel =
+        accel::TwoLevelBvh::build_grouped(a.blas, a.groups, a.instances, a.analytic, prepared.tlas)
+            .map_err(|e| scene.error_at(0..0, format!("groups: {e}")))?;
     lap(&mut report, "TLAS");
     let mut textures = a.textures;
     bind_mesh_textures(&mut textures, &a.shading, &mut accel);
@@ -687,14 +710,21 @@ pub fn assemble_parts(
     }
 
     // --- Level of detail per instance; BLAS only for the levels in use ---
-    let (shading, blas, levels, stats) = plants::select_and_build(
+    let selected = plants::select_and_build_grouped(
         &prepared.protos,
+        &prepared.groups,
         &mut instances,
         &camera,
         &prepared.policy,
         with_blas,
     );
-    report.lod = stats;
+    let (shading, blas, levels, groups) = (
+        selected.shading,
+        selected.blas,
+        selected.used,
+        selected.groups,
+    );
+    report.lod = selected.stats;
 
     let (analytic, analytic_materials) = analytic_shapes(scene, origin, &lookup)?;
 
@@ -718,13 +748,14 @@ pub fn assemble_parts(
         None => None,
     };
     lap(&mut report, "level of detail and BLAS");
-    check_counts(&scene.path, shading.len(), instances.len())?;
+    check_counts(&scene.path, shading.len() + groups.len(), instances.len())?;
     let assembled = Assembled {
         shading,
         levels,
         prototype_names: prepared.protos.iter().map(|p| p.name.clone()).collect(),
         blas,
         instances,
+        groups,
         analytic,
         analytic_materials,
         materials,
@@ -1152,7 +1183,13 @@ fn add_emissive_triangles(
         })
         .collect();
     for (i, inst) in instances.iter().enumerate() {
-        if !emissive_blas[inst.blas() as usize] {
+        // A group's members are not lights (they shade as emitters when
+        // hit, unsampled).
+        if !emissive_blas
+            .get(inst.blas() as usize)
+            .copied()
+            .unwrap_or(false)
+        {
             continue;
         }
         let sm = &shading[inst.blas() as usize];

@@ -30,6 +30,7 @@
 //! pixel_error = 1.0
 //! ```
 
+use super::groups::{GROUP_BIT, Groups, choose_group_level};
 use super::params::PLANT_SLOTS;
 use super::prototypes::{Level, LodPolicy, Prototype, choose_level};
 use super::terrain_rules::RuleBinding;
@@ -186,6 +187,10 @@ pub fn add_ecosystem(
     let mut first_proto = Vec::with_capacity(f.species.len());
     let mut jobs: Vec<(usize, u16)> = Vec::new();
     for (si, sp) in eco.species.iter().enumerate() {
+        if let Some(g) = species_group(scene, si)? {
+            first_proto.push(g);
+            continue;
+        }
         first_proto.push(protos.len() as u32 + jobs.len() as u32);
         for v in 0..sp.variants {
             jobs.push((si, v));
@@ -228,6 +233,43 @@ pub fn add_ecosystem(
         };
         b.with_fields(moisture, density)
     }))
+}
+
+/// The group that draws species `si` (`group = "..."`), as a prototype
+/// id ([`GROUP_BIT`] | its index), or `None` for a grown species.
+fn species_group(scene: &LoadedScene, si: usize) -> Result<Option<u32>, SceneError> {
+    let desc = &scene.file.species[si];
+    let sp = desc.get_ref();
+    let Some(name) = &sp.group else {
+        return Ok(None);
+    };
+    let at = |e: String| scene.error_at(desc.span(), format!("species[{si}] \"{}\": {e}", sp.name));
+    if sp.grammar.is_some() || sp.mesh.is_some() || sp.generator.is_some() {
+        return Err(at(
+            "\"group\" draws the species: give no \"grammar\", \"mesh\" or \"generator\" with it"
+                .into(),
+        ));
+    }
+    if sp.variants.is_some_and(|v| v != 1) {
+        return Err(at("a species drawn by a \"group\" has one variant".into()));
+    }
+    let groups = &scene.file.groups;
+    match groups
+        .iter()
+        .position(|g| g.get_ref().name.get_ref() == name)
+    {
+        Some(g) => Ok(Some(GROUP_BIT | g as u32)),
+        None => {
+            let known: Vec<&str> = groups
+                .iter()
+                .map(|g| g.get_ref().name.get_ref().as_str())
+                .collect();
+            Err(at(format!(
+                "\"group\" names no [[group]]: \"{name}\" (groups: {})",
+                known.join(", ")
+            )))
+        }
+    }
 }
 
 /// One variant of a species to grow.
@@ -285,7 +327,7 @@ impl Variant<'_> {
             }
             _ => {
                 return Err(at(
-                    "give exactly one of \"grammar\", \"mesh\" or \"generator\"".into(),
+                    "give exactly one of \"grammar\", \"mesh\", \"generator\" or \"group\"".into(),
                 ));
             }
         };
@@ -414,16 +456,9 @@ pub fn add_instance_set(
         }
         format!("unknown prototype \"{name}\" (known: {})", names.join(", "))
     };
-    let position = |name: &str| protos.iter().position(|p| p.name == name).map(|i| i as u32);
+    let position = |name: &str| super::groups::prototype_id(scene, protos, name);
     let find = |name: &str, span: std::ops::Range<usize>| -> Result<u32, SceneError> {
         position(name).ok_or_else(|| scene.error_at(span, unknown(name)))
-    };
-    let rows_to_affine = |m: &[f32; 12]| {
-        let r = |i: usize| Vec3::new(m[i * 4], m[i * 4 + 1], m[i * 4 + 2]);
-        Affine3A::from_mat3_translation(
-            Mat3::from_cols(r(0), r(1), r(2)).transpose(),
-            Vec3::new(m[3], m[7], m[11]),
-        )
     };
     if let (Some(file), None) = (&set.file, &set.transforms)
         && super::gltf::is_gltf(file.get_ref())
@@ -499,6 +534,16 @@ pub fn add_instance_set(
     }
 }
 
+/// A row-major 3x4 object-to-world map (as instance files and
+/// `transforms` give it).
+pub(super) fn rows_to_affine(m: &[f32; 12]) -> Affine3A {
+    let r = |i: usize| Vec3::new(m[i * 4], m[i * 4 + 1], m[i * 4 + 2]);
+    Affine3A::from_mat3_translation(
+        Mat3::from_cols(r(0), r(1), r(2)).transpose(),
+        Vec3::new(m[3], m[7], m[11]),
+    )
+}
+
 /// The prototype levels that instances use, in BLAS order: for each, the
 /// prototype's index and the level's.
 pub type UsedLevels = Vec<(usize, usize)>;
@@ -515,12 +560,48 @@ pub fn select_and_build(
     policy: &LodPolicy,
     with_blas: bool,
 ) -> (Vec<ShadingMesh>, Vec<Blas>, UsedLevels, LodStats) {
+    let empty = Groups {
+        groups: Vec::new(),
+        children_first: Vec::new(),
+    };
+    let built = select_and_build_grouped(protos, &empty, instances, camera, policy, with_blas);
+    (built.shading, built.blas, built.used, built.stats)
+}
+
+/// What [`select_and_build_grouped`] builds.
+pub struct Selected {
+    pub shading: Vec<ShadingMesh>,
+    pub blas: Vec<Blas>,
+    pub used: UsedLevels,
+    pub stats: LodStats,
+    /// The accel's groups, children first: per (group, level) in use, its
+    /// members with their BLAS index a BLAS or `blas.len() + h`.
+    pub groups: Vec<Vec<Instance>>,
+}
+
+/// [`select_and_build`] with groups: a group instance's level is chosen
+/// by its distance; group level `k` places every member at its own level
+/// `k` (clamped), and one accel group is made per (group, level) in use.
+pub fn select_and_build_grouped(
+    protos: &[Prototype],
+    groups: &Groups,
+    instances: &mut [Instance],
+    camera: &Camera,
+    policy: &LodPolicy,
+    with_blas: bool,
+) -> Selected {
+    let gs = &groups.groups;
     // --- Levels per instance (the instance's blas field holds its prototype) ---
     let levels: Vec<u8> = instances
         .par_iter()
         .map(|inst| {
-            let p = &protos[inst.blas() as usize];
-            choose_level(p, &inst.world_from_instance(), camera, policy) as u8
+            let w = inst.world_from_instance();
+            let id = inst.blas();
+            if id & GROUP_BIT != 0 {
+                choose_group_level(&gs[(id & !GROUP_BIT) as usize], &w, camera, policy) as u8
+            } else {
+                choose_level(&protos[id as usize], &w, camera, policy) as u8
+            }
         })
         .collect();
     let mut offsets = Vec::with_capacity(protos.len() + 1);
@@ -529,16 +610,58 @@ pub fn select_and_build(
         offsets.push(total);
         total += p.levels.len();
     }
+    let group_levels = |g: usize| gs[g].errors.len().max(1);
+    let mut goffsets = Vec::with_capacity(gs.len());
+    let mut gtotal = 0usize;
+    for g in 0..gs.len() {
+        goffsets.push(gtotal);
+        gtotal += group_levels(g);
+    }
     let mut key_blas = vec![u32::MAX; total];
+    // Expanded placements per (group, level) key.
+    let mut group_count = vec![0u64; gtotal];
     let mut stats = LodStats::default();
-    let max_levels = protos.iter().map(|p| p.levels.len()).max().unwrap_or(1);
+    let max_levels = protos
+        .iter()
+        .map(|p| p.levels.len())
+        .chain((0..gs.len()).map(group_levels))
+        .max()
+        .unwrap_or(1);
     stats.instances_per_level = vec![0; max_levels];
+    let mesh_use = |p: usize, l: usize, n: u64, stats: &mut LodStats, key: &mut [u32]| {
+        key[offsets[p] + l] = 0;
+        stats.instances_per_level[l] += n;
+        stats.effective_triangles += n * protos[p].levels[l].mesh.triangles.len() as u64;
+        stats.effective_triangles_full += n * protos[p].levels[0].mesh.triangles.len() as u64;
+    };
     for (inst, &l) in instances.iter().zip(&levels) {
-        let p = inst.blas() as usize;
-        key_blas[offsets[p] + l as usize] = 0;
-        stats.instances_per_level[l as usize] += 1;
-        stats.effective_triangles += protos[p].levels[l as usize].mesh.triangles.len() as u64;
-        stats.effective_triangles_full += protos[p].levels[0].mesh.triangles.len() as u64;
+        let id = inst.blas();
+        if id & GROUP_BIT != 0 {
+            group_count[goffsets[(id & !GROUP_BIT) as usize] + l as usize] += 1;
+        } else {
+            mesh_use(id as usize, l as usize, 1, &mut stats, &mut key_blas);
+        }
+    }
+    // --- Through the groups, parents first: what each (group, level) places ---
+    let clamp = |levels: usize, k: usize| k.min(levels.max(1) - 1);
+    for &g in groups.children_first.iter().rev() {
+        for k in 0..group_levels(g) {
+            let n = group_count[goffsets[g] + k];
+            if n == 0 {
+                continue;
+            }
+            for m in &gs[g].members {
+                let id = m.blas();
+                if id & GROUP_BIT != 0 {
+                    let h = (id & !GROUP_BIT) as usize;
+                    group_count[goffsets[h] + clamp(group_levels(h), k)] += n;
+                } else {
+                    let p = id as usize;
+                    let l = clamp(protos[p].levels.len(), k);
+                    mesh_use(p, l, n, &mut stats, &mut key_blas);
+                }
+            }
+        }
     }
     // --- Number the used keys, then build their BLAS in parallel ---
     let mut used: Vec<(usize, usize)> = Vec::new();
@@ -571,14 +694,53 @@ pub fn select_and_build(
             )
         })
         .collect();
+    // --- The accel groups, children first, one per (group, level) in use ---
+    let nblas = used.len() as u32;
+    let mut key_group = vec![u32::MAX; gtotal];
+    let mut accel_groups: Vec<Vec<Instance>> = Vec::new();
+    for &g in &groups.children_first {
+        for k in 0..group_levels(g) {
+            if group_count[goffsets[g] + k] == 0 {
+                continue;
+            }
+            let members = gs[g]
+                .members
+                .iter()
+                .map(|m| {
+                    let id = m.blas();
+                    let b = if id & GROUP_BIT != 0 {
+                        let h = (id & !GROUP_BIT) as usize;
+                        nblas + key_group[goffsets[h] + clamp(group_levels(h), k)]
+                    } else {
+                        let p = id as usize;
+                        key_blas[offsets[p] + clamp(protos[p].levels.len(), k)]
+                    };
+                    m.with_blas(b)
+                })
+                .collect();
+            key_group[goffsets[g] + k] = accel_groups.len() as u32;
+            accel_groups.push(members);
+        }
+    }
     instances
         .par_iter_mut()
         .zip(levels.par_iter())
         .for_each(|(inst, &l)| {
-            let b = key_blas[offsets[inst.blas() as usize] + l as usize];
+            let id = inst.blas();
+            let b = if id & GROUP_BIT != 0 {
+                nblas + key_group[goffsets[(id & !GROUP_BIT) as usize] + l as usize]
+            } else {
+                key_blas[offsets[id as usize] + l as usize]
+            };
             *inst = inst.with_blas(b);
         });
     let (shading, blas): (Vec<ShadingMesh>, Vec<Option<Blas>>) = built.into_iter().unzip();
     let blas = blas.into_iter().flatten().collect();
-    (shading, blas, used, stats)
+    Selected {
+        shading,
+        blas,
+        used,
+        stats,
+        groups: accel_groups,
+    }
 }

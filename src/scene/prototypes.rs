@@ -72,7 +72,28 @@ pub fn choose_level(
     camera: &Camera,
     policy: &LodPolicy,
 ) -> usize {
-    if !policy.enabled || proto.levels.len() <= 1 {
+    choose_level_for(
+        &proto.errors,
+        proto.center,
+        proto.radius,
+        world_from_object,
+        camera,
+        policy,
+    )
+}
+
+/// [`choose_level`] for anything with per-level `errors` and an
+/// object-space bounding sphere (`center`, `radius`): a prototype or a
+/// group.
+pub fn choose_level_for(
+    errors: &[f32],
+    center: Vec3,
+    radius: f32,
+    world_from_object: &Affine3A,
+    camera: &Camera,
+    policy: &LodPolicy,
+) -> usize {
+    if !policy.enabled || errors.len() <= 1 {
         return 0;
     }
     let m = world_from_object.matrix3;
@@ -81,16 +102,10 @@ pub fn choose_level(
         .length()
         .max(m.y_axis.length())
         .max(m.z_axis.length());
-    let center = world_from_object.transform_point3(proto.center);
-    let distance = ((center - camera.position).length() - proto.radius * scale).max(0.0);
+    let center = world_from_object.transform_point3(center);
+    let distance = ((center - camera.position).length() - radius * scale).max(0.0);
     let per_metre = camera.pixel_footprint(1.0);
-    crate::lod::select_level(
-        &proto.errors,
-        scale,
-        distance,
-        per_metre,
-        policy.pixel_error,
-    )
+    crate::lod::select_level(errors, scale, distance, per_metre, policy.pixel_error)
 }
 
 #[cfg(test)]

@@ -277,6 +277,7 @@ impl RefScene {
                     v: uv.y,
                     instance: Hit::ANALYTIC,
                     prim: i as u32,
+                    path: Hit::NO_PATH,
                 };
             }
         }
@@ -299,6 +300,7 @@ impl RefScene {
                         v,
                         instance: id,
                         prim,
+                        path: Hit::NO_PATH,
                     };
                     t
                 }

@@ -351,7 +351,9 @@ impl TwoLevelBvh {
             "a packet of {} rays",
             rays.len()
         );
-        if !self.avx2 || self.tlas.nodes.is_empty() {
+        // A scene with groups traces its packets one ray at a time (see
+        // `group.rs` for what was measured).
+        if !self.avx2 || self.tlas.nodes.is_empty() || !self.groups.is_empty() {
             for (r, h) in rays.iter().zip(hits.iter_mut()) {
                 *h = self.intersect_filtered(r, filter);
             }
@@ -471,6 +473,7 @@ impl TwoLevelBvh {
                         v: v[k],
                         instance: inst[k],
                         prim: prim[k],
+                        path: Hit::NO_PATH,
                     };
                 }
             }
