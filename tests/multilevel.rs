@@ -635,6 +635,7 @@ scatter = { count = 1099511627776, radius = 1.0 }
 [terrain]
 size = [10.0, 10.0]
 resolution = 9
+material = "green"
 [[species]]
 name = "meadow"
 group = "nope"
@@ -721,8 +722,8 @@ spp = 8
 seed = 3
 max_depth = 3
 [camera]
-position = [0.0, 3.0, -40.0]
-look_at = [0.0, 0.0, 10.0]
+position = [0.0, 6.0, -70.0]
+look_at = [0.0, 0.0, 20.0]
 fov = 40.0
 [sun]
 direction = [-0.4, 0.5, 0.75]
@@ -835,11 +836,21 @@ fn group_level_of_detail_keeps_a_meadows_brightness() {
     // Far patches do take coarse levels (else this test could not fail).
     let scene = sylva::scene::parse(&dir.join("scene.toml"), text.clone()).unwrap();
     let (world, report) = sylva::scene::build(&scene, &Default::default()).unwrap();
-    let per_level = &report.lod.instances_per_level;
-    let coarse: u64 = per_level.iter().skip(1).sum();
-    println!("blade and flower placements per LOD level: {per_level:?}");
-    assert!(coarse * 2 > per_level.iter().sum::<u64>(), "{per_level:?}");
-    assert!(world.accel.memory().effective_triangles < report.lod.effective_triangles_full);
+    let lod = &report.lod;
+    let per_level = &lod.group_placements_per_level;
+    println!(
+        "group placements per LOD level: {per_level:?}; effective triangles {} of {} at full detail",
+        lod.effective_triangles, lod.effective_triangles_full
+    );
+    assert!(
+        per_level.iter().skip(1).sum::<u64>() * 3 > per_level.iter().sum(),
+        "{per_level:?}"
+    );
+    assert!(lod.effective_triangles * 10 < lod.effective_triangles_full * 9);
+    assert_eq!(
+        world.accel.memory().effective_triangles,
+        lod.effective_triangles
+    );
     drop(world);
     let on = render_text(&text, &dir, true);
     let off = render_text(&text, &dir, false);

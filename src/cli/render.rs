@@ -530,6 +530,12 @@ pub fn print_world_summary(
         "instances per LOD level: {:?}",
         lod.instances_per_level
     ));
+    if !lod.group_placements_per_level.is_empty() {
+        say(format!(
+            "group placements per LOD level: {:?}",
+            lod.group_placements_per_level
+        ));
+    }
     if m.groups.groups > 0 {
         let g = &m.groups;
         let levels: Vec<String> = g

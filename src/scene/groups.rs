@@ -33,11 +33,16 @@
 //! with `group = "patch"` is drawn by the group: the simulation places
 //! patches as it places plants.
 //!
-//! Level of detail applies per level: a group's level `k` places each
-//! member at its own level `k` (the coarsest it has, if fewer); its error
-//! is the largest of its members' errors times their scale, so a group
-//! instance takes the coarsest level whose error projects under `[lod]
-//! pixel_error` at its distance, as a plant does.
+//! Level of detail applies per level: a group's level `k` keeps a nested
+//! subset of about `2^-k` of its members (by a hash of each member's
+//! index: every member of level `k + 1` is in level `k`), each enlarged
+//! by `2^(k/2)` about its own origin so that the summed area stays (the
+//! aggregate thinning of Cook, Halstead, Planck and Ryu 2007, applied to
+//! instances), and places each kept member at the member's own level `k`
+//! (its coarsest, if it has fewer). Level `k`'s error is the largest of
+//! the members' errors at `k` and of their enlarged radii (`k > 0`), times
+//! their scale; a group instance takes the coarsest level whose error
+//! projects under `[lod] pixel_error` at its distance, as a plant does.
 
 use super::prototypes::{LodPolicy, Prototype, choose_level_for};
 use super::{LoadedScene, SceneError};
@@ -111,8 +116,11 @@ pub struct GroupProto {
     /// Member-from-group placements; each `blas` field a prototype id, or
     /// [`GROUP_BIT`] | a group id.
     pub members: Vec<Instance>,
-    /// Per level: the largest member error times the member's scale.
+    /// Per level: the largest member error (or thinned member radius)
+    /// times the member's scale.
     pub errors: Vec<f32>,
+    /// Per member, in [0, 1): kept at level `k` when below `2^-k`.
+    pub rank: Vec<f32>,
     /// Group-space bounding sphere of the members' spheres.
     pub center: Vec3,
     pub radius: f32,
@@ -154,9 +162,14 @@ pub fn resolve(scene: &LoadedScene, protos: &[Prototype]) -> Result<Groups, Scen
         for (mi, m) in g.get_ref().members.iter().enumerate() {
             add_member(scene, protos, gi, mi, m, &mut members)?;
         }
+        let seed = mix64(0x7E57_0F6A_0F00 ^ gi as u64);
+        let rank = (0..members.len() as u64)
+            .map(|k| (mix64(seed ^ k) >> 40) as f32 / (1u64 << 24) as f32)
+            .collect();
         groups.push(GroupProto {
             name: g.get_ref().name.get_ref().clone(),
             members,
+            rank,
             errors: Vec::new(),
             center: Vec3::ZERO,
             radius: 0.0,
@@ -454,7 +467,7 @@ fn bounds_and_errors(
         .map(|m| child(m.blas()).0.len())
         .max()
         .unwrap_or(1)
-        .max(1);
+        .max(thinning_levels(g.members.len()));
     let mut errors = vec![0.0f32; levels];
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     let mut spheres = Vec::with_capacity(g.members.len());
@@ -464,7 +477,8 @@ fn bounds_and_errors(
         let s = max_scale(&Mat3::from(w.matrix3));
         for (k, e) in errors.iter_mut().enumerate() {
             let ce = errs.get(k).or(errs.last()).copied().unwrap_or(0.0);
-            *e = e.max(ce * s);
+            let thinned = if k == 0 { 0.0 } else { r * enlargement(k) };
+            *e = e.max(ce.max(thinned) * s);
         }
         let wc = w.transform_point3(c);
         lo = lo.min(wc - Vec3::splat(r * s));
@@ -484,6 +498,39 @@ fn bounds_and_errors(
         .map(|(c, r)| (*c - center).length() + r)
         .fold(0.0, f32::max);
     (errors, center, radius)
+}
+
+/// Levels a group of `n` members has from thinning alone: down to about
+/// one member, at most [`super::plants::MAX_LEVELS`].
+fn thinning_levels(n: usize) -> usize {
+    (1 + n.max(1).ilog2() as usize).min(super::plants::MAX_LEVELS)
+}
+
+/// How much a member kept at level `k` is enlarged: `2^(k/2)`, so that
+/// `2^-k` of the members keep the area of all.
+fn enlargement(k: usize) -> f32 {
+    (k as f32 * 0.5).exp2()
+}
+
+impl GroupProto {
+    /// The members placed at level `k`: all of them as given at level 0;
+    /// at `k > 0` those of rank below `2^-k` (and the lowest ranked, so
+    /// that one is always kept), enlarged by [`enlargement`] about their
+    /// origin. Each member's `blas` field is its prototype or group id.
+    pub fn members_at(&self, k: usize) -> Vec<Instance> {
+        if k == 0 {
+            return self.members.clone();
+        }
+        let keep = (-(k as f32)).exp2();
+        let first = (0..self.rank.len()).min_by(|&a, &b| self.rank[a].total_cmp(&self.rank[b]));
+        let grow = Affine3A::from_scale(Vec3::splat(enlargement(k)));
+        self.members
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| self.rank[i] < keep || Some(i) == first)
+            .filter_map(|(_, m)| Instance::new(&(m.world_from_instance() * grow), m.blas()).ok())
+            .collect()
+    }
 }
 
 fn max_scale(m: &Mat3) -> f32 {

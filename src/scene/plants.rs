@@ -55,8 +55,10 @@ pub struct LodStats {
     pub blas_built: usize,
     /// Triangles summed over instances at the chosen levels.
     pub effective_triangles: u64,
-    /// The same at full detail.
+    /// The same at full detail (groups unthinned, every member at level 0).
     pub effective_triangles_full: u64,
+    /// Group placements (top-level and nested) per group level.
+    pub group_placements_per_level: Vec<u64>,
 }
 
 /// Most levels a chain gets (each about half the triangles of the last).
@@ -534,6 +536,23 @@ pub fn add_instance_set(
     }
 }
 
+/// Per group, the full-detail triangles one instance of it expands to
+/// (every member, each at level 0), counted children first.
+fn full_triangles(protos: &[Prototype], groups: &Groups) -> Vec<u64> {
+    let mut full = vec![0u64; groups.groups.len()];
+    for &g in &groups.children_first {
+        full[g] = groups.groups[g]
+            .members
+            .iter()
+            .map(|m| match m.blas() {
+                id if id & GROUP_BIT != 0 => full[(id & !GROUP_BIT) as usize],
+                id => protos[id as usize].levels[0].mesh.triangles.len() as u64,
+            })
+            .sum();
+    }
+    full
+}
+
 /// A row-major 3x4 object-to-world map (as instance files and
 /// `transforms` give it).
 pub(super) fn rows_to_affine(m: &[f32; 12]) -> Affine3A {
@@ -632,25 +651,33 @@ pub fn select_and_build_grouped(
         key[offsets[p] + l] = 0;
         stats.instances_per_level[l] += n;
         stats.effective_triangles += n * protos[p].levels[l].mesh.triangles.len() as u64;
-        stats.effective_triangles_full += n * protos[p].levels[0].mesh.triangles.len() as u64;
     };
+    let full = full_triangles(protos, groups);
     for (inst, &l) in instances.iter().zip(&levels) {
         let id = inst.blas();
         if id & GROUP_BIT != 0 {
-            group_count[goffsets[(id & !GROUP_BIT) as usize] + l as usize] += 1;
+            let g = (id & !GROUP_BIT) as usize;
+            group_count[goffsets[g] + l as usize] += 1;
+            stats.effective_triangles_full += full[g];
         } else {
             mesh_use(id as usize, l as usize, 1, &mut stats, &mut key_blas);
+            stats.effective_triangles_full +=
+                protos[id as usize].levels[0].mesh.triangles.len() as u64;
         }
     }
     // --- Through the groups, parents first: what each (group, level) places ---
     let clamp = |levels: usize, k: usize| k.min(levels.max(1) - 1);
+    if !gs.is_empty() {
+        stats.group_placements_per_level = vec![0; max_levels];
+    }
     for &g in groups.children_first.iter().rev() {
         for k in 0..group_levels(g) {
             let n = group_count[goffsets[g] + k];
             if n == 0 {
                 continue;
             }
-            for m in &gs[g].members {
+            stats.group_placements_per_level[k] += n;
+            for m in &gs[g].members_at(k) {
                 let id = m.blas();
                 if id & GROUP_BIT != 0 {
                     let h = (id & !GROUP_BIT) as usize;
@@ -704,8 +731,8 @@ pub fn select_and_build_grouped(
                 continue;
             }
             let members = gs[g]
-                .members
-                .iter()
+                .members_at(k)
+                .into_iter()
                 .map(|m| {
                     let id = m.blas();
                     let b = if id & GROUP_BIT != 0 {
