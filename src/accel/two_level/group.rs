@@ -19,9 +19,8 @@
 //! composes the maps once, for shading.
 //!
 //! Packets: a scene with groups traces its camera packets one ray at a
-//! time. On the 10^9-blade meadow the packet walk of the top level alone,
-//! with single rays below it, would save at most the top TLAS's share of
-//! the work, a few nodes of the 60-100 a camera ray visits there.
+//! time (the same hits as [`TwoLevelBvh::intersect`]); a packet walk of
+//! the top level with single rays below it is not built.
 
 use std::mem::MaybeUninit;
 
