@@ -100,14 +100,12 @@ fn meadow() -> Meadow {
         Default::default(),
     )
     .unwrap();
-    let flat_instances: Vec<Instance> = top
-        .iter()
-        .flat_map(|a| {
-            patch
-                .iter()
-                .flat_map(move |b| clump.iter().map(move |c| inst(&(*a * *b * *c), 0)))
-        })
-        .collect();
+    let mut flat_instances = Vec::with_capacity(top.len() * patch.len() * clump.len());
+    for a in &top {
+        for b in &patch {
+            flat_instances.extend(clump.iter().map(|c| inst(&(*a * *b * *c), 0)));
+        }
+    }
     let flat = TwoLevelBvh::build(blas(), flat_instances, vec![]);
     Meadow { grouped, flat }
 }

@@ -203,7 +203,11 @@ pub fn add_ecosystem(
     let species_slots: Vec<Vec<u32>> = f
         .species
         .iter()
-        .map(|d| species_materials(scene, d, lookup))
+        .map(|d| match d.get_ref().group {
+            // Drawn by a group: its members bind their own materials.
+            Some(_) => Ok(Vec::new()),
+            None => species_materials(scene, d, lookup),
+        })
         .collect::<Result<_, _>>()?;
     let grown: Vec<Result<Prototype, SceneError>> = jobs
         .par_iter()
