@@ -140,16 +140,16 @@ fn compose(a: &([DVec3; 3], DVec3), b: &([DVec3; 3], DVec3)) -> ([DVec3; 3], DVe
 fn expand(s: &Scene) -> Vec<Leaf> {
     let nb = s.meshes.len() as u32;
     let mut out = Vec::new();
+    /// `at`: the top instance, the path so far and its level.
     fn rec(
         s: &Scene,
         nb: u32,
         m: ([DVec3; 3], DVec3),
         child: u32,
-        instance: u32,
-        path: [u32; MAX_GROUP_DEPTH],
-        level: usize,
+        at: (u32, [u32; MAX_GROUP_DEPTH], usize),
         out: &mut Vec<Leaf>,
     ) {
+        let (instance, path, level) = at;
         if child < nb {
             out.push(Leaf {
                 world_from_object: m,
@@ -167,15 +167,13 @@ fn expand(s: &Scene) -> Vec<Leaf> {
                 nb,
                 compose(&m, &to64(mm)),
                 *c,
-                instance,
-                p,
-                level + 1,
+                (instance, p, level + 1),
                 out,
             );
         }
     }
     for (i, (m, c)) in s.top.iter().enumerate() {
-        rec(s, nb, to64(m), *c, i as u32, Hit::NO_PATH, 0, &mut out);
+        rec(s, nb, to64(m), *c, (i as u32, Hit::NO_PATH, 0), &mut out);
     }
     out
 }
@@ -223,10 +221,14 @@ fn brute(tris: &[([DVec3; 3], usize)], o: DVec3, d: DVec3, tmax: f64) -> Option<
         let q = s.cross(e1);
         let v = d.dot(q) * inv;
         let t = e2.dot(q) * inv;
-        if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t >= 0.0 && t <= tmax {
-            if best.is_none_or(|b| t < b.0) {
-                best = Some((t, *li));
-            }
+        if u >= 0.0
+            && v >= 0.0
+            && u + v <= 1.0
+            && t >= 0.0
+            && t <= tmax
+            && best.is_none_or(|b| t < b.0)
+        {
+            best = Some((t, *li));
         }
     }
     best
@@ -427,7 +429,7 @@ fn three_level_memory_per_leaf_member_is_under_64_bytes() {
         g.bytes
     );
     // A record is 50 bytes (48-byte map + u16 child): the TLAS share is the rest.
-    assert!(per >= 50.0 && per < 64.0, "{per} B per leaf member");
+    assert!((50.0..64.0).contains(&per), "{per} B per leaf member");
 }
 
 #[test]

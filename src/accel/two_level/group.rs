@@ -128,8 +128,8 @@ impl Group {
                     depth,
                 });
             }
-            for l in 1..MAX_GROUP_DEPTH {
-                per_level[l] += child.per_level[l - 1];
+            for (mine, theirs) in per_level[1..].iter_mut().zip(&child.per_level) {
+                *mine += theirs;
             }
             leaves += child.leaves;
             triangles += child.triangles;
@@ -263,8 +263,8 @@ impl TwoLevelBvh {
         for &b in &self.blas_ids {
             match self.groups.get((b as usize).wrapping_sub(nblas)) {
                 Some(g) => {
-                    for l in 0..MAX_GROUP_DEPTH {
-                        mem.per_level[l + 1] += g.per_level[l];
+                    for (mine, theirs) in mem.per_level[1..].iter_mut().zip(&g.per_level) {
+                        *mine += theirs;
                     }
                     mem.leaf_instances += g.leaves;
                 }
