@@ -770,7 +770,13 @@ fn species_library_parses_and_grows() {
         let (mesh, stats) = l
             .grow(None, 1, &Detail::medium())
             .unwrap_or_else(|e| panic!("{e}"));
-        assert!(stats.triangles > 100, "{}: {stats:?}", path.display());
+        // The single grass blade is 12 triangles (tests/lsystem_species.rs).
+        let least = if path.ends_with("grass_blade.lsys") {
+            12
+        } else {
+            100
+        };
+        assert!(stats.triangles >= least, "{}: {stats:?}", path.display());
         assert!(
             mesh.positions.iter().all(|p| p.is_finite()),
             "{}",
@@ -782,7 +788,7 @@ fn species_library_parses_and_grows() {
             path.display()
         );
     }
-    assert!(n >= 8, "{n} grammars");
+    assert!(n >= 19, "{n} grammars");
 }
 
 #[test]

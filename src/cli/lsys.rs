@@ -49,8 +49,8 @@ pub struct GrowArgs {
     /// levels=2 --set 'length=[1, 0.3, 0.5]'` (repeatable).
     #[arg(long = "set", value_name = "NAME=VALUE")]
     pub set: Vec<String>,
-    /// Also build the level-of-detail chain a species gets and print each
-    /// level's triangles and error.
+    /// Also build the level-of-detail chain a species gets (grammar or
+    /// preset) and print each level's triangles and error.
     #[arg(long)]
     pub lod: bool,
     /// Derivation steps (default: the file's `derivation length`).
@@ -139,8 +139,8 @@ pub fn grow(args: GrowArgs) -> Result<()> {
         return grow_preset(&args, &preset, &detail, obj);
     }
     anyhow::ensure!(
-        args.set.is_empty() && !args.lod,
-        "--set and --lod go with --preset (a grammar's parameters are its #defines)"
+        args.set.is_empty(),
+        "--set goes with --preset (a grammar's parameters are its #defines)"
     );
     let file = args.file.clone().context("give a grammar or --preset")?;
     super::check_outputs(&[&args.output], &[&file])?;
@@ -168,7 +168,26 @@ pub fn grow(args: GrowArgs) -> Result<()> {
     if let Some((lo, hi)) = mesh.bounds() {
         eprintln!("bounds: {lo:.3} .. {hi:.3}");
     }
+    if args.lod {
+        let t = std::time::Instant::now();
+        let chain = sylva::lod::LodChain::from_lsystem(&l, &s, sylva::scene::plants::MAX_LEVELS)?;
+        print_chain(&chain, t);
+    }
     Ok(())
+}
+
+/// Prints a level-of-detail chain's triangles and errors.
+fn print_chain(chain: &sylva::lod::LodChain, started: std::time::Instant) {
+    eprintln!(
+        "lod chain ({:.3} s): triangles {:?}, errors (m) {:?}",
+        started.elapsed().as_secs_f64(),
+        chain.triangle_counts(),
+        chain
+            .errors()
+            .iter()
+            .map(|e| (e * 1e4).round() / 1e4)
+            .collect::<Vec<_>>()
+    );
 }
 
 fn write_mesh(path: &std::path::Path, mesh: &sylva::geometry::Mesh, obj: bool) -> Result<()> {
@@ -239,16 +258,7 @@ fn grow_preset(args: &GrowArgs, preset: &str, detail: &Detail, obj: bool) -> Res
             sk.max_width(),
             sylva::scene::plants::MAX_LEVELS,
         )?;
-        eprintln!(
-            "lod chain ({:.3} s): triangles {:?}, errors (m) {:?}",
-            t.elapsed().as_secs_f64(),
-            chain.triangle_counts(),
-            chain
-                .errors()
-                .iter()
-                .map(|e| (e * 1e4).round() / 1e4)
-                .collect::<Vec<_>>()
-        );
+        print_chain(&chain, t);
     }
     if let Some(rss) = super::peak_rss_bytes() {
         eprintln!("peak RSS {}", super::human_bytes(rss));
