@@ -138,7 +138,10 @@ fn grass_blade_is_a_curved_tapering_ribbon_of_twelve_triangles() {
     let chain = sylva::lod::LodChain::from_lsystem(&l, &s, 6).unwrap();
     assert_eq!(chain.triangle_counts(), [12]);
     let (mesh, _) = l.mesh(&s, &Detail::full()).unwrap();
-    let p = &mesh.positions;
+    // `f` and `.` record each side point twice: the outline is the
+    // positions with repeats dropped.
+    let mut p = mesh.positions.clone();
+    p.dedup_by(|a, b| a.distance(*b) < 1e-7);
     let tip = p
         .iter()
         .copied()
@@ -153,4 +156,24 @@ fn grass_blade_is_a_curved_tapering_ribbon_of_twelve_triangles() {
     let n = p.len();
     assert_eq!(n, 14);
     assert!(w(1, n - 1) > 2.0 * w(6, 8), "{} {}", w(1, n - 1), w(6, 8));
+}
+
+/// The new species grow at full detail in bounded time and size: under
+/// 200,000 triangles each (a species is grown once per variant and its
+/// chain meshes it up to ten times a level), every vertex finite.
+#[test]
+fn chapter_3_and_5_species_stay_within_their_budget() {
+    for name in [
+        "abop_fig_3_14_lychnis.lsys",
+        "abop_fig_5_11_compound_leaf.lsys",
+        "abop_fig_5_12_compound_leaf.lsys",
+        "rose.lsys",
+        "syringa_lilac.lsys",
+        "grass_blade.lsys",
+    ] {
+        let (mesh, stats) = grammar(name).grow(None, 1, &Detail::full()).unwrap();
+        assert!(stats.triangles < 200_000, "{name}: {stats:?}");
+        assert!(mesh.positions.iter().all(|p| p.is_finite()), "{name}");
+        assert!(mesh.normals.iter().all(|n| n.is_finite()), "{name}");
+    }
 }
