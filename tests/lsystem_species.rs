@@ -23,9 +23,10 @@ fn count(s: &ModuleString, name: &str) -> usize {
 /// A(D) that reach d = 0 D steps later, so Z(k) = Z(k-1) + 2 Z(k-1-D),
 /// Z(0) = 1: 1, 1, 1, 1, 1, 3, 5, 7, 9, 11, 17, 27, 41, 59, 81, 115, 169,
 /// 251, 369, 531, 761 for k = 0..20. After n steps the apices are Z(n) plus
-/// the 2 Z(n-j) laterals still waiting (j = 1..D): 761 + 2 (531 + 369 + 251
-/// + 169) = 3401; the internodes 2 sum Z(k<n) = 3400 (one fewer, as in any
-/// binary-branched tree); the modules 4 (axiom) + 10 per firing = 17,004.
+/// the 2 Z(n-j) laterals still waiting (j = 1..D): 761 + 2 (531 + 369 +
+/// 251 + 169) = 3401; the internodes 2 sum Z(k<n) = 3400 (one fewer, as in
+/// any binary-branched tree); the modules 4 (axiom) + 10 per firing =
+/// 17,004.
 /// At the book's n = 30 the same recurrence gives 140,145 apices.
 #[test]
 fn compound_leaf_fig_5_11_counts() {
@@ -45,11 +46,11 @@ fn compound_leaf_fig_5_11_counts() {
     assert!(s1.ends_with("I(1)[+A(4)][-A(4)]I(1)A(0)"), "{s1}");
 }
 
-/// Fig. 5.12a (alternating, D = 1): one lateral a firing, so Z(k) = Z(k-1)
-/// + Z(k-2), the Fibonacci numbers 1, 1, 2, 3, .., Z(14) = 610. Apices
-/// after 14 steps: 610 + 377 = 987; internodes 2 (1 + 1 + .. + 377) =
-/// 1972; modules 4 + 6 per firing (A -> I[+A]IB) = 5920. At the book's
-/// n = 20: 17,711 apices.
+/// Fig. 5.12a (alternating, D = 1): one lateral a firing, so Z(k) =
+/// Z(k-1) + Z(k-2), the Fibonacci numbers 1, 1, 2, 3, .., Z(14) = 610.
+/// Apices after 14 steps: 610 + 377 = 987; internodes 2 (1 + 1 + .. +
+/// 377) = 1972; modules 4 + 6 per firing (A -> I[+A]IB) = 5920. At the
+/// book's n = 20: 17,711 apices.
 #[test]
 fn compound_leaf_fig_5_12_counts() {
     let l = grammar("abop_fig_5_12_compound_leaf.lsys");
