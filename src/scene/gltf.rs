@@ -63,7 +63,7 @@ pub fn add_meshes(
     protos: &mut Vec<Prototype>,
     instances: &mut Vec<Instance>,
     report: &mut BuildReport,
-    lod_enabled: bool,
+    policy: &super::LodPolicy,
 ) -> Result<(), SceneError> {
     let path = scene.resolve(desc.file.get_ref());
     let at = |e: String| scene.error_at(desc.file_span(), format!("mesh: {e}"));
@@ -97,11 +97,8 @@ pub fn add_meshes(
             ));
         }
         ids.push(Some(protos.len() as u32));
-        protos.push(Prototype::new(
-            name,
-            plants::lod_levels_for_mesh(mesh, lod_enabled),
-            slot_materials.clone(),
-        ));
+        let (levels, maps) = plants::lod_levels_for_mesh(mesh, policy);
+        protos.push(Prototype::new(name, levels, slot_materials.clone()).with_normal_maps(maps));
     }
     if desc.place.unwrap_or(true) {
         let placed = desc

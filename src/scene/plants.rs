@@ -28,10 +28,11 @@
 //!
 //! [lod]
 //! pixel_error = 1.0
+//! bake_normals = true      # coarse levels shade with the full level's normals
 //! ```
 
 use super::params::PLANT_SLOTS;
-use super::prototypes::{Level, LodPolicy, Prototype, choose_level};
+use super::prototypes::{Level, LodPolicy, NormalMaps, Prototype, chain_levels, choose_level};
 use super::terrain_rules::RuleBinding;
 use super::{BuildReport, InstancesDesc, LoadedScene, SceneError, SpeciesDesc};
 use crate::accel::{Blas, Instance};
@@ -62,12 +63,12 @@ pub struct LodStats {
 pub const MAX_LEVELS: usize = 6;
 
 /// Levels of an imported mesh: quadric simplification (only the mesh
-/// itself when level of detail is off).
-pub fn lod_levels_for_mesh(mesh: Mesh, lod: bool) -> Vec<Level> {
-    if lod {
-        LodChain::from_mesh(&mesh, MAX_LEVELS).levels
+/// itself when level of detail is off), with their baked normal maps.
+pub fn lod_levels_for_mesh(mesh: Mesh, policy: &LodPolicy) -> (Vec<Level>, NormalMaps) {
+    if policy.enabled {
+        chain_levels(LodChain::from_mesh(&mesh, MAX_LEVELS), policy.bake_normals)
     } else {
-        vec![Level { mesh, error: 0.0 }]
+        (vec![Level { mesh, error: 0.0 }], Vec::new())
     }
 }
 
@@ -76,28 +77,34 @@ pub fn lod_levels_for_mesh(mesh: Mesh, lod: bool) -> Vec<Level> {
 fn lod_levels_for_plant(
     lsys: &LSystem,
     string: &crate::lsystem::ModuleString,
-    lod: bool,
-) -> Result<Vec<Level>, String> {
-    if !lod {
+    policy: &LodPolicy,
+) -> Result<(Vec<Level>, NormalMaps), String> {
+    if !policy.enabled {
         let (mesh, _) = lsys
             .mesh(string, &crate::lsystem::tessellate::Detail::full())
             .map_err(|e| e.to_string())?;
-        return Ok(vec![Level { mesh, error: 0.0 }]);
+        return Ok((vec![Level { mesh, error: 0.0 }], Vec::new()));
     }
     LodChain::from_lsystem(lsys, string, MAX_LEVELS)
-        .map(|c| c.levels)
+        .map(|c| chain_levels(c, policy.bake_normals))
         .map_err(|e| e.to_string())
 }
 
 /// Levels of a generated skeleton: the same chain as an L-system plant's,
 /// the skeleton re-meshed at each level's detail.
-pub fn lod_levels_for_skeleton(skeleton: &crate::plants::Skeleton, lod: bool) -> Vec<Level> {
+pub fn lod_levels_for_skeleton(
+    skeleton: &crate::plants::Skeleton,
+    policy: &LodPolicy,
+) -> (Vec<Level>, NormalMaps) {
     let full = crate::lsystem::tessellate::Detail::full();
-    if !lod {
-        return vec![Level {
+    let only_full = || {
+        vec![Level {
             mesh: skeleton.mesh(&full),
             error: 0.0,
-        }];
+        }]
+    };
+    if !policy.enabled {
+        return (only_full(), Vec::new());
     }
     let remesh = |d: &crate::lsystem::tessellate::Detail| -> Result<Mesh, crate::lod::LodError> {
         Ok(skeleton.mesh(d))
@@ -105,13 +112,8 @@ pub fn lod_levels_for_skeleton(skeleton: &crate::plants::Skeleton, lod: bool) ->
     // Meshing a skeleton cannot fail: the chain's only error is an
     // L-system's.
     LodChain::from_remesher(&remesh, skeleton.max_width(), MAX_LEVELS)
-        .map(|c| c.levels)
-        .unwrap_or_else(|_| {
-            vec![Level {
-                mesh: skeleton.mesh(&full),
-                error: 0.0,
-            }]
-        })
+        .map(|c| chain_levels(c, policy.bake_normals))
+        .unwrap_or_else(|_| (only_full(), Vec::new()))
 }
 
 /// Scales every level so the finest is `height` tall (its base stays put).
@@ -140,7 +142,7 @@ pub fn add_ecosystem(
     protos: &mut Vec<Prototype>,
     instances: &mut Vec<Instance>,
     report: &mut BuildReport,
-    lod: bool,
+    policy: &LodPolicy,
     rules: Option<RuleBinding>,
 ) -> Result<Option<TerrainRules>, SceneError> {
     let f = &scene.file;
@@ -205,7 +207,7 @@ pub fn add_ecosystem(
                 variant: v,
                 seed,
             };
-            variant.grow(scene, species_slots[si].clone(), lod)
+            variant.grow(scene, species_slots[si].clone(), policy)
         })
         .collect();
     for g in grown {
@@ -247,12 +249,12 @@ impl Variant<'_> {
         &self,
         scene: &LoadedScene,
         slots: Vec<u32>,
-        lod: bool,
+        policy: &LodPolicy,
     ) -> Result<Prototype, SceneError> {
         let (desc, v) = (self.desc, self.variant);
         let sp = desc.get_ref();
         let at = |e: String| scene.error_at(desc.span(), format!("species \"{}\": {e}", sp.name));
-        let mut levels = match (&sp.grammar, &sp.mesh) {
+        let (mut levels, maps) = match (&sp.grammar, &sp.mesh) {
             (Some(g), None) => {
                 let path = scene.resolve(g);
                 let mut lsys = LSystem::parse_file(&path)
@@ -265,7 +267,7 @@ impl Variant<'_> {
                 }
                 let s = mix64(self.seed ^ mix64(((self.species as u64) << 16) | v as u64));
                 let string = lsys.derive(None, s).map_err(|e| at(e.to_string()))?;
-                lod_levels_for_plant(&lsys, &string, lod).map_err(at)?
+                lod_levels_for_plant(&lsys, &string, policy).map_err(at)?
             }
             (None, Some(m)) => {
                 if sp.leaf_cards.is_some() {
@@ -273,7 +275,7 @@ impl Variant<'_> {
                 }
                 let (mesh, _, _) =
                     super::load_mesh(&scene.resolve(m)).map_err(|e| at(e.to_string()))?;
-                lod_levels_for_mesh(mesh, lod)
+                lod_levels_for_mesh(mesh, policy)
             }
             (None, None) if sp.generator.is_some() => {
                 let s = mix64(self.seed ^ mix64(((self.species as u64) << 16) | v as u64));
@@ -281,7 +283,7 @@ impl Variant<'_> {
                 let preset = sp.preset.as_deref().unwrap_or_default();
                 let skeleton = crate::plants::grow(generator, preset, sp.overrides.as_ref(), s)
                     .map_err(|e| at(e.to_string()))?;
-                lod_levels_for_skeleton(&skeleton, lod)
+                lod_levels_for_skeleton(&skeleton, policy)
             }
             _ => {
                 return Err(at(
@@ -296,7 +298,7 @@ impl Variant<'_> {
             ));
         }
         normalise_height(&mut levels, sp.ecology.max_height);
-        Ok(Prototype::new(format!("{}:{v}", sp.name), levels, slots))
+        Ok(Prototype::new(format!("{}:{v}", sp.name), levels, slots).with_normal_maps(maps))
     }
 }
 
@@ -502,6 +504,20 @@ pub fn add_instance_set(
 /// The prototype levels that instances use, in BLAS order: for each, the
 /// prototype's index and the level's.
 pub type UsedLevels = Vec<(usize, usize)>;
+
+/// The baked normal map of each (prototype, level) in `used`, in its
+/// order; empty when none of them has one.
+pub fn normal_maps_in_use(protos: &[Prototype], used: &UsedLevels) -> NormalMaps {
+    let maps: NormalMaps = used
+        .iter()
+        .map(|&(p, l)| protos[p].normal_map(l).cloned())
+        .collect();
+    if maps.iter().all(Option::is_none) {
+        Vec::new()
+    } else {
+        maps
+    }
+}
 
 /// Chooses every instance's level, builds one BLAS per (prototype, level)
 /// in use (in parallel; none when `with_blas` is false, as for an export,
