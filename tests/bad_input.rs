@@ -279,11 +279,12 @@ fn signal_child(dir: &Path, ignore_sigint: bool) -> std::process::Child {
         };
     }
     let mut child = cmd.spawn().unwrap();
-    let out = std::io::BufReader::new(child.stdout.take().unwrap());
-    let ready = out
-        .lines()
-        .any(|l| l.is_ok_and(|l| l.contains("temporary written")));
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let ready = lines.any(|l| l.is_ok_and(|l| l.contains("temporary written")));
     assert!(ready, "the child did not start its write");
+    // Keep reading: a closed pipe would fail the child's next write
+    // (exit 101) before the signal arrives.
+    std::thread::spawn(move || lines.for_each(drop));
     assert_eq!(names_in(dir).len(), 1, "{:?}", names_in(dir));
     child
 }
