@@ -12,7 +12,7 @@ use sylva::render::atmosphere::{
     Atmosphere, AtmosphereDesc, Component, Flight, MIE_HEIGHT, Phase, RAYLEIGH_HEIGHT,
     RAYLEIGH_SEA_LEVEL,
 };
-use sylva::render::{Film, FilmSettings, filter::Filter, render_world};
+use sylva::render::{Film, render_world};
 
 fn fog(sigma: f32, albedo: f32, height: Option<f64>) -> Atmosphere {
     AtmosphereDesc {
@@ -283,13 +283,7 @@ fn render(text: &str) -> Film {
     let dir = temp_dir();
     let scene = sylva::scene::parse(&dir.join("scene.toml"), text.to_string()).unwrap();
     let r = scene.render().unwrap().get_ref();
-    let settings = FilmSettings {
-        width: r.width,
-        height: r.height,
-        spp: r.spp,
-        seed: r.seed,
-        filter: Filter::by_name(&r.filter).unwrap(),
-    };
+    let settings = r.film_settings();
     let world = sylva::scene::build(&scene, &Default::default()).unwrap().0;
     render_world(&world, r.integrator, r.max_depth, &settings, &|_, _| {})
 }

@@ -10,7 +10,7 @@ use glam::{DVec3, Vec3};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use sylva::export::{Affine, Format};
-use sylva::render::{FilmSettings, filter::Filter, render_world};
+use sylva::render::render_world;
 
 fn data_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/peers_forest_1e3")
@@ -179,13 +179,7 @@ fn mitsuba_against_sylva(
     let (w, h, mitsuba) = sylva::output::exr::read_exr_rgb(&exr).unwrap();
     let world = sylva::scene::build(scene, &lod_off()).unwrap().0;
     let r = scene.render().unwrap().get_ref();
-    let settings = FilmSettings {
-        width: r.width,
-        height: r.height,
-        spp: r.spp,
-        seed: r.seed,
-        filter: Filter::by_name(&r.filter).unwrap(),
-    };
+    let settings = r.film_settings();
     let film = render_world(&world, r.integrator, r.max_depth, &settings, &|_, _| {});
     assert_eq!((w, h), (film.width as usize, film.height as usize));
     let (bm, mm) = band_means(w, h, &mitsuba);
@@ -1130,13 +1124,7 @@ fn render_bits(path: &Path) -> (Vec<u32>, usize) {
     let scene = sylva::scene::load(path).unwrap();
     let (world, _) = sylva::scene::build(&scene, &lod_off()).unwrap();
     let r = scene.render().unwrap().get_ref();
-    let settings = FilmSettings {
-        width: r.width,
-        height: r.height,
-        spp: r.spp,
-        seed: r.seed,
-        filter: Filter::by_name(&r.filter).unwrap(),
-    };
+    let settings = r.film_settings();
     let film = render_world(&world, r.integrator, r.max_depth, &settings, &|_, _| {});
     let bits = film
         .color

@@ -8,7 +8,7 @@ use std::process::Command;
 use sylva::output::partial::{Part, PartHeader, fnv1a64};
 use sylva::render::merge::{MergeError, NamedPart, merge};
 use sylva::render::region::{Region, SampleRange, split};
-use sylva::render::{Film, FilmSettings, IntegratorKind, PartSpec, World, filter::Filter};
+use sylva::render::{Film, FilmSettings, IntegratorKind, PartSpec, World};
 use sylva::scene::LoadedScene;
 
 const STILL_LIFE: &str = "ecosystems/still_life.toml";
@@ -53,7 +53,7 @@ fn setup(integrator: &str, width: u32, height: u32, spp: u32) -> Setup {
         height,
         spp,
         seed: 3,
-        filter: Filter::by_name(&r.filter).unwrap(),
+        ..r.film_settings()
     };
     Setup {
         scene,

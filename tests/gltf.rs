@@ -8,7 +8,7 @@ use glam::{DAffine3, Vec2, Vec3};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use sylva::geometry::gltf::GltfFile;
-use sylva::render::{Film, FilmSettings, filter::Filter, render_world};
+use sylva::render::{Film, render_world};
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -277,13 +277,7 @@ fn a_cut_or_corrupt_glb_is_a_clean_error() {
 fn render(path: &Path) -> (Film, usize) {
     let scene = sylva::scene::load(path).unwrap();
     let r = scene.render().unwrap().get_ref();
-    let settings = FilmSettings {
-        width: r.width,
-        height: r.height,
-        spp: r.spp,
-        seed: r.seed,
-        filter: Filter::by_name(&r.filter).unwrap(),
-    };
+    let settings = r.film_settings();
     let (world, _) = sylva::scene::build(&scene, &Default::default()).unwrap();
     let film = render_world(&world, r.integrator, r.max_depth, &settings, &|_, _| {});
     (film, world.accel.instance_count())

@@ -14,7 +14,7 @@ use sylva::render::material::Material;
 use sylva::render::spawn::{shadow_ray, spawn_ray};
 use sylva::render::warp::Distribution1D;
 use sylva::render::world::{ShadingMesh, World};
-use sylva::render::{Film, FilmSettings, filter::Filter, render_world};
+use sylva::render::{Film, FilmSettings, render_world};
 
 fn data_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/peers_forest_1e3")
@@ -32,11 +32,8 @@ fn render(text: &str, dir: &Path, lod: bool, spp: u32, offset_scale: f32) -> Fil
     let scene = sylva::scene::parse(&dir.join("scene.toml"), text.to_string()).unwrap();
     let r = scene.render().unwrap().get_ref();
     let settings = FilmSettings {
-        width: r.width,
-        height: r.height,
         spp,
-        seed: r.seed,
-        filter: Filter::by_name(&r.filter).unwrap(),
+        ..r.film_settings()
     };
     let overrides = sylva::scene::Overrides {
         lod: Some(lod),

@@ -660,16 +660,10 @@ mode = "poisson"
 // --- Images ---
 
 fn render_text(text: &str, dir: &std::path::Path, lod: bool) -> sylva::render::Film {
-    use sylva::render::{FilmSettings, filter::Filter, render_world};
+    use sylva::render::render_world;
     let scene = sylva::scene::parse(&dir.join("scene.toml"), text.to_string()).unwrap();
     let r = scene.render().unwrap().get_ref();
-    let settings = FilmSettings {
-        width: r.width,
-        height: r.height,
-        spp: r.spp,
-        seed: r.seed,
-        filter: Filter::by_name(&r.filter).unwrap(),
-    };
+    let settings = r.film_settings();
     let overrides = sylva::scene::Overrides {
         lod: Some(lod),
         ..Default::default()

@@ -4,18 +4,12 @@
 
 use glam::Vec3;
 use std::path::{Path, PathBuf};
-use sylva::render::{Film, FilmSettings, filter::Filter, render_world};
+use sylva::render::{Film, render_world};
 
 fn render(text: &str, dir: &Path, threads: usize) -> Film {
     let scene = sylva::scene::parse(&dir.join("scene.toml"), text.to_string()).unwrap();
     let r = scene.render().unwrap().get_ref();
-    let settings = FilmSettings {
-        width: r.width,
-        height: r.height,
-        spp: r.spp,
-        seed: r.seed,
-        filter: Filter::by_name(&r.filter).unwrap(),
-    };
+    let settings = r.film_settings();
     let (kind, depth) = (r.integrator, r.max_depth);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)

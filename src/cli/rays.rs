@@ -10,8 +10,8 @@ use anyhow::Result;
 use clap::Args;
 use sylva::bench::rays::{self, RayOrder};
 use sylva::bench::replay::{self, Mode};
+use sylva::render::FilmSettings;
 use sylva::render::record::{self, RayKind};
-use sylva::render::{FilmSettings, filter::Filter};
 
 use super::{bench::parse_count, human_bytes, peak_rss_bytes, progress_bar, with_threads};
 
@@ -95,7 +95,7 @@ pub fn run(args: RaysArgs) -> Result<()> {
         height: args.height.unwrap_or(r.height),
         spp: args.spp.unwrap_or(r.spp),
         seed: args.seed.unwrap_or(r.seed),
-        filter: Filter::by_name(&r.filter).unwrap_or_default(),
+        ..r.film_settings()
     };
     let max_depth = r.max_depth;
     let count = args.count as usize;

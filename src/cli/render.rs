@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use sylva::output::checkpoint::{self, CheckpointWriter};
 use sylva::output::partial::{Part, PartHeader, Pixels};
 use sylva::render::region::{self, Region, SampleRange};
-use sylva::render::{Block, Film, FilmSettings, PartFilm, PartSpec, filter::Filter};
+use sylva::render::{Block, Film, FilmSettings, PartFilm, PartSpec};
 
 /// Render an ecosystem or scene file to an image.
 #[derive(clap::Args, Debug)]
@@ -239,7 +239,7 @@ fn plan(args: &RenderArgs, scene: &sylva::scene::LoadedScene) -> anyhow::Result<
         height: args.height.unwrap_or(r.height),
         spp: args.spp.unwrap_or(r.spp).max(1),
         seed: args.seed.unwrap_or(r.seed),
-        filter: Filter::by_name(&r.filter).unwrap_or_default(),
+        ..r.film_settings()
     };
     let (w, h, spp) = (settings.width, settings.height, settings.spp);
     let region = match (&args.region, &args.tile) {

@@ -7,8 +7,10 @@
 
 use crate::ecosystem::terrain::TerrainDesc;
 use crate::ecosystem::{SimulationDesc, SpeciesEcology};
+use crate::render::FilmSettings;
 use crate::render::IntegratorKind;
 use crate::render::atmosphere::AtmosphereDesc;
+use crate::render::filter::Filter;
 use crate::render::material::MaterialDesc;
 use crate::render::sky::SkyDesc;
 use serde::Deserialize;
@@ -193,6 +195,20 @@ pub struct RenderDesc {
     pub exposure: f32,
     #[serde(default = "default_filter")]
     pub filter: String,
+}
+
+impl RenderDesc {
+    /// The film this table asks for (the filter's name is checked when the
+    /// scene loads).
+    pub fn film_settings(&self) -> FilmSettings {
+        FilmSettings {
+            width: self.width,
+            height: self.height,
+            spp: self.spp,
+            seed: self.seed,
+            filter: Filter::by_name(&self.filter).unwrap_or_default(),
+        }
+    }
 }
 
 fn up() -> [f32; 3] {
