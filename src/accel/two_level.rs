@@ -1,20 +1,20 @@
 //! The whole world: a TLAS over instance world bounds, the BLAS list and the
 //! analytic primitives.
 //!
-//! The TLAS has the same 8-wide quantised layout as a BLAS; a leaf is a
-//! range of `tlas_ids` (instance indices, at most [`TLAS_LEAF_INSTANCES`]
-//! per leaf). A binary tree with one instance per leaf comes first, from
+//! The TLAS has the same 8-wide quantised layout as a BLAS; a leaf is one
+//! instance ([`TLAS_LEAF_INSTANCES`]), its index in the leaf reference (a
+//! re-braided TLAS's leaves index `tlas_ids`, the instance of each
+//! reference). A binary tree with one instance per leaf comes first, from
 //! `accel::sah` (top-down binned SAH; [`TlasQuality::High`] takes obvhs's
 //! PLOC and reinsertion up to [`SAH_MIN_INSTANCES`]); `wide::widen` then
-//! turns every subtree of at most that many instances into one leaf.
-//! Entering an instance costs a ray transform; its BLAS root node then
+//! collapses it into 8-wide nodes. Entering an instance costs a ray transform; its BLAS root node then
 //! tests the instance's own box in instance space (tighter than its world
 //! AABB).
 //!
 //! Instances are stored as two arrays: the 48-byte instance-from-world
 //! matrix by columns (16-byte aligned, what traversal reads) and a `u16`
-//! BLAS index each, so a record is 50 bytes; with the TLAS nodes and its
-//! index array a forest takes 62-64 bytes per instance all in.
+//! BLAS index each, so a record is 50 bytes; with the TLAS nodes a forest
+//! takes about 69 bytes per instance all in.
 
 use std::mem::MaybeUninit;
 
@@ -72,17 +72,15 @@ impl TwoLevelBvh {
     }
 }
 
-/// Instances per TLAS leaf at most. obvhs's PLOC pairs instances first,
-/// so on a uniform forest three gives the same tree as two (64 bytes per
-/// instance, as fast as one instance per leaf); where sizes mix (grass
-/// tufts beside trees) it also takes the subtrees of three that two would
-/// split into a pair and a single leaf: the stress ecosystem went from
-/// 65.1 to 61.8 bytes per instance, the conifer forest from 65.6 to 62.5
-/// (with 96-byte nodes; the 104-byte ones add about 0.8).
-/// Four (pairs of pairs) traced 1.8x slower on the bench sweep at 10^6;
-/// obvhs's SAH collapse to six (the first layout) entered twice as many
-/// instances per ray.
-pub const TLAS_LEAF_INSTANCES: u32 = 3;
+/// Instances per TLAS leaf at most: one, so that the 8-wide node that
+/// holds an instance tests its world box beside its siblings' before the
+/// ray is transformed, and the leaf reference names the instance itself
+/// (no slot array). Leaves of up to three instances, entered together
+/// once their union box is hit, took 10 bytes less per instance but
+/// entered 2.0-2.1x as many instances per ray on the peers' forests
+/// (8.94 against 4.50 at 10^3, 9.99 against 4.65 at 10^5) and traced
+/// 1.07-1.20x slower (docs/PERFORMANCE.md, "TLAS leaves").
+pub const TLAS_LEAF_INSTANCES: u32 = 1;
 
 /// Most BLAS a scene can hold (the per-instance index is a `u16`).
 pub const MAX_BLAS: usize = u16::MAX as usize;
@@ -433,16 +431,25 @@ impl TwoLevelBvh {
             .map(|n| n.aabb)
             .reduce(|| Aabb::INVALID, |a, b| a.union(&b));
         let (tlas, mut tlas_ids) = tlas_from_leaves(leaves, &options);
+        let direct = tlas_ids.is_empty();
+        if direct && !refs.is_empty() {
+            // Leaves name their reference directly: slot k is reference k.
+            tlas_ids = refs.par_iter().map(|r| r.0).collect();
+        }
         // Re-braided: the leaves index `refs`; slots get the instance and
         // where its walk begins.
         let tlas_starts: Vec<Start> = tlas_ids
             .par_iter_mut()
-            .map(|slot| match refs.get(*slot as usize) {
-                Some(&(inst, start)) => {
-                    *slot = inst;
-                    start
+            .enumerate()
+            .map(|(k, slot)| {
+                let r = if direct { k } else { *slot as usize };
+                match refs.get(r) {
+                    Some(&(inst, start)) => {
+                        *slot = inst;
+                        start
+                    }
+                    None => Start::ROOT,
                 }
-                None => Start::ROOT,
             })
             .collect();
         let tlas_starts = if refs.is_empty() || tlas_starts.iter().all(|&s| s == Start::ROOT) {
@@ -489,7 +496,7 @@ impl TwoLevelBvh {
     /// TLAS leaf slot `slot`'s instance and where its BLAS walk begins.
     #[inline(always)]
     fn slot(&self, slot: usize) -> (u32, Start) {
-        let id = self.tlas_ids[slot];
+        let id = slot_item(&self.tlas_ids, slot);
         match self.tlas_starts.get(slot) {
             Some(&s) => (id, s),
             None => (id, Start::ROOT),
@@ -499,7 +506,11 @@ impl TwoLevelBvh {
     /// TLAS leaf references: instances, or parts of instances where the
     /// TLAS is re-braided ([`TlasOptions::rebraid`]).
     pub fn reference_count(&self) -> usize {
-        self.tlas_ids.len()
+        match (self.tlas.nodes.is_empty(), self.tlas_ids.is_empty()) {
+            (true, _) => 0,
+            (false, true) => self.cols.len() - self.skipped,
+            (false, false) => self.tlas_ids.len(),
+        }
     }
 
     /// Whether any BLAS is marked by [`TwoLevelBvh::set_cutout`].
@@ -961,12 +972,30 @@ fn tlas_from_leaves(leaves: Vec<Bvh2Node>, options: &TlasOptions) -> (Wide, Vec<
         ReinsertionOptimizer::default().run(&mut bvh, params.reinsertion_batch_ratio, None);
         bvh
     };
-    // Leaves hold instance ids already (primitive_indices).
-    wide::widen(&bvh, group, |prims, out: &mut Vec<u32>| {
+    // Leaves hold instance ids already (primitive_indices). With one
+    // instance per leaf the leaf reference holds the id itself: no slot
+    // array, and one dependent load less per instance entered.
+    let emit = |prims: &[u32], out: &mut Vec<u32>| {
+        if group == 1 {
+            return wide::leaf_ref(prims[0], 1);
+        }
         let first = out.len() as u32;
         out.extend_from_slice(prims);
         wide::leaf_ref(first, prims.len() as u32)
-    })
+    };
+    wide::widen(&bvh, group, emit)
+}
+
+/// The item a TLAS leaf slot names: `ids[slot]`, or the slot itself where
+/// leaves name their items directly (`ids` empty, [`tlas_from_leaves`]
+/// with one item per leaf).
+#[inline(always)]
+pub(super) fn slot_item(ids: &[u32], slot: usize) -> u32 {
+    if ids.is_empty() {
+        slot as u32
+    } else {
+        ids[slot]
+    }
 }
 
 fn ploc_from_leaves(leaves: Vec<Bvh2Node>, params: &BvhBuildParams) -> Bvh2 {

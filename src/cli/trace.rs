@@ -62,6 +62,11 @@ pub struct TraceArgs {
     /// slower; the counts do not depend on the machine's load.
     #[arg(long, conflicts_with = "any_hit")]
     pub counts: bool,
+    /// Trace the rays this many times in one process and report the
+    /// median time (as the Embree harness of `tools/embree` does), so one
+    /// slow moment of a shared machine does not decide the figure.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
+    pub repeat: u32,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -111,7 +116,13 @@ pub fn run(args: TraceArgs) -> Result<()> {
         for w in &report.warnings {
             eprintln!("warning: {w}");
         }
-        let out = replay::trace_file(&world.accel, world.origin, &args.rays, mode)?;
+        let mut out = replay::trace_file(&world.accel, world.origin, &args.rays, mode)?;
+        let mut times = vec![out.trace_time];
+        for _ in 1..args.repeat {
+            times.push(replay::trace_file(&world.accel, world.origin, &args.rays, mode)?.trace_time);
+        }
+        times.sort();
+        out.trace_time = times[times.len() / 2];
         let refs =
             world.accel.reference_count() as f64 / world.accel.instance_count().max(1) as f64;
         Ok((out, build, refs, world.accel.memory().bytes_per_instance()))
@@ -127,9 +138,14 @@ pub fn run(args: TraceArgs) -> Result<()> {
         out.invalid
     );
     println!(
-        "build {:.3} s, trace {:.3} s, {:.2} Mrays/s ({} mode)",
+        "build {:.3} s, trace {:.3} s{}, {:.2} Mrays/s ({} mode)",
         build.as_secs_f64(),
         secs,
+        if args.repeat > 1 {
+            format!(" (median of {})", args.repeat)
+        } else {
+            String::new()
+        },
         count as f64 / secs.max(1e-9) / 1e6,
         if args.any_hit {
             "any-hit"

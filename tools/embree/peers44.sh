@@ -8,9 +8,10 @@
 # scene_gen.py, rays/ from dump_rays.py, sylva/forest_N_b.toml from
 # to_sylva.py --binary, bin/embree_inst_bench from build_embree_bench.sh.
 # Writes the rays rotated to Sylva's +Y up beside them (*_yup.f32). Prints
-# one line per instance count, ray order and tracer: Mrays/s, median of 3
-# (Embree: its own median of 3 repetitions in one process; Sylva: three
-# `sylva trace --lod off` runs, each with and without re-braiding).
+# one line per instance count and ray order: Mrays/s of each tracer, the
+# median over ROUNDS (default 3) alternating rounds of Embree, Sylva and
+# Sylva re-braided, each round the median of 3 traces in one process
+# (Embree's own repetitions; `sylva trace --lod off --repeat 3`).
 set -e
 SYLVA=${1:?usage: peers44.sh SYLVA_BINARY [N...]}
 shift
@@ -30,19 +31,27 @@ for o in (0, 3):
 b.tofile(sys.argv[2])" "$f" "$y"
 done
 median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
-sylva() { # N ORDER REBRAID
-    for r in 1 2 3; do
-        "$SYLVA" trace "$OUT/sylva/forest_$1_b.toml" --lod off --threads 2 \
-            --rays "$OUT/rays/rays_$1_$2_yup.f32" --rebraid "$3" --rebraid-gain "$GAIN" |
-            sed -n 's/.* \([0-9.]*\) Mrays\/s.*/\1/p'
-    done | median
+sylva() { # N ORDER REBRAID: Mrays/s, median of 3 traces in one process
+    "$SYLVA" trace "$OUT/sylva/forest_$1_b.toml" --lod off --threads 2 --repeat 3 \
+        --rays "$OUT/rays/rays_$1_$2_yup.f32" --rebraid "$3" --rebraid-gain "$GAIN" |
+        sed -n 's/.* \([0-9.]*\) Mrays\/s.*/\1/p'
 }
+embree() { # N ORDER: Mrays/s, median of 3 traces in one process
+    "$OUT/bin/embree_inst_bench" "$OUT/scene" "$1" "$OUT/rays/rays_$1_$2.f32" 2 3 inst |
+        sed -n 's/.*"Mrays_s": *\([0-9.]*\).*/\1/p'
+}
+ROUNDS=${ROUNDS:-3}
 for n in $NS; do
     for order in random coherent; do
-        e=$("$OUT/bin/embree_inst_bench" "$OUT/scene" "$n" "$OUT/rays/rays_${n}_$order.f32" 2 3 inst |
-            sed -n 's/.*"Mrays_s": *\([0-9.]*\).*/\1/p')
-        s1=$(sylva "$n" "$order" 1)
-        sr=$(sylva "$n" "$order" "$REBRAID")
+        es="" s1s="" srs=""
+        for k in $(seq "$ROUNDS"); do
+            es="$es $(embree "$n" "$order")"
+            s1s="$s1s $(sylva "$n" "$order" 1)"
+            srs="$srs $(sylva "$n" "$order" "$REBRAID")"
+        done
+        e=$(echo $es | tr ' ' '\n' | median)
+        s1=$(echo $s1s | tr ' ' '\n' | median)
+        sr=$(echo $srs | tr ' ' '\n' | median)
         awk -v n="$n" -v o="$order" -v e="$e" -v a="$s1" -v b="$sr" -v k="$REBRAID" 'BEGIN {
             printf "%8d %-9s embree4.4 %6.3f  sylva %6.3f (%.2fx)  sylva --rebraid %d %6.3f (%.2fx)\n",
                 n, o, e, a, a / e, k, b, b / e }'

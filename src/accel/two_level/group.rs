@@ -28,7 +28,9 @@ use glam::{DMat3, DVec3};
 use obvhs::aabb::Aabb;
 use obvhs::ray::Ray;
 
-use super::{Cols, HitFilter, TlasOptions, TwoLevelBvh, instance_leaves, stack, tlas_from_leaves};
+use super::{
+    Cols, HitFilter, TlasOptions, TwoLevelBvh, instance_leaves, slot_item, stack, tlas_from_leaves,
+};
 use crate::accel::traverse::{Entry, Isa, RayK, Start, walk};
 use crate::accel::wide::{self, INLINE_STACK, Wide, leaf_range};
 use crate::accel::{AccelError, Blas, Hit, Instance};
@@ -37,6 +39,13 @@ use crate::accel::{AccelError, Blas, Hit, Instance};
 /// groups of groups of groups of BLAS is 4): the length of
 /// [`Hit::path`] and the recursion's bound.
 pub const MAX_GROUP_DEPTH: usize = 4;
+
+/// Members per leaf of a group's TLAS at most. Groups exist for memory
+/// (a billion blades from a few hundred records), so they keep leaves of
+/// up to three members: 62.8 bytes per leaf-level member on the test's
+/// three-level meadow, against 69.8 with one member per leaf as in the
+/// top level ([`super::TLAS_LEAF_INSTANCES`]).
+pub const GROUP_LEAF_MEMBERS: u32 = 3;
 
 /// One group: its members and the TLAS over them.
 pub(crate) struct Group {
@@ -136,7 +145,14 @@ impl Group {
         }
         let mut leaf_nodes = instance_leaves(hulls, &members);
         leaf_nodes.retain(|n| n.aabb.min.x <= n.aabb.max.x);
-        let (tlas, tlas_ids) = tlas_from_leaves(leaf_nodes, options);
+        let options = TlasOptions {
+            build: obvhs::BvhBuildParams {
+                max_prims_per_leaf: GROUP_LEAF_MEMBERS,
+                ..options.build
+            },
+            ..*options
+        };
+        let (tlas, tlas_ids) = tlas_from_leaves(leaf_nodes, &options);
         let hull = match tlas.nodes.first() {
             Some(root) => (0..wide::WIDTH)
                 .filter(|&k| root.valid() & (1 << k) != 0)
@@ -360,7 +376,7 @@ impl TwoLevelBvh {
             walk::<I, _, false>(&grp.tlas.nodes, lr, gstack, Start::ROOT, |leaf, lr| {
                 let (first, count) = leaf_range(leaf);
                 for slot in first as usize..(first + count) as usize {
-                    let id = grp.tlas_ids[slot];
+                    let id = slot_item(&grp.tlas_ids, slot);
                     let m = &grp.cols[id as usize];
                     let child = grp.child[id as usize] as usize;
                     I::entered();
@@ -457,7 +473,7 @@ impl TwoLevelBvh {
             walk::<I, _, true>(&grp.tlas.nodes, lr, gstack, Start::ROOT, |leaf, lr| {
                 let (first, count) = leaf_range(leaf);
                 for slot in first as usize..(first + count) as usize {
-                    let id = grp.tlas_ids[slot] as usize;
+                    let id = slot_item(&grp.tlas_ids, slot) as usize;
                     let child = grp.child[id] as usize;
                     let (o, d) = grp.cols[id].ray(lr.o, lr.d);
                     let mut cr = RayK::new(o, d, lr.tmin, lr.tmax);
