@@ -245,3 +245,60 @@ fn the_reference_budget_is_kept() {
     let never = build(&trees, &places, rebraided(8, 0.0));
     assert_eq!(never.reference_count(), places.len());
 }
+
+/// Leaves of one instance, named by the leaf reference itself (the default
+/// layout), answer as leaves of up to three instances through the slot
+/// array do, closest and any hit, re-braided or not; an instance that can
+/// never be hit (no such BLAS) is left out of both and of their reference
+/// counts.
+#[test]
+fn one_instance_leaves_answer_as_slot_array_leaves_do() {
+    let mut rng = Pcg64Mcg::seed_from_u64(31);
+    let (trees, places) = stand(&mut rng, 400);
+    let side = (400f32).sqrt() * 2.5;
+    let with = |leaf: u32, rebraid: usize| {
+        let base = rebraided(rebraid, 100.0);
+        let options = TlasOptions {
+            build: obvhs::BvhBuildParams {
+                max_prims_per_leaf: leaf,
+                ..base.build
+            },
+            ..base
+        };
+        let blas = trees
+            .iter()
+            .map(|t| Blas::build(&t.positions, &t.triangles))
+            .collect();
+        let mut instances: Vec<Instance> = places
+            .iter()
+            .enumerate()
+            .map(|(i, m)| Instance::new(m, (i % trees.len()) as u32).unwrap())
+            .collect();
+        instances.insert(7, Instance::new(&places[7], 99).unwrap());
+        TwoLevelBvh::build_with(blas, instances, vec![], options)
+    };
+    let direct = with(1, 1);
+    let slots = with(3, 1);
+    assert_eq!(direct.reference_count(), places.len());
+    assert_eq!(slots.reference_count(), places.len());
+    assert_eq!(direct.skipped_instances(), 1);
+    let (direct2, slots2) = (with(1, 2), with(3, 2));
+    assert_eq!(direct2.reference_count(), 2 * places.len());
+    assert_eq!(slots2.reference_count(), 2 * places.len());
+    let mut hits = 0;
+    for _ in 0..3000 {
+        let ray = stand_ray(&mut rng, side);
+        let want = slots.intersect(&ray);
+        hits += want.is_hit() as usize;
+        for s in [&direct, &direct2, &slots2] {
+            let got = s.intersect(&ray);
+            assert_eq!(got.is_hit(), want.is_hit(), "{got:?} against {want:?}");
+            if want.is_hit() {
+                assert_eq!(got.t.to_bits(), want.t.to_bits(), "{got:?} against {want:?}");
+                assert_eq!(got.instance, want.instance, "{got:?} against {want:?}");
+            }
+            assert_eq!(s.occluded(&ray), want.is_hit());
+        }
+    }
+    assert!(hits > 1000, "only {hits} hits");
+}

@@ -162,10 +162,11 @@ impl Blas {
     pub(crate) fn leaf_pairs(&self, leaf: u32) -> impl Iterator<Item = (&[Tri4; 2], bool)> {
         let (first, count) = wide::leaf_range(leaf);
         let end = first + count;
+        debug_assert!((end as usize) < self.tris.len());
         (first..end).step_by(2).map(move |j| {
-            let pair = self.tris[j as usize..j as usize + 2]
-                .try_into()
-                .expect("two blocks");
+            // SAFETY: a leaf's blocks are in `tris`, and a padding block
+            // follows the last, so `j + 1` is in range too.
+            let pair = unsafe { &*(self.tris.as_ptr().add(j as usize) as *const [Tri4; 2]) };
             (pair, j + 1 < end)
         })
     }

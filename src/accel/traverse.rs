@@ -804,7 +804,10 @@ pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
     let mut gate = start.mask;
     loop {
         if !is_leaf(cur) {
-            let node = &nodes[cur as usize];
+            debug_assert!((cur as usize) < nodes.len());
+            // SAFETY: inner references of a built tree (and `start`) name
+            // its nodes.
+            let node = unsafe { nodes.get_unchecked(cur as usize) };
             let (mask, keys) = unsafe { node.test::<I>(ray) };
             let mask = mask & gate;
             gate = 0xff;

@@ -493,6 +493,23 @@ impl TwoLevelBvh {
         }
     }
 
+    /// Instance `id`'s columns and BLAS index, unchecked.
+    ///
+    /// # Safety
+    /// `id` must be an instance of the TLAS (every one has a BLAS).
+    #[inline(always)]
+    unsafe fn entry(&self, id: u32) -> (&Cols, usize) {
+        let id = id as usize;
+        debug_assert!(id < self.cols.len() && (self.blas_ids[id] as usize) < self.blas.len());
+        // SAFETY: as the caller guarantees.
+        unsafe {
+            (
+                self.cols.get_unchecked(id),
+                *self.blas_ids.get_unchecked(id) as usize,
+            )
+        }
+    }
+
     /// TLAS leaf slot `slot`'s instance and where its BLAS walk begins.
     #[inline(always)]
     fn slot(&self, slot: usize) -> (u32, Start) {
@@ -680,8 +697,8 @@ impl TwoLevelBvh {
                 let (first, count) = leaf_range(leaf);
                 for slot in first as usize..(first + count) as usize {
                     let (id, start) = self.slot(slot);
-                    let m = &self.cols[id as usize];
-                    let blas_id = self.blas_ids[id as usize] as usize;
+                    // SAFETY: the TLAS holds only instances with a BLAS.
+                    let (m, blas_id) = self.entry(id);
                     I::entered();
                     let (lo, ld) = m.ray(r.o, r.d);
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
@@ -720,7 +737,9 @@ impl TwoLevelBvh {
         start: Start,
         filter: &F,
     ) -> Option<(f32, f32, f32, u32)> {
-        let blas = &self.blas[blas_id];
+        debug_assert!(blas_id < self.blas.len());
+        // SAFETY: the caller's BLAS index comes from `entry`.
+        let blas = unsafe { self.blas.get_unchecked(blas_id) };
         let cut = F::ACTIVE && self.is_cutout(blas_id);
         let mut best = None;
         // SAFETY: as the caller's.
@@ -761,7 +780,9 @@ impl TwoLevelBvh {
         start: Start,
         filter: &F,
     ) -> bool {
-        let blas = &self.blas[blas_id];
+        debug_assert!(blas_id < self.blas.len());
+        // SAFETY: the caller's BLAS index comes from `entry`.
+        let blas = unsafe { self.blas.get_unchecked(blas_id) };
         let cut = F::ACTIVE && self.is_cutout(blas_id);
         let mut found = false;
         // SAFETY: as the caller's.
@@ -809,8 +830,8 @@ impl TwoLevelBvh {
                 let (first, count) = leaf_range(leaf);
                 for slot in first as usize..(first + count) as usize {
                     let (id, start) = self.slot(slot);
-                    let m = &self.cols[id as usize];
-                    let blas_id = self.blas_ids[id as usize] as usize;
+                    // SAFETY: as in intersect_with.
+                    let (m, blas_id) = self.entry(id);
                     let (lo, ld) = m.ray(r.o, r.d);
                     let mut lr = RayK::new(lo, ld, r.tmin, r.tmax);
                     if self.blas_occluded::<I, F>(blas_id, &mut lr, bstack, start, filter) {

@@ -119,7 +119,8 @@ pub fn run(args: TraceArgs) -> Result<()> {
         let mut out = replay::trace_file(&world.accel, world.origin, &args.rays, mode)?;
         let mut times = vec![out.trace_time];
         for _ in 1..args.repeat {
-            times.push(replay::trace_file(&world.accel, world.origin, &args.rays, mode)?.trace_time);
+            times
+                .push(replay::trace_file(&world.accel, world.origin, &args.rays, mode)?.trace_time);
         }
         times.sort();
         out.trace_time = times[times.len() / 2];
