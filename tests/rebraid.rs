@@ -294,7 +294,11 @@ fn one_instance_leaves_answer_as_slot_array_leaves_do() {
             let got = s.intersect(&ray);
             assert_eq!(got.is_hit(), want.is_hit(), "{got:?} against {want:?}");
             if want.is_hit() {
-                assert_eq!(got.t.to_bits(), want.t.to_bits(), "{got:?} against {want:?}");
+                assert_eq!(
+                    got.t.to_bits(),
+                    want.t.to_bits(),
+                    "{got:?} against {want:?}"
+                );
                 assert_eq!(got.instance, want.instance, "{got:?} against {want:?}");
             }
             assert_eq!(s.occluded(&ray), want.is_hit());

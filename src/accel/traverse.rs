@@ -779,6 +779,18 @@ impl Start {
     };
 }
 
+/// Writes a pending entry at `stack[sp]`, unchecked.
+///
+/// # Safety
+/// `sp` must be below `stack.len()` (a walk's stack holds the tree's
+/// `stack_needed` entries plus the slack).
+#[inline(always)]
+unsafe fn push(stack: &mut [MaybeUninit<Entry>], sp: usize, r: u32, t: f32) {
+    debug_assert!(sp < stack.len());
+    // SAFETY: as the caller guarantees.
+    unsafe { stack.get_unchecked_mut(sp).write(Entry { r, t }) };
+}
+
 /// Ordered depth-first traversal from `start` (node 0, which must exist,
 /// for [`Start::ROOT`]); the first node's child mask is cut to
 /// `start.mask`.
@@ -812,7 +824,9 @@ pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
             let mask = mask & gate;
             gate = 0xff;
             if mask != 0 {
-                let first = mask.trailing_zeros() as usize;
+                // Slots are 0..8 (`& 7` tells the compiler so: no bounds
+                // checks on `keys` and the children).
+                let first = (mask.trailing_zeros() & 7) as usize;
                 let mut rest = mask & (mask - 1);
                 if rest == 0 {
                     cur = node.child(first);
@@ -822,18 +836,16 @@ pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
                     // Any hit ends the walk, so order does not matter:
                     // push the others as they come, no sort.
                     while rest != 0 {
-                        let k = rest.trailing_zeros() as usize;
+                        let k = (rest.trailing_zeros() & 7) as usize;
                         rest &= rest - 1;
-                        stack[sp].write(Entry {
-                            r: node.child(k),
-                            t: 0.0,
-                        });
+                        // SAFETY: the stack holds the tree's stack_needed.
+                        unsafe { push(stack, sp, node.child(k), 0.0) };
                         sp += 1;
                     }
                     cur = node.child(first);
                     continue;
                 }
-                let second = rest.trailing_zeros() as usize;
+                let second = (rest.trailing_zeros() & 7) as usize;
                 if rest & (rest - 1) == 0 {
                     // Two children, the common case: visit the nearer.
                     let (near, far) = if keys[second] < keys[first] {
@@ -841,10 +853,8 @@ pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
                     } else {
                         (first, second)
                     };
-                    stack[sp].write(Entry {
-                        r: node.child(far),
-                        t: f32::from_bits(keys[far] & !7),
-                    });
+                    // SAFETY: as above.
+                    unsafe { push(stack, sp, node.child(far), f32::from_bits(keys[far] & !7)) };
                     sp += 1;
                     cur = node.child(near);
                     continue;
@@ -873,7 +883,8 @@ pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
             }
             sp -= 1;
             // SAFETY: entries below the pushed count are initialised.
-            let e = unsafe { stack[sp].assume_init() };
+            debug_assert!(sp < stack.len());
+            let e = unsafe { stack.get_unchecked(sp).assume_init() };
             if ANY || e.t <= ray.tmax {
                 cur = e.r;
                 break;
