@@ -76,10 +76,10 @@ impl TwoLevelBvh {
 /// holds an instance tests its world box beside its siblings' before the
 /// ray is transformed, and the leaf reference names the instance itself
 /// (no slot array). Leaves of up to three instances, entered together
-/// once their union box is hit, took 10 bytes less per instance but
-/// entered 2.0-2.1x as many instances per ray on the peers' forests
+/// once their union box is hit, took 6.5 bytes less per instance but
+/// entered 2.0-2.2x as many instances per ray on the peers' forests
 /// (8.94 against 4.50 at 10^3, 9.99 against 4.65 at 10^5) and traced
-/// 1.07-1.20x slower (docs/PERFORMANCE.md, "TLAS leaves").
+/// 1.03-1.37x slower (docs/PERFORMANCE.md, "TLAS leaves").
 pub const TLAS_LEAF_INSTANCES: u32 = 1;
 
 /// Most BLAS a scene can hold (the per-instance index is a `u16`).

@@ -11,7 +11,9 @@
 # one line per instance count and ray order: Mrays/s of each tracer, the
 # median over ROUNDS (default 3) alternating rounds of Embree, Sylva and
 # Sylva re-braided, each round the median of 3 traces in one process
-# (Embree's own repetitions; `sylva trace --lod off --repeat 3`).
+# (Embree's own repetitions; `sylva trace --lod off --repeat 3`), and its
+# bytes per instance (Embree: resident-set growth of the top-level build
+# over N; Sylva: instance records and TLAS).
 set -e
 SYLVA=${1:?usage: peers44.sh SYLVA_BINARY [N...]}
 shift
@@ -31,29 +33,32 @@ for o in (0, 3):
 b.tofile(sys.argv[2])" "$f" "$y"
 done
 median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
-sylva() { # N ORDER REBRAID: Mrays/s, median of 3 traces in one process
+sylva() { # N ORDER REBRAID: "Mrays/s bytes-per-instance", median of 3 traces in one process
     "$SYLVA" trace "$OUT/sylva/forest_$1_b.toml" --lod off --threads 2 --repeat 3 \
         --rays "$OUT/rays/rays_$1_$2_yup.f32" --rebraid "$3" --rebraid-gain "$GAIN" |
-        sed -n 's/.* \([0-9.]*\) Mrays\/s.*/\1/p'
+        awk '/Mrays\/s/ { for (i = 1; i < NF; i++) if ($(i + 1) == "Mrays/s") m = $i }
+             /bytes per instance/ { for (i = 2; i <= NF; i++) if ($i == "bytes") b = $(i - 1) }
+             END { print m, b }'
 }
-embree() { # N ORDER: Mrays/s, median of 3 traces in one process
+embree() { # N ORDER: "Mrays/s bytes-per-instance", median of 3 traces in one process
     "$OUT/bin/embree_inst_bench" "$OUT/scene" "$1" "$OUT/rays/rays_$1_$2.f32" 2 3 inst |
-        sed -n 's/.*"Mrays_s": *\([0-9.]*\).*/\1/p'
+        sed -n 's/.*"bytes_per_instance": *\([0-9.]*\).*"Mrays_s": *\([0-9.]*\).*/\2 \1/p'
 }
 ROUNDS=${ROUNDS:-3}
 for n in $NS; do
     for order in random coherent; do
         es="" s1s="" srs=""
         for k in $(seq "$ROUNDS"); do
-            es="$es $(embree "$n" "$order")"
-            s1s="$s1s $(sylva "$n" "$order" 1)"
-            srs="$srs $(sylva "$n" "$order" "$REBRAID")"
+            set -- $(embree "$n" "$order"); es="$es $1"; eb=$2
+            set -- $(sylva "$n" "$order" 1); s1s="$s1s $1"; sb=$2
+            set -- $(sylva "$n" "$order" "$REBRAID"); srs="$srs $1"; rb=$2
         done
         e=$(echo $es | tr ' ' '\n' | median)
         s1=$(echo $s1s | tr ' ' '\n' | median)
         sr=$(echo $srs | tr ' ' '\n' | median)
-        awk -v n="$n" -v o="$order" -v e="$e" -v a="$s1" -v b="$sr" -v k="$REBRAID" 'BEGIN {
-            printf "%8d %-9s embree4.4 %6.3f  sylva %6.3f (%.2fx)  sylva --rebraid %d %6.3f (%.2fx)\n",
-                n, o, e, a, a / e, k, b, b / e }'
+        awk -v n="$n" -v o="$order" -v e="$e" -v a="$s1" -v b="$sr" -v k="$REBRAID" \
+            -v eb="$eb" -v sb="$sb" -v rb="$rb" 'BEGIN {
+            printf "%8d %-9s embree4.4 %6.3f (%s B)  sylva %6.3f (%.2fx, %s B)  sylva --rebraid %d %6.3f (%.2fx, %s B)\n",
+                n, o, e, eb, a, a / e, sb, k, b, b / e, rb }'
     done
 done
