@@ -56,8 +56,8 @@ pub struct RenderArgs {
     /// Partial re-braiding: the most TLAS references an instance may be
     /// split into, each a group of its BLAS root's children (1..=8; 1:
     /// whole instances). Separates overlapping instances (dense crowns) in
-    /// the top level; memory grows by about 16 bytes per extra reference.
-    /// Default: 1.
+    /// the top level, for memory: on the peers' forest 69 bytes per
+    /// instance whole, 113 with 2 references, 176 with 4. Default: 1.
     #[arg(long, value_name = "N")]
     pub rebraid: Option<usize>,
     /// With --rebraid: open an instance only where its groups' boxes have
