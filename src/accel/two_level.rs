@@ -7,9 +7,9 @@
 //! reference). A binary tree with one instance per leaf comes first, from
 //! `accel::sah` (top-down binned SAH; [`TlasQuality::High`] takes obvhs's
 //! PLOC and reinsertion up to [`SAH_MIN_INSTANCES`]); `wide::widen` then
-//! collapses it into 8-wide nodes. Entering an instance costs a ray transform; its BLAS root node then
-//! tests the instance's own box in instance space (tighter than its world
-//! AABB).
+//! collapses it into 8-wide nodes. Entering an instance costs a ray
+//! transform; its BLAS root node then tests the instance's own box in
+//! instance space (tighter than its world AABB).
 //!
 //! Instances are stored as two arrays: the 48-byte instance-from-world
 //! matrix by columns (16-byte aligned, what traversal reads) and a `u16`
