@@ -722,12 +722,25 @@ impl TwoLevelBvh {
         hit
     }
 
+    /// BLAS `blas_id`, unchecked, and whether its hits go through the
+    /// filter `F`.
+    ///
+    /// # Safety
+    /// `blas_id` must be below the BLAS count.
+    #[inline(always)]
+    unsafe fn blas_for<F: HitFilter>(&self, blas_id: usize) -> (&Blas, bool) {
+        debug_assert!(blas_id < self.blas.len());
+        // SAFETY: as the caller guarantees.
+        let blas = unsafe { self.blas.get_unchecked(blas_id) };
+        (blas, F::ACTIVE && self.is_cutout(blas_id))
+    }
+
     /// The closest hit `(t, u, v, triangle)` of a ray (in the BLAS's
     /// space) in BLAS `blas_id`, walked from `start`.
     ///
     /// # Safety
-    /// `I` must be available; `bstack` must hold [`TwoLevelBvh::blas_stack`]
-    /// entries plus the slack.
+    /// `I` must be available; `blas_id` must be below the BLAS count;
+    /// `bstack` must hold [`TwoLevelBvh::blas_stack`] entries plus the slack.
     #[inline(always)]
     unsafe fn blas_closest<I: Isa, F: HitFilter>(
         &self,
@@ -737,10 +750,8 @@ impl TwoLevelBvh {
         start: Start,
         filter: &F,
     ) -> Option<(f32, f32, f32, u32)> {
-        debug_assert!(blas_id < self.blas.len());
-        // SAFETY: the caller's BLAS index comes from `entry`.
-        let blas = unsafe { self.blas.get_unchecked(blas_id) };
-        let cut = F::ACTIVE && self.is_cutout(blas_id);
+        // SAFETY: as the caller's.
+        let (blas, cut) = unsafe { self.blas_for::<F>(blas_id) };
         let mut best = None;
         // SAFETY: as the caller's.
         unsafe {
@@ -780,10 +791,8 @@ impl TwoLevelBvh {
         start: Start,
         filter: &F,
     ) -> bool {
-        debug_assert!(blas_id < self.blas.len());
-        // SAFETY: the caller's BLAS index comes from `entry`.
-        let blas = unsafe { self.blas.get_unchecked(blas_id) };
-        let cut = F::ACTIVE && self.is_cutout(blas_id);
+        // SAFETY: as the caller's.
+        let (blas, cut) = unsafe { self.blas_for::<F>(blas_id) };
         let mut found = false;
         // SAFETY: as the caller's.
         unsafe {
