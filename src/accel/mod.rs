@@ -14,16 +14,18 @@
 //!
 //! Binary trees come from obvhs for a BLAS (its very slow preset: PLOC,
 //! reinsertion, spatial pre-splits) and from our binned SAH builder
-//! (`sah.rs`) for the TLAS (obvhs's PLOC up to 2^17 instances under
+//! (`sah.rs`) for a group's TLAS (obvhs's PLOC up to 2^17 instances under
 //! `TlasQuality::High`). Both are
-//! then converted to our own 8-wide layout (`wide.rs`): 224-byte
+//! then converted to our own 8-wide layout (`wide.rs`); the top-level TLAS,
+//! one instance per leaf, is built from the same SAH splits straight into
+//! that layout (`sah_wide.rs`). The layout: 224-byte
 //! full-precision BLAS nodes chosen by an SAH-optimal collapse, 104-byte
 //! TLAS nodes with child boxes quantised to 8 bits per plane, each node's
 //! eight boxes tested at once with AVX2 + FMA (`traverse.rs`, detected once
 //! at build, portable fallback otherwise), BLAS leaves of up to two blocks
 //! of 4 triangles in SoA tested in one 8-lane pass (precomputed-edge
-//! Möller–Trumbore), TLAS leaves of up to 3 instance
-//! indices. Traversal is ordered (children sorted by entry distance) with a
+//! Möller–Trumbore), TLAS leaves of one instance (a group's of up to 3
+//! member indices). Traversal is ordered (children sorted by entry distance) with a
 //! stack sized from the tree depth. [`reference`] keeps obvhs's own closure
 //! traversal for comparison; [`forest`] makes the synthetic forest the
 //! benches use.
@@ -41,6 +43,7 @@
 mod blas;
 mod instance;
 mod sah;
+mod sah_wide;
 mod traverse;
 mod two_level;
 mod wide;

@@ -89,7 +89,7 @@ fn subtree(
     if m == 1 {
         return (Bvh2Node::new(items[0].aabb, 1, lo as u32), 1);
     }
-    let (left, cl, cr) = split(items, cb, sample);
+    let Split { left, cl, cr, .. } = split(items, cb, sample);
     let (l_items, r_items) = items.split_at_mut(left);
     let (pair, rest) = out.split_at_mut(2);
     let (l_out, r_out) = rest.split_at_mut(2 * (left - 1));
@@ -128,14 +128,16 @@ impl Bins {
 
     /// Bins every `step`-th item of `items` from the first by centroid (one
     /// pass: each centroid once, all axes).
-    fn fill(&mut self, items: &[Bvh2Node], step: usize, min: Vec3A, scale: Vec3A) {
+    fn filled(items: &[Bvh2Node], step: usize, min: Vec3A, scale: Vec3A) -> Bins {
+        let mut bins = Bins::new();
         for it in items.iter().step_by(step) {
             let b = bin3(it, min, scale);
             for (axis, &k) in b.iter().enumerate() {
-                self.counts[axis][k] += 1;
-                self.boxes[axis][k] = self.boxes[axis][k].union(&it.aabb);
+                bins.counts[axis][k] += 1;
+                bins.boxes[axis][k] = bins.boxes[axis][k].union(&it.aabb);
             }
         }
+        bins
     }
 
     fn merge(mut self, o: &Bins) -> Bins {
@@ -161,7 +163,7 @@ fn bin3(it: &Bvh2Node, min: Vec3A, scale: Vec3A) -> [usize; 3] {
 }
 
 /// The bounds of the items' centroids.
-fn centre_bounds(items: &[Bvh2Node]) -> Aabb {
+pub(super) fn centre_bounds(items: &[Bvh2Node]) -> Aabb {
     let f = |c: &[Bvh2Node]| {
         c.iter().fold(Aabb::INVALID, |mut a, it| {
             a.extend(it.aabb.center());
@@ -179,15 +181,27 @@ fn centre_bounds(items: &[Bvh2Node]) -> Aabb {
     }
 }
 
+/// A set split in two: the left part is `items[..left]`.
+pub(super) struct Split {
+    /// 1..len.
+    pub left: usize,
+    /// The parts' centroid bounds.
+    pub cl: Aabb,
+    pub cr: Aabb,
+    /// The parts' boxes.
+    pub bl: Aabb,
+    pub br: Aabb,
+}
+
 /// Partitions `items` (centroid bounds `cb`) by the best binned SAH plane
-/// and returns the size of the left part (1..len) and both parts'
-/// centroid bounds (gathered while partitioning, so no extra pass). Falls
+/// and returns both parts' sizes, centroid bounds and boxes (gathered
+/// while partitioning, so no extra pass). Falls
 /// back to the median by index when all centroids coincide. Sets of at
 /// least `2 * sample` items are binned on every `len / sample`-th item;
 /// smaller ones of [`PARALLEL_BINNING`] or more in parallel chunks (the
 /// sums are exact integer counts and box unions, so neither depends on the
 /// thread count).
-fn split(items: &mut [Bvh2Node], cb: Aabb, sample: usize) -> (usize, Aabb, Aabb) {
+pub(super) fn split(items: &mut [Bvh2Node], cb: Aabb, sample: usize) -> Split {
     let m = items.len();
     if m <= SMALL {
         return split_small(items, cb);
@@ -221,16 +235,10 @@ fn split(items: &mut [Bvh2Node], cb: Aabb, sample: usize) -> (usize, Aabb, Aabb)
         use rayon::prelude::*;
         items
             .par_chunks(PARALLEL_BINNING / 2)
-            .map(|c| {
-                let mut b = Bins::new();
-                b.fill(c, 1, cb.min, scale);
-                b
-            })
+            .map(|c| Bins::filled(c, 1, cb.min, scale))
             .reduce(Bins::new, |a, b| a.merge(&b))
     } else {
-        let mut b = Bins::new();
-        b.fill(items, step, cb.min, scale);
-        b
+        Bins::filled(items, step, cb.min, scale)
     };
     let mut best = (f32::INFINITY, 0usize, 0usize); // cost, axis, bins left of the plane
     for axis in 0..3 {
@@ -259,37 +267,65 @@ fn split(items: &mut [Bvh2Node], cb: Aabb, sample: usize) -> (usize, Aabb, Aabb)
         }
     }
     if !best.0.is_finite() {
-        let h = m / 2;
-        return (h, centre_bounds(&items[..h]), centre_bounds(&items[h..]));
+        return halves(items, m / 2);
     }
     let (_, axis, k) = best;
-    // In-place partition (Hoare style), with each side's centroid bounds.
-    let (mut i, mut j) = (0usize, m);
+    partition(items, axis, cb.min[axis], scale[axis], k)
+}
+
+/// Hoare partition of `items` by centroid bin on `axis` (as [`bin3`]
+/// computes it: origin `min`, bins per unit `scale`): bins below `k` to
+/// the left. Each misplaced pair is swapped once.
+fn partition(items: &mut [Bvh2Node], axis: usize, min: f32, scale: f32, k: usize) -> Split {
+    let left_of = |c: Vec3A| ((((c[axis] - min) * scale) as usize).min(BINS - 1)) < k;
+    let (mut i, mut j) = (0usize, items.len());
     let (mut cl, mut cr) = (Aabb::INVALID, Aabb::INVALID);
-    while i < j {
-        let c = items[i].aabb.center();
-        if bin3(&items[i], cb.min, scale)[axis] < k {
+    let (mut bl, mut br) = (Aabb::INVALID, Aabb::INVALID);
+    loop {
+        while i < j {
+            let c = items[i].aabb.center();
+            if !left_of(c) {
+                break;
+            }
             cl.extend(c);
+            bl = bl.union(&items[i].aabb);
             i += 1;
-        } else {
-            cr.extend(c);
-            j -= 1;
-            items.swap(i, j);
         }
+        while i < j {
+            let c = items[j - 1].aabb.center();
+            if left_of(c) {
+                break;
+            }
+            cr.extend(c);
+            br = br.union(&items[j - 1].aabb);
+            j -= 1;
+        }
+        if i >= j {
+            return Split {
+                left: i,
+                cl,
+                cr,
+                bl,
+                br,
+            };
+        }
+        // items[i] goes right, items[j - 1] left.
+        items.swap(i, j - 1);
+        cl.extend(items[i].aabb.center());
+        bl = bl.union(&items[i].aabb);
+        cr.extend(items[j - 1].aabb.center());
+        br = br.union(&items[j - 1].aabb);
+        i += 1;
+        j -= 1;
     }
-    (i, cl, cr)
 }
 
 /// [`split`] for at most [`SMALL`] items: sorted along the longest centroid
 /// axis, the plane between neighbours with the least SAH cost.
-fn split_small(items: &mut [Bvh2Node], cb: Aabb) -> (usize, Aabb, Aabb) {
+fn split_small(items: &mut [Bvh2Node], cb: Aabb) -> Split {
     let m = items.len();
     let axis = cb.largest_axis();
-    items.sort_unstable_by(|a, b| {
-        a.aabb.center()[axis]
-            .total_cmp(&b.aabb.center()[axis])
-            .then(a.first_index.cmp(&b.first_index))
-    });
+    sort_along(items, axis);
     let mut right = [0.0f32; SMALL];
     let mut acc = Aabb::INVALID;
     for k in (1..m).rev() {
@@ -305,7 +341,53 @@ fn split_small(items: &mut [Bvh2Node], cb: Aabb) -> (usize, Aabb, Aabb) {
             (best, at) = (cost, k);
         }
     }
-    (at, centre_bounds(&items[..at]), centre_bounds(&items[at..]))
+    halves(items, at)
+}
+
+/// Sorts at most [`SMALL`] items by centroid on `axis` (`f32::total_cmp`
+/// order), then by id: on integer keys, each centroid computed once, then
+/// the items moved once.
+fn sort_along(items: &mut [Bvh2Node], axis: usize) {
+    let m = items.len();
+    let mut keys = [(0u64, 0u32); SMALL];
+    for (k, (key, it)) in keys.iter_mut().zip(items.iter()).enumerate() {
+        let c = it.aabb.center_axis(axis).to_bits() as i32;
+        // total_cmp's order as an unsigned integer
+        let ordered = ((c ^ (((c >> 31) as u32) >> 1) as i32) as u32) ^ (1 << 31);
+        *key = (((ordered as u64) << 32) | it.first_index as u64, k as u32);
+    }
+    let keys = &mut keys[..m];
+    keys.sort_unstable();
+    let mut moved = [Bvh2Node::default(); SMALL];
+    for (slot, &(_, k)) in moved.iter_mut().zip(keys.iter()) {
+        *slot = items[k as usize];
+    }
+    items.copy_from_slice(&moved[..m]);
+}
+
+/// `items` split at `left`, with the parts' bounds.
+fn halves(items: &[Bvh2Node], left: usize) -> Split {
+    let (l, r) = items.split_at(left);
+    Split {
+        left,
+        cl: centre_bounds(l),
+        cr: centre_bounds(r),
+        bl: box_bounds(l),
+        br: box_bounds(r),
+    }
+}
+
+/// The union of the items' boxes.
+pub(super) fn box_bounds(items: &[Bvh2Node]) -> Aabb {
+    if items.len() >= PARALLEL_BINNING {
+        use rayon::prelude::*;
+        items
+            .par_chunks(PARALLEL_BINNING / 2)
+            .map(|c| c.iter().fold(Aabb::INVALID, |a, it| a.union(&it.aabb)))
+            .reduce(|| Aabb::INVALID, |a, b| a.union(&b))
+    } else {
+        items.iter().fold(Aabb::INVALID, |a, it| a.union(&it.aabb))
+    }
 }
 
 #[cfg(test)]

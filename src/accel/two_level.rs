@@ -995,6 +995,14 @@ fn tlas_from_leaves(leaves: Vec<Bvh2Node>, options: &TlasOptions) -> (Wide, Vec<
     }
     let params = options.build;
     let group = params.max_prims_per_leaf.clamp(1, wide::MAX_LEAF_ITEMS);
+    // One instance per leaf: built straight into wide nodes (the same tree
+    // as the binary SAH build collapsed, without the binary tree).
+    if group == 1 && leaves.len() > options.sah_above {
+        return (
+            super::sah_wide::build(leaves, options.sah_sample),
+            Vec::new(),
+        );
+    }
     let bvh = if leaves.len() > options.sah_above {
         super::sah::build(leaves, options.sah_sample)
     } else {
