@@ -17,7 +17,7 @@
 
 use std::mem::MaybeUninit;
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::{Bvh2, node::Bvh2Node};
 
@@ -33,12 +33,72 @@ const SMALL: usize = 64;
 /// Sets at least this large are binned in parallel chunks (when not
 /// sampled).
 const PARALLEL_BINNING: usize = 1 << 16;
+/// Sets at least this large are partitioned in parallel, in chunks of
+/// [`PARTITION_CHUNK`] (a fixed size, so the order the partition leaves
+/// does not depend on the thread count).
+const PARALLEL_PARTITION: usize = 1 << 20;
+const PARTITION_CHUNK: usize = 1 << 18;
+
+/// A leaf's box and id, the item the SAH builds partition: 32 bytes, where
+/// obvhs's `Bvh2Node` takes 48, and each level of the build streams every
+/// item through binning and partition. The id rides in the corners' fourth
+/// lanes, which `Vec3A` ignores, so each corner is one aligned load: 28
+/// bits in the minimum's, 4 in the maximum's, each under a fixed exponent
+/// so that the lanes hold normal floats (ids as raw bits would be
+/// denormals, which made every min, max and add on them take the slow
+/// path: the 10^7 build ran as slowly as with 48-byte items).
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(16))]
+pub(crate) struct Leaf {
+    lo: [f32; 4],
+    hi: [f32; 4],
+}
+
+/// The exponent under which an id's bits ride (floats in [2, 2^33)).
+const ID_EXPONENT: u32 = 0x4000_0000;
+const ID_LOW: u32 = (1 << 28) - 1;
+
+impl Leaf {
+    pub fn new(b: Aabb, id: u32) -> Leaf {
+        let low = f32::from_bits(ID_EXPONENT | (id & ID_LOW));
+        let high = f32::from_bits(ID_EXPONENT | (id >> 28));
+        Leaf {
+            lo: [b.min.x, b.min.y, b.min.z, low],
+            hi: [b.max.x, b.max.y, b.max.z, high],
+        }
+    }
+
+    #[inline(always)]
+    pub fn id(&self) -> u32 {
+        (self.lo[3].to_bits() & ID_LOW) | ((self.hi[3].to_bits() & 0xf) << 28)
+    }
+
+    #[inline(always)]
+    pub fn aabb(&self) -> Aabb {
+        Aabb {
+            min: Vec3A::from_vec4(Vec4::from_array(self.lo)),
+            max: Vec3A::from_vec4(Vec4::from_array(self.hi)),
+        }
+    }
+
+    /// As `Aabb::center`.
+    #[inline(always)]
+    pub fn center(&self) -> Vec3A {
+        let b = self.aabb();
+        (b.max + b.min) * 0.5
+    }
+
+    /// False for the empty box of an instance no ray can hit.
+    pub fn hittable(&self) -> bool {
+        self.lo[0] <= self.hi[0]
+    }
+}
 
 /// A BVH whose leaf `k` (in `primitive_indices` order) is one of `leaves`
-/// (`first_index` = the item's id, kept in `primitive_indices`); sets of
+/// (its id kept in `primitive_indices`); sets of
 /// at least `2 * sample` items are binned on a sample (`usize::MAX`:
 /// never).
-pub(crate) fn build(mut leaves: Vec<Bvh2Node>, sample: usize) -> Bvh2 {
+pub(crate) fn build(mut leaves: Vec<Leaf>, sample: usize) -> Bvh2 {
     let sample = sample.max(1);
     let n = leaves.len();
     let mut bvh = Bvh2::default();
@@ -56,7 +116,7 @@ pub(crate) fn build(mut leaves: Vec<Bvh2Node>, sample: usize) -> Bvh2 {
     let cb = centre_bounds(&leaves);
     let (node, depth) = subtree(&mut leaves, cb, rest, 1, 0, sample);
     root[0].write(node);
-    bvh.primitive_indices = leaves.iter().map(|l| l.first_index).collect();
+    bvh.primitive_indices = leaves.iter().map(|l| l.id()).collect();
     let mut nodes = std::mem::ManuallyDrop::new(nodes);
     // SAFETY: all 2n - 1 slots are initialised (see above; `subtree` writes
     // the 2(m - 1) nodes of every m-item subtree), and MaybeUninit<T> has
@@ -78,7 +138,7 @@ pub(crate) fn build(mut leaves: Vec<Bvh2Node>, sample: usize) -> Bvh2 {
 /// `base..`, length `2 * (items.len() - 1)`). Returns the subtree's root
 /// node and depth.
 fn subtree(
-    items: &mut [Bvh2Node],
+    items: &mut [Leaf],
     cb: Aabb,
     out: &mut [MaybeUninit<Bvh2Node>],
     base: usize,
@@ -87,7 +147,7 @@ fn subtree(
 ) -> (Bvh2Node, usize) {
     let m = items.len();
     if m == 1 {
-        return (Bvh2Node::new(items[0].aabb, 1, lo as u32), 1);
+        return (Bvh2Node::new(items[0].aabb(), 1, lo as u32), 1);
     }
     let Split { left, cl, cr, .. } = split(items, cb, sample);
     let (l_items, r_items) = items.split_at_mut(left);
@@ -128,13 +188,13 @@ impl Bins {
 
     /// Bins every `step`-th item of `items` from the first by centroid (one
     /// pass: each centroid once, all axes).
-    fn filled(items: &[Bvh2Node], step: usize, min: Vec3A, scale: Vec3A) -> Bins {
+    fn filled(items: &[Leaf], step: usize, min: Vec3A, scale: Vec3A) -> Bins {
         let mut bins = Bins::new();
         for it in items.iter().step_by(step) {
             let b = bin3(it, min, scale);
             for (axis, &k) in b.iter().enumerate() {
                 bins.counts[axis][k] += 1;
-                bins.boxes[axis][k] = bins.boxes[axis][k].union(&it.aabb);
+                bins.boxes[axis][k] = bins.boxes[axis][k].union(&it.aabb());
             }
         }
         bins
@@ -153,8 +213,8 @@ impl Bins {
 
 /// An item's bin on each axis.
 #[inline(always)]
-fn bin3(it: &Bvh2Node, min: Vec3A, scale: Vec3A) -> [usize; 3] {
-    let f = (it.aabb.center() - min) * scale;
+fn bin3(it: &Leaf, min: Vec3A, scale: Vec3A) -> [usize; 3] {
+    let f = (it.center() - min) * scale;
     [
         (f.x as usize).min(BINS - 1),
         (f.y as usize).min(BINS - 1),
@@ -163,10 +223,10 @@ fn bin3(it: &Bvh2Node, min: Vec3A, scale: Vec3A) -> [usize; 3] {
 }
 
 /// The bounds of the items' centroids.
-pub(super) fn centre_bounds(items: &[Bvh2Node]) -> Aabb {
-    let f = |c: &[Bvh2Node]| {
+pub(super) fn centre_bounds(items: &[Leaf]) -> Aabb {
+    let f = |c: &[Leaf]| {
         c.iter().fold(Aabb::INVALID, |mut a, it| {
-            a.extend(it.aabb.center());
+            a.extend(it.center());
             a
         })
     };
@@ -201,7 +261,7 @@ pub(super) struct Split {
 /// smaller ones of [`PARALLEL_BINNING`] or more in parallel chunks (the
 /// sums are exact integer counts and box unions, so neither depends on the
 /// thread count).
-pub(super) fn split(items: &mut [Bvh2Node], cb: Aabb, sample: usize) -> Split {
+pub(super) fn split(items: &mut [Leaf], cb: Aabb, sample: usize) -> Split {
     let m = items.len();
     if m <= SMALL {
         return split_small(items, cb);
@@ -270,72 +330,110 @@ pub(super) fn split(items: &mut [Bvh2Node], cb: Aabb, sample: usize) -> Split {
         return halves(items, m / 2);
     }
     let (_, axis, k) = best;
-    partition(items, axis, cb.min[axis], scale[axis], k)
+    if m >= PARALLEL_PARTITION {
+        partition_par(items, axis, cb.min[axis], scale[axis], k)
+    } else {
+        partition(items, axis, cb.min[axis], scale[axis], k)
+    }
 }
 
-/// Hoare partition of `items` by centroid bin on `axis` (as [`bin3`]
-/// computes it: origin `min`, bins per unit `scale`): bins below `k` to
-/// the left. Each misplaced pair is swapped once.
-fn partition(items: &mut [Bvh2Node], axis: usize, min: f32, scale: f32, k: usize) -> Split {
-    let left_of = |c: Vec3A| ((((c[axis] - min) * scale) as usize).min(BINS - 1)) < k;
-    let (mut i, mut j) = (0usize, items.len());
-    let (mut cl, mut cr) = (Aabb::INVALID, Aabb::INVALID);
-    let (mut bl, mut br) = (Aabb::INVALID, Aabb::INVALID);
-    loop {
-        while i < j {
-            let c = items[i].aabb.center();
-            if !left_of(c) {
-                break;
-            }
-            cl.extend(c);
-            bl = bl.union(&items[i].aabb);
-            i += 1;
+/// [`partition`] in parallel: each chunk on its own, then the right items
+/// in front of the final boundary swapped with the left items behind it.
+fn partition_par(items: &mut [Leaf], axis: usize, min: f32, scale: f32, k: usize) -> Split {
+    use rayon::prelude::*;
+    let parts: Vec<Split> = items
+        .par_chunks_mut(PARTITION_CHUNK)
+        .map(|c| partition(c, axis, min, scale, k))
+        .collect();
+    let left: usize = parts.iter().map(|p| p.left).sum();
+    // Per chunk, its right items before `left` and its left items after.
+    let (mut wrong_right, mut wrong_left) = (Vec::new(), Vec::new());
+    for (c, p) in parts.iter().enumerate() {
+        let start = c * PARTITION_CHUNK;
+        let (mid, end) = (start + p.left, (start + PARTITION_CHUNK).min(items.len()));
+        if start.max(left) < mid {
+            wrong_left.push(start.max(left) - left..mid - left);
         }
-        while i < j {
-            let c = items[j - 1].aabb.center();
-            if left_of(c) {
-                break;
-            }
-            cr.extend(c);
-            br = br.union(&items[j - 1].aabb);
-            j -= 1;
+        if mid < end.min(left) {
+            wrong_right.push(mid..end.min(left));
         }
-        if i >= j {
-            return Split {
-                left: i,
-                cl,
-                cr,
-                bl,
-                br,
-            };
-        }
-        // items[i] goes right, items[j - 1] left.
-        items.swap(i, j - 1);
-        cl.extend(items[i].aabb.center());
-        bl = bl.union(&items[i].aabb);
-        cr.extend(items[j - 1].aabb.center());
-        br = br.union(&items[j - 1].aabb);
-        i += 1;
-        j -= 1;
     }
+    let (front, back) = items.split_at_mut(left);
+    swap_ranges(front, &wrong_right, back, &wrong_left);
+    let join = |f: fn(&Split) -> Aabb| parts.iter().fold(Aabb::INVALID, |a, p| a.union(&f(p)));
+    Split {
+        left,
+        cl: join(|p| p.cl),
+        cr: join(|p| p.cr),
+        bl: join(|p| p.bl),
+        br: join(|p| p.br),
+    }
+}
+
+/// Swaps the items of `a`'s ranges with those of `b`'s, in order (both
+/// lists hold the same number of items).
+fn swap_ranges(
+    a: &mut [Leaf],
+    ra: &[std::ops::Range<usize>],
+    b: &mut [Leaf],
+    rb: &[std::ops::Range<usize>],
+) {
+    let (mut ia, mut ib) = (ra.iter().cloned(), rb.iter().cloned());
+    let (mut x, mut y) = (ia.next(), ib.next());
+    while let (Some(p), Some(q)) = (x.clone(), y.clone()) {
+        let n = p.len().min(q.len());
+        a[p.start..p.start + n].swap_with_slice(&mut b[q.start..q.start + n]);
+        x = if n == p.len() {
+            ia.next()
+        } else {
+            Some(p.start + n..p.end)
+        };
+        y = if n == q.len() {
+            ib.next()
+        } else {
+            Some(q.start + n..q.end)
+        };
+    }
+    debug_assert!(x.is_none() && y.is_none());
+}
+
+/// Partition of `items` by centroid bin on `axis` (as [`bin3`] computes
+/// it: origin `min`, bins per unit `scale`): bins below `k` to the left.
+/// Branch-free (Lomuto's, each item swapped with the first right one,
+/// which moves one place on when the item goes left): a Hoare partition's
+/// loop exits were mispredicted about once every two items. The parts'
+/// bounds come after, one pass over each.
+fn partition(items: &mut [Leaf], axis: usize, min: f32, scale: f32, k: usize) -> Split {
+    let left_of = |c: Vec3A| ((((c[axis] - min) * scale) as usize).min(BINS - 1)) < k;
+    let mut left = 0usize;
+    for i in 0..items.len() {
+        // The side from the item as loaded: `swap` and then reading it
+        // back from its new place made the 10^7 build 1.3x slower.
+        let item = items[i];
+        let goes_left = left_of(item.center());
+        items[i] = items[left];
+        items[left] = item;
+        left += goes_left as usize;
+    }
+    halves(items, left)
 }
 
 /// [`split`] for at most [`SMALL`] items: sorted along the longest centroid
 /// axis, the plane between neighbours with the least SAH cost.
-fn split_small(items: &mut [Bvh2Node], cb: Aabb) -> Split {
+fn split_small(items: &mut [Leaf], cb: Aabb) -> Split {
     let m = items.len();
     let axis = cb.largest_axis();
     sort_along(items, axis);
     let mut right = [0.0f32; SMALL];
     let mut acc = Aabb::INVALID;
     for k in (1..m).rev() {
-        acc = acc.union(&items[k].aabb);
+        acc = acc.union(&items[k].aabb());
         right[k] = acc.half_area();
     }
     let (mut best, mut at) = (f32::INFINITY, m / 2);
     let mut acc = Aabb::INVALID;
     for k in 1..m {
-        acc = acc.union(&items[k - 1].aabb);
+        acc = acc.union(&items[k - 1].aabb());
         let cost = acc.half_area() * k as f32 + right[k] * (m - k) as f32;
         if cost < best {
             (best, at) = (cost, k);
@@ -347,26 +445,31 @@ fn split_small(items: &mut [Bvh2Node], cb: Aabb) -> Split {
 /// Sorts at most [`SMALL`] items by centroid on `axis` (`f32::total_cmp`
 /// order), then by id: on integer keys, each centroid computed once, then
 /// the items moved once.
-fn sort_along(items: &mut [Bvh2Node], axis: usize) {
+fn sort_along(items: &mut [Leaf], axis: usize) {
     let m = items.len();
     let mut keys = [(0u64, 0u32); SMALL];
     for (k, (key, it)) in keys.iter_mut().zip(items.iter()).enumerate() {
-        let c = it.aabb.center_axis(axis).to_bits() as i32;
+        let c = it.center()[axis].to_bits() as i32;
         // total_cmp's order as an unsigned integer
         let ordered = ((c ^ (((c >> 31) as u32) >> 1) as i32) as u32) ^ (1 << 31);
-        *key = (((ordered as u64) << 32) | it.first_index as u64, k as u32);
+        *key = (((ordered as u64) << 32) | it.id() as u64, k as u32);
     }
     let keys = &mut keys[..m];
     keys.sort_unstable();
-    let mut moved = [Bvh2Node::default(); SMALL];
+    // Uninitialised: clearing 2 KiB per small split showed in the profile.
+    let mut moved = [MaybeUninit::<Leaf>::uninit(); SMALL];
     for (slot, &(_, k)) in moved.iter_mut().zip(keys.iter()) {
-        *slot = items[k as usize];
+        slot.write(items[k as usize]);
     }
-    items.copy_from_slice(&moved[..m]);
+    for (item, slot) in items.iter_mut().zip(&moved) {
+        // SAFETY: the first m slots were written just above (`keys` has m
+        // entries), and `items` has m.
+        *item = unsafe { slot.assume_init() };
+    }
 }
 
 /// `items` split at `left`, with the parts' bounds.
-fn halves(items: &[Bvh2Node], left: usize) -> Split {
+fn halves(items: &[Leaf], left: usize) -> Split {
     let (l, r) = items.split_at(left);
     Split {
         left,
@@ -378,15 +481,17 @@ fn halves(items: &[Bvh2Node], left: usize) -> Split {
 }
 
 /// The union of the items' boxes.
-pub(super) fn box_bounds(items: &[Bvh2Node]) -> Aabb {
+pub(super) fn box_bounds(items: &[Leaf]) -> Aabb {
     if items.len() >= PARALLEL_BINNING {
         use rayon::prelude::*;
         items
             .par_chunks(PARALLEL_BINNING / 2)
-            .map(|c| c.iter().fold(Aabb::INVALID, |a, it| a.union(&it.aabb)))
+            .map(|c| c.iter().fold(Aabb::INVALID, |a, it| a.union(&it.aabb())))
             .reduce(|| Aabb::INVALID, |a, b| a.union(&b))
     } else {
-        items.iter().fold(Aabb::INVALID, |a, it| a.union(&it.aabb))
+        items
+            .iter()
+            .fold(Aabb::INVALID, |a, it| a.union(&it.aabb()))
     }
 }
 
@@ -413,8 +518,9 @@ mod tests {
         // 100,000 also takes the parallel binning path (from 65,536) when
         // every item is binned.
         let mut costs = Vec::new();
-        for n in [1usize, 2, 3, 65, 1000, 20_000, 100_000] {
-            let leaves: Vec<Bvh2Node> = (0..n)
+        // 1.1 M also takes the parallel partition (from 2^20).
+        for n in [1usize, 2, 3, 65, 1000, 20_000, 100_000, 1_100_000] {
+            let leaves: Vec<Leaf> = (0..n)
                 .map(|i| {
                     let c = Vec3A::new(
                         r.random_range(0.0..100.0),
@@ -427,7 +533,7 @@ mod tests {
                         },
                     );
                     let e = Vec3A::splat(r.random_range(0.01..2.0));
-                    Bvh2Node::new(Aabb::new(c - e, c + e), 1, (n - 1 - i) as u32)
+                    Leaf::new(Aabb::new(c - e, c + e), (n - 1 - i) as u32)
                 })
                 .collect();
             // Every item binned, and a small sample (sampled binning).
@@ -450,7 +556,7 @@ mod tests {
                         assert_eq!(node.prim_count, 1);
                         let id = bvh.primitive_indices[node.first_index as usize] as usize;
                         seen[id] += 1;
-                        assert_eq!(node.aabb, leaves[n - 1 - id].aabb);
+                        assert_eq!(node.aabb, leaves[n - 1 - id].aabb());
                     } else {
                         let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
                         assert_eq!(node.aabb, bvh.nodes[a].aabb.union(&bvh.nodes[b].aabb));

@@ -20,10 +20,9 @@
 use std::collections::VecDeque;
 
 use obvhs::aabb::Aabb;
-use obvhs::bvh2::node::Bvh2Node;
 use rayon::prelude::*;
 
-use super::sah::{self, Split};
+use super::sah::{self, Leaf, Split};
 use super::wide::{self, QuantizedNode, WIDTH, Wide, WideNode};
 
 /// Wide levels whose subtrees are built in parallel.
@@ -32,7 +31,7 @@ const PAR_LEVELS: usize = 2;
 /// A wide child before conversion: its instances (one is a leaf), their
 /// centroid bounds and box.
 struct Set<'a> {
-    items: &'a mut [Bvh2Node],
+    items: &'a mut [Leaf],
     cb: Aabb,
     bb: Aabb,
 }
@@ -44,7 +43,7 @@ impl<'a> Set<'a> {
 
     /// The child reference of a one-instance set: the instance id itself.
     fn leaf_ref(&self) -> u32 {
-        wide::leaf_ref(self.items[0].first_index, 1)
+        wide::leaf_ref(self.items[0].id(), 1)
     }
 
     /// Splits by [`sah::split`] (at least two items).
@@ -80,10 +79,10 @@ impl<'a> Set<'a> {
     }
 }
 
-/// The TLAS over `leaves` (one instance each, `first_index` its id), each
+/// The TLAS over `leaves` (one instance each), each
 /// leaf reference the instance id; sets of at least `2 * sample` items are
 /// binned on a sample, as in [`sah::build`].
-pub(crate) fn build(mut leaves: Vec<Bvh2Node>, sample: usize) -> Wide<QuantizedNode> {
+pub(crate) fn build(mut leaves: Vec<Leaf>, sample: usize) -> Wide<QuantizedNode> {
     let sample = sample.max(1);
     if leaves.is_empty() {
         return Wide::default();
@@ -146,7 +145,7 @@ fn kids_of<'a>(set: Set<'a>, sample: usize, kids: &mut Vec<Set<'a>>) {
         if small != usize::MAX {
             let k = kids.swap_remove(small);
             for it in k.items.chunks_mut(1) {
-                let bb = it[0].aabb;
+                let bb = it[0].aabb();
                 kids.push(Set {
                     items: it,
                     cb: Aabb::INVALID,
@@ -267,7 +266,7 @@ mod tests {
     }
 
     /// Random boxes, some with coincident centroids on one axis.
-    fn leaves(n: usize, seed: u64) -> Vec<Bvh2Node> {
+    fn leaves(n: usize, seed: u64) -> Vec<Leaf> {
         let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
         (0..n)
             .map(|i| {
@@ -278,7 +277,7 @@ mod tests {
                 };
                 let c = Vec3A::new(r.random_range(0.0..100.0), r.random_range(0.0..5.0), z);
                 let e = Vec3A::splat(r.random_range(0.01..2.0));
-                Bvh2Node::new(Aabb::new(c - e, c + e), 1, (n - 1 - i) as u32)
+                Leaf::new(Aabb::new(c - e, c + e), (n - 1 - i) as u32)
             })
             .collect()
     }
@@ -288,7 +287,8 @@ mod tests {
     /// nodes from 1 and 4 threads.
     #[test]
     fn direct_tree_is_the_collapsed_binary_tree() {
-        for n in [1usize, 2, 3, 9, 17, 100, 5000, 70_000] {
+        // 1.1 M also takes the parallel partition (from 2^20).
+        for n in [1usize, 2, 3, 9, 17, 100, 5000, 70_000, 1_100_000] {
             for sample in [usize::MAX, 1000] {
                 let items = leaves(n, n as u64);
                 let on = |threads: usize, f: &(dyn Fn() -> Wide<QuantizedNode> + Sync)| {

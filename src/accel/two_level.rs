@@ -25,6 +25,7 @@ use obvhs::ploc::PlocBuilder;
 use obvhs::{BvhBuildParams, aabb::Aabb, ray::Ray};
 use rayon::prelude::*;
 
+use super::sah::Leaf;
 use super::traverse::{
     Counting, Entry, Isa, PUSH_SLACK, RayK, Scalar, Start, TraversalCounts, walk,
 };
@@ -412,9 +413,8 @@ impl TwoLevelBvh {
         drop(instances);
         // Instances that can never be hit are left out.
         let count = leaves.len();
-        let hittable = |n: &Bvh2Node| n.aabb.min.x <= n.aabb.max.x;
-        if !leaves.par_iter().all(hittable) {
-            leaves.retain(hittable);
+        if !leaves.par_iter().all(Leaf::hittable) {
+            leaves.retain(Leaf::hittable);
         }
         let skipped = if refs.is_empty() {
             count - leaves.len()
@@ -428,7 +428,7 @@ impl TwoLevelBvh {
         // Min and max only: the same box for any split of the work.
         let bounds = leaves
             .par_iter()
-            .map(|n| n.aabb)
+            .map(|n| n.aabb())
             .reduce(|| Aabb::INVALID, |a, b| a.union(&b));
         let (tlas, mut tlas_ids) = tlas_from_leaves(leaves, &options);
         let direct = tlas_ids.is_empty();
@@ -940,7 +940,7 @@ impl TwoLevelBvh {
 /// instance id as the node's index (an invalid box for an instance that can
 /// never be hit). No separate box array: at 10^6 instances that copy was
 /// 31 MiB of the peak.
-fn instance_leaves(hulls: &[Vec<Aabb>], instances: &[Instance]) -> Vec<Bvh2Node> {
+fn instance_leaves(hulls: &[Vec<Aabb>], instances: &[Instance]) -> Vec<Leaf> {
     instances
         .par_iter()
         .enumerate()
@@ -954,7 +954,7 @@ fn instance_leaves(hulls: &[Vec<Aabb>], instances: &[Instance]) -> Vec<Bvh2Node>
                 }
                 _ => Aabb::INVALID,
             };
-            Bvh2Node::new(aabb, 1, i as u32)
+            Leaf::new(aabb, i as u32)
         })
         .collect()
 }
@@ -967,7 +967,7 @@ fn rebraided_leaves(
     instances: &[Instance],
     budget: usize,
     gain: f32,
-) -> (Vec<Bvh2Node>, Vec<(u32, Start)>) {
+) -> (Vec<Leaf>, Vec<(u32, Start)>) {
     let refs: Vec<(Aabb, u32, Start)> = instances
         .par_iter()
         .enumerate()
@@ -981,7 +981,7 @@ fn rebraided_leaves(
     let leaves = refs
         .par_iter()
         .enumerate()
-        .map(|(k, r)| Bvh2Node::new(r.0, 1, k as u32))
+        .map(|(k, r)| Leaf::new(r.0, k as u32))
         .collect();
     let refs = refs.into_par_iter().map(|(_, i, s)| (i, s)).collect();
     (leaves, refs)
@@ -989,7 +989,7 @@ fn rebraided_leaves(
 
 /// The 8-wide TLAS over prepared leaves (one instance each, the node's
 /// index the instance id) and its leaf slots' instance ids.
-fn tlas_from_leaves(leaves: Vec<Bvh2Node>, options: &TlasOptions) -> (Wide, Vec<u32>) {
+fn tlas_from_leaves(leaves: Vec<Leaf>, options: &TlasOptions) -> (Wide, Vec<u32>) {
     if leaves.is_empty() {
         return (Wide::default(), Vec::new());
     }
@@ -1036,14 +1036,15 @@ pub(super) fn slot_item(ids: &[u32], slot: usize) -> u32 {
     }
 }
 
-fn ploc_from_leaves(leaves: Vec<Bvh2Node>, params: &BvhBuildParams) -> Bvh2 {
+fn ploc_from_leaves(leaves: Vec<Leaf>, params: &BvhBuildParams) -> Bvh2 {
     let n = leaves.len();
     let mut bvh = Bvh2::zeroed(n);
-    bvh.reset_for_reuse(n, Some(leaves.iter().map(|l| l.first_index).collect()));
-    let mut leaves = leaves;
-    for (i, l) in leaves.iter_mut().enumerate() {
-        l.first_index = i as u32;
-    }
+    bvh.reset_for_reuse(n, Some(leaves.iter().map(Leaf::id).collect()));
+    let leaves: Vec<Bvh2Node> = leaves
+        .iter()
+        .enumerate()
+        .map(|(i, l)| Bvh2Node::new(l.aabb(), 1, i as u32))
+        .collect();
     let total = leaves.iter().fold(Aabb::INVALID, |a, l| a.union(&l.aabb));
     let mut builder = PlocBuilder {
         current_nodes: leaves,

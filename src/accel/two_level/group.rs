@@ -31,6 +31,7 @@ use obvhs::ray::Ray;
 use super::{
     Cols, HitFilter, TlasOptions, TwoLevelBvh, instance_leaves, slot_item, stack, tlas_from_leaves,
 };
+use crate::accel::sah::Leaf;
 use crate::accel::traverse::{Entry, Isa, RayK, Start, walk};
 use crate::accel::wide::{self, INLINE_STACK, Wide, leaf_range};
 use crate::accel::{AccelError, Blas, Hit, Instance};
@@ -144,7 +145,7 @@ impl Group {
             triangles += child.triangles;
         }
         let mut leaf_nodes = instance_leaves(hulls, &members);
-        leaf_nodes.retain(|n| n.aabb.min.x <= n.aabb.max.x);
+        leaf_nodes.retain(Leaf::hittable);
         let options = TlasOptions {
             build: obvhs::BvhBuildParams {
                 max_prims_per_leaf: GROUP_LEAF_MEMBERS,
