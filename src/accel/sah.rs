@@ -12,8 +12,11 @@
 //! bench forest at 10^6 instances a sample of 2^15 gives the same per-ray
 //! work as binning every item (TLAS nodes, instances, BLAS nodes and
 //! triangles per ray within 4%), and takes 0.4-0.5 s off the 10^7 build.
-//! Subtrees are built in parallel (rayon) into disjoint node ranges, so the
-//! tree is the same whatever the thread count.
+//! Subtrees are built in parallel (rayon) into disjoint node ranges, and
+//! sets of 2^20 items or more are partitioned in parallel in chunks of a
+//! fixed size, so the tree is the same whatever the thread count. The same
+//! splits ([`split`]) build the top-level TLAS straight into 8-wide nodes
+//! (`sah_wide`); this binary form serves groups' TLASes.
 
 use std::mem::MaybeUninit;
 
