@@ -1,6 +1,8 @@
 //! BVH build and closest-hit throughput on a mesh of about 1 million
 //! triangles (a bumpy torus), for primary rays from a pinhole camera and for
-//! diffuse bounce rays leaving the primary hits (cosine-distributed).
+//! diffuse bounce rays leaving the primary hits (cosine-distributed); and
+//! the TLAS build over the bench forest's 10^5 and 10^6 instances
+//! (elements/s = instances/s; `examples/tlas_scale` times 10^7).
 //!
 //! `cargo bench --bench bvh`; throughput is reported per ray by criterion
 //! (elements/s = rays/s), on all threads of the rayon pool.
@@ -103,5 +105,29 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The TLAS build (instance boxes, SAH splits, wide nodes) over the bench
+/// forest: three trees, 0.1 trees per m^2.
+fn tlas(c: &mut Criterion) {
+    use sylva::bench::forest;
+    let blas: Vec<Blas> = [6000, 11_700, 17_800]
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| {
+            let m = forest::tree(i as u64 + 1, t);
+            Blas::build(&m.positions, &m.triangles)
+        })
+        .collect();
+    let mut g = c.benchmark_group("tlas_build");
+    g.sample_size(10);
+    for n in [100_000usize, 1_000_000] {
+        let instances = forest::instances(42, n, (n as f32 / 0.1).sqrt(), 3);
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_function(BenchmarkId::from_parameter(n), |b| {
+            b.iter(|| TwoLevelBvh::build(blas.clone(), instances.clone(), Vec::new()))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, tlas);
 criterion_main!(benches);
