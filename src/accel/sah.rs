@@ -257,8 +257,8 @@ pub(super) struct Split {
 }
 
 /// Partitions `items` (centroid bounds `cb`) by the best binned SAH plane
-/// and returns both parts' sizes, centroid bounds and boxes (gathered
-/// while partitioning, so no extra pass). Falls
+/// and returns both parts' sizes, centroid bounds and boxes (one pass
+/// over each part after the partition). Falls
 /// back to the median by index when all centroids coincide. Sets of at
 /// least `2 * sample` items are binned on every `len / sample`-th item;
 /// smaller ones of [`PARALLEL_BINNING`] or more in parallel chunks (the

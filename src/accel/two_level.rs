@@ -167,7 +167,8 @@ pub struct TlasOptions {
     /// Partial re-braiding: the most references (TLAS leaf entries) an
     /// instance may be opened into, each a group of its BLAS root's
     /// children (1: every instance is one reference; at most 8). The
-    /// references in all are at most this many times the instances.
+    /// references in all are at most this many times the instances; a
+    /// scene where that could pass [`MAX_INSTANCES`] keeps whole instances.
     pub rebraid: usize,
     /// An instance is opened only when its groups' summed half areas are
     /// below this fraction of its whole box's.
@@ -395,7 +396,11 @@ impl TwoLevelBvh {
         // boxes from the BLAS root's child boxes (tight under rotation), the
         // instance id as the node's index. No separate box array: at 10^6
         // instances that copy was 31 MiB of the peak.
-        let (mut leaves, refs) = if options.rebraid > 1 {
+        // References are named in a leaf's 28 bits: a budget that could
+        // exceed them keeps whole instances.
+        let rebraid =
+            options.rebraid > 1 && instances.len().saturating_mul(options.rebraid) <= MAX_INSTANCES;
+        let (mut leaves, refs) = if rebraid {
             rebraided_leaves(&blas, &instances, options.rebraid, options.rebraid_gain)
         } else {
             (instance_leaves(&hulls, &instances), Vec::new())
