@@ -1,8 +1,10 @@
 //! TLAS build time and bytes per instance for a forest of N instances.
 //!
 //! `cargo run --release --example tlas_scale -- 10000000 [ploc|veryfast|fastest|fast|medium|slow] [leaf]`
-//! (no preset: `TlasOptions::default()`, SAH above 2^17 instances; a preset
-//! name: obvhs's PLOC with that preset at any size)
+//! (no preset, or `default`: `TlasOptions::default()`, the SAH build
+//! straight into wide nodes at any size; a preset name: obvhs's PLOC with
+//! that preset at any size; `leaf` above 1: leaves of that many instances,
+//! through the binary SAH tree and the collapse)
 //! (peak RSS: prefix with `/usr/bin/time -v`).
 
 use std::time::Instant;
