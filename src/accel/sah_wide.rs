@@ -193,9 +193,10 @@ fn part_par(set: Set, level: usize, sample: usize) -> Part {
             (None, Some(p)) => {
                 let off = out.nodes.len() as u32;
                 out.nodes.extend(p.nodes.into_iter().map(|mut n| {
-                    for c in n.child.iter_mut() {
-                        if *c != u32::MAX && !wide::is_leaf(*c) {
-                            *c += off;
+                    let valid = n.valid();
+                    for (k, c) in n.child.iter_mut().enumerate() {
+                        if valid & (1 << k) != 0 {
+                            *c = wide::shift(*c, off, 0);
                         }
                     }
                     n

@@ -4,10 +4,10 @@
 //! The TLAS has the same 8-wide quantised layout as a BLAS; a leaf is one
 //! instance ([`TLAS_LEAF_INSTANCES`]), its index in the leaf reference (a
 //! re-braided TLAS's leaves index `tlas_ids`, the instance of each
-//! reference). A binary tree with one instance per leaf comes first, from
-//! `accel::sah` (top-down binned SAH; [`TlasQuality::High`] takes obvhs's
-//! PLOC and reinsertion up to [`SAH_MIN_INSTANCES`]); `wide::widen` then
-//! collapses it into 8-wide nodes. Entering an instance costs a ray
+//! reference). It is built top-down with the binned SAH straight into
+//! 8-wide nodes (`accel::sah_wide`); [`TlasQuality::High`] takes obvhs's
+//! PLOC and reinsertion up to [`SAH_MIN_INSTANCES`], collapsed by
+//! `wide::widen`, as are groups' TLASes. Entering an instance costs a ray
 //! transform; its BLAS root node then tests the instance's own box in
 //! instance space (tighter than its world AABB).
 //!
@@ -937,14 +937,11 @@ impl TwoLevelBvh {
     }
 }
 
-/// obvhs's PLOC over prepared leaf nodes (one instance each, `first_index`
-/// the instance id): the builder's own entry point would copy a box array
-/// into the same nodes. `primitive_indices` ends up holding instance ids.
-/// PLOC's leaf nodes straight from the instances, in parallel: world
-/// boxes from the BLAS root's child boxes (tight under rotation), the
-/// instance id as the node's index (an invalid box for an instance that can
-/// never be hit). No separate box array: at 10^6 instances that copy was
-/// 31 MiB of the peak.
+/// The TLAS leaves straight from the instances, in parallel: world boxes
+/// from the BLAS root's child boxes (tight under rotation), the instance
+/// index as the leaf's id (an invalid box for an instance that can never
+/// be hit). No separate box array: at 10^6 instances that copy was 31 MiB
+/// of the peak.
 fn instance_leaves(hulls: &[Vec<Aabb>], instances: &[Instance]) -> Vec<Leaf> {
     instances
         .par_iter()
@@ -992,8 +989,9 @@ fn rebraided_leaves(
     (leaves, refs)
 }
 
-/// The 8-wide TLAS over prepared leaves (one instance each, the node's
-/// index the instance id) and its leaf slots' instance ids.
+/// The 8-wide TLAS over prepared leaves (one instance each, the leaf's id
+/// the instance index) and its leaf slots' instance ids (empty when each
+/// leaf reference names its instance itself).
 fn tlas_from_leaves(leaves: Vec<Leaf>, options: &TlasOptions) -> (Wide, Vec<u32>) {
     if leaves.is_empty() {
         return (Wide::default(), Vec::new());

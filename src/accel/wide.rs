@@ -574,7 +574,7 @@ impl<F> Cx<'_, F> {
 }
 
 /// A child reference moved into a larger array.
-fn shift(r: u32, node_off: u32, item_off: u32) -> u32 {
+pub(crate) fn shift(r: u32, node_off: u32, item_off: u32) -> u32 {
     if is_leaf(r) {
         let (first, count) = leaf_range(r);
         let first = first + item_off;
