@@ -815,82 +815,118 @@ pub(crate) unsafe fn walk<I: Isa, N: TestNode, const ANY: bool>(
     let mut cur = start.node;
     let mut gate = start.mask;
     loop {
-        if !is_leaf(cur) {
-            debug_assert!((cur as usize) < nodes.len());
-            // SAFETY: inner references of a built tree (and `start`) name
-            // its nodes.
-            let node = unsafe { nodes.get_unchecked(cur as usize) };
-            let (mask, keys) = unsafe { node.test::<I>(ray) };
-            let mask = mask & gate;
-            gate = 0xff;
-            if mask != 0 {
-                // Slots are 0..8 (`& 7` tells the compiler so: no bounds
-                // checks on `keys` and the children).
-                let first = (mask.trailing_zeros() & 7) as usize;
-                let mut rest = mask & (mask - 1);
-                if rest == 0 {
-                    cur = node.child(first);
-                    continue;
-                }
-                if ANY {
-                    // Any hit ends the walk, so order does not matter:
-                    // push the others as they come, no sort.
-                    while rest != 0 {
-                        let k = (rest.trailing_zeros() & 7) as usize;
-                        rest &= rest - 1;
-                        // SAFETY: the stack holds the tree's stack_needed.
-                        unsafe { push(stack, sp, node.child(k), 0.0) };
-                        sp += 1;
-                    }
-                    cur = node.child(first);
-                    continue;
-                }
-                let second = (rest.trailing_zeros() & 7) as usize;
-                if rest & (rest - 1) == 0 {
-                    // Two children, the common case: visit the nearer.
-                    let (near, far) = if keys[second] < keys[first] {
-                        (second, first)
-                    } else {
-                        (first, second)
-                    };
-                    // SAFETY: as above.
-                    unsafe { push(stack, sp, node.child(far), f32::from_bits(keys[far] & !7)) };
-                    sp += 1;
-                    cur = node.child(near);
-                    continue;
-                }
-                // More: sorted by the instruction set, pushed farthest first.
-                debug_assert!(sp + PUSH_SLACK <= stack.len());
-                let (c, nsp) = unsafe {
-                    I::push_sorted(
-                        mask,
-                        &keys,
-                        node.children(),
-                        stack.as_mut_ptr() as *mut Entry,
-                        sp,
-                    )
-                };
-                sp = nsp;
-                cur = c;
-                continue;
-            }
+        let next = if !is_leaf(cur) {
+            // SAFETY: as the caller guarantees.
+            unsafe { visit::<I, N, ANY>(nodes, cur, gate, ray, stack, &mut sp) }
         } else if leaf(cur, ray) {
             return;
+        } else {
+            None
+        };
+        gate = 0xff;
+        cur = match next {
+            Some(c) => c,
+            // SAFETY: as the caller guarantees.
+            None => match unsafe { pop::<ANY>(stack, &mut sp, ray.tmax) } {
+                Some(c) => c,
+                None => return,
+            },
+        };
+    }
+}
+
+/// Tests inner node `cur` (its child mask cut to `gate`): the child to
+/// visit next, the others the ray enters pushed (farthest first, with
+/// their entry distance, unsorted with `ANY`); None when it enters none.
+/// One step of [`walk`].
+///
+/// # Safety
+/// As [`walk`]; `cur` must be an inner reference of `nodes`.
+#[inline(always)]
+unsafe fn visit<I: Isa, N: TestNode, const ANY: bool>(
+    nodes: &[N],
+    cur: u32,
+    gate: u32,
+    ray: &RayK,
+    stack: &mut [MaybeUninit<Entry>],
+    sp: &mut usize,
+) -> Option<u32> {
+    debug_assert!((cur as usize) < nodes.len());
+    // SAFETY: inner references of a built tree (and `start`) name its nodes.
+    let node = unsafe { nodes.get_unchecked(cur as usize) };
+    let (mask, keys) = unsafe { node.test::<I>(ray) };
+    let mask = mask & gate;
+    if mask == 0 {
+        return None;
+    }
+    // Slots are 0..8 (`& 7` tells the compiler so: no bounds checks on
+    // `keys` and the children).
+    let first = (mask.trailing_zeros() & 7) as usize;
+    let mut rest = mask & (mask - 1);
+    if rest == 0 {
+        return Some(node.child(first));
+    }
+    if ANY {
+        // Any hit ends the walk, so order does not matter: push the
+        // others as they come, no sort.
+        while rest != 0 {
+            let k = (rest.trailing_zeros() & 7) as usize;
+            rest &= rest - 1;
+            // SAFETY: the stack holds the tree's stack_needed.
+            unsafe { push(stack, *sp, node.child(k), 0.0) };
+            *sp += 1;
         }
-        loop {
-            if sp == 0 {
-                return;
-            }
-            sp -= 1;
-            // SAFETY: entries below the pushed count are initialised.
-            debug_assert!(sp < stack.len());
-            let e = unsafe { stack.get_unchecked(sp).assume_init() };
-            if ANY || e.t <= ray.tmax {
-                cur = e.r;
-                break;
-            }
+        return Some(node.child(first));
+    }
+    let second = (rest.trailing_zeros() & 7) as usize;
+    if rest & (rest - 1) == 0 {
+        // Two children, the common case: visit the nearer.
+        let (near, far) = if keys[second] < keys[first] {
+            (second, first)
+        } else {
+            (first, second)
+        };
+        // SAFETY: as above.
+        unsafe { push(stack, *sp, node.child(far), f32::from_bits(keys[far] & !7)) };
+        *sp += 1;
+        return Some(node.child(near));
+    }
+    // More: sorted by the instruction set, pushed farthest first.
+    debug_assert!(*sp + PUSH_SLACK <= stack.len());
+    let (c, nsp) = unsafe {
+        I::push_sorted(
+            mask,
+            &keys,
+            node.children(),
+            stack.as_mut_ptr() as *mut Entry,
+            *sp,
+        )
+    };
+    *sp = nsp;
+    Some(c)
+}
+
+/// The next pending subtree: the top entry not beyond `tmax` (any entry
+/// with `ANY`), or None when the stack is spent.
+///
+/// # Safety
+/// Entries `stack[..*sp]` must be initialised.
+#[inline(always)]
+unsafe fn pop<const ANY: bool>(
+    stack: &[MaybeUninit<Entry>],
+    sp: &mut usize,
+    tmax: f32,
+) -> Option<u32> {
+    while *sp != 0 {
+        *sp -= 1;
+        debug_assert!(*sp < stack.len());
+        // SAFETY: entries below the pushed count are initialised.
+        let e = unsafe { stack.get_unchecked(*sp).assume_init() };
+        if ANY || e.t <= tmax {
+            return Some(e.r);
         }
     }
+    None
 }
 
 #[cfg(all(test, target_arch = "x86_64"))]

@@ -761,25 +761,79 @@ impl TwoLevelBvh {
         // SAFETY: as the caller's.
         unsafe {
             walk::<I, _, false>(&blas.wide.nodes, lr, bstack, start, |leaf, lr| {
-                for (pair, both) in blas.leaf_pairs(leaf) {
-                    let (mut mask, t, u, v) = I::tri8(pair, both, lr);
-                    while mask != 0 {
-                        let k = mask.trailing_zeros() as usize;
-                        mask &= mask - 1;
-                        if t[k] <= lr.tmax {
-                            let prim = pair[k >> 2].id[k & 3];
-                            if cut && !filter.accept(blas_id as u32, prim, u[k], v[k]) {
-                                continue;
-                            }
-                            lr.tmax = t[k];
-                            best = Some((t[k], u[k], v[k], prim));
-                        }
-                    }
-                }
+                Self::leaf_closest::<I, F>(blas, blas_id, cut, filter, leaf, lr, &mut best);
                 false
             });
         }
         best
+    }
+
+    /// Tests the triangles of leaf `leaf` of `blas` (BLAS `blas_id`, its
+    /// hits filtered when `cut`): a hit within `lr.tmax` shortens it and
+    /// becomes `best`.
+    ///
+    /// # Safety
+    /// `I` must be available; `leaf` must be a leaf reference of `blas`.
+    #[inline(always)]
+    unsafe fn leaf_closest<I: Isa, F: HitFilter>(
+        blas: &Blas,
+        blas_id: usize,
+        cut: bool,
+        filter: &F,
+        leaf: u32,
+        lr: &mut RayK,
+        best: &mut Option<(f32, f32, f32, u32)>,
+    ) {
+        for (pair, both) in blas.leaf_pairs(leaf) {
+            // SAFETY: as the caller guarantees.
+            let (mut mask, t, u, v) = unsafe { I::tri8(pair, both, lr) };
+            while mask != 0 {
+                let k = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                if t[k] <= lr.tmax {
+                    let prim = pair[k >> 2].id[k & 3];
+                    if cut && !filter.accept(blas_id as u32, prim, u[k], v[k]) {
+                        continue;
+                    }
+                    lr.tmax = t[k];
+                    *best = Some((t[k], u[k], v[k], prim));
+                }
+            }
+        }
+    }
+
+    /// Whether a triangle of leaf `leaf` of `blas` is hit (and, when
+    /// `cut`, accepted by the filter).
+    ///
+    /// # Safety
+    /// As [`TwoLevelBvh::leaf_closest`].
+    #[inline(always)]
+    unsafe fn leaf_any<I: Isa, F: HitFilter>(
+        blas: &Blas,
+        blas_id: usize,
+        cut: bool,
+        filter: &F,
+        leaf: u32,
+        lr: &RayK,
+    ) -> bool {
+        for (pair, both) in blas.leaf_pairs(leaf) {
+            // SAFETY: as the caller guarantees.
+            let (mut mask, _, u, v) = unsafe { I::tri8(pair, both, lr) };
+            if !cut {
+                if mask != 0 {
+                    return true;
+                }
+                continue;
+            }
+            while mask != 0 {
+                let k = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                if filter.accept(blas_id as u32, pair[k >> 2].id[k & 3], u[k], v[k]) {
+                    return true;
+                }
+            }
+        }
+        false
     }
 
     /// Whether a ray (in the BLAS's space) hits BLAS `blas_id`, walked
@@ -802,25 +856,8 @@ impl TwoLevelBvh {
         // SAFETY: as the caller's.
         unsafe {
             walk::<I, _, true>(&blas.wide.nodes, lr, bstack, start, |leaf, lr| {
-                for (pair, both) in blas.leaf_pairs(leaf) {
-                    if !cut {
-                        if I::tri8(pair, both, lr).0 != 0 {
-                            found = true;
-                            return true;
-                        }
-                        continue;
-                    }
-                    let (mut mask, _, u, v) = I::tri8(pair, both, lr);
-                    while mask != 0 {
-                        let k = mask.trailing_zeros() as usize;
-                        mask &= mask - 1;
-                        if filter.accept(blas_id as u32, pair[k >> 2].id[k & 3], u[k], v[k]) {
-                            found = true;
-                            return true;
-                        }
-                    }
-                }
-                false
+                found = Self::leaf_any::<I, F>(blas, blas_id, cut, filter, leaf, lr);
+                found
             });
         }
         found
