@@ -539,7 +539,16 @@ fn memory_report_counts() {
     let scene = TwoLevelBvh::build(blas, inst, vec![]);
     let m = scene.memory();
     assert_eq!(m.instances, 10);
-    assert_eq!(m.instance_bytes, 500); // 48-byte rows + u16 BLAS index
+    // 48-byte rows + u16 BLAS index, and the record order's two maps
+    // (instance to record and back) of 4 bytes each.
+    assert_eq!(m.instance_bytes, 580);
+    // Every instance comes back as given, whatever record holds it.
+    for i in 0..10 {
+        let want = Affine3A::from_translation(Vec3::X * i as f32 * 2.0);
+        let got = scene.instance(i).world_from_instance();
+        assert!((Vec3::from(got.translation) - Vec3::from(want.translation)).length() < 1e-5);
+        assert_eq!(scene.instance(i).blas(), 0);
+    }
     assert_eq!(m.unique_triangles, 2);
     assert_eq!(m.effective_triangles, 20);
     assert!(m.tlas_bytes > 0 && m.blas_node_bytes > 0 && m.blas_triangle_bytes > 0);

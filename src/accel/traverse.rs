@@ -673,6 +673,13 @@ mod avx2 {
                     bits,
                 );
                 let mut v = _mm256_or_si256(k, _mm256_andnot_si256(hit, _mm256_set1_epi32(-1)));
+                // The nearest child, the next node to visit, by a 3-step
+                // minimum beside the network (keys are distinct: their low
+                // bits are the slot), so the walk does not wait on the sort.
+                let m = _mm256_min_epu32(v, _mm256_shuffle_epi32::<0b10_11_00_01>(v));
+                let m = _mm256_min_epu32(m, _mm256_shuffle_epi32::<0b01_00_11_10>(m));
+                let m = _mm256_min_epu32(m, _mm256_permute2x128_si256::<0x01>(m, m));
+                let first = _mm256_cvtsi256_si32(m) as u32;
                 // Compare-exchange with the partner lanes in `p`: the lanes
                 // of `HI` take the larger key.
                 macro_rules! cx {
@@ -715,7 +722,6 @@ mod avx2 {
                 let out = stack.add(sp) as *mut __m256i;
                 _mm256_storeu_si256(out, _mm256_permute2x128_si256::<0x20>(lo, hi));
                 _mm256_storeu_si256(out.add(1), _mm256_permute2x128_si256::<0x31>(lo, hi));
-                let first = _mm256_cvtsi256_si32(v) as u32;
                 (child[(first & 7) as usize], sp + n as usize - 1)
             }
         }

@@ -13,8 +13,10 @@
 //!
 //! Instances are stored as two arrays: the 48-byte instance-from-world
 //! matrix by columns (16-byte aligned, what traversal reads) and a `u16`
-//! BLAS index each, so a record is 50 bytes; with the TLAS nodes a forest
-//! takes about 69 bytes per instance all in.
+//! BLAS index each, so a record is 50 bytes. Records are in the order the
+//! TLAS reaches them, with two 4-byte maps to and from the instance ids
+//! (`records.rs`); with the TLAS nodes a forest takes about 77 bytes per
+//! instance all in.
 
 use std::mem::MaybeUninit;
 
@@ -37,6 +39,7 @@ mod group;
 #[cfg(target_arch = "x86_64")]
 mod packet;
 mod rebraid;
+mod records;
 pub use group::{GroupMemory, MAX_GROUP_DEPTH};
 #[cfg(target_arch = "x86_64")]
 pub use packet::PACKET;
@@ -272,8 +275,12 @@ pub struct TwoLevelBvh {
     analytic: Vec<Analytic>,
     analytic_boxes: Vec<Aabb>,
     tlas: Wide,
-    /// Instance index per TLAS leaf slot.
+    /// Instance record per TLAS leaf slot (re-braided TLAS only: other
+    /// leaves name their record).
     tlas_ids: Vec<u32>,
+    /// Which instance each record holds (`cols` and `blas_ids` are in
+    /// the order the TLAS reaches them: `records.rs`).
+    order: records::Order,
     /// Per TLAS leaf slot, where the instance's BLAS walk begins (a
     /// re-braided reference); empty when every slot is a whole instance.
     tlas_starts: Vec<Start>,
@@ -406,16 +413,6 @@ impl TwoLevelBvh {
             (instance_leaves(&hulls, &instances), Vec::new())
         };
         drop(hulls);
-        // The stored form, before the build's temporaries (lower peak memory).
-        let cols: Vec<Cols> = instances
-            .par_iter()
-            .map(|i| Cols::from_rows(i.rows()))
-            .collect();
-        let blas_ids: Vec<u16> = instances
-            .iter()
-            .map(|i| i.blas().min(u16::MAX as u32) as u16)
-            .collect();
-        drop(instances);
         // Instances that can never be hit are left out.
         let count = leaves.len();
         if !leaves.par_iter().all(Leaf::hittable) {
@@ -428,14 +425,24 @@ impl TwoLevelBvh {
             let entered = (0..refs.len())
                 .filter(|&k| k == 0 || refs[k - 1].0 != refs[k].0)
                 .count();
-            cols.len() - entered
+            instances.len() - entered
         };
         // Min and max only: the same box for any split of the work.
         let bounds = leaves
             .par_iter()
             .map(|n| n.aabb())
             .reduce(|| Aabb::INVALID, |a, b| a.union(&b));
-        let (tlas, mut tlas_ids) = tlas_from_leaves(leaves, &options);
+        let (mut tlas, mut tlas_ids) = tlas_from_leaves(leaves, &options);
+        let order = if refs.is_empty() {
+            records::tlas_order(&mut tlas, &mut tlas_ids, instances.len())
+        } else {
+            records::Order::default()
+        };
+        // The stored form, written once in record order after the build's
+        // temporaries are gone (a reordered copy of it was 48 bytes per
+        // instance more at the peak).
+        let (cols, blas_ids) = records::stored(&instances, &order);
+        drop(instances);
         let direct = tlas_ids.is_empty();
         if direct && !refs.is_empty() {
             // Leaves name their reference directly: slot k is reference k.
@@ -474,6 +481,7 @@ impl TwoLevelBvh {
             analytic_boxes,
             tlas,
             tlas_ids,
+            order,
             tlas_starts,
             blas_stack,
             bounds,
@@ -498,10 +506,10 @@ impl TwoLevelBvh {
         }
     }
 
-    /// Instance `id`'s columns and BLAS index, unchecked.
+    /// Record `id`'s columns and BLAS index, unchecked.
     ///
     /// # Safety
-    /// `id` must be an instance of the TLAS (every one has a BLAS).
+    /// `id` must be a record of the TLAS (every one has a BLAS).
     #[inline(always)]
     unsafe fn entry(&self, id: u32) -> (&Cols, usize) {
         let id = id as usize;
@@ -515,7 +523,7 @@ impl TwoLevelBvh {
         }
     }
 
-    /// TLAS leaf slot `slot`'s instance and where its BLAS walk begins.
+    /// TLAS leaf slot `slot`'s record and where its BLAS walk begins.
     #[inline(always)]
     fn slot(&self, slot: usize) -> (u32, Start) {
         let id = slot_item(&self.tlas_ids, slot);
@@ -696,6 +704,7 @@ impl TwoLevelBvh {
         let tstack = stack(&mut tbuf, &mut theap, self.tlas.stack_needed);
         let bstack = stack(&mut bbuf, &mut bheap, self.blas_stack);
         let mut r = RayK::new(ray.origin, ray.direction, ray.tmin, hit.t);
+        let mut found = false;
         // SAFETY: I is available (caller), stacks hold stack_needed entries.
         unsafe {
             walk::<I, _, false>(&self.tlas.nodes, &mut r, tstack, Start::ROOT, |leaf, r| {
@@ -711,6 +720,7 @@ impl TwoLevelBvh {
                         self.blas_closest::<I, F>(blas_id, &mut lr, bstack, start, filter)
                     {
                         r.tmax = t;
+                        found = true;
                         hit = Hit {
                             t,
                             u,
@@ -723,6 +733,9 @@ impl TwoLevelBvh {
                 }
                 false
             });
+        }
+        if found {
+            hit.instance = self.order.id(hit.instance);
         }
         hit
     }
@@ -902,10 +915,13 @@ impl TwoLevelBvh {
     /// When `i >= self.instance_count()`.
     #[inline]
     pub fn instance(&self, i: u32) -> Instance {
-        Instance::from_parts(
-            self.cols[i as usize].rows(),
-            self.blas_ids[i as usize] as u32,
-        )
+        assert!(
+            (i as usize) < self.cols.len(),
+            "instance {i} of {}",
+            self.cols.len()
+        );
+        let r = self.order.record(i) as usize;
+        Instance::from_parts(self.cols[r].rows(), self.blas_ids[r] as u32)
     }
 
     pub fn instance_count(&self) -> usize {
@@ -958,7 +974,8 @@ impl TwoLevelBvh {
             .sum::<u64>()
             + self.group_instance_triangles();
         MemoryReport {
-            instance_bytes: self.cols.len() * (std::mem::size_of::<Cols>() + 2),
+            instance_bytes: self.cols.len() * (std::mem::size_of::<Cols>() + 2)
+                + self.order.bytes(),
             tlas_bytes: self.tlas.nodes.len() * std::mem::size_of::<wide::QuantizedNode>()
                 + self.tlas_ids.len() * 4
                 + self.tlas_starts.len() * std::mem::size_of::<Start>(),

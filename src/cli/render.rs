@@ -56,7 +56,7 @@ pub struct RenderArgs {
     /// Partial re-braiding: the most TLAS references an instance may be
     /// split into, each a group of its BLAS root's children (1..=8; 1:
     /// whole instances). Separates overlapping instances (dense crowns) in
-    /// the top level, for memory: on the peers' forest 69 bytes per
+    /// the top level, for memory: on the peers' forest 77 bytes per
     /// instance whole, 113 with 2 references, 176 with 4. Default: 1.
     #[arg(long, value_name = "N")]
     pub rebraid: Option<usize>,

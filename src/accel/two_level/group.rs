@@ -306,6 +306,7 @@ impl TwoLevelBvh {
         let bstack = stack(&mut bbuf, &mut bheap, self.blas_stack);
         let mut r = RayK::new(ray.origin, ray.direction, ray.tmin, hit.t);
         let nblas = self.blas.len();
+        let mut found_any = false;
         // SAFETY: I is available (caller), stacks hold stack_needed entries.
         unsafe {
             walk::<I, _, false>(&self.tlas.nodes, &mut r, tstack, Start::ROOT, |leaf, r| {
@@ -332,6 +333,7 @@ impl TwoLevelBvh {
                     };
                     if let Some((t, u, v, prim)) = found {
                         r.tmax = t;
+                        found_any = true;
                         hit = Hit {
                             t,
                             u,
@@ -344,6 +346,9 @@ impl TwoLevelBvh {
                 }
                 false
             });
+        }
+        if found_any {
+            hit.instance = self.order.id(hit.instance);
         }
         hit
     }

@@ -471,7 +471,7 @@ impl TwoLevelBvh {
                         t: t[k],
                         u: u[k],
                         v: v[k],
-                        instance: inst[k],
+                        instance: self.order.id(inst[k]),
                         prim: prim[k],
                         path: Hit::NO_PATH,
                     };
