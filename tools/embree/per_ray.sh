@@ -12,6 +12,9 @@
 # 600,000 on, which in the coherent order is mid-image) traced on one
 # thread, minus the same run with only its first ray, so that loading and
 # the builds cancel. Sylva and Embree run side by side, one per core.
+# On an AVX-512 machine give it a binary built for AVX2 machines (valgrind
+# stops at AVX-512 instructions): RUSTFLAGS="-C target-cpu=x86-64-v3"
+# cargo build --release --target-dir target/v3.
 set -e
 SYLVA=${1:?usage: per_ray.sh SYLVA_BINARY [N...]}
 shift
