@@ -997,3 +997,55 @@ fn image_inputs_and_flag_ranges_are_checked() {
         "{stdout}"
     );
 }
+
+/// `--order sorted` (the default) traces a shuffled batch in coherent
+/// order and gives the bits, counts and tallies of tracing it as given,
+/// in every mode, invalid rays included; a wide scanline batch is left as
+/// given.
+#[test]
+fn sorted_trace_matches_given_order() {
+    use sylva::accel::{Blas, TwoLevelBvh, ray_order};
+    use sylva::bench::replay::{Order, trace_rays_in};
+    let tree = forest::tree(3, 600);
+    let blas = vec![Blas::build(&tree.positions, &tree.triangles)];
+    let scene = TwoLevelBvh::build(blas, forest::instances(9, 3000, 170.0, 1), vec![]);
+    let eye = Vec3::new(85.0, 1.7, 85.0);
+    let camera = forest::camera_rays(96, 48, eye, eye + Vec3::new(1.0, 0.02, 0.4), 60.0);
+    let mut rng = Pcg64Mcg::new(11);
+    // Camera rays shuffled, and rays from all over the forest (bounces).
+    let mut rays: Vec<[f32; 6]> = forest::shuffled(&camera, 3)
+        .iter()
+        .map(|r| {
+            let (o, d) = (r.origin, r.direction);
+            [o.x, o.y, o.z, d.x, d.y, d.z]
+        })
+        .collect();
+    for _ in 0..3000 {
+        let mut v = || rng.random_range(-1.0f32..1.0);
+        let o = [85.0 + 80.0 * v(), 5.0 + 4.0 * v(), 85.0 + 80.0 * v()];
+        rays.push([o[0], o[1], o[2], v(), v(), v()]);
+    }
+    rays[5] = [0.0, 1.0, 0.0, f32::NAN, 0.0, 1.0];
+    rays[700] = [0.0; 6];
+    let od = |r: &[f32; 6]| (Vec3A::new(r[0], r[1], r[2]), Vec3A::new(r[3], r[4], r[5]));
+    assert!(ray_order::coherent_order(&rays, od).is_some());
+    for mode in [Mode::Closest, Mode::Any, Mode::Counted] {
+        let given = trace_rays_in(&scene, DVec3::ZERO, &rays, mode, Order::Given);
+        let sorted = trace_rays_in(&scene, DVec3::ZERO, &rays, mode, Order::Sorted);
+        let bits = |t: &[f32]| t.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&given.t), bits(&sorted.t), "{mode:?}");
+        assert_eq!((given.hits, given.invalid), (sorted.hits, sorted.invalid));
+        assert_eq!(given.counts, sorted.counts);
+        assert_eq!(given.invalid, 2);
+        assert!(given.hits > 1000, "{mode:?}: {} hits", given.hits);
+    }
+    // 128 cells across 1024 columns: 8 rays a cell along a row.
+    let scanline: Vec<[f32; 6]> = forest::camera_rays(1024, 16, eye, eye + Vec3::X, 60.0)
+        .iter()
+        .map(|r| {
+            let (o, d) = (r.origin, r.direction);
+            [o.x, o.y, o.z, d.x, d.y, d.z]
+        })
+        .collect();
+    assert!(ray_order::coherent_order(&scanline, od).is_none());
+}

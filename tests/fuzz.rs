@@ -482,7 +482,7 @@ fn fuzz_exr() {
 
 #[test]
 fn fuzz_rays() {
-    use sylva::bench::replay::{Mode, trace_file};
+    use sylva::bench::replay::{Mode, Order, trace_file};
     let scene = sylva::accel::TwoLevelBvh::build(
         vec![],
         vec![],
@@ -498,7 +498,13 @@ fn fuzz_rays() {
     .flat_map(|x| x.to_le_bytes())
     .collect();
     fuzz("rays", &[rays], &[], true, |bytes, path| {
-        let out = trace_file(&scene, glam::DVec3::ZERO, path, Mode::Closest)?;
+        let out = trace_file(
+            &scene,
+            glam::DVec3::ZERO,
+            path,
+            Mode::Closest,
+            Order::Sorted,
+        )?;
         assert_eq!(out.t.len(), bytes.len() / 24);
         Ok::<_, sylva::bench::BenchError>(())
     });

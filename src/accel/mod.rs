@@ -42,6 +42,7 @@
 
 mod blas;
 mod instance;
+pub mod ray_order;
 mod sah;
 mod sah_wide;
 mod traverse;

@@ -66,7 +66,8 @@ pub struct TraceOutput {
     pub t: Vec<f32>,
     pub hits: u64,
     pub invalid: u64,
-    /// Time spent tracing (not reading).
+    /// Time spent tracing (not reading), with the sort of
+    /// [`Order::Sorted`].
     pub trace_time: Duration,
     /// Nodes, triangles and instances visited, with [`Mode::Counted`].
     pub counts: crate::accel::TraversalCounts,
@@ -124,65 +125,148 @@ fn to_ray(r: &[f32; 6], origin: DVec3) -> Option<Ray> {
     (o.is_finite() && d.is_finite() && d != Vec3A::ZERO).then(|| Ray::new(o, d, 0.0, f32::INFINITY))
 }
 
-/// Traces a batch in parallel.
+/// The order a batch of rays is traced in. The answers are the same bits
+/// either way, and come back in the given order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Order {
+    /// One ray after another, as given (as Embree's `rtcIntersect1` loop
+    /// traces them).
+    Given,
+    /// In the coherent order of [`crate::accel::ray_order`] (each chunk of
+    /// a file, [`CHUNK_RAYS`], sorted as a whole), the sort timed with the
+    /// tracing.
+    Sorted,
+}
+
+/// Rays traced as one task in [`Order::Given`].
+const TASK_RAYS: usize = 4096;
+
+/// Traces a batch in parallel, in the given order.
 pub fn trace_rays(
     scene: &TwoLevelBvh,
     origin: DVec3,
     rays: &[[f32; 6]],
     mode: Mode,
 ) -> TraceOutput {
+    trace_rays_in(scene, origin, rays, mode, Order::Given)
+}
+
+/// Traces a batch in parallel, in `order`.
+pub fn trace_rays_in(
+    scene: &TwoLevelBvh,
+    origin: DVec3,
+    rays: &[[f32; 6]],
+    mode: Mode,
+    order: Order,
+) -> TraceOutput {
     let start = Instant::now();
-    let mut t = vec![f32::INFINITY; rays.len()];
-    let (hits, invalid, counts) = t
-        .par_chunks_mut(4096)
-        .zip(rays.par_chunks(4096))
-        .map(|(out, rays)| {
-            let (mut hits, mut invalid) = (0u64, 0u64);
-            let mut counts = crate::accel::TraversalCounts::default();
-            for (o, r) in out.iter_mut().zip(rays) {
-                let Some(ray) = to_ray(r, origin) else {
-                    invalid += 1;
-                    continue;
-                };
-                match mode {
-                    Mode::Closest => {
-                        let h = scene.intersect(&ray);
-                        if h.is_hit() {
-                            *o = h.t;
-                            hits += 1;
-                        }
+    let (t, tally) = match order {
+        Order::Given => trace_parallel(scene, origin, rays, mode),
+        Order::Sorted => {
+            let sorted = crate::accel::ray_order::coherent_copy(rays, |r| {
+                (Vec3A::new(r[0], r[1], r[2]), Vec3A::new(r[3], r[4], r[5]))
+            });
+            match sorted {
+                None => trace_parallel(scene, origin, rays, mode),
+                Some(sorted) => {
+                    let (sorted_t, tally) = trace_parallel(scene, origin, &sorted, mode);
+                    let mut t = vec![f32::INFINITY; rays.len()];
+                    for (&(_, i), &v) in sorted.iter().zip(&sorted_t) {
+                        t[i as usize] = v;
                     }
-                    Mode::Any => {
-                        if scene.occluded(&ray) {
-                            *o = 1.0;
-                            hits += 1;
-                        }
-                    }
-                    Mode::Counted => {
-                        let h = scene.intersect_counted(&ray, &mut counts);
-                        if h.is_hit() {
-                            *o = h.t;
-                            hits += 1;
-                        }
-                    }
+                    (t, tally)
                 }
             }
-            (hits, invalid, counts)
-        })
-        .reduce(
-            || (0, 0, Default::default()),
-            |mut a, b| {
-                a.2.add(&b.2);
-                (a.0 + b.0, a.1 + b.1, a.2)
-            },
-        );
+        }
+    };
     TraceOutput {
         t,
-        hits,
-        invalid,
-        counts,
+        hits: tally.hits,
+        invalid: tally.invalid,
+        counts: tally.counts,
         trace_time: start.elapsed(),
     }
+}
+
+/// Traces `rays` in parallel runs of [`TASK_RAYS`], each one ray after
+/// another: the answers in order, and the tally.
+fn trace_parallel<R: FileRay>(
+    scene: &TwoLevelBvh,
+    origin: DVec3,
+    rays: &[R],
+    mode: Mode,
+) -> (Vec<f32>, Tally) {
+    let mut t = vec![f32::INFINITY; rays.len()];
+    let tally = t
+        .par_chunks_mut(TASK_RAYS)
+        .zip(rays.par_chunks(TASK_RAYS))
+        .map(|(out, rays)| trace_serial(scene, origin, rays, mode, out))
+        .reduce(Tally::default, Tally::add);
+    (t, tally)
+}
+
+/// A ray of a file, alone or with its index (as sorted).
+trait FileRay: Sync {
+    fn ray(&self) -> &[f32; 6];
+}
+
+impl FileRay for [f32; 6] {
+    #[inline]
+    fn ray(&self) -> &[f32; 6] {
+        self
+    }
+}
+
+impl FileRay for ([f32; 6], u32) {
+    #[inline]
+    fn ray(&self) -> &[f32; 6] {
+        &self.0
+    }
+}
+
+/// What a run of rays found.
+#[derive(Default)]
+struct Tally {
+    hits: u64,
+    invalid: u64,
+    counts: crate::accel::TraversalCounts,
+}
+
+impl Tally {
+    fn add(mut self, o: Tally) -> Tally {
+        self.hits += o.hits;
+        self.invalid += o.invalid;
+        self.counts.add(&o.counts);
+        self
+    }
+}
+
+/// Traces `rays` one after another, their answers to `out`.
+fn trace_serial<R: FileRay>(
+    scene: &TwoLevelBvh,
+    origin: DVec3,
+    rays: &[R],
+    mode: Mode,
+    out: &mut [f32],
+) -> Tally {
+    let mut tally = Tally::default();
+    for (o, r) in out.iter_mut().zip(rays) {
+        let Some(ray) = to_ray(r.ray(), origin) else {
+            tally.invalid += 1;
+            continue;
+        };
+        let closest = |h: crate::accel::Hit| h.is_hit().then_some(h.t);
+        let t = match mode {
+            Mode::Closest => closest(scene.intersect(&ray)),
+            Mode::Any => scene.occluded(&ray).then_some(1.0),
+            Mode::Counted => closest(scene.intersect_counted(&ray, &mut tally.counts)),
+        };
+        if let Some(t) = t {
+            *o = t;
+            tally.hits += 1;
+        }
+    }
+    tally
 }
 
 /// Reads a ray file in chunks of [`CHUNK_RAYS`] and traces each chunk, so
@@ -195,6 +279,7 @@ pub fn trace_file(
     origin: DVec3,
     path: &Path,
     mode: Mode,
+    order: Order,
 ) -> Result<TraceOutput, BenchError> {
     let io = |source| BenchError::Io {
         path: path.to_path_buf(),
@@ -220,7 +305,7 @@ pub fn trace_file(
             });
         }
         let rays = parse_rays(&buf[..n]);
-        let part = trace_rays(scene, origin, &rays, mode);
+        let part = trace_rays_in(scene, origin, &rays, mode, order);
         out.t.extend_from_slice(&part.t);
         out.hits += part.hits;
         out.invalid += part.invalid;

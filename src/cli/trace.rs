@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 use sylva::bench::rays;
-use sylva::bench::replay::{self, Mode};
+use sylva::bench::replay::{self, Mode, Order};
 
 use super::with_threads;
 
@@ -67,6 +67,14 @@ pub struct TraceArgs {
     /// slow moment of a shared machine does not decide the figure.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub repeat: u32,
+    /// The order the rays are traced in: `sorted` groups rays that leave
+    /// nearby points in nearby directions (a Morton order over the batch's
+    /// origins and directions, sorted in the timed part), so each finds in
+    /// cache what its neighbour loaded; `given` traces one after another
+    /// in the file's order, as Embree's `rtcIntersect1` loop does. The hit
+    /// file is in the file's order and the same bits either way
+    #[arg(long, value_parser = ["sorted", "given"], default_value = "sorted")]
+    pub order: String,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -102,6 +110,11 @@ pub fn run(args: TraceArgs) -> Result<()> {
     } else {
         Mode::Closest
     };
+    let order = if args.order == "given" {
+        Order::Given
+    } else {
+        Order::Sorted
+    };
     let out = with_threads(args.threads, || -> Result<_> {
         let t0 = Instant::now();
         let overrides = sylva::scene::Overrides {
@@ -116,11 +129,12 @@ pub fn run(args: TraceArgs) -> Result<()> {
         for w in &report.warnings {
             eprintln!("warning: {w}");
         }
-        let mut out = replay::trace_file(&world.accel, world.origin, &args.rays, mode)?;
+        let mut out = replay::trace_file(&world.accel, world.origin, &args.rays, mode, order)?;
         let mut times = vec![out.trace_time];
         for _ in 1..args.repeat {
-            times
-                .push(replay::trace_file(&world.accel, world.origin, &args.rays, mode)?.trace_time);
+            times.push(
+                replay::trace_file(&world.accel, world.origin, &args.rays, mode, order)?.trace_time,
+            );
         }
         times.sort();
         out.trace_time = times[times.len() / 2];

@@ -12,7 +12,8 @@
 # (its median) while `sylva trace --threads 1 --repeat 3` runs on the
 # other, again and again until Embree is done. Prints, per instance count
 # and ray order, the median over ROUNDS (default 4) of each tracer's
-# single-thread Mrays/s and their ratio.
+# single-thread Mrays/s and their ratio. Sylva traces the rays as given,
+# one after another as Embree does; ORDER=sorted times its default order.
 set -e
 SYLVA=${1:?usage: peers44_pinned.sh SYLVA_BINARY [N...]}
 shift
@@ -33,7 +34,8 @@ for n in $NS; do
             epid=$!
             while kill -0 $epid 2> /dev/null; do
                 taskset -c $cs "$SYLVA" trace "$OUT/sylva/forest_${n}_b.toml" --lod off \
-                    --threads 1 --repeat 3 --rays "$OUT/rays/rays_${n}_${order}_yup.f32" |
+                    --threads 1 --repeat 3 --rays "$OUT/rays/rays_${n}_${order}_yup.f32" \
+                    --order "${ORDER:-given}" |
                     awk '/^rays / { n = $2 + 0 } /^build .* trace / { for (i = 1; i < NF; i++)
                         if ($i == "trace") t = $(i + 1) } END { printf "%.4f\n", n / t / 1e6 }' >> "$tmp/s"
             done

@@ -51,7 +51,7 @@ for n in $NS; do
         slice "$OUT/rays/rays_${n}_${order}.f32" "$tmp/e.f32"
         for part in "" .one; do
             grind "$tmp/s$part.txt" "$SYLVA" trace "$OUT/sylva/forest_${n}_b.toml" --lod off \
-                --threads 1 --rays "$tmp/s.f32$part" &
+                --threads 1 --order given --rays "$tmp/s.f32$part" &
             grind "$tmp/e$part.txt" "$OUT/bin/embree_inst_bench" "$OUT/scene" "$n" \
                 "$tmp/e.f32$part" 1 1 inst
             wait
