@@ -40,44 +40,81 @@ pub fn coherent_order<R: Sync>(
     rays: &[R],
     ray: impl Fn(&R) -> (Vec3A, Vec3A) + Sync,
 ) -> Option<Vec<u32>> {
-    let (cells, mut next) = cells(rays, ray)?;
-    let mut order = vec![0u32; rays.len()];
-    for (i, &c) in cells.iter().enumerate() {
-        order[next[c as usize] as usize] = i as u32;
-        next[c as usize] += 1;
-    }
-    Some(order)
+    let cells = cells(rays, ray)?;
+    Some(scatter(&cells, |i| i as u32))
 }
 
 /// [`coherent_order`] applied: the rays in that order, each with its index
 /// in `rays` (one pass that writes each ray where it goes, instead of the
 /// order and then a gather).
-pub fn coherent_copy<R: Sync + Copy>(
+pub fn coherent_copy<R: Sync + Send + Copy>(
     rays: &[R],
     ray: impl Fn(&R) -> (Vec3A, Vec3A) + Sync,
 ) -> Option<Vec<(R, u32)>> {
-    let (cells, mut next) = cells(rays, ray)?;
-    let mut out: Vec<std::mem::MaybeUninit<(R, u32)>> = Vec::with_capacity(rays.len());
-    // SAFETY: MaybeUninit needs no initialisation; every slot is written
-    // below (`next` holds each cell's first slot, and the cells' counts
-    // sum to the length).
-    unsafe { out.set_len(rays.len()) };
-    for (i, (&c, r)) in cells.iter().zip(rays).enumerate() {
-        out[next[c as usize] as usize].write((*r, i as u32));
-        next[c as usize] += 1;
+    let cells = cells(rays, ray)?;
+    Some(scatter(&cells, |i| (rays[i], i as u32)))
+}
+
+/// A buffer whose slots parallel tasks write, each its own.
+struct Slots<T>(*mut std::mem::MaybeUninit<T>);
+// SAFETY: the tasks of `scatter` write disjoint slots.
+unsafe impl<T: Send> Sync for Slots<T> {}
+
+/// `item(i)` for every ray i, written where its cell's run begins: the
+/// counting sort's placement, in parallel over blocks of the rays (each
+/// block writes from its own offset within each cell's run, so a cell
+/// keeps the given order for any number of blocks).
+fn scatter<T: Send>(cells: &[u16], item: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let n = cells.len();
+    let blocks = (rayon::current_num_threads() * 2).clamp(1, 64);
+    let block = n.div_ceil(blocks).max(1);
+    let count = (1 << CELL_BITS) + 1;
+    let mut next: Vec<Vec<u32>> = cells
+        .par_chunks(block)
+        .map(|c| {
+            let mut h = vec![0u32; count];
+            for &x in c {
+                h[x as usize] += 1;
+            }
+            h
+        })
+        .collect();
+    // Cell by cell, block by block: each block's first slot in each run.
+    let mut at = 0;
+    for c in 0..count {
+        for h in next.iter_mut() {
+            (h[c], at) = (at, at + h[c]);
+        }
     }
+    let mut out: Vec<std::mem::MaybeUninit<T>> = Vec::with_capacity(n);
+    // SAFETY: MaybeUninit needs no initialisation; every slot is written
+    // below (the blocks' offsets tile each cell's run, and the runs tile
+    // 0..n).
+    unsafe { out.set_len(n) };
+    let slots = Slots(out.as_mut_ptr());
+    cells
+        .par_chunks(block)
+        .zip(next.par_iter_mut())
+        .enumerate()
+        .for_each(|(b, (c, next))| {
+            let slots = &slots;
+            for (k, &x) in c.iter().enumerate() {
+                let at = next[x as usize] as usize;
+                next[x as usize] += 1;
+                debug_assert!(at < n);
+                // SAFETY: `at` is this block's own slot for this ray.
+                unsafe { (*slots.0.add(at)).write(item(b * block + k)) };
+            }
+        });
     let mut out = std::mem::ManuallyDrop::new(out);
     // SAFETY: all slots are written (above); MaybeUninit<T> has T's layout,
     // and the buffer, length and capacity are the vector's own.
-    Some(unsafe { Vec::from_raw_parts(out.as_mut_ptr().cast(), out.len(), out.capacity()) })
+    unsafe { Vec::from_raw_parts(out.as_mut_ptr().cast(), out.len(), out.capacity()) }
 }
 
-/// Each ray's cell (0 for an invalid ray) and each cell's first slot in
-/// coherent order; None where the given order is coherent already.
-fn cells<R: Sync>(
-    rays: &[R],
-    ray: impl Fn(&R) -> (Vec3A, Vec3A) + Sync,
-) -> Option<(Vec<u16>, Vec<u32>)> {
+/// Each ray's cell (0 for an invalid ray, then 1..=2^[`CELL_BITS`]);
+/// None where the given order is coherent already.
+fn cells<R: Sync>(rays: &[R], ray: impl Fn(&R) -> (Vec3A, Vec3A) + Sync) -> Option<Vec<u16>> {
     assert!(
         u32::try_from(rays.len()).is_ok(),
         "more than 2^32 rays in a batch"
@@ -104,15 +141,7 @@ fn cells<R: Sync>(
         return None;
     }
     let cells: Vec<u16> = rays.par_iter().map(cell).collect();
-    let mut start = vec![0u32; (1 << CELL_BITS) + 1];
-    for &c in &cells {
-        start[c as usize] += 1;
-    }
-    let mut sum = 0;
-    for s in start.iter_mut() {
-        (*s, sum) = (sum, sum + *s);
-    }
-    Some((cells, start))
+    Some(cells)
 }
 
 /// Whether the given order is coherent already (a scanline order of

@@ -273,7 +273,8 @@ fn trace_serial<R: FileRay>(
 /// memory holds one chunk of rays plus one `f32` per ray. The file is read
 /// to its end, so a pipe works too (at most [`crate::input::STREAM_LIMIT`]
 /// bytes of it); a trailing partial ray is an error. Rays are in the scene
-/// file's coordinates, moved by `origin` into the world's.
+/// file's coordinates, moved by `origin` into the world's. With
+/// [`Order::Sorted`] a chunk's sorted copy (28 bytes a ray) is held beside it.
 pub fn trace_file(
     scene: &TwoLevelBvh,
     origin: DVec3,
