@@ -10,8 +10,8 @@
 //! two octahedral ones, each quantised within the batch's own bounds. An
 //! axis along which every ray agrees (the origin of a batch of camera rays)
 //! gets no bits, so the others share all of them. Rays are put in order of
-//! their cell by a counting sort, those of one cell in the given order, in
-//! one pass over the rays: on the peers' 10^5 forest, 10^6 camera rays in
+//! their cell by a counting sort, those of one cell in the given order
+//! (its placement parallel over blocks of the rays): on the peers' 10^5 forest, 10^6 camera rays in
 //! 2^12 to 2^16 cells traced as fast as in a full sort of their codes.
 
 use glam::{Vec2, Vec3A};
@@ -30,9 +30,8 @@ const AXIS_BITS: u32 = 16;
 /// The indices of `rays` in coherent order (a permutation of
 /// `0..rays.len()`), or None where the given order is coherent already (at
 /// least half of the rays in the cell of the ray before them, in a sample
-/// of runs). `ray(r)`
-/// gives a ray's origin and direction; rays with a non-finite origin or
-/// direction go first, in the given order.
+/// of runs). `ray(r)` gives a ray's origin and direction; rays with a
+/// non-finite origin or direction go first, in the given order.
 ///
 /// # Panics
 /// With more than 2^32 rays.
