@@ -131,7 +131,7 @@ fn cells<R: Sync>(rays: &[R], ray: impl Fn(&R) -> (Vec3A, Vec3A) + Sync) -> Opti
         .par_iter()
         .step_by(step)
         .filter_map(axes)
-        .fold(bounds_empty, |b, v| bounds_add(b, &v))
+        .map(|v| (v, v))
         .reduce(bounds_empty, bounds_merge);
     let quantise = Quantise::new(&lo, &hi, CELL_BITS);
     // Cell 0 holds the invalid rays, so they go first.
@@ -173,14 +173,6 @@ fn bounds_empty() -> Bounds {
 fn bounds_merge(a: Bounds, b: Bounds) -> Bounds {
     let lo = std::array::from_fn(|k| a.0[k].min(b.0[k]));
     let hi = std::array::from_fn(|k| a.1[k].max(b.1[k]));
-    (lo, hi)
-}
-
-fn bounds_add((mut lo, mut hi): Bounds, v: &[f32; 5]) -> Bounds {
-    for k in 0..5 {
-        lo[k] = lo[k].min(v[k]);
-        hi[k] = hi[k].max(v[k]);
-    }
     (lo, hi)
 }
 
