@@ -30,7 +30,7 @@ enum Command {
     Info(cli::info::InfoArgs),
     /// Print the string an L-system grammar derives.
     Derive(cli::lsys::DeriveArgs),
-    /// Grow an L-system grammar into a PLY mesh.
+    /// Grow an L-system grammar or a generator preset into a mesh (PLY or OBJ).
     Grow(cli::lsys::GrowArgs),
     /// Grow an ecosystem file's plants and write them as an instance file.
     Simulate(cli::simulate::SimulateArgs),

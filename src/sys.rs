@@ -2,11 +2,30 @@
 //! memory a run may use, and the resident set (Linux `/proc`). A base
 //! module: every stage may ask it, it asks nobody.
 
-/// 75% of `MemTotal` from `/proc/meminfo`.
+/// The memory a run may plan for: 75% of `MemTotal` from `/proc/meminfo`,
+/// or less when the process's address space is limited (`ulimit -v`).
 pub fn default_memory_limit() -> Option<u64> {
     let info = std::fs::read_to_string("/proc/meminfo").ok()?;
     let kb = proc_kb(&info, "MemTotal:")?;
-    Some(kb * 1024 / 4 * 3)
+    let machine = kb * 1024 / 4 * 3;
+    let limits = std::fs::read_to_string("/proc/self/limits").unwrap_or_default();
+    Some(match address_space_limit(&limits) {
+        Some(bytes) => machine.min(bytes / 4 * 3),
+        None => machine,
+    })
+}
+
+/// The soft `Max address space` of `/proc/self/limits`, in bytes; None
+/// when unlimited or absent.
+fn address_space_limit(limits: &str) -> Option<u64> {
+    let line = limits
+        .lines()
+        .find(|l| l.starts_with("Max address space"))?;
+    line["Max address space".len()..]
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }
 
 fn proc_kb(text: &str, key: &str) -> Option<u64> {
@@ -31,6 +50,16 @@ pub fn reset_peak_rss() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn address_space_limit_is_read_in_bytes() {
+        let limits = "Max stack size            8388608              unlimited            bytes\n\
+                      Max address space         8192000000           unlimited            bytes\n";
+        assert_eq!(address_space_limit(limits), Some(8_192_000_000));
+        let unlimited =
+            "Max address space         unlimited            unlimited            bytes\n";
+        assert_eq!(address_space_limit(unlimited), None);
+    }
 
     #[test]
     fn proc_fields_are_read_in_kilobytes() {

@@ -355,3 +355,126 @@ fn r22_an_ecosystem_from_a_pipe_is_read_once() {
         "{err}"
     );
 }
+
+fn sylva(args: &[&str], dir: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+fn stderr_of(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A derivation limit past what memory can hold is refused up front (it
+/// aborted in an allocation of 2 GB).
+#[test]
+fn derive_limit_is_bounded() {
+    let dir = temp_dir("limit");
+    std::fs::write(
+        dir.join("g.lsys"),
+        "axiom: F\nproductions:\nF --> FFFFFFFFFF\n",
+    )
+    .unwrap();
+    let out = sylva(
+        &["derive", "g.lsys", "-n", "12", "--limit", "1000000000"],
+        &dir,
+    );
+    let err = stderr_of(&out);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("--limit 1000000000: must be in 1..=200000000"),
+        "{err}"
+    );
+}
+
+/// `trace --hits` may not overwrite its own answer key.
+#[test]
+fn trace_hits_may_not_be_the_answer_key() {
+    let dir = temp_dir("key");
+    let scene = "[camera]\nposition = [0.0, 0.0, 5.0]\nlook_at = [0.0, 0.0, 0.0]\nfov = 40.0\n\
+                 [[material]]\nname = \"m\"\ntype = \"diffuse\"\n\
+                 [[sphere]]\ncenter = [0.0, 0.0, 0.0]\nradius = 1.0\nmaterial = \"m\"\n";
+    std::fs::write(dir.join("s.toml"), scene).unwrap();
+    let ray: Vec<u8> = [0.0f32, 0.0, 5.0, 0.0, 0.0, -1.0]
+        .iter()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
+    std::fs::write(dir.join("r.f32"), &ray).unwrap();
+    std::fs::write(dir.join("h.f32"), [0u8; 4]).unwrap();
+    let args = [
+        "trace", "s.toml", "--rays", "r.f32", "--expect", "h.f32", "--hits", "h.f32",
+    ];
+    let out = sylva(&args, &dir);
+    let err = stderr_of(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("would overwrite the input h.f32"), "{err}");
+    assert_eq!(std::fs::read(dir.join("h.f32")).unwrap(), [0u8; 4]);
+    let out = sylva(&["info", "s.toml", "--rebraid", "9"], &dir);
+    let err = stderr_of(&out);
+    assert!(
+        !out.status.success() && err.contains("--rebraid 9: must be in 1..=8"),
+        "{err}"
+    );
+}
+
+fn scene_error(name: &str, body: &str) -> String {
+    let dir = temp_dir(name);
+    let path = dir.join("s.toml");
+    let text = format!(
+        "[render]\nwidth = 16\nheight = 9\n\
+         [camera]\nposition = [0.0, 1.0, 5.0]\nlook_at = [0.0, 0.0, 0.0]\nfov = 40.0\n\
+         [[material]]\nname = \"m\"\ntype = \"diffuse\"\n{body}"
+    );
+    std::fs::write(&path, &text).unwrap();
+    let built = sylva::scene::parse(&path, text)
+        .map_err(|e| e.to_string())
+        .and_then(|s| {
+            sylva::scene::build(&s, &Default::default())
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        });
+    built.expect_err(name)
+}
+
+/// Values the checks once let through, or blamed on another field.
+#[test]
+fn scene_fields_are_checked_by_name() {
+    let ground = scene_error("ground", "[ground]\nsize = -4000.0\nmaterial = \"m\"\n");
+    assert!(
+        ground.contains("ground: field \"size\" = -4000 must be finite and > 0"),
+        "{ground}"
+    );
+    let sun = scene_error(
+        "sun",
+        "[sun]\ndirection = [0.0, 1.0, 0.0]\nirradiance = inf\ncolor = [1.0, 1.0, 1.0]\n",
+    );
+    assert!(
+        sun.contains("sun: field \"irradiance\" = inf must be finite"),
+        "{sun}"
+    );
+    // A face's material slot past the mesh's `materials` list.
+    let dir = temp_dir("slot-mesh");
+    let mut ply = String::from(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+         property float z\nelement face 1\nproperty list uchar int vertex_indices\n\
+         property int material\nend_header\n0 0 0\n1 0 0\n0 1 0\n",
+    );
+    ply += "3 0 1 2 7\n";
+    std::fs::write(dir.join("m.ply"), &ply).unwrap();
+    let mesh = format!(
+        "[[mesh]]\nfile = \"{}\"\nmaterials = [\"m\"]\n",
+        dir.join("m.ply").display()
+    );
+    let slot = scene_error("slot", &mesh);
+    assert!(
+        slot.contains("material slot 7") && slot.contains("m.ply"),
+        "{slot}"
+    );
+    let negative = ply.replace("3 0 1 2 7\n", "3 0 1 2 -5\n");
+    let err = ply::read_ply_from(negative.as_bytes(), negative.len() as u64, "n.ply".as_ref())
+        .expect_err("slot -5");
+    assert!(err.to_string().contains("material slot -5"), "{err}");
+}

@@ -612,6 +612,20 @@ transforms = [[1, 0, 0, 0,  0, 1, 0, 0,  0, 0, 1, 0]]
             && deep.contains("group \"g4\" nests 5 levels of groups; at most 4"),
         "{deep}"
     );
+    // Three levels of 10,001 placements expand to 1.0003e12 plants an
+    // instance: past the limit, though each group holds few members.
+    let mut vast = String::new();
+    for (k, member) in ["blade", "g0", "g1"].iter().enumerate() {
+        vast += &format!(
+            "[[group]]\nname = \"g{k}\"\n[[group.member]]\nprototype = \"{member}\"\nscatter = {{ count = 10001, radius = 1.0 }}\n"
+        );
+    }
+    let vast = error_of("vast", &vast);
+    assert!(
+        vast.contains("vast.toml:")
+            && vast.contains("group \"g2\" expands to more than 1000000000000 placed plants"),
+        "{vast}"
+    );
     // Refused before anything is allocated: 2^40 placements would be 52 TB.
     let body = r#"
 [[group]]

@@ -16,8 +16,51 @@ edge centre, its tip the top edge.
 
 import math
 import os
+import struct
+import zlib
 
-from make_textures import ROOT, fbm, write_png
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "ecosystems")
+
+
+def write_png(path, width, height, channels, rows):
+    """rows: list of bytes objects, each width * channels long."""
+    colour_type = {3: 2, 4: 6}[channels]
+    raw = b"".join(b"\0" + r for r in rows)
+
+    def chunk(kind, data):
+        c = struct.pack(">I", len(data)) + kind + data
+        return c + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, colour_type, 0, 0, 0)
+    data = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b"")
+    with open(path, "wb") as f:
+        f.write(data)
+
+
+def value_noise(seed, x, y, period):
+    """Smooth periodic value noise in [0, 1]."""
+
+    def lattice(i, j):
+        h = (i % period) * 73856093 ^ (j % period) * 19349663 ^ seed * 83492791
+        h = (h * 2654435761) & 0xFFFFFFFF
+        return (h >> 8) / float(1 << 24)
+
+    i, j = math.floor(x), math.floor(y)
+    fx, fy = x - i, y - j
+    sx, sy = fx * fx * (3 - 2 * fx), fy * fy * (3 - 2 * fy)
+    a = lattice(i, j) * (1 - sx) + lattice(i + 1, j) * sx
+    b = lattice(i, j + 1) * (1 - sx) + lattice(i + 1, j + 1) * sx
+    return a * (1 - sy) + b * sy
+
+
+def fbm(seed, x, y, period, octaves=4):
+    total, amp, norm = 0.0, 1.0, 0.0
+    for o in range(octaves):
+        total += amp * value_noise(seed + o, x * 2**o, y * 2**o, period * 2**o)
+        norm += amp
+        amp *= 0.5
+    return total / norm
+
 
 CELL = 128
 

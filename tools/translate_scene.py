@@ -55,7 +55,14 @@ def vec(v):
 
 
 def main():
-    src, dx, dy, dz, dst = sys.argv[1], *map(float, sys.argv[2:5]), sys.argv[5]
+    if len(sys.argv) != 6 or sys.argv[1] in ("-h", "--help"):
+        print(__doc__.strip(), file=sys.stderr if len(sys.argv) != 2 else sys.stdout)
+        sys.exit(0 if len(sys.argv) == 2 and sys.argv[1] in ("-h", "--help") else 2)
+    try:
+        dx, dy, dz = map(float, sys.argv[2:5])
+    except ValueError:
+        sys.exit(f"translate_scene.py: DX DY DZ must be numbers, got {' '.join(sys.argv[2:5])}")
+    src, dst = sys.argv[1], sys.argv[5]
     off = (dx, dy, dz)
     base, out_dir = os.path.dirname(os.path.abspath(src)), os.path.dirname(os.path.abspath(dst))
     text = open(src).read()

@@ -27,6 +27,39 @@ pub struct Blas {
     triangle_count: usize,
 }
 
+/// Most triangles that may share one bit-identical box before a mesh is
+/// built top-down instead of by obvhs's PLOC ([`degenerate_for_ploc`]).
+const MAX_EQUAL_BOXES: u32 = 256;
+
+/// Largest sum of the triangles' box areas, in multiples of the mesh's
+/// box area, that obvhs's reinsertion is given ([`degenerate_for_ploc`]);
+/// the plant and scanned meshes measured are at 3-5.
+const MAX_BOX_OVERLAP: f32 = 4096.0;
+
+/// Whether obvhs's PLOC and reinsertion would take quadratic time on
+/// these triangle boxes. PLOC breaks equal merge costs toward the
+/// farthest neighbour, so a run of k bit-identical boxes merges one pair
+/// a pass (k^2 work, a k-deep chain); boxes that nearly all overlap (one
+/// triangle turned about its centre) let no reinsertion search prune.
+/// Such meshes take the top-down binned SAH (`accel::sah`), which splits
+/// coincident centroids at the median.
+fn degenerate_for_ploc(boxes: &[Aabb], bounds: &Aabb) -> bool {
+    if boxes.len() <= MAX_EQUAL_BOXES as usize {
+        return false;
+    }
+    let overlap: f64 = boxes.iter().map(|b| b.half_area() as f64).sum();
+    if overlap > MAX_BOX_OVERLAP as f64 * bounds.half_area() as f64 {
+        return true;
+    }
+    let mut seen = std::collections::HashMap::with_capacity(boxes.len());
+    boxes.iter().any(|b| {
+        let key = [b.min, b.max].map(|v| v.to_array().map(f32::to_bits));
+        let n = seen.entry(key).or_insert(0u32);
+        *n += 1;
+        *n > MAX_EQUAL_BOXES
+    })
+}
+
 /// Triangles per leaf at most (two `Tri4` blocks).
 const MAX_LEAF_TRIS: u32 = 8;
 
@@ -105,7 +138,14 @@ impl Blas {
                 max_prims_per_leaf: params.max_prims_per_leaf.clamp(1, MAX_LEAF_TRIS),
                 ..params
             };
-            let bvh = if params.pre_split {
+            let bvh = if degenerate_for_ploc(&boxes, &bounds) {
+                let leaves = boxes
+                    .iter()
+                    .enumerate()
+                    .map(|(i, b)| super::sah::Leaf::new(*b, i as u32))
+                    .collect();
+                super::sah::build(leaves, usize::MAX)
+            } else if params.pre_split {
                 let tris: Vec<Triangle> = corners
                     .iter()
                     .map(|c| Triangle {
@@ -216,4 +256,84 @@ pub fn triangle_corners(positions: &[Vec3], t: &[u32; 3]) -> Option<[Vec3; 3]> {
         *positions.get(t[2] as usize)?,
     ];
     c.iter().all(|p| p.is_finite()).then_some(c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Triangles of a `n x n` grid of unit squares in the z = 0 plane.
+    fn grid(n: u32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let mut p = Vec::new();
+        let mut t = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let b = p.len() as u32;
+                let (x, y) = (i as f32, j as f32);
+                p.extend([
+                    Vec3::new(x, y, 0.0),
+                    Vec3::new(x + 1.0, y, 0.0),
+                    Vec3::new(x, y + 1.0, 0.0),
+                ]);
+                t.push([b, b + 1, b + 2]);
+            }
+        }
+        (p, t)
+    }
+
+    fn boxes_of(p: &[Vec3], t: &[[u32; 3]]) -> (Vec<Aabb>, Aabb) {
+        let boxes: Vec<Aabb> = t
+            .iter()
+            .map(|t| {
+                let mut b = Aabb::from_point(p[t[0] as usize].into());
+                b.extend(p[t[1] as usize].into());
+                b.extend(p[t[2] as usize].into());
+                b
+            })
+            .collect();
+        let bounds = boxes.iter().fold(Aabb::INVALID, |a, b| a.union(b));
+        (boxes, bounds)
+    }
+
+    /// 5,000 copies of one triangle beside a grid: obvhs's PLOC would
+    /// chain them 5,000 deep in quadratic time; the top-down build keeps
+    /// the tree shallow and every copy in it.
+    #[test]
+    fn coincident_triangles_build_a_shallow_tree() {
+        let (mut p, mut t) = grid(10);
+        let b = p.len() as u32;
+        p.extend([Vec3::ZERO, Vec3::X, Vec3::Y]);
+        t.extend(std::iter::repeat_n([b, b + 1, b + 2], 5000));
+        let (boxes, bounds) = boxes_of(&p, &t);
+        assert!(degenerate_for_ploc(&boxes, &bounds));
+        let blas = Blas::build(&p, &t);
+        assert!(
+            blas.wide.stack_needed < 100,
+            "stack {}",
+            blas.wide.stack_needed
+        );
+        let mut ids: Vec<u32> = blas.tris.iter().flat_map(|b| b.id).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        // Every triangle is in a leaf (ids 0..5100; padding lanes hold 0).
+        assert_eq!(ids, (0..t.len() as u32).collect::<Vec<_>>());
+    }
+
+    /// Ordinary meshes keep obvhs's build: neither guard fires on a grid,
+    /// nor on 256 copies of one triangle.
+    #[test]
+    fn ordinary_meshes_are_not_degenerate() {
+        let (p, t) = grid(40);
+        let (boxes, bounds) = boxes_of(&p, &t);
+        assert!(!degenerate_for_ploc(&boxes, &bounds));
+        let (mut p, mut t) = grid(20);
+        let b = p.len() as u32;
+        p.extend([Vec3::ZERO, Vec3::X, Vec3::Y]);
+        t.extend(std::iter::repeat_n(
+            [b, b + 1, b + 2],
+            MAX_EQUAL_BOXES as usize - 1,
+        ));
+        let (boxes, bounds) = boxes_of(&p, &t);
+        assert!(!degenerate_for_ploc(&boxes, &bounds));
+    }
 }

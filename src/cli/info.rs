@@ -52,6 +52,7 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
         rebraid_gain: args.rebraid_gain,
         ..Default::default()
     };
+    overrides.validate().map_err(anyhow::Error::msg)?;
     let (world, report) = with_threads(args.threads, || sylva::scene::build(&scene, &overrides))??;
     for w in &report.warnings {
         eprintln!("warning: {w}");

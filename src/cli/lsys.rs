@@ -27,8 +27,8 @@ pub struct DeriveArgs {
     /// Print the string after the `interpretation:` rules instead.
     #[arg(long)]
     pub interpreted: bool,
-    /// Module-count limit of the derivation (default 50000000); at most 20
-    /// times it may be rewritten over all steps.
+    /// Module-count limit of the derivation, 1..=200000000 (default
+    /// 50000000); at most 20 times it may be rewritten over all steps.
     #[arg(long)]
     pub limit: Option<usize>,
 }
@@ -69,8 +69,8 @@ pub struct GrowArgs {
     /// Output mesh, .ply (binary) or .obj (materials bark, leaf, flower).
     #[arg(short = 'o', long)]
     pub output: PathBuf,
-    /// Module-count limit of the derivation (default 50000000); at most 20
-    /// times it may be rewritten over all steps.
+    /// Module-count limit of the derivation, 1..=200000000 (default
+    /// 50000000); at most 20 times it may be rewritten over all steps.
     #[arg(long)]
     pub limit: Option<usize>,
 }
@@ -78,7 +78,11 @@ pub struct GrowArgs {
 fn load(file: &PathBuf, limit: Option<usize>) -> Result<LSystem> {
     let mut l = LSystem::parse_file(file)?;
     if let Some(limit) = limit {
-        anyhow::ensure!(limit >= 1, "--limit {limit}: must be at least 1");
+        let max = sylva::lsystem::derive::MAX_MODULE_LIMIT;
+        anyhow::ensure!(
+            (1..=max).contains(&limit),
+            "--limit {limit}: must be in 1..={max} (modules)"
+        );
         l.module_limit = limit;
     }
     Ok(l)

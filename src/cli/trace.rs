@@ -84,7 +84,9 @@ pub fn run(args: TraceArgs) -> Result<()> {
     // Cheap checks first: the ray file's size and the output folder.
     replay::check_ray_file(&args.rays)?;
     if let Some(h) = &args.hits {
-        super::check_outputs(&[h], &[&args.file, &args.rays])?;
+        let mut inputs = vec![&args.file, &args.rays];
+        inputs.extend(&args.expect);
+        super::check_outputs(&[h], &inputs)?;
     }
     anyhow::ensure!(
         args.tolerance >= 0.0 && (0.0..=1.0).contains(&args.min_agreement),

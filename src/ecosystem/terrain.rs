@@ -53,6 +53,10 @@ use crate::geometry::Mesh;
 /// build); 2049 takes a quarter of that.
 pub const MAX_RESOLUTION: usize = 4097;
 
+/// Peak bytes per height sample of a rendered terrain (its maps, its mesh
+/// and the mesh's BLAS build): 13.6 GiB at [`MAX_RESOLUTION`].
+pub const BYTES_PER_TERRAIN_SAMPLE: u64 = 870;
+
 /// Largest `moisture_spread`, in samples of the height grid.
 pub const MAX_SPREAD_CELLS: usize = 64;
 
@@ -243,6 +247,20 @@ impl TerrainDesc {
                 format!(
                     "must be in [2, {MAX_RESOLUTION}] samples per side, got {}",
                     self.resolution
+                ),
+            ));
+        }
+        let need = (self.resolution as u64).pow(2) * BYTES_PER_TERRAIN_SAMPLE;
+        if let Some(limit) = crate::sys::default_memory_limit()
+            && need > limit
+        {
+            return Err(ValidationError::new(
+                "terrain.resolution",
+                format!(
+                    "{} samples per side may need {:.1} GB to render, more than the {:.1} GB this run may plan for (75% of the memory it may use); lower the resolution",
+                    self.resolution,
+                    need as f64 / 1e9,
+                    limit as f64 / 1e9
                 ),
             ));
         }

@@ -340,9 +340,15 @@ fn read_element(
         if is_vertex {
             push_vertex(mesh, &layout, &vals, index)?;
         } else if is_face {
-            let slot = layout
-                .material
-                .map(|m| vals[m].clamp(0.0, u16::MAX as f64) as u16);
+            let slot = match layout.material.map(|m| vals[m]) {
+                Some(v) if !(0.0..=u16::MAX as f64).contains(&v) || v.fract() != 0.0 => {
+                    return Err(format!(
+                        "face {index}: material slot {v} is not an integer in 0..={}",
+                        u16::MAX
+                    ));
+                }
+                v => v.map(|v| v as u16),
+            };
             push_face(mesh, report, &polygon, slot, index)?;
         }
     }

@@ -28,6 +28,10 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 /// Default module-count limit of a derivation.
 pub const DEFAULT_MODULE_LIMIT: usize = 50_000_000;
 
+/// The largest module-count limit a derivation may be given (`--limit`):
+/// a string of that many modules and its rewrite take about 5 GB.
+pub const MAX_MODULE_LIMIT: usize = 200_000_000;
+
 /// A derivation may rewrite at most this many times the module limit in
 /// modules, summed over its steps (10^9 by default, about 10 s): a string
 /// that grows slowly over very many steps (`A --> [FA]` for 10^6 steps)

@@ -176,6 +176,7 @@ pub fn resolve(scene: &LoadedScene, protos: &[Prototype]) -> Result<Groups, Scen
         });
     }
     let children_first = order(scene, &groups)?;
+    check_expansion(scene, &groups, &children_first)?;
     for &g in &children_first {
         let (errors, center, radius) = bounds_and_errors(&groups[g], protos, &groups);
         let grp = &mut groups[g];
@@ -185,6 +186,43 @@ pub fn resolve(scene: &LoadedScene, protos: &[Prototype]) -> Result<Groups, Scen
         groups,
         children_first,
     })
+}
+
+/// Most prototype placements one instance of a group may expand to,
+/// through all its levels (10^12: a meadow group of 400 clumps of 40
+/// blades expands to 16,000).
+pub const MAX_GROUP_EXPANSION: u64 = 1_000_000_000_000;
+
+/// Every group's expansion (its placements, through its member groups)
+/// against [`MAX_GROUP_EXPANSION`], children first.
+fn check_expansion(
+    scene: &LoadedScene,
+    groups: &[GroupProto],
+    children_first: &[usize],
+) -> Result<(), SceneError> {
+    let mut expands = vec![0u64; groups.len()];
+    for &g in children_first {
+        let n = groups[g].members.iter().fold(0u64, |n, m| {
+            let id = m.blas();
+            let one = if id & GROUP_BIT != 0 {
+                expands[(id & !GROUP_BIT) as usize]
+            } else {
+                1
+            };
+            n.saturating_add(one)
+        });
+        if n > MAX_GROUP_EXPANSION {
+            return Err(scene.error_at(
+                scene.file.groups[g].span(),
+                format!(
+                    "group \"{}\" expands to more than {MAX_GROUP_EXPANSION} placed plants per instance through its member groups; place fewer members",
+                    groups[g].name
+                ),
+            ));
+        }
+        expands[g] = n;
+    }
+    Ok(())
 }
 
 /// Group names: unique, not a prototype's name.

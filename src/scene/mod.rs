@@ -938,6 +938,18 @@ fn add_meshes(
             continue;
         }
         let slot_materials = mesh_materials(scene, desc, &slot_names, lookup)?;
+        let top_slot = mesh.material_slots.iter().copied().max().unwrap_or(0) as usize;
+        if desc.material.is_none() && top_slot >= slot_materials.len() {
+            return Err(scene.error_at(
+                desc.file_span(),
+                format!(
+                    "mesh: {} gives a face material slot {top_slot}, but \"materials\" names {} (slots 0..{})",
+                    path.display(),
+                    slot_materials.len(),
+                    slot_materials.len()
+                ),
+            ));
+        }
         let name = desc.name.clone().unwrap_or_else(|| format!("mesh#{mi}"));
         if protos.iter().any(|p| p.name == name) {
             return Err(scene.error_at(
@@ -1081,6 +1093,13 @@ fn analytic_shapes(
         )?;
     }
     if let Some(g) = &f.ground {
+        if !(g.size.is_finite() && g.size > 0.0) {
+            return Err(scene.error_at_field(
+                "ground.size",
+                g.material.span(),
+                format!("ground: field \"size\" = {} must be finite and > 0", g.size),
+            ));
+        }
         let h = g.size as f64 * 0.5;
         let [cx, cz] = g.center;
         let corner = glam::DVec3::new(cx - h, g.height as f64, cz - h);
@@ -1157,22 +1176,23 @@ fn sun_light(scene: &LoadedScene, sun_s: &toml::Spanned<SunDesc>) -> Result<Ligh
             "sun: field \"direction\" must be a non-zero vector",
         ));
     }
-    if sun.irradiance.is_nan()
-        || sun.irradiance < 0.0
-        || !(0.0..=20.0).contains(&sun.angular_diameter)
-    {
-        return Err(scene.error_at(
-            sun_s.span(),
-            "sun: \"irradiance\" must be >= 0 and \"angular_diameter\" within [0, 20] degrees",
+    let field_error = |message: String| Err(scene.error_at(sun_s.span(), message));
+    if !(sun.irradiance.is_finite() && sun.irradiance >= 0.0) {
+        return field_error(format!(
+            "sun: field \"irradiance\" = {} must be finite and >= 0",
+            sun.irradiance
         ));
     }
-    if !sun.color.iter().all(|c| *c >= 0.0 && c.is_finite()) || !sun.irradiance.is_finite() {
-        return Err(scene.error_at(
-            sun_s.span(),
-            format!(
-                "sun: \"color\" = {:?} must be finite and >= 0 per channel",
-                sun.color
-            ),
+    if !(0.0..=20.0).contains(&sun.angular_diameter) {
+        return field_error(format!(
+            "sun: field \"angular_diameter\" = {} must be within [0, 20] degrees",
+            sun.angular_diameter
+        ));
+    }
+    if !sun.color.iter().all(|c| *c >= 0.0 && c.is_finite()) {
+        return field_error(format!(
+            "sun: field \"color\" = {:?} must be finite and >= 0 per channel",
+            sun.color
         ));
     }
     Ok(Light::sun(

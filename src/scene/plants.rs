@@ -567,7 +567,7 @@ fn full_triangles(protos: &[Prototype], groups: &Groups) -> Vec<u64> {
                 id if id & GROUP_BIT != 0 => full[(id & !GROUP_BIT) as usize],
                 id => protos[id as usize].levels[0].mesh.triangles.len() as u64,
             })
-            .sum();
+            .fold(0u64, u64::saturating_add);
     }
     full
 }
@@ -682,8 +682,13 @@ pub fn select_and_build_grouped(
     stats.instances_per_level = vec![0; max_levels];
     let mesh_use = |p: usize, l: usize, n: u64, stats: &mut LodStats, key: &mut [u32]| {
         key[offsets[p] + l] = 0;
-        stats.instances_per_level[l] += n;
-        stats.effective_triangles += n * protos[p].levels[l].mesh.triangles.len() as u64;
+        // Saturating: a scene of groups may expand past u64 (the groups
+        // cap each one's expansion, not their product with its instances).
+        let tris = protos[p].levels[l].mesh.triangles.len() as u64;
+        stats.instances_per_level[l] = stats.instances_per_level[l].saturating_add(n);
+        stats.effective_triangles = stats
+            .effective_triangles
+            .saturating_add(n.saturating_mul(tris));
     };
     let full = full_triangles(protos, groups);
     for (inst, &l) in instances.iter().zip(&levels) {
@@ -691,7 +696,7 @@ pub fn select_and_build_grouped(
         if id & GROUP_BIT != 0 {
             let g = (id & !GROUP_BIT) as usize;
             group_count[goffsets[g] + l as usize] += 1;
-            stats.effective_triangles_full += full[g];
+            stats.effective_triangles_full = stats.effective_triangles_full.saturating_add(full[g]);
         } else {
             mesh_use(id as usize, l as usize, 1, &mut stats, &mut key_blas);
             stats.effective_triangles_full +=
@@ -709,12 +714,14 @@ pub fn select_and_build_grouped(
             if n == 0 {
                 continue;
             }
-            stats.group_placements_per_level[k] += n;
+            stats.group_placements_per_level[k] =
+                stats.group_placements_per_level[k].saturating_add(n);
             for m in &gs[g].members_at(k) {
                 let id = m.blas();
                 if id & GROUP_BIT != 0 {
                     let h = (id & !GROUP_BIT) as usize;
-                    group_count[goffsets[h] + clamp(group_levels(h), k)] += n;
+                    let c = &mut group_count[goffsets[h] + clamp(group_levels(h), k)];
+                    *c = c.saturating_add(n);
                 } else {
                     let p = id as usize;
                     let l = clamp(protos[p].levels.len(), k);

@@ -105,7 +105,10 @@ pub struct MaterialDesc {
 /// A colour or a number, or a texture in its place: a file name or a
 /// [`TextureRef`] table.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "expected a number ([r, g, b] for a colour) or a texture (a file name or a table)"
+)]
 pub enum Param<T> {
     Value(T),
     File(String),
