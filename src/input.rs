@@ -99,3 +99,48 @@ pub fn check_count(count: u64, min_bytes: u64, available: u64) -> Result<(), Str
         )),
     }
 }
+
+/// A fixed-length array field of a text format (`#[serde(deserialize_with
+/// = "crate::input::exact")]`): exactly `N` values. TOML's deserializer
+/// hands an array to a fixed-length visitor without checking that the
+/// visitor took all of it, so `position = [0, 1, 2, 3]` would otherwise
+/// pass as `[0, 1, 2]`.
+pub fn exact<'de, D, T, const N: usize>(d: D) -> Result<[T; N], D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::Deserialize<'de>,
+{
+    use serde::de::Error;
+    let values = <Vec<T> as serde::Deserialize>::deserialize(d)?;
+    let n = values.len();
+    values
+        .try_into()
+        .map_err(|_| D::Error::invalid_length(n, &format!("an array of {N} values").as_str()))
+}
+
+/// [`exact`] for an optional field (with `#[serde(default)]`).
+pub fn exact_opt<'de, D, T, const N: usize>(d: D) -> Result<Option<[T; N]>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::Deserialize<'de>,
+{
+    exact(d).map(Some)
+}
+
+/// An element of a list of fixed-length arrays (`transforms = [[...12
+/// values...], ...]`), checked by [`exact`]; reads as the array.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Exact<T, const N: usize>(pub [T; N]);
+
+impl<'de, T: serde::Deserialize<'de>, const N: usize> serde::Deserialize<'de> for Exact<T, N> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        exact(d).map(Exact)
+    }
+}
+
+impl<T, const N: usize> std::ops::Deref for Exact<T, N> {
+    type Target = [T; N];
+    fn deref(&self) -> &[T; N] {
+        &self.0
+    }
+}

@@ -444,7 +444,7 @@ fn scene_error(name: &str, body: &str) -> String {
 fn scene_fields_are_checked_by_name() {
     let ground = scene_error("ground", "[ground]\nsize = -4000.0\nmaterial = \"m\"\n");
     assert!(
-        ground.contains("ground: field \"size\" = -4000 must be finite and > 0"),
+        ground.contains("ground: \"size\" = -4000 must be finite and > 0"),
         "{ground}"
     );
     let sun = scene_error(
@@ -452,8 +452,26 @@ fn scene_fields_are_checked_by_name() {
         "[sun]\ndirection = [0.0, 1.0, 0.0]\nirradiance = inf\ncolor = [1.0, 1.0, 1.0]\n",
     );
     assert!(
-        sun.contains("sun: field \"irradiance\" = inf must be finite"),
+        sun.contains("sun: \"irradiance\" = inf must be finite"),
         "{sun}"
+    );
+    // TOML hands a fixed-length array over without its tail: extra values
+    // are refused, not dropped.
+    let sphere = scene_error(
+        "sphere",
+        "[[sphere]]\ncenter = [0.0, 0.0, 0.0, 1.0]\nradius = 1.0\nmaterial = \"m\"\n",
+    );
+    assert!(
+        sphere.contains("invalid length 4, expected an array of 3 values"),
+        "{sphere}"
+    );
+    let matrix = scene_error(
+        "matrix",
+        "[[mesh]]\nfile = \"x.ply\"\nmaterial = \"m\"\nmatrix = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 9]\n",
+    );
+    assert!(
+        matrix.contains("invalid length 13, expected an array of 12 values"),
+        "{matrix}"
     );
     // A face's material slot past the mesh's `materials` list.
     let dir = temp_dir("slot-mesh");

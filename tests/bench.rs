@@ -985,7 +985,7 @@ fn image_inputs_and_flag_ranges_are_checked() {
     );
     fails(
         &["derive", s(&grammar), "--limit", "0"],
-        "--limit 0: must be at least 1",
+        "--limit 0: must be in 1..=200000000",
     );
     fails(
         &["diff", s(&env), s(&grammar)],

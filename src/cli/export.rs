@@ -159,6 +159,7 @@ fn prepare_dir(dir: &std::path::Path) -> anyhow::Result<bool> {
         );
         std::fs::create_dir(dir)
             .with_context(|| format!("-o {}: cannot create the folder", dir.display()))?;
+        sylva::output::temp::created_dir(dir.to_path_buf());
         true
     };
     if let Err(e) = sylva::output::check_writable(&dir.join("probe")) {

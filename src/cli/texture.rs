@@ -59,6 +59,14 @@ pub fn run(args: TextureArgs) -> anyhow::Result<()> {
     let mut outputs = vec![args.output.as_path()];
     outputs.extend(args.normal.as_deref());
     check_outputs(&outputs, &[] as &[PathBuf])?;
+    for o in &outputs {
+        let png = o.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"));
+        anyhow::ensure!(
+            png,
+            "{}: a texture is written as PNG; name it .png",
+            o.display()
+        );
+    }
     let mut params = sylva::texgen::Params::new(kind, args.size as u32, args.seed);
     params.cells = args.cells;
     params.color = args.color.as_ref().map(|c| [c[0], c[1], c[2]]);

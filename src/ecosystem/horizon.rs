@@ -58,6 +58,7 @@ fn default_resolution() -> usize {
 #[serde(deny_unknown_fields)]
 pub struct HorizonDesc {
     /// x and z extent (m), centred on the origin.
+    #[serde(deserialize_with = "crate::input::exact")]
     pub size: [f32; 2],
     /// Samples per side.
     #[serde(default = "default_resolution")]

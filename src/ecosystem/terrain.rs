@@ -139,6 +139,7 @@ pub struct HeightmapDesc {
 #[serde(deny_unknown_fields)]
 pub struct TerrainDesc {
     /// x and z extent (m).
+    #[serde(deserialize_with = "crate::input::exact")]
     pub size: [f32; 2],
     /// Height samples per side.
     #[serde(default = "default_resolution")]

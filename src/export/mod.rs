@@ -375,10 +375,14 @@ impl Export<'_> {
     /// Creates a sub-folder of the output folder when missing.
     pub fn subdir(&self, name: &str) -> Result<PathBuf, ExportError> {
         let d = self.dir.join(name);
+        let existed = d.is_dir();
         std::fs::create_dir_all(&d).map_err(|source| ExportError::Io {
             path: d.clone(),
             source,
         })?;
+        if !existed {
+            crate::output::temp::created_dir(d.clone());
+        }
         Ok(d)
     }
 

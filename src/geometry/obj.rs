@@ -26,9 +26,16 @@ pub fn read_obj_from<R: BufRead>(
 ) -> Result<(Mesh, LoadReport, Vec<String>), MeshError> {
     let mut obj = ObjReader::default();
     for (i, line) in reader.lines().enumerate() {
-        let line = line.map_err(|source| MeshError::Io {
-            path: path.to_path_buf(),
-            source,
+        let line = line.map_err(|source| match source.kind() {
+            std::io::ErrorKind::InvalidData => MeshError::Parse {
+                path: path.to_path_buf(),
+                line: i + 1,
+                message: "not UTF-8 text".into(),
+            },
+            _ => MeshError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
         })?;
         obj.statement(&line).map_err(|message| MeshError::Parse {
             path: path.to_path_buf(),

@@ -25,13 +25,23 @@ pub enum MeshError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{}:{line}: {message}", path.display())]
+    #[error("{}{}: {message}", path.display(), at_line(*line))]
     Parse {
         path: PathBuf,
-        /// 1-based line for text formats, the element index for binary data.
+        /// 1-based line of a text format or of the header; 0 in binary
+        /// data (the message then names the element).
         line: usize,
         message: String,
     },
+}
+
+/// `:LINE` for a line number, nothing for 0 (binary data).
+fn at_line(line: usize) -> String {
+    if line == 0 {
+        String::new()
+    } else {
+        format!(":{line}")
+    }
 }
 
 /// What loading a mesh found beside the mesh itself.
@@ -503,9 +513,7 @@ impl Source<'_> {
     fn error(&self, path: &Path, message: String) -> MeshError {
         let (line, message) = match self {
             Source::Ascii { line_no, .. } => (*line_no, message),
-            Source::Binary { element, .. } => {
-                (*element, format!("binary element {element}: {message}"))
-            }
+            Source::Binary { element, .. } => (0, format!("binary element {element}: {message}")),
         };
         MeshError::Parse {
             path: path.to_path_buf(),

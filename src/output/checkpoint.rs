@@ -51,10 +51,10 @@ struct Pending {
 }
 
 impl CheckpointWriter {
-    /// A writer into `folder` (created now), numbering chunks after the
+    /// A writer into `folder` (created with its first chunk, so a run
+    /// stopped before one leaves no folder), numbering chunks after the
     /// ones already there.
     pub fn new(folder: PathBuf, key: String, interval: Duration) -> std::io::Result<Self> {
-        std::fs::create_dir_all(&folder)?;
         let next_chunk = chunk_files(&folder)?
             .iter()
             .filter_map(|p| chunk_number(p))
@@ -96,7 +96,9 @@ impl CheckpointWriter {
         }
         let bytes = encode(&self.key, &s.blocks);
         let path = self.folder.join(format!("blocks-{:06}.bin", s.next_chunk));
-        match super::write_atomic(&path, &bytes) {
+        let written =
+            std::fs::create_dir_all(&self.folder).and_then(|()| super::write_atomic(&path, &bytes));
+        match written {
             Ok(()) => {
                 s.blocks.clear();
                 s.next_chunk += 1;

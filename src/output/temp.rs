@@ -18,6 +18,18 @@ use std::sync::atomic::{AtomicI32, Ordering};
 
 /// The temporaries alive now, for the signal thread.
 static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+/// Folders this run created for its outputs, removed on a signal if they
+/// are empty by then.
+static CREATED_DIRS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Registers a folder the run just created: a signal removes it if it is
+/// empty once the temporaries are gone (register parents first).
+pub fn created_dir(path: PathBuf) {
+    CREATED_DIRS
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push(path);
+}
 /// The pipe's writing end, for the handler (-1 until installed).
 static PIPE: AtomicI32 = AtomicI32::new(-1);
 
@@ -153,6 +165,11 @@ fn wait_and_clean(read: OwnedFd) {
     let live = lock();
     for p in live.iter() {
         let _ = std::fs::remove_file(p);
+    }
+    let dirs = CREATED_DIRS.lock().unwrap_or_else(|e| e.into_inner());
+    for d in dirs.iter().rev() {
+        // Fails, as it should, on a folder that holds anything.
+        let _ = std::fs::remove_dir(d);
     }
     std::process::exit(128 + byte[0] as i32);
 }

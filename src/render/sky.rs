@@ -444,6 +444,7 @@ pub struct SkyDesc {
     #[serde(rename = "type")]
     pub kind: Option<String>,
     pub turbidity: Option<f32>,
+    #[serde(default, deserialize_with = "crate::input::exact_opt")]
     pub color: Option<[f32; 3]>,
     pub strength: Option<f32>,
     pub file: Option<String>,

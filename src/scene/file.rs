@@ -158,7 +158,7 @@ pub struct InstancesDesc {
     #[serde(default)]
     pub prototype: Option<Spanned<String>>,
     #[serde(default)]
-    pub transforms: Option<Spanned<Vec<[f32; 12]>>>,
+    pub transforms: Option<Spanned<Vec<crate::input::Exact<f32, 12>>>>,
 }
 
 fn default_spp() -> u32 {
@@ -219,9 +219,12 @@ fn up() -> [f32; 3] {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraDesc {
+    #[serde(deserialize_with = "crate::input::exact")]
     pub position: [f32; 3],
+    #[serde(deserialize_with = "crate::input::exact")]
     pub look_at: [f32; 3],
     #[serde(default = "up")]
+    #[serde(deserialize_with = "crate::input::exact")]
     pub up: [f32; 3],
     /// Vertical field of view in degrees.
     pub fov: f32,
@@ -272,7 +275,7 @@ pub struct CameraPathDesc {
     #[serde(default, rename = "key")]
     pub keys: Vec<CameraKeyDesc>,
     /// Turntable: the point orbited (default: `[camera] look_at`).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::input::exact_opt")]
     pub center: Option<[f32; 3]>,
     /// Turntable: degrees turned over `frames` frames.
     #[serde(default = "full_turn")]
@@ -293,7 +296,9 @@ pub enum CameraPathKind {
 #[serde(deny_unknown_fields)]
 pub struct CameraKeyDesc {
     pub frame: u32,
+    #[serde(deserialize_with = "crate::input::exact")]
     pub position: [f32; 3],
+    #[serde(deserialize_with = "crate::input::exact")]
     pub look_at: [f32; 3],
     #[serde(default)]
     pub fov: Option<f32>,
@@ -311,6 +316,7 @@ fn sun_diameter() -> f32 {
 #[serde(deny_unknown_fields)]
 pub struct SunDesc {
     /// Toward the sun (need not be unit length).
+    #[serde(deserialize_with = "crate::input::exact")]
     pub direction: [f32; 3],
     /// Irradiance at normal incidence, W/m^2.
     pub irradiance: f32,
@@ -318,6 +324,7 @@ pub struct SunDesc {
     #[serde(default = "sun_diameter")]
     pub angular_diameter: f32,
     #[serde(default = "white")]
+    #[serde(deserialize_with = "crate::input::exact")]
     pub color: [f32; 3],
 }
 
@@ -355,13 +362,13 @@ pub struct MeshDesc {
     pub material: Option<Spanned<String>>,
     #[serde(default)]
     pub materials: Option<Vec<Spanned<String>>>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::input::exact_opt")]
     pub translate: Option<[f32; 3]>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::input::exact_opt")]
     pub rotate: Option<[f32; 3]>,
     #[serde(default)]
     pub scale: Option<Scale>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::input::exact_opt")]
     pub matrix: Option<[f32; 12]>,
 }
 
@@ -384,6 +391,7 @@ impl MeshDesc {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SphereDesc {
+    #[serde(deserialize_with = "crate::input::exact")]
     pub center: [f32; 3],
     pub radius: f32,
     pub material: Spanned<String>,
@@ -393,7 +401,9 @@ pub struct SphereDesc {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoxDesc {
+    #[serde(deserialize_with = "crate::input::exact")]
     pub min: [f32; 3],
+    #[serde(deserialize_with = "crate::input::exact")]
     pub max: [f32; 3],
     pub material: Spanned<String>,
 }
@@ -403,8 +413,11 @@ pub struct BoxDesc {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct QuadDesc {
+    #[serde(deserialize_with = "crate::input::exact")]
     pub origin: [f32; 3],
+    #[serde(deserialize_with = "crate::input::exact")]
     pub edge_u: [f32; 3],
+    #[serde(deserialize_with = "crate::input::exact")]
     pub edge_v: [f32; 3],
     pub material: Spanned<String>,
 }
@@ -422,6 +435,7 @@ pub struct GroundDesc {
     pub height: f32,
     /// The square's centre (x, z), default the origin.
     #[serde(default)]
+    #[serde(deserialize_with = "crate::input::exact")]
     pub center: [f64; 2],
     #[serde(default = "ground_size")]
     pub size: f32,
@@ -432,7 +446,9 @@ pub struct GroundDesc {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PointLightDesc {
+    #[serde(deserialize_with = "crate::input::exact")]
     pub position: [f32; 3],
     /// W/sr per channel.
+    #[serde(deserialize_with = "crate::input::exact")]
     pub intensity: [f32; 3],
 }

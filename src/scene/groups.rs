@@ -82,7 +82,7 @@ pub struct MemberDesc {
     pub scatter: Option<Spanned<ScatterDesc>>,
     /// Row-major 3x4 group-from-member maps.
     #[serde(default)]
-    pub transforms: Option<Spanned<Vec<[f32; 12]>>>,
+    pub transforms: Option<Spanned<Vec<crate::input::Exact<f32, 12>>>>,
     /// An instance file (text or `.instb`) whose records are the members.
     #[serde(default)]
     pub file: Option<Spanned<std::path::PathBuf>>,
@@ -103,6 +103,7 @@ pub struct ScatterDesc {
     pub seed: u64,
     /// Uniform scale range `[lo, hi]` (default `[1, 1]`).
     #[serde(default = "unit_scale")]
+    #[serde(deserialize_with = "crate::input::exact")]
     pub scale: [f32; 2],
     /// Largest lean from the vertical, degrees (default 0).
     #[serde(default)]

@@ -1097,7 +1097,7 @@ fn analytic_shapes(
             return Err(scene.error_at_field(
                 "ground.size",
                 g.material.span(),
-                format!("ground: field \"size\" = {} must be finite and > 0", g.size),
+                format!("ground: \"size\" = {} must be finite and > 0", g.size),
             ));
         }
         let h = g.size as f64 * 0.5;
@@ -1171,27 +1171,24 @@ fn sun_light(scene: &LoadedScene, sun_s: &toml::Spanned<SunDesc>) -> Result<Ligh
     let sun = sun_s.get_ref();
     let dir = Vec3::from(sun.direction);
     if !dir.is_finite() || dir.length_squared() == 0.0 {
-        return Err(scene.error_at(
-            sun_s.span(),
-            "sun: field \"direction\" must be a non-zero vector",
-        ));
+        return Err(scene.error_at(sun_s.span(), "sun: \"direction\" must be a non-zero vector"));
     }
     let field_error = |message: String| Err(scene.error_at(sun_s.span(), message));
     if !(sun.irradiance.is_finite() && sun.irradiance >= 0.0) {
         return field_error(format!(
-            "sun: field \"irradiance\" = {} must be finite and >= 0",
+            "sun: \"irradiance\" = {} must be finite and >= 0",
             sun.irradiance
         ));
     }
     if !(0.0..=20.0).contains(&sun.angular_diameter) {
         return field_error(format!(
-            "sun: field \"angular_diameter\" = {} must be within [0, 20] degrees",
+            "sun: \"angular_diameter\" = {} must be within [0, 20] degrees",
             sun.angular_diameter
         ));
     }
     if !sun.color.iter().all(|c| *c >= 0.0 && c.is_finite()) {
         return field_error(format!(
-            "sun: field \"color\" = {:?} must be finite and >= 0 per channel",
+            "sun: \"color\" = {:?} must be finite and >= 0 per channel",
             sun.color
         ));
     }

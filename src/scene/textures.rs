@@ -20,6 +20,7 @@ pub struct TextureDesc {
     pub size: Option<u64>,
     pub seed: Option<u64>,
     pub cells: Option<u32>,
+    #[serde(default, deserialize_with = "crate::input::exact_opt")]
     pub color: Option<[f32; 3]>,
 }
 

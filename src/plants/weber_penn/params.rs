@@ -47,7 +47,7 @@ macro_rules! weber_penn_params {
         pub struct Overrides {
             $(#[serde(default)] pub $s: Option<$st>,)*
             $(#[serde(default)] pub $l: Option<Vec<$lt>>,)*
-            #[serde(default)]
+            #[serde(default, deserialize_with = "crate::input::exact_opt")]
             pub leaf_uv: Option<[f32; 4]>,
         }
 

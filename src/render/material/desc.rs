@@ -85,7 +85,9 @@ pub struct MaterialDesc {
     pub ior: Option<f32>,
     // conductor
     pub metal: Option<String>,
+    #[serde(default, deserialize_with = "crate::input::exact_opt")]
     pub eta: Option<[f32; 3]>,
+    #[serde(default, deserialize_with = "crate::input::exact_opt")]
     pub k: Option<[f32; 3]>,
     pub roughness: Option<Param<f32>>,
     pub roughness_v: Option<Param<f32>>,
