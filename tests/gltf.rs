@@ -158,6 +158,11 @@ fn bad_input_is_an_error_naming_the_file_and_the_field() {
         );
     }
     assert_error(
+        "version-1",
+        |d| d["asset"]["version"] = json!("1.0"),
+        &["asset.version", "\"1.0\": only glTF 2.x is read"],
+    );
+    assert_error(
         "view-past-buffer",
         |d| d["bufferViews"][1]["byteLength"] = json!(1 << 20),
         &["bufferViews[1]", "outside buffers[0]"],

@@ -167,6 +167,16 @@ impl GltfFile {
         };
         let mut root: gltf::json::Root = gltf::json::deserialize::from_slice(&bytes[json])
             .map_err(|e| invalid(format!("not glTF 2.0 JSON: {e}")))?;
+        // glTF 2.x only: a 1.0 document (different schema) would parse as
+        // an empty 2.0 one.
+        let major = root.asset.version.split('.').next().unwrap_or("");
+        if major != "2" {
+            return Err(GltfError::Field {
+                path: path.to_path_buf(),
+                field: "asset.version".into(),
+                message: format!("\"{}\": only glTF 2.x is read", root.asset.version),
+            });
+        }
         // The crate validates required extensions against those it knows;
         // GPU instancing is read here.
         root.extensions_required.retain(|e| e != GPU_INSTANCING);
