@@ -15,6 +15,12 @@ pub fn default_memory_limit() -> Option<u64> {
     })
 }
 
+/// The limit of [`default_memory_limit`] when `need` bytes exceed it
+/// (for an error that names both); None when they fit or it is unknown.
+pub fn exceeds_memory_limit(need: u64) -> Option<u64> {
+    default_memory_limit().filter(|&limit| need > limit)
+}
+
 /// The soft `Max address space` of `/proc/self/limits`, in bytes; None
 /// when unlimited or absent.
 fn address_space_limit(limits: &str) -> Option<u64> {

@@ -63,9 +63,7 @@ pub fn check_count(count: u64) -> Result<(), BenchError> {
             "--count {count} must be in 1..={MAX_RAYS}"
         )));
     }
-    if let Some(limit) = crate::sys::default_memory_limit()
-        && count * BYTES_PER_RAY > limit
-    {
+    if let Some(limit) = crate::sys::exceeds_memory_limit(count * BYTES_PER_RAY) {
         return Err(BenchError::Count(format!(
             "--count {count}: about {} bytes for the rays, more than the {limit} this machine allows",
             count * BYTES_PER_RAY

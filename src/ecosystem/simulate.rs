@@ -103,21 +103,19 @@ pub(crate) fn check_inputs(
     sim: &SimulationDesc,
 ) -> Result<Vec<Warning>, EcosystemError> {
     sim.validate()?;
-    if let Some(limit) = crate::sys::default_memory_limit() {
-        let need = sim.max_plants.saturating_mul(super::BYTES_PER_PLANT);
-        if need > limit {
-            return Err(super::ValidationError::new(
-                "simulation.max_plants",
-                format!(
-                    "{} plants may need {:.1} GB ({} B each), more than the {:.1} GB this machine allows (75% of its memory); lower max_plants",
-                    sim.max_plants,
-                    need as f64 / 1e9,
-                    super::BYTES_PER_PLANT,
-                    limit as f64 / 1e9
-                ),
-            )
-            .into());
-        }
+    let need = sim.max_plants.saturating_mul(super::BYTES_PER_PLANT);
+    if let Some(limit) = crate::sys::exceeds_memory_limit(need) {
+        return Err(super::ValidationError::new(
+            "simulation.max_plants",
+            format!(
+                "{} plants may need {:.1} GB ({} B each), more than the {:.1} GB this machine allows (75% of its memory); lower max_plants",
+                sim.max_plants,
+                need as f64 / 1e9,
+                super::BYTES_PER_PLANT,
+                limit as f64 / 1e9
+            ),
+        )
+        .into());
     }
     if species.len() > u16::MAX as usize {
         return Err(super::ValidationError::new("species", "more than 65535 species").into());

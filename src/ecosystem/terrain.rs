@@ -252,9 +252,7 @@ impl TerrainDesc {
             ));
         }
         let need = (self.resolution as u64).pow(2) * BYTES_PER_TERRAIN_SAMPLE;
-        if let Some(limit) = crate::sys::default_memory_limit()
-            && need > limit
-        {
+        if let Some(limit) = crate::sys::exceeds_memory_limit(need) {
             return Err(ValidationError::new(
                 "terrain.resolution",
                 format!(
